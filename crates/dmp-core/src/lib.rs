@@ -1,0 +1,3 @@
+//! Dynamic Movement Primitives (DMPs).
+pub mod error;
+pub use error::{Error, Result};

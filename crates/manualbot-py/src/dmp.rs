@@ -1,0 +1,6 @@
+//! Python classes over `dmp-core`.
+use pyo3::prelude::*;
+
+pub fn register(_m: &Bound<'_, PyModule>) -> PyResult<()> {
+    Ok(())
+}

@@ -1,0 +1,5 @@
+import sys
+
+from manualbot.cli import main
+
+sys.exit(main())

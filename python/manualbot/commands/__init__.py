@@ -1,0 +1,1 @@
+"""Subcommands of the ``manualbot`` CLI, one module per pipeline stage."""
