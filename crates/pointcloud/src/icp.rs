@@ -1,0 +1,195 @@
+//! Iterative Closest Point: point-to-point (Umeyama/Kabsch) and point-to-plane (linearized
+//! least squares), correspondences = nearest target point closer than the maximum distance.
+//!
+//! Convergence as in PCL/Open3D: stop when the increment is below `transformation_epsilon`
+//! (rotation angle in radians and translation in metres) or the relative change of the inlier
+//! RMSE is below `relative_rmse`.
+
+use nalgebra::{Matrix3, Matrix4, Matrix6, Vector3, Vector6};
+
+use crate::grid::Grid;
+use crate::normals::{Neighbourhood, estimate_normals};
+use crate::{Error, Point, Result, check_positive};
+
+/// The error metric.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum IcpMethod {
+    /// Minimise point-to-point distances.
+    PointToPoint,
+    /// Minimise distances along the target normals.
+    PointToPlane,
+}
+
+/// Parameters of [`icp`].
+#[derive(Debug, Clone, Copy)]
+pub struct IcpParams {
+    /// Correspondences farther than this are ignored, metres.
+    pub max_correspondence_distance: f64,
+    /// The metric.
+    pub method: IcpMethod,
+    /// Iteration limit.
+    pub max_iterations: usize,
+    /// Stop when the increment's rotation (rad) and translation (m) are both below this.
+    pub transformation_epsilon: f64,
+    /// Stop when the inlier RMSE changes by less than this fraction.
+    pub relative_rmse: f64,
+}
+
+impl Default for IcpParams {
+    fn default() -> Self {
+        Self { max_correspondence_distance: 0.05, method: IcpMethod::PointToPlane, max_iterations: 50, transformation_epsilon: 1e-8, relative_rmse: 1e-7 }
+    }
+}
+
+/// Result of [`icp`].
+#[derive(Debug, Clone)]
+pub struct IcpResult {
+    /// `T_target_source`, 4x4 row-major, metres.
+    pub transform: [[f64; 4]; 4],
+    /// Fraction of source points with a correspondence after the final transform.
+    pub fitness: f64,
+    /// RMSE of the corresponding distances after the final transform, metres.
+    pub inlier_rmse: f64,
+    /// Iterations run.
+    pub iterations: usize,
+    /// True when a convergence criterion was met before `max_iterations`.
+    pub converged: bool,
+}
+
+fn apply(t: &Matrix4<f64>, p: &Point) -> Vector3<f64> {
+    let v = Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
+    t.fixed_view::<3, 3>(0, 0) * v + t.fixed_view::<3, 1>(0, 3)
+}
+
+/// Aligns `source` to `target`, starting from `init` (identity when `None`). Point-to-plane
+/// uses `target_normals` or estimates them (30 nearest neighbours).
+pub fn icp(source: &[Point], target: &[Point], target_normals: Option<&[Point]>, init: Option<[[f64; 4]; 4]>, params: &IcpParams) -> Result<IcpResult> {
+    check_positive("max_correspondence_distance", params.max_correspondence_distance)?;
+    if params.max_iterations == 0 {
+        return Err(Error::InvalidParameter("max_iterations must be >= 1".into()));
+    }
+    if let Some(n) = target_normals {
+        if n.len() != target.len() {
+            return Err(Error::InvalidInput(format!("{} target points but {} normals", target.len(), n.len())));
+        }
+    }
+    let src: Vec<Point> = source.iter().copied().filter(crate::is_finite).collect();
+    let mut t = Matrix4::<f64>::identity();
+    if let Some(m) = init {
+        for r in 0..4 {
+            for c in 0..4 {
+                t[(r, c)] = m[r][c];
+            }
+        }
+    }
+    let est;
+    let normals: Option<&[Point]> = match (params.method, target_normals) {
+        (IcpMethod::PointToPlane, Some(n)) => Some(n),
+        (IcpMethod::PointToPlane, None) => {
+            est = estimate_normals(target, target, Neighbourhood::Knn(30), [0.0; 3], false)?.0;
+            Some(&est)
+        }
+        _ => None,
+    };
+    let md = params.max_correspondence_distance as f32;
+    let grid = Grid::new(target, md);
+    let md2 = md * md;
+    let correspond = |t: &Matrix4<f64>| -> Vec<(usize, u32, Vector3<f64>, f64)> {
+        src.iter()
+            .enumerate()
+            .filter_map(|(i, p)| {
+                let q = apply(t, p);
+                let qf = [q.x as f32, q.y as f32, q.z as f32];
+                grid.nearest_within(&qf, md2).map(|(j, _)| {
+                    let tp = target[j as usize];
+                    let d2 = (q - Vector3::new(f64::from(tp[0]), f64::from(tp[1]), f64::from(tp[2]))).norm_squared();
+                    (i, j, q, d2)
+                })
+            })
+            .collect()
+    };
+    let stats = |c: &[(usize, u32, Vector3<f64>, f64)]| -> (f64, f64) {
+        if c.is_empty() || src.is_empty() {
+            return (0.0, 0.0);
+        }
+        (c.len() as f64 / src.len() as f64, (c.iter().map(|e| e.3).sum::<f64>() / c.len() as f64).sqrt())
+    };
+    let mut corr = correspond(&t);
+    let (_, mut rmse) = stats(&corr);
+    let mut iterations = 0;
+    let mut converged = false;
+    while iterations < params.max_iterations {
+        let usable: Vec<&(usize, u32, Vector3<f64>, f64)> = match normals {
+            Some(n) => corr.iter().filter(|e| crate::is_finite(&n[e.1 as usize])).collect(),
+            None => corr.iter().collect(),
+        };
+        if usable.len() < 6 {
+            break;
+        }
+        let tv = |j: u32| { let p = target[j as usize]; Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2])) };
+        let inc: Matrix4<f64> = match normals {
+            None => {
+                let n = usable.len() as f64;
+                let ms = usable.iter().fold(Vector3::zeros(), |a, e| a + e.2) / n;
+                let mt = usable.iter().fold(Vector3::zeros(), |a, e| a + tv(e.1)) / n;
+                let mut h = Matrix3::<f64>::zeros();
+                for e in &usable {
+                    h += (e.2 - ms) * (tv(e.1) - mt).transpose();
+                }
+                let svd = h.svd(true, true);
+                let (Some(u), Some(vt)) = (svd.u, svd.v_t) else { break };
+                let mut d = Matrix3::identity();
+                if (vt.transpose() * u.transpose()).determinant() < 0.0 {
+                    d[(2, 2)] = -1.0;
+                }
+                let r = vt.transpose() * d * u.transpose();
+                let tr = mt - r * ms;
+                let mut m = Matrix4::identity();
+                m.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
+                m.fixed_view_mut::<3, 1>(0, 3).copy_from(&tr);
+                m
+            }
+            Some(nrm) => {
+                let mut a = Matrix6::<f64>::zeros();
+                let mut b = Vector6::<f64>::zeros();
+                for e in &usable {
+                    let nn = nrm[e.1 as usize];
+                    let n = Vector3::new(f64::from(nn[0]), f64::from(nn[1]), f64::from(nn[2]));
+                    let s = e.2;
+                    let r = (s - tv(e.1)).dot(&n);
+                    let c = s.cross(&n);
+                    let j = Vector6::new(c.x, c.y, c.z, n.x, n.y, n.z);
+                    a += j * j.transpose();
+                    b -= j * r;
+                }
+                let Some(x) = a.cholesky().map(|ch| ch.solve(&b)) else { break };
+                let w = Vector3::new(x[0], x[1], x[2]);
+                let r = nalgebra::Rotation3::new(w).into_inner();
+                let mut m = Matrix4::identity();
+                m.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
+                m.fixed_view_mut::<3, 1>(0, 3).copy_from(&Vector3::new(x[3], x[4], x[5]));
+                m
+            }
+        };
+        t = inc * t;
+        iterations += 1;
+        let rot_angle = ((inc.fixed_view::<3, 3>(0, 0).trace() - 1.0) / 2.0).clamp(-1.0, 1.0).acos();
+        let trans = inc.fixed_view::<3, 1>(0, 3).norm();
+        corr = correspond(&t);
+        let (_, new_rmse) = stats(&corr);
+        let rel = if rmse > 0.0 { (rmse - new_rmse).abs() / rmse } else { 0.0 };
+        rmse = new_rmse;
+        if (rot_angle < params.transformation_epsilon && trans < params.transformation_epsilon) || rel < params.relative_rmse || new_rmse == 0.0 {
+            converged = true;
+            break;
+        }
+    }
+    let (fitness, inlier_rmse) = stats(&corr);
+    let mut transform = [[0.0; 4]; 4];
+    for r in 0..4 {
+        for c in 0..4 {
+            transform[r][c] = t[(r, c)];
+        }
+    }
+    Ok(IcpResult { transform, fitness, inlier_rmse, iterations, converged })
+}

@@ -1,0 +1,134 @@
+//! Surface normals by PCA of a neighbourhood (PCL `NormalEstimation`).
+//!
+//! For each point: the neighbours within `radius` (FLANN semantics, the point itself included)
+//! or its `k` nearest; the normal is the covariance's smallest eigenvector, flipped towards the
+//! viewpoint (`(v - p)·n >= 0`), curvature `λ0 / (λ0 + λ1 + λ2)`. Fewer than 3 neighbours gives
+//! a NaN normal and curvature (as PCL). Runs on rayon threads when `parallel` is set.
+
+use rayon::prelude::*;
+
+use crate::grid::Grid;
+use crate::math::{mean_and_covariance, sym_eigenvalues, sym_eigenvector};
+use crate::{Error, Point, Result, check_positive};
+
+/// Neighbourhood used by [`estimate_normals`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Neighbourhood {
+    /// All points closer than this radius, metres.
+    Radius(f64),
+    /// The k nearest points (the query included).
+    Knn(usize),
+    /// The k nearest points within the radius (Open3D's hybrid search).
+    Hybrid(f64, usize),
+}
+
+/// Normals and curvature of `points`, each neighbourhood searched in `surface` (usually
+/// `points` itself). `viewpoint` is in metres.
+pub fn estimate_normals(
+    points: &[Point],
+    surface: &[Point],
+    nb: Neighbourhood,
+    viewpoint: [f32; 3],
+    parallel: bool,
+) -> Result<(Vec<Point>, Vec<f32>)> {
+    let (radius, k) = match nb {
+        Neighbourhood::Radius(r) => {
+            check_positive("radius", r)?;
+            (Some(r), None)
+        }
+        Neighbourhood::Knn(k) => {
+            if k < 3 {
+                return Err(Error::InvalidParameter(format!("k must be >= 3, got {k}")));
+            }
+            (None, Some(k))
+        }
+        Neighbourhood::Hybrid(r, k) => {
+            check_positive("radius", r)?;
+            if k < 3 {
+                return Err(Error::InvalidParameter(format!("k must be >= 3, got {k}")));
+            }
+            (Some(r), Some(k))
+        }
+    };
+    let cell = match (radius, k) {
+        (Some(r), _) => r as f32,
+        (None, _) => {
+            // a cell size from the data density: about k points per 27 cells
+            let n = surface.len().max(1) as f32;
+            let (lo, hi) = bounds(surface);
+            let vol = ((hi[0] - lo[0]).max(1e-3) * (hi[1] - lo[1]).max(1e-3) * (hi[2] - lo[2]).max(1e-3)).max(1e-9);
+            (vol * k.unwrap_or(10) as f32 / n).cbrt().clamp(1e-4, 10.0)
+        }
+    };
+    let grid = Grid::new(surface, cell);
+    let r2 = radius.map(|r| (r * r) as f32);
+    let one = |p: &Point| -> (Point, f32) {
+        if !crate::is_finite(p) {
+            return ([f32::NAN; 3], f32::NAN);
+        }
+        let mut nb: Vec<(u32, f32)> = Vec::new();
+        match (r2, k) {
+            (Some(r2), None) => grid.for_each_within(p, r2, |i, d| nb.push((i, d))),
+            (None, Some(k)) => nb = grid.knn(p, k),
+            (Some(r2), Some(k)) => {
+                grid.for_each_within(p, r2, |i, d| nb.push((i, d)));
+                if nb.len() > k {
+                    nb.select_nth_unstable_by(k - 1, |a, b| a.1.total_cmp(&b.1));
+                    nb.truncate(k);
+                }
+            }
+            (None, None) => {}
+        }
+        if nb.len() < 3 {
+            return ([f32::NAN; 3], f32::NAN);
+        }
+        let (_, cov, _) = mean_and_covariance(nb.iter().map(|&(i, _)| surface[i as usize]));
+        normal_from_covariance(&cov, p, viewpoint)
+    };
+    let res: Vec<(Point, f32)> = if parallel { points.par_iter().with_min_len(256).map(one).collect() } else { points.iter().map(one).collect() };
+    Ok(res.into_iter().unzip())
+}
+
+/// Normal (smallest eigenvector, flipped towards `viewpoint`) and curvature of a covariance.
+#[must_use]
+pub fn normal_from_covariance(cov: &[[f64; 3]; 3], p: &Point, viewpoint: [f32; 3]) -> (Point, f32) {
+    let ev = sym_eigenvalues(cov);
+    let n = sym_eigenvector(cov, ev[0]);
+    let sum = ev[0] + ev[1] + ev[2];
+    let curv = if sum != 0.0 { (ev[0] / sum).abs() } else { 0.0 };
+    let v = [f64::from(viewpoint[0] - p[0]), f64::from(viewpoint[1] - p[1]), f64::from(viewpoint[2] - p[2])];
+    let s = if v[0] * n[0] + v[1] * n[1] + v[2] * n[2] < 0.0 { -1.0 } else { 1.0 };
+    ([(s * n[0]) as f32, (s * n[1]) as f32, (s * n[2]) as f32], curv as f32)
+}
+
+pub(crate) fn bounds(points: &[Point]) -> ([f32; 3], [f32; 3]) {
+    let mut lo = [f32::INFINITY; 3];
+    let mut hi = [f32::NEG_INFINITY; 3];
+    for p in points.iter().filter(|p| crate::is_finite(p)) {
+        for d in 0..3 {
+            lo[d] = lo[d].min(p[d]);
+            hi[d] = hi[d].max(p[d]);
+        }
+    }
+    (lo, hi)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn plane_normals_face_viewpoint() {
+        let pts: Vec<Point> = (0..400).map(|i| [(i % 20) as f32 * 0.005, (i / 20) as f32 * 0.005, 1.0]).collect();
+        for nb in [Neighbourhood::Radius(0.02), Neighbourhood::Knn(10), Neighbourhood::Hybrid(0.02, 10)] {
+            let (n, c) = estimate_normals(&pts, &pts, nb, [0.0; 3], true).unwrap();
+            for (v, cv) in n.iter().zip(&c) {
+                assert!((v[2] + 1.0).abs() < 1e-5, "{v:?}");
+                assert!(cv.abs() < 1e-5);
+            }
+        }
+        let (n, _) = estimate_normals(&pts[..2], &pts[..2], Neighbourhood::Radius(0.02), [0.0; 3], false).unwrap();
+        assert!(n[0][0].is_nan());
+        assert!(estimate_normals(&pts, &pts, Neighbourhood::Radius(-1.0), [0.0; 3], false).is_err());
+    }
+}
