@@ -59,6 +59,29 @@ def urdf_chain() -> ArmChain:
     return ArmChain(tuple(names), np.stack(origins), np.array(axes), np.array(lo), np.array(hi), flange)
 
 
+def arm_chain() -> ArmChain:
+    """The project's IK model when it is built, else the shared reference URDF."""
+    try:
+        from manualbot.sim.scene import default_chain
+
+        return default_chain()
+    except Exception:  # noqa: BLE001 - kinematics stage not available yet
+        return urdf_chain()
+
+
+def dh_flange(q: np.ndarray) -> np.ndarray:
+    """Base -> flange from the README's standard DH table (theta = q1, -q2, q3, -q4, q5, -q6, q7)."""
+    d = [0.300, 0, 0.328, 0, 0.2765, 0, 0.1825]
+    alpha = [-np.pi / 2, np.pi / 2, -np.pi / 2, np.pi / 2, -np.pi / 2, np.pi / 2, 0]
+    sign = [1, -1, 1, -1, 1, -1, 1]
+    T = np.eye(4)
+    for i in range(7):
+        th = sign[i] * q[i]
+        ct, st, ca, sa = np.cos(th), np.sin(th), np.cos(alpha[i]), np.sin(alpha[i])
+        T = T @ np.array([[ct, -st * ca, st * sa, 0], [st, ct * ca, -ct * sa, 0], [0, sa, ca, d[i]], [0, 0, 0, 1]])
+    return T
+
+
 @pytest.fixture(scope="module")
 def scene_no_arm():
     return build_world(with_arm=False, clutter=True, seed=3)
@@ -92,7 +115,7 @@ def test_bad_inputs_raise() -> None:
     with pytest.raises(InvalidInput, match="off the table"):
         build_world(cup_pose=(3.0, 0.0, 0.0), with_arm=False)
     with pytest.raises(InvalidInput, match="thermos pot"):
-        build_world(cup_pose=(0.62, 0.22, 0.0), with_arm=False)
+        build_world(cup_pose=(0.80, 0.20, 0.0), with_arm=False)
     with pytest.raises(InvalidInput, match="finite"):
         build_world(cup_pose=(float("nan"), 0.0, 0.0), with_arm=False)
     with pytest.raises(InvalidInput, match="well-formed"):
@@ -187,7 +210,7 @@ def test_water_flows_only_unlocked_and_pushed_into_cup() -> None:
         assert s.state.water_spilled == 0.0
         # Cup moved away: the water goes on the table.
         adr = s._cup_qadr
-        s.data.qpos[adr : adr + 2] = [0.45, -0.2]
+        s.data.qpos[adr : adr + 2] = [0.65, -0.2]
         mujoco.mj_forward(s.model, s.data)
         _press(s, "push_key", seconds=1.0)
         assert s.state.water_spilled > 20e-6
@@ -203,3 +226,101 @@ def test_microwave_door_latched_until_button() -> None:
         s.data.xfrc_applied[door, :3] = 0.0
         _press(s, "microwave_button")
         assert not s.state.door_latched and s.door_angle() > math.radians(3)
+
+
+# ---- the arm -------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def arm_world():
+    return build_world(chain=arm_chain(), clutter=False)
+
+
+def test_arm_kinematics_match_the_dh_model(arm_world) -> None:
+    """The arm generated into MJCF has the LWA3 kinematics (independent DH check)."""
+    w = arm_world
+    d = mujoco.MjData(w.model)
+    fid = w.site_id("flange")
+    qadr = [w.model.jnt_qposadr[w.joint_id(j)] for j in w.arm_joints]
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        q = rng.uniform(-1.5, 1.5, size=7)
+        d.qpos[qadr] = q
+        mujoco.mj_kinematics(w.model, d)
+        T_sim = np.linalg.inv(w.T_world_base)
+        T_sim = T_sim @ np.vstack([np.column_stack([d.site_xmat[fid].reshape(3, 3), d.site_xpos[fid]]), [0, 0, 0, 1]])
+        assert np.allclose(T_sim, dh_flange(q), atol=1e-6)
+
+
+def test_mujoco_ik_reaches_and_rejects(arm_world) -> None:
+    from manualbot.errors import Unreachable
+    from manualbot.sim.ik import MujocoIK
+    from manualbot.sim.skills import pose, side_rotation
+
+    ik = MujocoIK(arm_world)
+    T = pose(side_rotation(0.1), np.array([0.72, 0.05, 0.06]))
+    q = ik.ik_path(T[None], arm_world.arm_home)[0]
+    assert np.allclose(ik.fk(q)[:3, 3], T[:3, 3], atol=2e-3)
+    with pytest.raises(Unreachable, match="out of reach"):
+        ik.ik_path(pose(side_rotation(), np.array([1.6, 0.0, 0.1]))[None], arm_world.arm_home)
+
+
+def test_trajectory_csv_json_roundtrip(tmp_path) -> None:
+    from manualbot.errors import FileFormatError
+    from manualbot.sim.trajectory import JointTrajectory
+
+    names = tuple(f"j{i}" for i in range(7))
+    t = np.linspace(0, 2, 51)
+    q = np.sin(t[:, None] + np.arange(7)[None])
+    tr = JointTrajectory(t, q, names, gripper=np.where(t > 1, 0.0, 0.05))
+    a = JointTrajectory.from_csv(tr.to_csv(tmp_path / "a.csv"))
+    b = JointTrajectory.from_json(tr.to_json(tmp_path / "a.json"))
+    for x in (a, b):
+        assert x.joint_names == names
+        assert np.allclose(x.q, q, atol=1e-6) and np.allclose(x.t, t, atol=1e-6)
+        assert np.allclose(x.gripper, tr.gripper)
+    assert np.allclose(tr.sample(0.5), np.sin(0.5 + np.arange(7)), atol=2e-3)
+    (tmp_path / "bad.csv").write_text("time,a\n0,1\n")
+    with pytest.raises(FileFormatError):
+        JointTrajectory.from_csv(tmp_path / "bad.csv")
+    with pytest.raises(InvalidInput, match="increasing"):
+        JointTrajectory(np.array([0.0, 0.0]), np.zeros((2, 7)), names)
+
+
+def test_grasp_holds_cup_through_transport_moves(arm_world) -> None:
+    """Elliptic cones + impratio: a grasped cup does not creep out during transport."""
+    from manualbot.sim.backend import SimBackend
+    from manualbot.sim.ik import MujocoIK
+    from manualbot.sim.scene import CUP_RADIUS
+    from manualbot.sim.skills import GraspingObject, MovingToPos, SkillContext, pose
+
+    with SimWorld(arm_world) as s:
+        robot = SimBackend(s)
+        ctx = SkillContext(robot, MujocoIK(arm_world))
+        cup = s.cup_pose()[:3, 3]
+        r = GraspingObject("cup", cup + np.array([0, 0, 0.01]), CUP_RADIUS).run(ctx)
+        assert r.ok, r.reason
+        T_tcp_cup = np.linalg.inv(robot.tcp_pose()) @ s.cup_pose()
+        R = robot.tcp_pose()[:3, :3]
+        for p in ([0.70, 0.20, 0.25], [0.80, -0.10, 0.12], [0.66, 0.15, 0.20]):  # ~0.3 m each
+            assert MovingToPos(pose(R, np.array(p)), 1.5).run(ctx).ok
+        T_after = np.linalg.inv(robot.tcp_pose()) @ s.cup_pose()
+        assert np.linalg.norm(T_after[:3, 3] - T_tcp_cup[:3, 3]) < 0.005  # m (measured ~3 mm creep)
+        # A gripper that closes on nothing is reported, not silently accepted.
+        robot.set_gripper(robot.gripper_max)
+        s.step(500)
+        r = GraspingObject("air", np.array([0.66, 0.12, 0.15]), CUP_RADIUS).run(ctx)
+        assert not r.ok and "missed" in r.reason
+
+
+def test_pressing_skill_unlocks_the_pot(arm_world) -> None:
+    from manualbot.sim.backend import SimBackend
+    from manualbot.sim.ik import MujocoIK
+    from manualbot.sim.skills import PressingButton, SkillContext
+
+    with SimWorld(arm_world) as s:
+        ctx = SkillContext(SimBackend(s), MujocoIK(arm_world))
+        r = PressingButton("lock_key", s.site_pose("lock_key")[:3, 3], np.array([1.0, 0, 0])).run(ctx)
+        assert r.ok, r.reason
+        assert s.state.keys["lock_key"].presses == 1 and not s.state.locked
+        assert s.state.keys["push_key"].presses == 0  # the neighbouring key was not touched

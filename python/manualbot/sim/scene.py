@@ -8,9 +8,11 @@ running physics (spring keys, the lock latch, water flow, the microwave latch, r
 
 Frames and units (metres, radians, kilograms):
 
-- **world** = the arm's base frame: origin at the centre of the arm's base flange on the table
-  top, z up, x forward (towards the appliances), y to the left. The table top is the plane z = 0.
-  ``World.T_world_base`` is the identity unless ``base_pose`` moves the arm.
+- **world** = the table frame: origin on the table-top plane (z = 0) straight above the arm's
+  base, z up, x forward (towards the appliances), y to the left. The arm stands on a pedestal
+  beside the table with its base flange 0.20 m below the table top (shoulder 0.10 m above it,
+  so a horizontal side grasp reaches the whole cup region): ``World.T_world_base`` is a
+  translation by (0, 0, -0.20) unless ``base_pose`` says otherwise. IK works in the base frame.
 - **camera** (``T_world_camera``) uses the OpenCV/Kinect *optical* convention: x right, y down,
   z along the viewing direction, so ``[u, v, 1] ~ K @ p_camera`` with pixel centres at integer
   coordinates (``cx = W/2 - 0.5``). Depth images from :meth:`SimWorld.render` are planar z-depth
@@ -18,15 +20,15 @@ Frames and units (metres, radians, kilograms):
 
 Scene layout (nominal, world frame):
 
-- thermos pot: a cylinder at (0.62, 0.22) with a spout on its front face (towards the robot),
+- thermos pot: a cylinder at (0.81, 0.36) with a spout on its front face (towards the robot),
   outlet site ``"spout"`` 0.15 m above the table; a control panel above the spout carries the
   spring-loaded **Lock/Unlock** key (site ``"lock_key"``) and **Push** key (``"push_key"``),
   both pressed along +x.
 - cup: a free body (site ``"cup"`` at its centre, ``"cup_rim"`` at the centre of its opening),
-  0.09 m tall, outer radius 0.035 m, nominal pose (0.50, -0.20, yaw 0); parametric via
+  0.09 m tall, outer radius 0.035 m, nominal pose (0.74, -0.02, yaw 0); parametric via
   ``cup_pose=(x, y, yaw)``. ``sample_cup_pose`` draws the issue's "displaced up to +-10 cm and
   rotated at random" poses.
-- microwave oven at (0.62, -0.62): a box with a door hinged on a vertical axis at its right
+- microwave oven at (0.82, -0.56): a box with a door hinged on a vertical axis at its right
   (-y) front edge, a handle (site ``"door_handle"``) and a spring-loaded door-release button
   (``"microwave_button"``) on the front panel.
 - clutter (``clutter=True``): look-alike objects in the glove markers' colours (red, blue, yellow)
@@ -62,9 +64,9 @@ import mujoco
 TASKS: tuple[str, ...] = ("dispensing-water", "open-microwave-door", "cooking-food")
 
 # ---- geometry constants (metres) -----------------------------------------------------------
-TABLE_HALF = (0.55, 0.95, 0.02)  # half extents of the table top slab
-TABLE_CENTRE = (0.45, 0.0)
-POT_POS = (0.62, 0.22)
+TABLE_HALF = (0.58, 0.95, 0.02)  # half extents of the table top slab
+TABLE_CENTRE = (0.68, 0.0)
+POT_POS = (0.81, 0.36)
 POT_RADIUS = 0.08
 POT_HEIGHT = 0.30
 SPOUT_HEIGHT = 0.15  # outlet height above the table
@@ -76,30 +78,30 @@ CUP_RADIUS = 0.035
 CUP_HEIGHT = 0.09
 CUP_WALL = 0.004
 CUP_MASS = 0.12
-CUP_NOMINAL = (0.50, -0.20, 0.0)
+CUP_NOMINAL = (0.74, -0.02, 0.0)
 CUP_MAX_OFFSET = 0.10
-MICRO_POS = (0.64, -0.62)
+MICRO_POS = (0.82, -0.56)
 MICRO_HALF = (0.17, 0.22, 0.14)
 DOOR_THICK = 0.02
 CAMERA_WIDTH = 640
 CAMERA_HEIGHT = 480
 CAMERA_F = 525.0  # Kinect v1 focal length (px)
-CAMERA_POS = (0.25, -0.10, 1.25)
-CAMERA_TARGET = (0.56, -0.10, 0.0)
+CAMERA_POS = (0.45, -0.05, 1.25)
+CAMERA_TARGET = (0.80, -0.05, 0.0)
 
 # Gripper (Taiyo ESG1-like parallel fingers) in the flange frame: z = approach direction.
 PALM_LENGTH = 0.05
-FINGER_LENGTH = 0.06
+FINGER_LENGTH = 0.07
 FINGER_HALF = (0.012, 0.006, FINGER_LENGTH / 2)  # (x width, y thickness, z length)
 FINGER_STROKE = 0.055  # each finger: 0 = closed on the centre line, 0.055 = open
-TCP_OFFSET = PALM_LENGTH + FINGER_LENGTH / 2  # flange -> grasp centre along z
+TCP_OFFSET = PALM_LENGTH + 0.045  # flange -> grasp centre along z (palm face 4.5 cm behind)
 FINGERTIP_OFFSET = PALM_LENGTH + FINGER_LENGTH  # flange -> finger tips along z
 
 # Link visuals/collision radii and masses of the LWA3 (metres, kg; lwa3.urdf).
 ARM_RADII = (0.06, 0.06, 0.055, 0.05, 0.045, 0.04, 0.035)
 ARM_MASSES = (5.9907, 5.734939, 4.214668, 3.669819, 2.313272, 2.057856, 1.120198)
 ARM_KP = (1500.0, 1500.0, 800.0, 800.0, 300.0, 200.0, 100.0)  # N m / rad
-ARM_HOME = (0.0, -0.6, 0.0, -1.4, 0.0, -0.9, 0.0)  # rad: a folded pose clear of the table
+ARM_HOME = (0.0, -0.171, 0.0, -1.668, 0.0, 0.269, 0.0)  # rad: TCP at (0.60, 0, 0.35) m, approach +x
 
 # Collision classes: environment (1/1) collides with everything; arm links (2/1) collide with
 # the environment but not with each other.
@@ -274,6 +276,13 @@ class World:
     @property
     def has_arm(self) -> bool:
         return bool(self.arm_joints)
+
+    @property
+    def T_flange_tcp(self) -> np.ndarray:
+        """Fixed transform flange -> TCP (grasp centre between the fingers), metres."""
+        T = np.eye(4)
+        T[2, 3] = TCP_OFFSET
+        return T
 
     def site_id(self, role: str) -> int:
         """MuJoCo id of the site playing ``role`` (a key of ``sites``)."""
@@ -465,7 +474,7 @@ def _microwave(wb: ET.Element) -> None:
 
 # Candidate clutter regions (x range, y range) clear of the cup's sampling region, the pot, the
 # microwave and the arm's paths.
-_CLUTTER_REGIONS = (((0.74, 0.90), (-0.34, 0.04)), ((0.30, 0.85), (0.42, 0.80)))
+_CLUTTER_REGIONS = (((0.96, 1.20), (-0.30, 0.22)), ((0.28, 0.62), (0.48, 0.85)), ((0.96, 1.20), (0.50, 0.85)))
 _CLUTTER_KINDS = (
     ("red_cup", "cylinder", (0.034, 0.045), "red"),
     ("blue_box", "box", (0.03, 0.045, 0.035), "blue"),
@@ -512,6 +521,9 @@ def _camera(wb: ET.Element) -> CameraInfo:
 
 def _arm(root: ET.Element, wb: ET.Element, chain: ArmChain, T_world_base: np.ndarray) -> tuple[tuple[str, ...], tuple[str, ...], tuple[str, ...]]:
     base = _sub(wb, "body", name="arm_base", pos=T_world_base[:3, 3], quat=_mat2quat(T_world_base[:3, :3]))
+    col = 0.75 + float(T_world_base[2, 3])  # column from the floor (z = -0.75) up to the base
+    if col > 0.01:
+        _geom(wb, _ENV, name="arm_column", type="cylinder", size=(0.08, col / 2), pos=(T_world_base[0, 3], T_world_base[1, 3], -0.75 + col / 2), material="arm_dark")
     first = chain.origins[0][:3, 3]
     if np.linalg.norm(first) > 1e-6:  # pedestal from the base flange to the first joint
         _geom(base, _ARM, name="arm_pedestal", type="cylinder", size=(ARM_RADII[0], np.linalg.norm(first) / 2), pos=first / 2,
@@ -577,6 +589,16 @@ def _align_z(v: np.ndarray) -> np.ndarray:
     return np.column_stack([x, np.cross(z, x), z])
 
 
+BASE_HEIGHT = -0.20  # arm base flange below the table top (m)
+
+
+def default_base_pose() -> np.ndarray:
+    """The arm base's default world pose: (0, 0, BASE_HEIGHT), axes aligned with the world."""
+    T = np.eye(4)
+    T[2, 3] = BASE_HEIGHT
+    return T
+
+
 def default_chain() -> ArmChain:
     """The arm chain from ``manualbot.kinematics.Arm.lwa3()`` (the IK model)."""
     try:
@@ -607,12 +629,12 @@ def build_world(
     Args:
         task: one of :data:`TASKS` (recorded in the world; the scene is the same for all).
         cup_pose: (x, y, yaw) of the cup in the world frame (m, m, rad); default nominal
-            (0.50, -0.20, 0). Must lie on the table, clear of the pot and the microwave.
+            (0.74, -0.02, 0). Must lie on the table, clear of the pot and the microwave.
         with_arm: add the LWA3 arm and gripper (False for the human demonstration).
         clutter: add look-alike objects, placed from ``seed``.
         seed: seed of the clutter placement.
         chain: arm chain (default: ``manualbot.kinematics.Arm.lwa3()``'s).
-        base_pose: 4x4 world pose of the arm base (default identity).
+        base_pose: 4x4 world pose of the arm base (default: (0, 0, -0.20), see module doc).
         arm_home: initial joint angles (rad; default :data:`ARM_HOME`).
         extra_bodies: MJCF ``<body>`` fragments added to ``<worldbody>``.
         extra_assets: MJCF asset fragments (``<material>``, ``<texture>``, ``<mesh>``).
@@ -635,7 +657,7 @@ def build_world(
     if len(pose) != 3 or not all(math.isfinite(v) for v in pose):
         raise InvalidInput(f"cup_pose must be three finite numbers (x, y, yaw), got {cup_pose!r}")
     _check_cup_pose(pose)
-    T_base = np.eye(4) if base_pose is None else np.asarray(base_pose, dtype=float)
+    T_base = default_base_pose() if base_pose is None else np.asarray(base_pose, dtype=float)
     if T_base.shape != (4, 4) or not np.all(np.isfinite(T_base)):
         raise InvalidInput("base_pose must be a finite 4x4 matrix")
     if with_arm and chain is None:
@@ -707,7 +729,7 @@ def _check_cup_pose(pose: tuple[float, ...]) -> None:
     mx, my = MICRO_POS
     if abs(x - mx) < MICRO_HALF[0] + CUP_RADIUS + 0.05 and abs(y - my) < MICRO_HALF[1] + CUP_RADIUS:
         raise InvalidInput(f"cup_pose ({x:.3f}, {y:.3f}) overlaps the microwave oven")
-    if math.hypot(x, y) < 0.12:
+    if x < TABLE_CENTRE[0] - hx + CUP_RADIUS:
         raise InvalidInput(f"cup_pose ({x:.3f}, {y:.3f}) overlaps the arm's base")
 
 

@@ -1,0 +1,477 @@
+"""Primitive skills (thesis Sec. 3.5) on any :class:`~manualbot.sim.backend.RobotBackend`.
+
+Every skill is a small dataclass with ``run(ctx) -> SkillResult``. Motion is planned as a
+Cartesian TCP path (positions from a :class:`MotionSource`: a learned DMP when the library holds
+one for the motion's label, else a minimum-jerk profile), converted to joint angles by the
+context's IK solver and followed by the backend.
+
+- :class:`FollowingTrajectory`: DMP rollout from the current TCP to a goal -> IK -> joint
+  trajectory -> robot.
+- :class:`MovingToPos`: a straight minimum-jerk move of the TCP to a pose.
+- :class:`GraspingObject`: reach a pre-grasp pose, approach, close the fingers, check that they
+  stopped on the object, lift.
+- :class:`ReleasingObject`: open the fingers and withdraw along the approach direction.
+- :class:`PressingButton`: close the fingers, approach a key face, push it in by ``depth``, hold
+  for ``hold`` seconds, withdraw.
+- :class:`RotatingObject`: move the grasped object on an arc about a pivot axis (door hinge).
+
+Frames: world; the TCP is the grasp centre between the fingers; the tool's z axis is the approach
+direction and its y axis the finger motion direction. Units: metres, radians, seconds.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from manualbot.errors import ExecutionError, InvalidInput, Unreachable
+from manualbot.sim.backend import RobotBackend
+from manualbot.sim.ik import IKSolver
+from manualbot.sim.scene import FINGERTIP_OFFSET, TCP_OFFSET
+from manualbot.sim.trajectory import JointTrajectory
+
+import mujoco
+
+
+# ---- motion sources -------------------------------------------------------------------------
+
+
+class MotionSource(Protocol):
+    """Generates a TCP position path for a labelled motion."""
+
+    def path(self, label: str, start: np.ndarray, goal: np.ndarray, duration: float, dt: float) -> tuple[np.ndarray, str]:
+        """(N, 3) positions from ``start`` to ``goal`` (inclusive) sampled every ``dt`` seconds,
+        and the name of what generated them (``"dmp:<label>"`` or ``"min-jerk"``)."""
+        ...
+
+
+def min_jerk(start: np.ndarray, goal: np.ndarray, n: int) -> np.ndarray:
+    """(n, d) minimum-jerk interpolation from ``start`` to ``goal`` (rest to rest)."""
+    s = np.linspace(0.0, 1.0, n)
+    b = 10 * s**3 - 15 * s**4 + 6 * s**5
+    return np.asarray(start, float)[None] + b[:, None] * (np.asarray(goal, float) - np.asarray(start, float))[None]
+
+
+class MinJerkMotion:
+    """Straight-line minimum-jerk paths (no learned shape)."""
+
+    def path(self, label: str, start: np.ndarray, goal: np.ndarray, duration: float, dt: float) -> tuple[np.ndarray, str]:
+        n = max(2, int(round(duration / dt)) + 1)
+        return min_jerk(start, goal, n), "min-jerk"
+
+
+class DmpMotion:
+    """Paths from a ``PrimitiveLibrary`` of learned DMPs, generalised to new start/goal.
+
+    ``library`` maps a motion label (``"reaching"``, ``"transporting"``, ``"pressing"`` ...) to a
+    fitted DMP with ``rollout(start=, goal=, tau=, dt=) -> Trajectory`` whose first three
+    dimensions are the hand position (m). Labels without a DMP fall back to minimum jerk.
+    """
+
+    def __init__(self, library: Any, aliases: dict[str, tuple[str, ...]] | None = None) -> None:
+        self.library = library
+        self.aliases = aliases or {}
+        self.fallback = MinJerkMotion()
+
+    def _lookup(self, label: str) -> tuple[Any, str] | None:
+        for name in (label, *self.aliases.get(label, ())):
+            dmp = _library_get(self.library, name)
+            if dmp is not None:
+                return dmp, name
+        return None
+
+    def path(self, label: str, start: np.ndarray, goal: np.ndarray, duration: float, dt: float) -> tuple[np.ndarray, str]:
+        found = self._lookup(label)
+        if found is None:
+            return self.fallback.path(label, start, goal, duration, dt)
+        dmp, name = found
+        n_dims = int(getattr(dmp, "n_dims", 3))
+        s = np.zeros(n_dims)
+        g = np.zeros(n_dims)
+        y0 = _dmp_start(dmp, n_dims)
+        yg = _dmp_goal(dmp, n_dims)
+        s[:], g[:] = y0, yg  # keep non-position dims as demonstrated
+        s[:3], g[:3] = start, goal
+        traj = dmp.rollout(start=s, goal=g, tau=float(duration), dt=float(dt))
+        y = np.asarray(traj.y, dtype=float)[:, :3]
+        if len(y) < 2 or not np.all(np.isfinite(y)):
+            return self.fallback.path(label, start, goal, duration, dt)
+        y[0], y[-1] = start, goal  # exact ends (the rollout converges to the goal)
+        return y, f"dmp:{name}"
+
+
+def _library_get(library: Any, name: str) -> Any:
+    if library is None:
+        return None
+    for attr in ("get", "__getitem__"):
+        fn = getattr(library, attr, None)
+        if fn is None:
+            continue
+        try:
+            v = fn(name)
+        except (KeyError, IndexError, LookupError, ValueError):
+            v = None
+        if v is not None:
+            return v
+    return None
+
+
+def _dmp_start(dmp: Any, n: int) -> np.ndarray:
+    for attr in ("start", "y0", "start_"):
+        v = getattr(dmp, attr, None)
+        if v is not None:
+            return np.asarray(v, float).reshape(-1)[:n]
+    return np.zeros(n)
+
+
+def _dmp_goal(dmp: Any, n: int) -> np.ndarray:
+    for attr in ("goal", "g", "goal_"):
+        v = getattr(dmp, attr, None)
+        if v is not None:
+            return np.asarray(v, float).reshape(-1)[:n]
+    return np.zeros(n)
+
+
+# ---- pose helpers ---------------------------------------------------------------------------
+
+
+def side_rotation(yaw: float = 0.0) -> np.ndarray:
+    """Tool orientation approaching horizontally along heading ``yaw`` (rad about world z),
+    fingers closing horizontally."""
+    z = np.array([math.cos(yaw), math.sin(yaw), 0.0])
+    y = np.array([-math.sin(yaw), math.cos(yaw), 0.0])
+    return np.column_stack([np.cross(y, z), y, z])
+
+
+def pose(R: np.ndarray, p: np.ndarray) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, p
+    return T
+
+
+def slerp_rotations(R0: np.ndarray, R1: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) rotations from R0 to R1 at fractions ``s`` (N,)."""
+    q0, q1 = np.zeros(4), np.zeros(4)
+    mujoco.mju_mat2Quat(q0, np.ascontiguousarray(R0).ravel())
+    mujoco.mju_mat2Quat(q1, np.ascontiguousarray(R1).ravel())
+    if np.dot(q0, q1) < 0:
+        q1 = -q1
+    dot = float(np.clip(np.dot(q0, q1), -1.0, 1.0))
+    theta = math.acos(dot)
+    if theta < 1e-6:
+        qs = np.repeat(q0[None], len(s), axis=0)
+    else:
+        qs = (np.sin((1 - s) * theta)[:, None] * q0 + np.sin(s * theta)[:, None] * q1) / math.sin(theta)
+    w, x, y, z = qs.T
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
+        np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
+        np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
+    ], axis=1)
+
+
+# ---- results and context --------------------------------------------------------------------
+
+
+@dataclass
+class SkillResult:
+    """Outcome of one primitive skill."""
+
+    skill: str
+    target: str
+    ok: bool
+    reason: str = ""
+    t_start: float = 0.0
+    t_end: float = 0.0
+    max_tracking_error: float = 0.0  # rad
+    motion: str = ""  # what generated the path ("dmp:reaching", "min-jerk", ...)
+    details: dict[str, Any] = field(default_factory=dict)
+    trajectory: JointTrajectory | None = None
+    cartesian: np.ndarray | None = None  # (N, 3) planned TCP positions
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"skill": self.skill, "target": self.target, "ok": self.ok, "reason": self.reason,
+                "t_start_s": self.t_start, "t_end_s": self.t_end, "max_tracking_error_rad": self.max_tracking_error,
+                "motion": self.motion, "details": self.details}
+
+
+@dataclass
+class SkillContext:
+    """What skills share: the robot, the IK, the motion source, and the results so far."""
+
+    robot: RobotBackend
+    ik: IKSolver
+    motion: MotionSource = field(default_factory=MinJerkMotion)
+    path_dt: float = 0.04  # s between Cartesian path samples
+    max_tracking_error: float = 0.08  # rad; beyond it a move counts as failed (collision/stall)
+    joint_space_fallback: bool = True  # move in joint space when a Cartesian path is unreachable
+    results: list[SkillResult] = field(default_factory=list)
+
+
+def _plan_and_follow(ctx: SkillContext, name: str, target: str, positions: np.ndarray, rotations: np.ndarray, motion: str,
+                     details: dict[str, Any] | None = None) -> SkillResult:
+    robot = ctx.robot
+    t0 = robot.time
+    Ts = np.zeros((len(positions), 4, 4))
+    Ts[:, :3, :3] = rotations
+    Ts[:, :3, 3] = positions
+    Ts[:, 3, 3] = 1.0
+    q_now = robot.joint_positions()
+    try:
+        q = ctx.ik.ik_path(Ts, q_now)
+    except Unreachable as err:
+        if not ctx.joint_space_fallback:
+            return SkillResult(name, target, False, f"unreachable: {err}", t0, robot.time, motion=motion, cartesian=positions, details=details or {})
+        # The straight/learned Cartesian path leaves the workspace (e.g. it cuts through the
+        # region too close to the shoulder): move in joint space to the goal's IK solution.
+        try:
+            q_goal = ctx.ik.ik_path(Ts[-1:], q_now)[0]
+        except Unreachable as err2:
+            return SkillResult(name, target, False, f"unreachable: {err2}", t0, robot.time, motion=motion, cartesian=positions, details=details or {})
+        q = min_jerk(q_now, q_goal, len(Ts))
+        motion = f"{motion}+joint-space (Cartesian path unreachable: {err})"
+    t = np.arange(len(q)) * ctx.path_dt
+    traj = JointTrajectory(t, q, tuple(robot.joint_names), label=f"{name}:{target}")
+    try:
+        fr = robot.follow(traj)
+    except ExecutionError as err:
+        return SkillResult(name, target, False, str(err), t0, robot.time, motion=motion, trajectory=traj, cartesian=positions, details=details or {})
+    ok = fr.max_error < ctx.max_tracking_error
+    reason = "" if ok else f"tracking error {fr.max_error:.3f} rad (blocked or collision)"
+    return SkillResult(name, target, ok, reason, t0, robot.time, fr.max_error, motion, details or {}, traj, positions)
+
+
+def _record(ctx: SkillContext, r: SkillResult) -> SkillResult:
+    ctx.results.append(r)
+    return r
+
+
+# ---- skills ---------------------------------------------------------------------------------
+
+
+@dataclass
+class FollowingTrajectory:
+    """Follow a learned motion (DMP labelled ``label``) from the current TCP to ``goal`` (4x4)."""
+
+    label: str
+    goal: np.ndarray
+    duration: float = 2.5
+    target: str = ""
+
+    def run(self, ctx: SkillContext) -> SkillResult:
+        if self.duration <= 0:
+            raise InvalidInput("duration must be positive")
+        T0 = ctx.robot.tcp_pose()
+        pos, motion = ctx.motion.path(self.label, T0[:3, 3], self.goal[:3, 3], self.duration, ctx.path_dt)
+        s = np.linspace(0, 1, len(pos))
+        R = slerp_rotations(T0[:3, :3], self.goal[:3, :3], 10 * s**3 - 15 * s**4 + 6 * s**5)
+        return _record(ctx, _plan_and_follow(ctx, "FollowingTrajectory", self.target or self.label, pos, R, motion, {"label": self.label}))
+
+
+@dataclass
+class MovingToPos:
+    """Straight minimum-jerk TCP move to ``goal`` (4x4)."""
+
+    goal: np.ndarray
+    duration: float = 1.0
+    target: str = ""
+
+    def run(self, ctx: SkillContext) -> SkillResult:
+        T0 = ctx.robot.tcp_pose()
+        n = max(2, int(round(self.duration / ctx.path_dt)) + 1)
+        pos = min_jerk(T0[:3, 3], self.goal[:3, 3], n)
+        s = np.linspace(0, 1, n)
+        R = slerp_rotations(T0[:3, :3], self.goal[:3, :3], 10 * s**3 - 15 * s**4 + 6 * s**5)
+        return _record(ctx, _plan_and_follow(ctx, "MovingToPos", self.target, pos, R, "min-jerk"))
+
+
+@dataclass
+class GraspingObject:
+    """Grasp an object from the side.
+
+    Args:
+        target: object name (for reports).
+        position: world position of the grasp point (m), e.g. the cup's axis at grasp height.
+        R: tool orientation (default: approach along +x).
+        radius: the object's radius at the grasp (m); the fingers must stop within
+            [0.6, 1.25] x radius of the centre line, else the grasp failed (missed/empty).
+        pregrasp: stand-off of the pre-grasp pose (m): straight above the grasp point when
+            ``from_above`` (the open fingers straddle the object while descending), else back
+            along the approach direction; lift: lift height after closing (m).
+    """
+
+    target: str
+    position: np.ndarray
+    radius: float
+    R: np.ndarray | None = None
+    pregrasp: float = 0.08
+    lift: float = 0.05
+    reach_label: str = "reaching"
+    reach_duration: float = 2.5
+    yaw_offsets_deg: tuple[float, ...] = (0.0, 15.0, -15.0, 30.0, -30.0, 45.0, -45.0)
+    from_above: bool = True
+
+    def _pregrasp_position(self, R: np.ndarray) -> np.ndarray:
+        p = np.asarray(self.position, float)
+        if self.from_above:  # open fingers straddle the object: descend onto it vertically
+            return p + np.array([0.0, 0.0, self.pregrasp])
+        return p - self.pregrasp * R[:, 2]
+
+    def approach_rotation(self, ctx: SkillContext) -> np.ndarray:
+        """The side-approach orientation to use: ``R`` if given, else the heading closest to
+        radial (from the robot base towards the object) whose pre-grasp, grasp and lift poses
+        all have IK solutions (the object is rotationally symmetric about z)."""
+        if self.R is not None:
+            return self.R
+        p = np.asarray(self.position, float)
+        base = getattr(getattr(ctx.ik, "world", None), "T_world_base", np.eye(4))[:3, 3]
+        radial = math.atan2(p[1] - base[1], p[0] - base[0])
+        q = ctx.robot.joint_positions()
+        for off in self.yaw_offsets_deg:
+            R = side_rotation(radial + math.radians(off))
+            Ts = np.stack([pose(R, self._pregrasp_position(R)), pose(R, p), pose(R, p + np.array([0, 0, self.lift]))])
+            try:
+                ctx.ik.ik_path(Ts, q)
+            except Unreachable:
+                continue
+            return R
+        raise Unreachable(f"no side approach reaches {self.target} at ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m")
+
+    def run(self, ctx: SkillContext) -> SkillResult:
+        robot = ctx.robot
+        t0 = robot.time
+        try:
+            R = self.approach_rotation(ctx)
+        except Unreachable as err:
+            return _record(ctx, SkillResult("GraspingObject", self.target, False, f"unreachable: {err}", t0, robot.time))
+        a = R[:, 2]
+        pre = pose(R, self._pregrasp_position(R))
+        robot.set_gripper(robot.gripper_max, timeout=0.5)
+        steps = [
+            FollowingTrajectory(self.reach_label, pre, self.reach_duration, target=f"{self.target} pre-grasp"),
+            MovingToPos(pose(R, np.asarray(self.position, float)), 1.2, target=f"{self.target} approach"),
+        ]
+        for s in steps:
+            r = s.run(ctx)
+            if not r.ok:
+                return _record(ctx, SkillResult("GraspingObject", self.target, False, f"{r.target}: {r.reason}", t0, robot.time))
+        opening = robot.set_gripper(0.0, timeout=1.5)
+        ok = 0.6 * self.radius <= opening <= 1.25 * self.radius
+        details = {"finger_opening_m": opening, "expected_m": self.radius}
+        if not ok:
+            why = "fingers closed on nothing (object missed)" if opening < 0.6 * self.radius else "fingers blocked before the object"
+            return _record(ctx, SkillResult("GraspingObject", self.target, False, why, t0, robot.time, details=details))
+        details["approach_yaw_rad"] = math.atan2(a[1], a[0])
+        lift = pose(R, np.asarray(self.position, float) + np.array([0, 0, self.lift]))
+        r = MovingToPos(lift, 0.8, target=f"{self.target} lift").run(ctx)
+        opening = robot.gripper_opening()
+        held = 0.6 * self.radius <= opening <= 1.25 * self.radius
+        details["finger_opening_after_lift_m"] = opening
+        ok = r.ok and held
+        reason = "" if ok else (r.reason or "object slipped out while lifting")
+        return _record(ctx, SkillResult("GraspingObject", self.target, ok, reason, t0, robot.time, details=details))
+
+
+@dataclass
+class ReleasingObject:
+    """Open the fingers and withdraw ``retreat`` metres against the approach direction, then up."""
+
+    target: str
+    retreat: float = 0.10
+    up: float = 0.03
+
+    def run(self, ctx: SkillContext) -> SkillResult:
+        robot = ctx.robot
+        t0 = robot.time
+        opening = robot.set_gripper(robot.gripper_max, timeout=0.8)
+        T = robot.tcp_pose()
+        back = T[:3, 3] - self.retreat * T[:3, 2] + np.array([0, 0, self.up])
+        r = MovingToPos(pose(T[:3, :3], back), 1.0, target=f"{self.target} withdraw").run(ctx)
+        return _record(ctx, SkillResult("ReleasingObject", self.target, r.ok, r.reason, t0, robot.time, details={"finger_opening_m": opening}))
+
+
+@dataclass
+class PressingButton:
+    """Press a key with the closed finger tips.
+
+    Args:
+        target: key name.
+        face: world position of the centre of the key's outer face (m).
+        direction: unit pressing direction (into the key).
+        depth: how far past the face the finger tips go (m).
+        hold: seconds to hold the key down.
+        standoff: finger-tip distance before/after pressing (m).
+    """
+
+    target: str
+    face: np.ndarray
+    direction: np.ndarray
+    depth: float = 0.012
+    hold: float = 0.3
+    standoff: float = 0.06
+    reach_label: str = "pressing"
+    reach_duration: float = 2.5
+
+    def run(self, ctx: SkillContext) -> SkillResult:
+        robot = ctx.robot
+        t0 = robot.time
+        d = np.asarray(self.direction, float)
+        d /= np.linalg.norm(d)
+        R = side_rotation(math.atan2(d[1], d[0]))
+        tip_to_tcp = (FINGERTIP_OFFSET - TCP_OFFSET) * d
+        face = np.asarray(self.face, float)
+        pre = pose(R, face - self.standoff * d - tip_to_tcp)
+        pushed = pose(R, face + self.depth * d - tip_to_tcp)
+        robot.set_gripper(0.0, timeout=0.5)
+        r = FollowingTrajectory(self.reach_label, pre, self.reach_duration, target=f"{self.target} pre-press").run(ctx)
+        if not r.ok:
+            return _record(ctx, SkillResult("PressingButton", self.target, False, f"{r.target}: {r.reason}", t0, robot.time))
+        # The key stops the fingers: a tracking error here is the press itself, not a fault.
+        saved = ctx.max_tracking_error
+        ctx.max_tracking_error = math.inf
+        try:
+            MovingToPos(pushed, 0.8, target=f"{self.target} push").run(ctx)
+            robot.wait(self.hold)
+            pressed_tcp = robot.tcp_pose()[:3, 3]
+        finally:
+            ctx.max_tracking_error = saved
+        r = MovingToPos(pre, 0.8, target=f"{self.target} release").run(ctx)
+        reached = float(np.dot(pressed_tcp + tip_to_tcp - face, d))
+        return _record(ctx, SkillResult("PressingButton", self.target, r.ok, r.reason, t0, robot.time,
+                                        details={"tip_travel_past_face_m": reached, "hold_s": self.hold}))
+
+
+@dataclass
+class RotatingObject:
+    """Move the TCP (and what it holds) on an arc: rotate by ``angle`` rad about the axis
+    ``axis`` through ``pivot`` (world frame), e.g. a door about its hinge."""
+
+    target: str
+    pivot: np.ndarray
+    axis: np.ndarray
+    angle: float
+    duration: float = 3.0
+
+    def run(self, ctx: SkillContext) -> SkillResult:
+        T0 = ctx.robot.tcp_pose()
+        k = np.asarray(self.axis, float)
+        k /= np.linalg.norm(k)
+        n = max(2, int(round(self.duration / ctx.path_dt)) + 1)
+        s = np.linspace(0, 1, n)
+        th = self.angle * (10 * s**3 - 15 * s**4 + 6 * s**5)
+        K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+        Rs = np.eye(3)[None] + np.sin(th)[:, None, None] * K[None] + (1 - np.cos(th))[:, None, None] * (K @ K)[None]
+        r0 = T0[:3, 3] - np.asarray(self.pivot, float)
+        pos = np.asarray(self.pivot, float)[None] + Rs @ r0
+        R = Rs @ T0[:3, :3]
+        return _record(ctx, _plan_and_follow(ctx, "RotatingObject", self.target, pos, R, "arc", {"angle_rad": self.angle}))
+
+
+__all__ = [
+    "MotionSource", "MinJerkMotion", "DmpMotion", "min_jerk", "side_rotation", "pose", "slerp_rotations",
+    "SkillResult", "SkillContext", "FollowingTrajectory", "MovingToPos", "GraspingObject", "ReleasingObject",
+    "PressingButton", "RotatingObject",
+]
