@@ -1,0 +1,713 @@
+//! A multi-dimensional DMP: fit from demonstrations, roll out, step online.
+
+use faer::linalg::solvers::Solve;
+use faer::{Mat, Side};
+use rayon::prelude::*;
+
+use crate::basis::GaussianBasis;
+use crate::canonical::{CanonicalSystem, DEFAULT_ALPHA};
+use crate::coupling::ObstacleAvoidance;
+use crate::derivatives::gradient;
+use crate::discretize::Step;
+use crate::error::{Error, Result};
+use crate::formulation::Formulation;
+use crate::validate::{check_finite, check_positive, validate_demonstration};
+
+/// Default stiffness `K` (damping `D = 2√K`, critically damped).
+pub const DEFAULT_K: f64 = 100.0;
+/// Default goal-filter rate for online goal changes (`τ ġ = α_g (g_new − g)`).
+pub const DEFAULT_GOAL_ALPHA: f64 = 4.0;
+
+/// Weight of the phase-driven input at time `t` (s) of a movement of duration `tau` (s).
+///
+/// After `τ` the phase (1 % and falling) keeps a residue `K (f(s) − (g − x₀) s)` alive that
+/// decays only at the canonical rate, so a DMP sent to a new goal creeps towards it for many
+/// seconds. During the tail the input fades out smoothly (quintic smoothstep over `0.2 τ`),
+/// leaving the critically damped spring to settle exactly on the goal.
+#[inline]
+#[must_use]
+pub fn tail_gain(t: f64, tau: f64) -> f64 {
+    let x = (t - tau) / (0.2 * tau);
+    if x <= 0.0 {
+        1.0
+    } else if x >= 1.0 {
+        0.0
+    } else {
+        1.0 - x * x * x * (10.0 - 15.0 * x + 6.0 * x * x)
+    }
+}
+
+/// Parameters of a DMP that stay fixed across fits.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DmpConfig {
+    /// Number of dimensions `D ≥ 1`.
+    pub n_dims: usize,
+    /// Number of Gaussian basis functions `≥ 1`, shared by every dimension.
+    pub n_basis: usize,
+    /// Transformation system.
+    pub formulation: Formulation,
+    /// Stiffness `K` (> 0, in units of 1/τ²).
+    pub k: f64,
+    /// Damping `D` (> 0, in units of 1/τ); `2√K` is critical damping.
+    pub d: f64,
+    /// Canonical-system decay `α` (> 0).
+    pub alpha: f64,
+    /// Goal-filter rate `α_g` (≥ 0; 0 makes goal changes take effect at once).
+    pub goal_alpha: f64,
+}
+
+impl DmpConfig {
+    /// Defaults: Pastor form, `K = 100`, `D = 20`, `α = ln 100`, `α_g = 4`.
+    #[must_use]
+    pub fn new(n_dims: usize, n_basis: usize) -> Self {
+        Self {
+            n_dims,
+            n_basis,
+            formulation: Formulation::Pastor,
+            k: DEFAULT_K,
+            d: 2.0 * DEFAULT_K.sqrt(),
+            alpha: DEFAULT_ALPHA,
+            goal_alpha: DEFAULT_GOAL_ALPHA,
+        }
+    }
+
+    fn validate(&self) -> Result<()> {
+        if self.n_dims < 1 {
+            return Err(Error::InvalidParameter(format!("n_dims must be >= 1, got {}", self.n_dims)));
+        }
+        if self.n_basis < 1 {
+            return Err(Error::InvalidParameter(format!("n_basis must be >= 1, got {}", self.n_basis)));
+        }
+        check_positive("K", self.k)?;
+        check_positive("D", self.d)?;
+        check_positive("alpha", self.alpha)?;
+        if !(self.goal_alpha.is_finite() && self.goal_alpha >= 0.0) {
+            return Err(Error::InvalidParameter(format!(
+                "goal_alpha must be finite and >= 0, got {}",
+                self.goal_alpha
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// One demonstration: time stamps (s, strictly increasing) and samples, row-major `N × D`.
+/// Velocities and accelerations are estimated by finite differences when not given.
+#[derive(Debug, Clone, Copy)]
+pub struct Demonstration<'a> {
+    /// Time stamps `t`, length `N ≥ 3`, seconds.
+    pub t: &'a [f64],
+    /// Positions `Y`, row-major `N × D`.
+    pub y: &'a [f64],
+    /// Optional velocities `Ẏ`, row-major `N × D`, per second.
+    pub yd: Option<&'a [f64]>,
+    /// Optional accelerations `Ÿ`, row-major `N × D`, per second².
+    pub ydd: Option<&'a [f64]>,
+}
+
+/// A sampled trajectory: time `t` (N), and row-major `N × D` positions, velocities, accelerations.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Trajectory {
+    /// Time stamps, seconds from the start.
+    pub t: Vec<f64>,
+    /// Positions.
+    pub y: Vec<f64>,
+    /// Velocities (per second).
+    pub yd: Vec<f64>,
+    /// Accelerations (per second²).
+    pub ydd: Vec<f64>,
+}
+
+/// How to roll a DMP out. `None` fields default to the (first) demonstration's values.
+#[derive(Debug, Clone, Default)]
+pub struct RolloutOptions {
+    /// Start position `x₀` (D).
+    pub start: Option<Vec<f64>>,
+    /// Goal `g` (D).
+    pub goal: Option<Vec<f64>>,
+    /// Duration `τ` in seconds (> 0): the phase reaches 1 % at `t = τ`.
+    pub tau: Option<f64>,
+    /// Time step in seconds (> 0).
+    pub dt: Option<f64>,
+    /// Extra time after `τ`, seconds (≥ 0), so the spring–damper can settle on the goal.
+    pub tail: f64,
+    /// Obstacle-avoidance coupling on the first three dimensions.
+    pub obstacles: Option<ObstacleAvoidance>,
+}
+
+/// Resolved rollout settings.
+#[derive(Debug, Clone)]
+pub(crate) struct Plan {
+    pub start: Vec<f64>,
+    pub goal: Vec<f64>,
+    pub tau: f64,
+    pub dt: f64,
+    /// Number of samples including t = 0.
+    pub n_samples: usize,
+}
+
+/// A Dynamic Movement Primitive over `D` dimensions with a shared basis.
+#[derive(Debug, Clone)]
+pub struct Dmp {
+    config: DmpConfig,
+    cs: CanonicalSystem,
+    basis: GaussianBasis,
+    /// Row-major `n_basis × n_dims`; empty until fitted.
+    weights: Vec<f64>,
+    start: Vec<f64>,
+    goal: Vec<f64>,
+    tau: f64,
+    dt: f64,
+}
+
+impl Dmp {
+    /// An unfitted DMP.
+    pub fn new(config: DmpConfig) -> Result<Self> {
+        config.validate()?;
+        let cs = CanonicalSystem { alpha: config.alpha };
+        let basis = GaussianBasis::new(config.n_basis, &cs)?;
+        Ok(Self { config, cs, basis, weights: Vec::new(), start: Vec::new(), goal: Vec::new(), tau: 0.0, dt: 0.0 })
+    }
+
+    /// Rebuilds a fitted DMP from stored parameters (weights row-major `n_basis × n_dims`).
+    pub fn from_parts(
+        config: DmpConfig,
+        weights: Vec<f64>,
+        start: Vec<f64>,
+        goal: Vec<f64>,
+        tau: f64,
+        dt: f64,
+    ) -> Result<Self> {
+        let mut dmp = Self::new(config)?;
+        let (nb, nd) = (dmp.config.n_basis, dmp.config.n_dims);
+        if weights.len() != nb * nd {
+            return Err(Error::InvalidInput(format!(
+                "weights: expected {nb} x {nd} = {} values, got {}",
+                nb * nd,
+                weights.len()
+            )));
+        }
+        check_finite("weights", &weights)?;
+        dmp.check_vector("start", &start)?;
+        dmp.check_vector("goal", &goal)?;
+        check_positive("tau", tau)?;
+        check_positive("dt", dt)?;
+        dmp.weights = weights;
+        dmp.start = start;
+        dmp.goal = goal;
+        dmp.tau = tau;
+        dmp.dt = dt;
+        Ok(dmp)
+    }
+
+    /// The fixed configuration.
+    #[must_use]
+    pub fn config(&self) -> &DmpConfig {
+        &self.config
+    }
+
+    /// The basis functions.
+    #[must_use]
+    pub fn basis(&self) -> &GaussianBasis {
+        &self.basis
+    }
+
+    /// Whether `fit` has run.
+    #[must_use]
+    pub fn is_fitted(&self) -> bool {
+        !self.weights.is_empty()
+    }
+
+    /// Weights, row-major `n_basis × n_dims` (empty before fitting).
+    #[must_use]
+    pub fn weights(&self) -> &[f64] {
+        &self.weights
+    }
+
+    /// Start of the demonstration (mean over demonstrations for `fit_many`).
+    #[must_use]
+    pub fn start(&self) -> &[f64] {
+        &self.start
+    }
+
+    /// Goal of the demonstration (mean over demonstrations for `fit_many`).
+    #[must_use]
+    pub fn goal(&self) -> &[f64] {
+        &self.goal
+    }
+
+    /// Demonstrated duration in seconds.
+    #[must_use]
+    pub fn tau(&self) -> f64 {
+        self.tau
+    }
+
+    /// Demonstrated mean sample spacing in seconds.
+    #[must_use]
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    /// Fits the weights to one demonstration by least squares.
+    pub fn fit(&mut self, demo: &Demonstration<'_>) -> Result<()> {
+        self.fit_many(std::slice::from_ref(demo))
+    }
+
+    /// Fits one set of weights to several demonstrations jointly (their forcing targets stacked
+    /// in one least-squares problem). The stored start, goal and duration are their means.
+    pub fn fit_many(&mut self, demos: &[Demonstration<'_>]) -> Result<()> {
+        if demos.is_empty() {
+            return Err(Error::InvalidDemonstration("no demonstrations given".into()));
+        }
+        let (nb, nd) = (self.config.n_basis, self.config.n_dims);
+        let (k, d) = (self.config.k, self.config.d);
+        let formulation = self.config.formulation;
+        let mut normal = NormalEquations::new(nb, nd);
+        let mut targets = vec![0.0; nd];
+        let mut start_sum = vec![0.0; nd];
+        let mut goal_sum = vec![0.0; nd];
+        let (mut tau_sum, mut dt_sum) = (0.0, 0.0);
+
+        for (index, demo) in demos.iter().enumerate() {
+            let n = validate_demonstration(demo, nd).map_err(|err| match (demos.len(), err) {
+                (1, err) => err,
+                (_, Error::InvalidDemonstration(msg)) => Error::InvalidDemonstration(format!("demonstration {index}: {msg}")),
+                (_, err) => err,
+            })?;
+            let t0 = demo.t[0];
+            let tau = demo.t[n - 1] - t0;
+            let x0 = &demo.y[..nd];
+            let g = &demo.y[(n - 1) * nd..];
+            if formulation == Formulation::Ijspeert {
+                if let Some(dim) = (0..nd).find(|&j| (g[j] - x0[j]).abs() < 1e-12) {
+                    return Err(Error::InvalidDemonstration(format!(
+                        "start equals goal in dimension {dim}: the Ijspeert form scales its forcing term by \
+                         (goal - start) and cannot learn it; use formulation=\"pastor\""
+                    )));
+                }
+            }
+            let yd_owned;
+            let yd = match demo.yd {
+                Some(yd) => yd,
+                None => {
+                    yd_owned = gradient(demo.t, demo.y, nd);
+                    &yd_owned
+                }
+            };
+            let ydd_owned;
+            let ydd = match demo.ydd {
+                Some(ydd) => ydd,
+                None => {
+                    ydd_owned = gradient(demo.t, yd, nd);
+                    &ydd_owned
+                }
+            };
+            for i in 0..n {
+                let s = self.cs.phase(demo.t[i] - t0, tau);
+                for j in 0..nd {
+                    let idx = i * nd + j;
+                    targets[j] = formulation.forcing_target(
+                        k,
+                        d,
+                        s,
+                        x0[j],
+                        g[j],
+                        demo.y[idx],
+                        tau * yd[idx],
+                        tau * tau * ydd[idx],
+                    );
+                }
+                normal.add(&self.basis, s, &targets);
+            }
+            for j in 0..nd {
+                start_sum[j] += x0[j];
+                goal_sum[j] += g[j];
+            }
+            tau_sum += tau;
+            dt_sum += tau / (n - 1) as f64;
+        }
+
+        self.weights = normal.solve()?;
+        let count = demos.len() as f64;
+        self.start = start_sum.iter().map(|v| v / count).collect();
+        self.goal = goal_sum.iter().map(|v| v / count).collect();
+        self.tau = tau_sum / count;
+        self.dt = dt_sum / count;
+        Ok(())
+    }
+
+    /// The learned forcing term `f(s)` for every dimension, written into `out` (length D);
+    /// `act` is scratch of length `n_basis`.
+    #[inline]
+    pub(crate) fn forcing(&self, s: f64, act: &mut [f64], out: &mut [f64]) {
+        let nd = self.config.n_dims;
+        let (lo, hi) = self.basis.activations(s, act);
+        out.fill(0.0);
+        for i in lo..hi {
+            let a = act[i] * s;
+            let row = &self.weights[i * nd..(i + 1) * nd];
+            for (o, w) in out.iter_mut().zip(row) {
+                *o += a * w;
+            }
+        }
+    }
+
+    /// Forcing term on the grid of `phases`, row-major `len × D`.
+    pub(crate) fn forcing_on(&self, phases: &[f64]) -> Vec<f64> {
+        let nd = self.config.n_dims;
+        let mut act = vec![0.0; self.config.n_basis];
+        let mut out = vec![0.0; phases.len() * nd];
+        for (s, row) in phases.iter().zip(out.chunks_exact_mut(nd)) {
+            self.forcing(*s, &mut act, row);
+        }
+        out
+    }
+
+    fn check_vector(&self, name: &str, v: &[f64]) -> Result<()> {
+        if v.len() != self.config.n_dims {
+            return Err(Error::InvalidInput(format!(
+                "{name}: expected {} values (one per dimension), got {}",
+                self.config.n_dims,
+                v.len()
+            )));
+        }
+        check_finite(name, v)
+    }
+
+    pub(crate) fn plan(&self, options: &RolloutOptions) -> Result<Plan> {
+        if !self.is_fitted() {
+            return Err(Error::NotFitted);
+        }
+        let start = options.start.clone().unwrap_or_else(|| self.start.clone());
+        let goal = options.goal.clone().unwrap_or_else(|| self.goal.clone());
+        self.check_vector("start", &start)?;
+        self.check_vector("goal", &goal)?;
+        let tau = options.tau.unwrap_or(self.tau);
+        let dt = options.dt.unwrap_or(self.dt);
+        check_positive("tau", tau)?;
+        check_positive("dt", dt)?;
+        if !(options.tail.is_finite() && options.tail >= 0.0) {
+            return Err(Error::InvalidParameter(format!("tail must be finite and >= 0 s, got {}", options.tail)));
+        }
+        let steps = ((tau + options.tail) / dt).round();
+        if steps > 1e8 {
+            return Err(Error::InvalidParameter(format!(
+                "(tau + tail) / dt = {steps:.0} steps is too many; use a larger dt"
+            )));
+        }
+        Ok(Plan { start, goal, tau, dt, n_samples: steps as usize + 1 })
+    }
+
+    /// Rolls the DMP out from `start` to `goal` over `tau` seconds (plus `tail`) at step `dt`.
+    pub fn rollout(&self, options: &RolloutOptions) -> Result<Trajectory> {
+        let plan = self.plan(options)?;
+        if let Some(obstacles) = &options.obstacles {
+            obstacles.validate(self.config.n_dims)?;
+            return Ok(self.rollout_coupled(&plan, obstacles));
+        }
+        let nd = self.config.n_dims;
+        let phases = self.cs.phases_uniform(plan.n_samples, plan.dt, plan.tau);
+        let forcing = self.forcing_on(&phases);
+        let step = Step::new(self.config.k, self.config.d, plan.tau, plan.dt);
+        let n = plan.n_samples;
+        let mut traj = Trajectory {
+            t: (0..n).map(|i| i as f64 * plan.dt).collect(),
+            y: vec![0.0; n * nd],
+            yd: vec![0.0; n * nd],
+            ydd: vec![0.0; n * nd],
+        };
+        let (k, d, tau) = (self.config.k, self.config.d, plan.tau);
+        let formulation = self.config.formulation;
+        let gains: Vec<f64> = traj.t.iter().map(|&t| tail_gain(t, tau)).collect();
+        for j in 0..nd {
+            let (x0, g) = (plan.start[j], plan.goal[j]);
+            let input = |i: usize| gains[i] * formulation.input(k, phases[i], x0, g, forcing[i * nd + j]);
+            let (mut e, mut v) = (x0 - g, 0.0);
+            let mut u = input(0);
+            for i in 0..n {
+                let idx = i * nd + j;
+                traj.y[idx] = e + g;
+                traj.yd[idx] = v / tau;
+                traj.ydd[idx] = (-k * e - d * v + u) / (tau * tau);
+                if i + 1 < n {
+                    let u_next = input(i + 1);
+                    (e, v) = step.advance(e, v, u, u_next);
+                    u = u_next;
+                }
+            }
+        }
+        Ok(traj)
+    }
+
+    /// Rollout with a state-dependent coupling term: inputs held over each step (zero-order).
+    fn rollout_coupled(&self, plan: &Plan, obstacles: &ObstacleAvoidance) -> Trajectory {
+        let mut exec = Execution::from_plan(self.clone(), plan);
+        exec.obstacles = Some(obstacles.clone());
+        let n = plan.n_samples;
+        let nd = self.config.n_dims;
+        let mut traj = Trajectory { t: Vec::with_capacity(n), y: Vec::with_capacity(n * nd), yd: Vec::with_capacity(n * nd), ydd: Vec::with_capacity(n * nd) };
+        for i in 0..n {
+            if i > 0 {
+                exec.advance(plan.dt);
+            }
+            traj.t.push(exec.t);
+            traj.y.extend_from_slice(&exec.x);
+            traj.yd.extend_from_slice(&exec.xd);
+            traj.ydd.extend_from_slice(&exec.xdd);
+        }
+        traj
+    }
+
+    /// Positions of one rollout per goal (`goals` row-major `B × D`), row-major `B × N × D`,
+    /// computed in parallel. The forcing term is computed once: in the Pastor form it does not
+    /// depend on the goal, and in the Ijspeert form only its scale does.
+    pub fn rollout_batch(&self, goals: &[f64], options: &RolloutOptions) -> Result<(Vec<f64>, usize)> {
+        let nd = self.config.n_dims;
+        if goals.len() % nd != 0 || goals.is_empty() {
+            return Err(Error::InvalidInput(format!(
+                "goals: expected B x {nd} values, got {}",
+                goals.len()
+            )));
+        }
+        check_finite("goals", goals)?;
+        if options.obstacles.is_some() {
+            return Err(Error::InvalidParameter("rollout_batch does not take obstacles; use rollout".into()));
+        }
+        let plan = self.plan(options)?;
+        let n = plan.n_samples;
+        let phases = self.cs.phases_uniform(n, plan.dt, plan.tau);
+        let forcing = self.forcing_on(&phases);
+        let step = Step::new(self.config.k, self.config.d, plan.tau, plan.dt);
+        let (k, formulation) = (self.config.k, self.config.formulation);
+        let gains: Vec<f64> = (0..n).map(|i| tail_gain(i as f64 * plan.dt, plan.tau)).collect();
+        let mut out = vec![0.0; goals.len() / nd * n * nd];
+        out.par_chunks_mut(n * nd).zip(goals.par_chunks(nd)).for_each(|(traj, goal)| {
+            for j in 0..nd {
+                let (x0, g) = (plan.start[j], goal[j]);
+                let input = |i: usize| gains[i] * formulation.input(k, phases[i], x0, g, forcing[i * nd + j]);
+                let (mut e, mut v) = (x0 - g, 0.0);
+                let mut u = input(0);
+                traj[j] = x0;
+                for i in 1..n {
+                    let u_next = input(i);
+                    (e, v) = step.advance(e, v, u, u_next);
+                    u = u_next;
+                    traj[i * nd + j] = e + g;
+                }
+            }
+        });
+        Ok((out, n))
+    }
+
+    /// Starts step-by-step execution (for online goal changes) at `start` towards `goal`.
+    pub fn start_execution(&self, options: &RolloutOptions) -> Result<Execution> {
+        let plan = self.plan(options)?;
+        if let Some(obstacles) = &options.obstacles {
+            obstacles.validate(self.config.n_dims)?;
+        }
+        let mut exec = Execution::from_plan(self.clone(), &plan);
+        exec.obstacles = options.obstacles.clone();
+        Ok(exec)
+    }
+}
+
+/// The least-squares problem `min ‖Φ W − F‖²` accumulated sample by sample, where row `n` of Φ
+/// is `s ψ(s) / Σψ(s)`. Each row touches only the few active basis functions, so the normal
+/// equations are built in O(N · active²) rather than O(N · n_basis²).
+pub(crate) struct NormalEquations {
+    ata: Vec<f64>,
+    atb: Vec<f64>,
+    act: Vec<f64>,
+    nb: usize,
+    nd: usize,
+}
+
+impl NormalEquations {
+    pub(crate) fn new(nb: usize, nd: usize) -> Self {
+        Self { ata: vec![0.0; nb * nb], atb: vec![0.0; nb * nd], act: vec![0.0; nb], nb, nd }
+    }
+
+    /// Adds one sample: phase `s` and the forcing targets of every dimension.
+    pub(crate) fn add(&mut self, basis: &GaussianBasis, s: f64, targets: &[f64]) {
+        let (nb, nd) = (self.nb, self.nd);
+        let (lo, hi) = basis.activations(s, &mut self.act);
+        for a in &mut self.act[lo..hi] {
+            *a *= s;
+        }
+        for r in lo..hi {
+            let ar = self.act[r];
+            for c in lo..hi {
+                self.ata[r * nb + c] += ar * self.act[c];
+            }
+            for (acc, target) in self.atb[r * nd..(r + 1) * nd].iter_mut().zip(targets) {
+                *acc += ar * target;
+            }
+        }
+    }
+
+    /// Solves `(ΦᵀΦ + λI) W = ΦᵀF` by Cholesky (faer); returns `W` row-major `nb × nd`. The tiny
+    /// ridge `λ` only matters for basis functions the data never excites (their weights become 0).
+    pub(crate) fn solve(&self) -> Result<Vec<f64>> {
+        let (nb, nd) = (self.nb, self.nd);
+        let mean_diag = (0..nb).map(|i| self.ata[i * nb + i]).sum::<f64>() / nb as f64;
+        let lambda = 1e-12 * mean_diag + 1e-300;
+        let a = Mat::<f64>::from_fn(nb, nb, |r, c| self.ata[r * nb + c] + if r == c { lambda } else { 0.0 });
+        let mut b = Mat::<f64>::from_fn(nb, nd, |r, c| self.atb[r * nd + c]);
+        let llt = a
+            .llt(Side::Lower)
+            .map_err(|err| Error::Numerical(format!("least-squares normal equations: {err:?}")))?;
+        llt.solve_in_place(b.as_mut());
+        let w: Vec<f64> = (0..nb).flat_map(|r| (0..nd).map(move |c| (r, c))).map(|(r, c)| b[(r, c)]).collect();
+        if w.iter().any(|v| !v.is_finite()) {
+            return Err(Error::Numerical("fitted weights are not finite".into()));
+        }
+        Ok(w)
+    }
+}
+
+/// A DMP being executed one step at a time; the goal may change between steps.
+///
+/// A new goal does not jump: it is approached through the first-order filter
+/// `τ ġ = α_g (g_new − g)`, which keeps the acceleration bounded (an instant jump of `g` would
+/// put `K Δg / τ²` into the acceleration at once).
+#[derive(Debug, Clone)]
+pub struct Execution {
+    dmp: Dmp,
+    /// Current time (s).
+    pub t: f64,
+    /// Current position (D).
+    pub x: Vec<f64>,
+    /// Current velocity (D, per second).
+    pub xd: Vec<f64>,
+    /// Current acceleration (D, per second²).
+    pub xdd: Vec<f64>,
+    /// Goal the system is attracted to now (filtered).
+    pub goal: Vec<f64>,
+    /// Goal requested last.
+    pub goal_target: Vec<f64>,
+    start: Vec<f64>,
+    tau: f64,
+    /// Scaled velocity `v = τ ẋ`.
+    v: Vec<f64>,
+    act: Vec<f64>,
+    f0: Vec<f64>,
+    f1: Vec<f64>,
+    cached: Option<(f64, Step)>,
+    obstacles: Option<ObstacleAvoidance>,
+}
+
+impl Execution {
+    fn from_plan(dmp: Dmp, plan: &Plan) -> Self {
+        let nd = dmp.config.n_dims;
+        let nb = dmp.config.n_basis;
+        let mut exec = Self {
+            t: 0.0,
+            x: plan.start.clone(),
+            xd: vec![0.0; nd],
+            xdd: vec![0.0; nd],
+            goal: plan.goal.clone(),
+            goal_target: plan.goal.clone(),
+            start: plan.start.clone(),
+            tau: plan.tau,
+            v: vec![0.0; nd],
+            act: vec![0.0; nb],
+            f0: vec![0.0; nd],
+            f1: vec![0.0; nd],
+            cached: None,
+            obstacles: None,
+            dmp,
+        };
+        exec.update_acceleration();
+        exec
+    }
+
+    /// Duration τ of this execution (s).
+    #[must_use]
+    pub fn tau(&self) -> f64 {
+        self.tau
+    }
+
+    /// Current phase `s(t)`.
+    #[must_use]
+    pub fn phase(&self) -> f64 {
+        self.dmp.cs.phase(self.t, self.tau)
+    }
+
+    /// Requests a new goal (D values); it is approached through the goal filter.
+    pub fn set_goal(&mut self, goal: &[f64]) -> Result<()> {
+        self.dmp.check_vector("goal", goal)?;
+        self.goal_target.copy_from_slice(goal);
+        if self.dmp.config.goal_alpha == 0.0 {
+            self.goal.copy_from_slice(goal);
+        }
+        Ok(())
+    }
+
+    /// Advances by `dt` seconds (> 0).
+    pub fn step(&mut self, dt: f64) -> Result<()> {
+        check_positive("dt", dt)?;
+        self.advance(dt);
+        Ok(())
+    }
+
+    fn coupling(&self, out: &mut [f64]) {
+        out.fill(0.0);
+        if let Some(obstacles) = &self.obstacles {
+            obstacles.add_coupling(&self.x, &self.v, out);
+        }
+    }
+
+    fn update_acceleration(&mut self) {
+        let cfg = &self.dmp.config;
+        let s = self.dmp.cs.phase(self.t, self.tau);
+        let mut f = std::mem::take(&mut self.f0);
+        self.dmp.forcing(s, &mut self.act, &mut f);
+        let mut p = vec![0.0; cfg.n_dims];
+        self.coupling(&mut p);
+        let gain = tail_gain(self.t, self.tau);
+        for j in 0..cfg.n_dims {
+            let u = gain * cfg.formulation.input(cfg.k, s, self.start[j], self.goal[j], f[j]) + p[j];
+            let e = self.x[j] - self.goal[j];
+            self.xdd[j] = (-cfg.k * e - cfg.d * self.v[j] + u) / (self.tau * self.tau);
+        }
+        self.f0 = f;
+    }
+
+    pub(crate) fn advance(&mut self, dt: f64) {
+        let cfg = self.dmp.config.clone();
+        let step = match self.cached {
+            Some((h, step)) if h == dt => step,
+            _ => {
+                let step = Step::new(cfg.k, cfg.d, self.tau, dt);
+                self.cached = Some((dt, step));
+                step
+            }
+        };
+        let s0 = self.dmp.cs.phase(self.t, self.tau);
+        let s1 = self.dmp.cs.phase(self.t + dt, self.tau);
+        let (mut f0, mut f1) = (std::mem::take(&mut self.f0), std::mem::take(&mut self.f1));
+        self.dmp.forcing(s0, &mut self.act, &mut f0);
+        self.dmp.forcing(s1, &mut self.act, &mut f1);
+        let mut p = vec![0.0; cfg.n_dims];
+        self.coupling(&mut p);
+        let (gain0, gain1) = (tail_gain(self.t, self.tau), tail_gain(self.t + dt, self.tau));
+        for j in 0..cfg.n_dims {
+            let (x0, g) = (self.start[j], self.goal[j]);
+            let u0 = gain0 * cfg.formulation.input(cfg.k, s0, x0, g, f0[j]) + p[j];
+            let u1 = gain1 * cfg.formulation.input(cfg.k, s1, x0, g, f1[j]) + p[j];
+            let (e, v) = step.advance(self.x[j] - g, self.v[j], u0, u1);
+            self.x[j] = e + g;
+            self.v[j] = v;
+            self.xd[j] = v / self.tau;
+        }
+        self.f0 = f0;
+        self.f1 = f1;
+        self.t += dt;
+        // The goal filter, integrated exactly over the step.
+        let decay = (-cfg.goal_alpha * dt / self.tau).exp();
+        for (g, target) in self.goal.iter_mut().zip(&self.goal_target) {
+            *g = target + (*g - target) * decay;
+        }
+        self.update_acceleration();
+    }
+}
