@@ -324,3 +324,19 @@ def test_pressing_skill_unlocks_the_pot(arm_world) -> None:
         assert r.ok, r.reason
         assert s.state.keys["lock_key"].presses == 1 and not s.state.locked
         assert s.state.keys["push_key"].presses == 0  # the neighbouring key was not touched
+
+
+def test_project_ik_agrees_with_simulation(arm_world) -> None:
+    """The scene's arm is generated from manualbot.kinematics: FK agrees to 1e-9 and IK solves land."""
+    kin = pytest.importorskip("manualbot.kinematics")
+    from manualbot.sim.ik import KinematicsIK
+    from manualbot.sim.scene import TCP_OFFSET
+    from manualbot.sim.skills import pose, side_rotation
+
+    ik = KinematicsIK(arm_world, kin.Arm.lwa3(tool_length=TCP_OFFSET))
+    ep, er = ik.check_agreement(n=50)
+    assert ep < 1e-9 and er < 1e-9
+    assert np.allclose(ik.X, np.eye(4), atol=1e-9)  # tool_length = TCP offset: same tool frame
+    T = pose(side_rotation(), np.array([0.72, -0.05, 0.06]))
+    q = ik.solve_pose(T, arm_world.arm_home)
+    assert np.allclose(ik._sim.fk(q)[:3, 3], T[:3, 3], atol=1e-6)

@@ -23,7 +23,7 @@ import numpy as np
 
 import manualbot.sim  # noqa: F401
 from manualbot.errors import InvalidInput, Unreachable
-from manualbot.sim.scene import World
+from manualbot.sim.scene import TCP_OFFSET, World
 
 import mujoco
 
@@ -42,6 +42,13 @@ class IKSolver(Protocol):
 
     def fk(self, q: np.ndarray) -> np.ndarray:
         """World-frame TCP pose (4x4) at joint angles ``q``."""
+        ...
+
+    def solve_pose(self, T: np.ndarray, q_ref: np.ndarray) -> np.ndarray:
+        """One TCP pose -> joint angles near ``q_ref`` (no continuity requirement).
+
+        Raises ``Unreachable`` when the pose cannot be reached within the joint limits.
+        """
         ...
 
 
@@ -129,6 +136,18 @@ class MujocoIK:
             q = np.clip(q + dq, self.lower, self.upper)
         return q, ep, er
 
+    def solve_pose(self, T: np.ndarray, q_ref: np.ndarray) -> np.ndarray:
+        T = _check_poses(T)[0]
+        best: tuple[float, np.ndarray] | None = None
+        for seed in (np.asarray(q_ref, dtype=float), self.rest):
+            q, ep, er = self.solve(T, seed)
+            if ep <= 2e-3 and er <= 2e-2:
+                return q
+            if best is None or ep < best[0]:
+                best = (ep, q)
+        assert best is not None
+        raise Unreachable(f"TCP pose at ({T[0, 3]:.3f}, {T[1, 3]:.3f}, {T[2, 3]:.3f}) m is out of reach (residual {best[0] * 1000:.1f} mm)")
+
     def ik_path(self, Ts: np.ndarray, q_start: np.ndarray) -> np.ndarray:
         Ts = _check_poses(Ts)
         out = np.empty((len(Ts), len(self.qadr)))
@@ -169,10 +188,18 @@ class KinematicsIK:
     def fk(self, q: np.ndarray) -> np.ndarray:
         return self.world.T_world_base @ np.asarray(self.arm.fk(np.asarray(q, dtype=float)), dtype=float) @ self._Xinv
 
+    def solve_pose(self, T: np.ndarray, q_ref: np.ndarray) -> np.ndarray:
+        T = _check_poses(T)[0]
+        return np.asarray(self.arm.ik(self._base_inv @ T @ self.X, q_ref=np.asarray(q_ref, dtype=float)), dtype=float)
+
     def ik_path(self, Ts: np.ndarray, q_start: np.ndarray) -> np.ndarray:
         Ts = _check_poses(Ts)
         targets = self._base_inv[None] @ Ts @ self.X[None]
-        q = np.asarray(self.arm.ik_path(targets, np.asarray(q_start, dtype=float)), dtype=float)
+        path = self.arm.ik_path(targets, np.asarray(q_start, dtype=float))
+        if hasattr(path, "check"):  # manualbot.kinematics.JointPath: raises Unreachable
+            path.check()
+            path = path.q
+        q = np.asarray(path, dtype=float)
         if q.shape != (len(Ts), len(self.world.arm_joints)):
             raise Unreachable(f"IK returned shape {q.shape} for {len(Ts)} poses")
         return q
@@ -198,7 +225,7 @@ def make_ik(world: World, prefer: str = "kinematics") -> IKSolver:
         try:
             from manualbot.kinematics import Arm
 
-            ik = KinematicsIK(world, Arm.lwa3())
+            ik = KinematicsIK(world, Arm.lwa3(tool_length=TCP_OFFSET))
             ep, er = ik.check_agreement(n=20)
             if ep < 1e-3 and er < math.radians(0.1):
                 return ik

@@ -188,10 +188,16 @@ def chain_from_arm(arm: Any) -> ArmChain:
         names = tuple(getattr(joints, "names", [f"arm_{i + 1}_joint" for i in range(len(axes))]))
         T_flange = np.asarray(getattr(joints, "T_flange", getattr(joints, "tool", np.eye(4))), float)
     else:
-        recs = list(joints)
+        recs = [j for j in joints if getattr(j, "type", "revolute") != "fixed"]
+        if any(getattr(j, "type", "revolute") != "revolute" for j in recs):
+            raise InvalidInput("the scene builder supports revolute arm joints only")
         origins = np.stack([np.asarray(j.origin, dtype=float) for j in recs])
         axes = np.stack([np.asarray(j.axis, dtype=float) for j in recs])
-        lims = [getattr(j, "limits", (getattr(j, "lower", -math.pi), getattr(j, "upper", math.pi))) for j in recs]
+        lims = []
+        for j in recs:
+            lim = getattr(j, "limits", None)
+            lim = lim() if callable(lim) else lim
+            lims.append(lim if lim is not None else (getattr(j, "lower", -math.pi), getattr(j, "upper", math.pi)))
         lower = np.array([float(l[0]) for l in lims])
         upper = np.array([float(l[1]) for l in lims])
         names = tuple(getattr(j, "name", f"arm_{i + 1}_joint") for i, j in enumerate(recs))

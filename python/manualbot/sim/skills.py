@@ -228,7 +228,7 @@ def _plan_and_follow(ctx: SkillContext, name: str, target: str, positions: np.nd
         # The straight/learned Cartesian path leaves the workspace (e.g. it cuts through the
         # region too close to the shoulder): move in joint space to the goal's IK solution.
         try:
-            q_goal = ctx.ik.ik_path(Ts[-1:], q_now)[0]
+            q_goal = ctx.ik.solve_pose(Ts[-1], q_now)
         except Unreachable as err2:
             return SkillResult(name, target, False, f"unreachable: {err2}", t0, robot.time, motion=motion, cartesian=positions, details=details or {})
         q = min_jerk(q_now, q_goal, len(Ts))
@@ -332,10 +332,11 @@ class GraspingObject:
         q = ctx.robot.joint_positions()
         for off in self.yaw_offsets_deg:
             R = side_rotation(radial + math.radians(off))
-            Ts = np.stack([pose(R, self._pregrasp_position(R)), pose(R, p), pose(R, p + np.array([0, 0, self.lift]))])
             try:
-                ctx.ik.ik_path(Ts, q)
+                for T in (pose(R, self._pregrasp_position(R)), pose(R, p), pose(R, p + np.array([0, 0, self.lift]))):
+                    q = ctx.ik.solve_pose(T, q)
             except Unreachable:
+                q = ctx.robot.joint_positions()
                 continue
             return R
         raise Unreachable(f"no side approach reaches {self.target} at ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m")
