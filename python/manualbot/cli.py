@@ -14,6 +14,7 @@ from manualbot.errors import ManualbotError
 # where ``run(args) -> int`` is the exit code.
 COMMAND_MODULES: tuple[str, ...] = (
     "manualbot.commands.dmp",
+    "manualbot.commands.instructions",
 )
 
 
