@@ -353,7 +353,7 @@ impl Dmp {
     }
 
     /// Forcing term on the grid of `phases`, row-major `len × D`.
-    pub(crate) fn forcing_on(&self, phases: &[f64]) -> Vec<f64> {
+    pub fn forcing_at(&self, phases: &[f64]) -> Vec<f64> {
         let nd = self.config.n_dims;
         let mut act = vec![0.0; self.config.n_basis];
         let mut out = vec![0.0; phases.len() * nd];
@@ -407,7 +407,7 @@ impl Dmp {
         }
         let nd = self.config.n_dims;
         let phases = self.cs.phases_uniform(plan.n_samples, plan.dt, plan.tau);
-        let forcing = self.forcing_on(&phases);
+        let forcing = self.forcing_at(&phases);
         let step = Step::new(self.config.k, self.config.d, plan.tau, plan.dt);
         let n = plan.n_samples;
         let mut traj = Trajectory {
@@ -476,7 +476,7 @@ impl Dmp {
         let plan = self.plan(options)?;
         let n = plan.n_samples;
         let phases = self.cs.phases_uniform(n, plan.dt, plan.tau);
-        let forcing = self.forcing_on(&phases);
+        let forcing = self.forcing_at(&phases);
         let step = Step::new(self.config.k, self.config.d, plan.tau, plan.dt);
         let (k, formulation) = (self.config.k, self.config.formulation);
         let gains: Vec<f64> = (0..n).map(|i| tail_gain(i as f64 * plan.dt, plan.tau)).collect();

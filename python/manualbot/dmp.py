@@ -1,0 +1,589 @@
+"""Dynamic Movement Primitives: learn a movement from a demonstration, replay it anywhere.
+
+The numerics live in the Rust crate ``dmp-core``; this module is its documented Python face.
+
+A DMP is a spring–damper pulled towards a goal ``g`` plus a learned forcing term ``f(s)`` that
+reproduces the demonstrated shape, driven by a phase ``s`` that decays from 1 to 0.01 over the
+duration ``tau`` (the canonical system ``tau * ds/dt = -alpha * s``)::
+
+    pastor   (default):  tau dv/dt = K (g - x) - D v - K (g - x0) s + K f(s),   tau dx/dt = v
+    ijspeert (original): tau dv/dt = K (g - x) - D v + (g - x0) f(s)
+
+``f(s) = s * sum_i psi_i(s) w_i / sum_i psi_i(s)`` with Gaussian basis functions whose centres
+are evenly spaced in time and whose widths are ``1 / (c_{i+1} - c_i)**2`` (neighbours cross at
+``exp(-1/4)`` of their peak). Units are those of the data (the project uses metres, radians and
+seconds).
+
+Example::
+
+    dmp = DMP(n_dims=3, n_basis=50).fit(t, Y)
+    traj = dmp.rollout(goal=Y[-1] + [0.08, -0.04, 0.0], tail=dmp.tau)
+    exe = dmp.start_execution()
+    for k in range(1000):
+        exe.step(0.01, goal=new_goal if k == 500 else None)
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from manualbot import _core
+from manualbot.errors import InvalidDemonstration, InvalidInput, LibraryFormatError
+
+FloatArray = NDArray[np.float64]
+
+DEFAULT_ALPHA = math.log(100.0)
+"""Canonical decay: the phase is 1 % at ``t = tau``."""
+
+DEFAULT_K = 100.0
+DEFAULT_GOAL_ALPHA = 4.0
+HOFFMANN_GAMMA = 1000.0
+HOFFMANN_BETA = 20.0 / math.pi
+
+
+def _vector(name: str, value: ArrayLike | None) -> FloatArray | None:
+    if value is None:
+        return None
+    arr = np.ascontiguousarray(value, dtype=np.float64)
+    if arr.ndim != 1:
+        raise InvalidInput(f"{name} must be a 1-D array, got shape {arr.shape}")
+    return arr
+
+
+def _matrix(name: str, value: ArrayLike, *, error: type[Exception] = InvalidInput) -> FloatArray:
+    try:
+        arr = np.ascontiguousarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as err:
+        raise error(f"{name} must be numeric: {err}") from None
+    if arr.ndim == 1:
+        arr = arr[:, None]
+    if arr.ndim != 2:
+        raise error(f"{name} must be a 2-D array (N, D), got shape {arr.shape}")
+    return arr
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """A sampled trajectory: ``t`` (N,) seconds, ``y``, ``yd``, ``ydd`` (N, D)."""
+
+    t: FloatArray
+    y: FloatArray
+    yd: FloatArray
+    ydd: FloatArray
+
+    @classmethod
+    def _from_core(cls, d: dict[str, FloatArray]) -> Trajectory:
+        return cls(t=d["t"], y=d["y"], yd=d["yd"], ydd=d["ydd"])
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    def to_csv(self, path: str | Path, columns: Sequence[str] | None = None, units: str = "") -> Path:
+        """Write ``t`` and the positions with a header naming the columns (and units)."""
+        path = Path(path)
+        names = list(columns) if columns is not None else [f"y{j}" for j in range(self.y.shape[1])]
+        if len(names) != self.y.shape[1]:
+            raise InvalidInput(f"{len(names)} column names for {self.y.shape[1]} dimensions")
+        header = ",".join(["t", *names])
+        comment = f"# units: t [s]{', ' + units if units else ''}\n"
+        with path.open("w") as fh:
+            fh.write(comment + header + "\n")
+            np.savetxt(fh, np.column_stack([self.t, self.y]), delimiter=",", fmt="%.9g")
+        return path
+
+
+@dataclass(frozen=True)
+class PoseTrajectory:
+    """A Cartesian rollout: position part plus unit quaternions ``q`` (N, 4, wxyz), angular
+    velocity ``omega`` (N, 3, rad/s) and acceleration ``omega_dot`` (N, 3, rad/s²)."""
+
+    t: FloatArray
+    p: FloatArray
+    pd: FloatArray
+    pdd: FloatArray
+    q: FloatArray
+    omega: FloatArray
+    omega_dot: FloatArray
+
+
+class Execution:
+    """A DMP executed step by step; the goal may change at any step.
+
+    A new goal is approached through the filter ``tau dg/dt = goal_alpha (g_new - g)``, which
+    keeps the acceleration near the demonstration's instead of jumping by ``K dg / tau²``.
+    """
+
+    def __init__(self, core: Any) -> None:
+        self._core = core
+
+    def step(self, dt: float, goal: ArrayLike | None = None) -> Execution:
+        """Advance ``dt`` seconds, requesting ``goal`` first when given."""
+        self._core.step(float(dt), _vector("goal", goal))
+        return self
+
+    def run(self, dt: float, n_steps: int) -> Trajectory:
+        """Advance ``n_steps`` steps of ``dt`` seconds; return the new samples."""
+        return Trajectory._from_core(self._core.run(float(dt), int(n_steps)))
+
+    @property
+    def t(self) -> float:
+        return self._core.t
+
+    @property
+    def phase(self) -> float:
+        return self._core.phase
+
+    @property
+    def y(self) -> FloatArray:
+        return self._core.y
+
+    @property
+    def yd(self) -> FloatArray:
+        return self._core.yd
+
+    @property
+    def ydd(self) -> FloatArray:
+        return self._core.ydd
+
+    @property
+    def goal(self) -> FloatArray:
+        """The goal the system is attracted to now (filtered)."""
+        return self._core.goal
+
+    @property
+    def goal_target(self) -> FloatArray:
+        """The goal requested last."""
+        return self._core.goal_target
+
+
+class DMP:
+    """A multi-dimensional DMP with one basis shared by every dimension.
+
+    Parameters: ``n_dims`` ≥ 1; ``n_basis`` ≥ 1 Gaussian basis functions; ``formulation``
+    ``"pastor"`` (improved, goal-independent forcing; start = goal works) or ``"ijspeert"``
+    (original, forcing scaled by ``g - x0``); stiffness ``K`` (default 100) and damping ``D``
+    (default ``2 sqrt(K)``, critical); canonical decay ``alpha`` (default ln 100); goal-filter rate
+    ``goal_alpha`` for online goal changes (0 = jump at once).
+    """
+
+    def __init__(
+        self,
+        n_dims: int,
+        n_basis: int = 50,
+        formulation: str = "pastor",
+        K: float = DEFAULT_K,
+        D: float | None = None,
+        alpha: float = DEFAULT_ALPHA,
+        goal_alpha: float = DEFAULT_GOAL_ALPHA,
+    ) -> None:
+        self._core = _core.Dmp(int(n_dims), int(n_basis), str(formulation), float(K), None if D is None else float(D), float(alpha), float(goal_alpha))
+
+    @classmethod
+    def _wrap(cls, core: Any) -> DMP:
+        obj = cls.__new__(cls)
+        obj._core = core
+        return obj
+
+    # -- learning ---------------------------------------------------------------------------
+    def fit(self, t: ArrayLike, Y: ArrayLike, Yd: ArrayLike | None = None, Ydd: ArrayLike | None = None) -> DMP:
+        """Learn from one demonstration: ``t`` (N,) seconds, strictly increasing (need not be
+        uniform); ``Y`` (N, D). Velocities/accelerations are finite differences unless given."""
+        return self.fit_many([(t, Y, Yd, Ydd)])
+
+    def fit_many(self, demos: Iterable[tuple[ArrayLike, ...]]) -> DMP:
+        """Learn one set of weights from several demonstrations ``[(t, Y), ...]`` jointly."""
+        prepared = []
+        for i, demo in enumerate(demos):
+            if not 2 <= len(demo) <= 4:
+                raise InvalidDemonstration(f"demonstration {i} must be (t, Y[, Yd[, Ydd]]), got {len(demo)} items")
+            t = np.ascontiguousarray(demo[0], dtype=np.float64).ravel()
+            Y = _matrix("Y", demo[1], error=InvalidDemonstration)
+            Yd = None if len(demo) < 3 or demo[2] is None else _matrix("Yd", demo[2], error=InvalidDemonstration)
+            Ydd = None if len(demo) < 4 or demo[3] is None else _matrix("Ydd", demo[3], error=InvalidDemonstration)
+            prepared.append((t, Y, Yd, Ydd))
+        self._core.fit_many(prepared)
+        return self
+
+    # -- replay -----------------------------------------------------------------------------
+    def rollout(
+        self,
+        start: ArrayLike | None = None,
+        goal: ArrayLike | None = None,
+        tau: float | None = None,
+        dt: float | None = None,
+        tail: float = 0.0,
+        obstacles: ArrayLike | None = None,
+        gamma: float = HOFFMANN_GAMMA,
+        beta: float = HOFFMANN_BETA,
+    ) -> Trajectory:
+        """Replay from ``start`` to ``goal`` over ``tau`` seconds (defaults: the demonstration's)
+        at step ``dt``; ``tail`` seconds more let the system settle exactly on the goal (the
+        forcing fades out over ``0.2 tau`` after ``tau``). ``obstacles`` (M, 3) adds the
+        Hoffmann et al. (2009) avoidance coupling on the first three dimensions."""
+        obs = None if obstacles is None else _matrix("obstacles", obstacles)
+        return Trajectory._from_core(
+            self._core.rollout(_vector("start", start), _vector("goal", goal), tau, dt, float(tail), obs, float(gamma), float(beta))
+        )
+
+    def rollout_batch(
+        self,
+        goals: ArrayLike,
+        start: ArrayLike | None = None,
+        tau: float | None = None,
+        dt: float | None = None,
+        tail: float = 0.0,
+    ) -> FloatArray:
+        """Positions of one rollout per goal, ``(B, N, D)``, in parallel with the GIL released."""
+        return self._core.rollout_batch(_matrix("goals", goals), _vector("start", start), tau, dt, float(tail))
+
+    def start_execution(
+        self,
+        start: ArrayLike | None = None,
+        goal: ArrayLike | None = None,
+        tau: float | None = None,
+        obstacles: ArrayLike | None = None,
+        gamma: float = HOFFMANN_GAMMA,
+        beta: float = HOFFMANN_BETA,
+    ) -> Execution:
+        """Begin step-by-step execution (see :class:`Execution`)."""
+        obs = None if obstacles is None else _matrix("obstacles", obstacles)
+        return Execution(self._core.start_execution(_vector("start", start), _vector("goal", goal), tau, obs, float(gamma), float(beta)))
+
+    def forcing(self, s: ArrayLike) -> FloatArray:
+        """The learned forcing term at phases ``s``, ``(len(s), D)``."""
+        return self._core.forcing(np.ascontiguousarray(s, dtype=np.float64).ravel())
+
+    # -- parameters -------------------------------------------------------------------------
+    n_dims = property(lambda self: self._core.n_dims)
+    n_basis = property(lambda self: self._core.n_basis)
+    formulation = property(lambda self: self._core.formulation)
+    K = property(lambda self: self._core.K)
+    D = property(lambda self: self._core.D)
+    alpha = property(lambda self: self._core.alpha)
+    goal_alpha = property(lambda self: self._core.goal_alpha)
+    is_fitted = property(lambda self: self._core.is_fitted)
+    weights = property(lambda self: self._core.weights, doc="(n_basis, n_dims) weights.")
+    start = property(lambda self: self._core.start, doc="Demonstrated start (mean for fit_many).")
+    goal = property(lambda self: self._core.goal, doc="Demonstrated goal (mean for fit_many).")
+    tau = property(lambda self: self._core.tau, doc="Demonstrated duration [s].")
+    dt = property(lambda self: self._core.dt, doc="Demonstrated mean sample spacing [s].")
+    centres = property(lambda self: self._core.centres)
+    widths = property(lambda self: self._core.widths)
+
+    def to_dict(self) -> dict[str, Any]:
+        """All parameters as plain JSON-ready values."""
+        return {
+            "kind": "dmp",
+            "n_dims": self.n_dims,
+            "n_basis": self.n_basis,
+            "formulation": self.formulation,
+            "K": self.K,
+            "D": self.D,
+            "alpha": self.alpha,
+            "goal_alpha": self.goal_alpha,
+            "weights": self.weights.tolist() if self.is_fitted else None,
+            "start": self.start.tolist(),
+            "goal": self.goal.tolist(),
+            "tau": self.tau,
+            "dt": self.dt,
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> DMP:
+        """Inverse of :meth:`to_dict`."""
+        try:
+            if d.get("weights") is None:
+                return cls(d["n_dims"], d["n_basis"], d["formulation"], d["K"], d["D"], d["alpha"], d["goal_alpha"])
+            core = _core.Dmp.from_parts(
+                int(d["n_dims"]),
+                int(d["n_basis"]),
+                str(d["formulation"]),
+                float(d["K"]),
+                float(d["D"]),
+                float(d["alpha"]),
+                float(d["goal_alpha"]),
+                np.ascontiguousarray(d["weights"], dtype=np.float64).reshape(int(d["n_basis"]), int(d["n_dims"])),
+                np.ascontiguousarray(d["start"], dtype=np.float64),
+                np.ascontiguousarray(d["goal"], dtype=np.float64),
+                float(d["tau"]),
+                float(d["dt"]),
+            )
+        except (KeyError, TypeError, ValueError) as err:  # manualbot's InvalidInput is a ValueError
+            raise LibraryFormatError(f"bad DMP parameters: {type(err).__name__}: {err}") from None
+        return cls._wrap(core)
+
+    def __repr__(self) -> str:
+        state = f"tau={self.tau:.3g}s" if self.is_fitted else "unfitted"
+        return f"DMP(n_dims={self.n_dims}, n_basis={self.n_basis}, formulation={self.formulation!r}, {state})"
+
+
+class CartesianDMP:
+    """Position (3-D DMP, Pastor form) plus orientation as a unit quaternion (Ude et al. 2014).
+
+    Orientation: ``tau deta/dt = K (2 log(g*conj(q)) - 2 log(g*conj(q0)) s + f(s)) - D eta``,
+    ``tau dq/dt = 1/2 eta * q``; quaternions are (w, x, y, z)."""
+
+    def __init__(self, n_basis: int = 50, K: float = DEFAULT_K, D: float | None = None, alpha: float = DEFAULT_ALPHA, goal_alpha: float = DEFAULT_GOAL_ALPHA) -> None:
+        self._core = _core.CartesianDmp(int(n_basis), float(K), None if D is None else float(D), float(alpha), float(goal_alpha))
+
+    def fit(self, t: ArrayLike, P: ArrayLike, Q: ArrayLike) -> CartesianDMP:
+        """Learn from ``t`` (N,), positions ``P`` (N, 3) and unit quaternions ``Q`` (N, 4, wxyz)."""
+        t_arr = np.ascontiguousarray(t, dtype=np.float64).ravel()
+        self._core.fit(t_arr, _matrix("P", P, error=InvalidDemonstration), _matrix("Q", Q, error=InvalidDemonstration))
+        return self
+
+    def rollout(
+        self,
+        start: ArrayLike | None = None,
+        goal: ArrayLike | None = None,
+        q_start: ArrayLike | None = None,
+        q_goal: ArrayLike | None = None,
+        tau: float | None = None,
+        dt: float | None = None,
+        tail: float = 0.0,
+    ) -> PoseTrajectory:
+        d = self._core.rollout(
+            _vector("start", start), _vector("goal", goal), _vector("q_start", q_start), _vector("q_goal", q_goal), tau, dt, float(tail)
+        )
+        return PoseTrajectory(t=d["t"], p=d["y"], pd=d["yd"], pdd=d["ydd"], q=d["q"], omega=d["omega"], omega_dot=d["omega_dot"])
+
+    @property
+    def position(self) -> DMP:
+        return DMP._wrap(self._core.position)
+
+    @property
+    def tau(self) -> float:
+        return self._core.position.tau
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "kind": "cartesian_dmp",
+            "position": self.position.to_dict(),
+            "orientation_weights": self._core.orientation_weights.tolist(),
+            "q_start": self._core.q_start.tolist(),
+            "q_goal": self._core.q_goal.tolist(),
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> CartesianDMP:
+        try:
+            position = DMP.from_dict(d["position"])
+            weights = np.ascontiguousarray(d["orientation_weights"], dtype=np.float64).reshape(-1, 3)
+            core = _core.CartesianDmp.from_parts(
+                position._core, weights, np.asarray(d["q_start"], dtype=np.float64), np.asarray(d["q_goal"], dtype=np.float64)
+            )
+        except (KeyError, TypeError, ValueError) as err:
+            raise LibraryFormatError(f"bad Cartesian DMP parameters: {type(err).__name__}: {err}") from None
+        obj = cls.__new__(cls)
+        obj._core = core
+        return obj
+
+
+class DMPSequence:
+    """DMPs of one dimension played in order, each starting where the last ended, at rest."""
+
+    def __init__(self, dmps: Sequence[DMP]) -> None:
+        if not dmps:
+            raise InvalidInput("a DMP sequence needs at least one DMP")
+        self.dmps = list(dmps)
+
+    def rollout(
+        self,
+        start: ArrayLike | None = None,
+        goals: Sequence[ArrayLike | None] | None = None,
+        taus: Sequence[float | None] | None = None,
+        dt: float = 0.01,
+        max_tail: float | None = None,
+    ) -> tuple[Trajectory, list[int]]:
+        """Return the joined trajectory and the sample index where each segment ends.
+
+        Each segment runs past its duration until it is at rest (or ``max_tail`` seconds, by
+        default as long as the longest segment)."""
+        goals = list(goals) if goals is not None else []
+        taus = list(taus) if taus is not None else []
+        if max_tail is None:
+            max_tail = max((t if t is not None else d.tau) for d, t in zip(self.dmps, taus + [None] * len(self.dmps)))
+        traj, joints = _core._dmp_sequence_rollout(
+            [d._core for d in self.dmps],
+            _vector("start", start),
+            [_vector(f"goals[{i}]", g) for i, g in enumerate(goals)],
+            [None if t is None else float(t) for t in taus],
+            float(dt),
+            float(max_tail),
+        )
+        return Trajectory._from_core(traj), list(joints)
+
+
+# -- the labelled library ------------------------------------------------------------------
+
+LIBRARY_FORMAT = "manualbot.primitive_library"
+LIBRARY_VERSION = 1
+
+
+@dataclass
+class Primitive:
+    """A labelled movement primitive with free-form metadata (units, source demonstration …)."""
+
+    label: str
+    dmp: DMP | CartesianDMP
+    meta: dict[str, Any] = field(default_factory=dict)
+
+
+class PrimitiveLibrary:
+    """Labelled DMPs ('approach', 'grasp', 'withdraw', …) saved to and loaded from JSON."""
+
+    def __init__(self) -> None:
+        self._items: dict[str, Primitive] = {}
+
+    def add(self, label: str, dmp: DMP | CartesianDMP, meta: dict[str, Any] | None = None, *, replace: bool = False) -> Primitive:
+        if not isinstance(label, str) or not label:
+            raise InvalidInput("a primitive label must be a non-empty string")
+        if label in self._items and not replace:
+            raise InvalidInput(f"the library already has a primitive {label!r} (pass replace=True)")
+        if not isinstance(dmp, (DMP, CartesianDMP)):
+            raise InvalidInput(f"expected a DMP or CartesianDMP, got {type(dmp).__name__}")
+        item = Primitive(label, dmp, dict(meta or {}))
+        self._items[label] = item
+        return item
+
+    def get(self, label: str) -> DMP | CartesianDMP:
+        try:
+            return self._items[label].dmp
+        except KeyError:
+            raise KeyError(f"no primitive {label!r}; the library has {sorted(self._items)}") from None
+
+    def meta(self, label: str) -> dict[str, Any]:
+        self.get(label)
+        return self._items[label].meta
+
+    @property
+    def labels(self) -> list[str]:
+        return list(self._items)
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def __contains__(self, label: object) -> bool:
+        return label in self._items
+
+    def __iter__(self) -> Iterator[Primitive]:
+        return iter(self._items.values())
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "format": LIBRARY_FORMAT,
+            "version": LIBRARY_VERSION,
+            "primitives": [{"label": p.label, "meta": p.meta, "dmp": p.dmp.to_dict()} for p in self._items.values()],
+        }
+
+    def save(self, path: str | Path) -> Path:
+        """Write the library as JSON (atomically: a crash never leaves half a file)."""
+        path = Path(path)
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text(json.dumps(self.to_dict(), indent=1))
+        tmp.replace(path)
+        return path
+
+    @classmethod
+    def from_dict(cls, data: Any, source: str = "library") -> PrimitiveLibrary:
+        if not isinstance(data, dict) or data.get("format") != LIBRARY_FORMAT:
+            raise LibraryFormatError(f"{source}: not a manualbot primitive library (missing format {LIBRARY_FORMAT!r})")
+        version = data.get("version")
+        if version != LIBRARY_VERSION:
+            raise LibraryFormatError(f"{source}: library version {version!r} is not supported (this manualbot reads version {LIBRARY_VERSION})")
+        lib = cls()
+        for i, item in enumerate(data.get("primitives", [])):
+            try:
+                label, params = item["label"], item["dmp"]
+                kind = params.get("kind", "dmp")
+            except (KeyError, TypeError, AttributeError):
+                raise LibraryFormatError(f"{source}: primitive {i} lacks a label or parameters") from None
+            if kind == "dmp":
+                dmp: DMP | CartesianDMP = DMP.from_dict(params)
+            elif kind == "cartesian_dmp":
+                dmp = CartesianDMP.from_dict(params)
+            else:
+                raise LibraryFormatError(f"{source}: primitive {label!r} has unknown kind {kind!r}")
+            lib.add(label, dmp, item.get("meta") or {})
+        return lib
+
+    @classmethod
+    def load(cls, path: str | Path) -> PrimitiveLibrary:
+        path = Path(path)
+        try:
+            data = json.loads(path.read_text())
+        except json.JSONDecodeError as err:
+            raise LibraryFormatError(f"{path}: not valid JSON (truncated?): {err}") from None
+        except UnicodeDecodeError:
+            raise LibraryFormatError(f"{path}: not a text file") from None
+        return cls.from_dict(data, source=str(path))
+
+
+# -- demonstration files -------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class DemonstrationData:
+    """A demonstration read from CSV: ``t`` (N,), ``Y`` (N, D), column names and units note."""
+
+    t: FloatArray
+    Y: FloatArray
+    columns: list[str]
+    units: str = ""
+
+
+NON_DIMENSION_COLUMNS = frozenset({"valid", "interpolated"})
+
+
+def read_demonstration_csv(path: str | Path, columns: Sequence[str] | None = None) -> DemonstrationData:
+    """Read a CSV whose header names the columns, ``t`` (seconds) first.
+
+    ``#`` lines are comments (the first one is kept as the units note). Without ``columns``,
+    every column but ``t`` and the validity flags is a dimension."""
+    path = Path(path)
+    try:
+        lines = path.read_text().splitlines()
+    except UnicodeDecodeError:
+        raise InvalidDemonstration(f"{path}: not a text CSV file") from None
+    comments = [ln for ln in lines if ln.startswith("#")]
+    body = [ln for ln in lines if ln.strip() and not ln.startswith("#")]
+    if len(body) < 2:
+        raise InvalidDemonstration(f"{path}: needs a header line and at least one row")
+    header = [c.strip() for c in body[0].split(",")]
+    if header[0] != "t":
+        raise InvalidDemonstration(f"{path}: the first column must be 't' (seconds), got {header[0]!r}")
+    try:
+        data = np.array([[float(v) for v in ln.split(",")] for ln in body[1:]], dtype=np.float64)
+    except ValueError as err:
+        raise InvalidDemonstration(f"{path}: non-numeric value: {err}") from None
+    if data.ndim != 2 or data.shape[1] != len(header):
+        raise InvalidDemonstration(f"{path}: rows do not all have the {len(header)} values the header names")
+    wanted = list(columns) if columns else [c for c in header[1:] if c not in NON_DIMENSION_COLUMNS]
+    missing = [c for c in wanted if c not in header]
+    if missing:
+        raise InvalidDemonstration(f"{path}: no column(s) {missing}; the header has {header}")
+    idx = [header.index(c) for c in wanted]
+    units = comments[0].lstrip("# ").strip() if comments else ""
+    return DemonstrationData(t=data[:, 0].copy(), Y=np.ascontiguousarray(data[:, idx]), columns=wanted, units=units)
+
+
+__all__ = [
+    "DMP",
+    "CartesianDMP",
+    "DMPSequence",
+    "DemonstrationData",
+    "Execution",
+    "PoseTrajectory",
+    "Primitive",
+    "PrimitiveLibrary",
+    "Trajectory",
+    "read_demonstration_csv",
+]
