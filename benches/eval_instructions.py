@@ -136,7 +136,8 @@ def main(argv: list[str] | None = None) -> int:
     batch = texts * copies
     nlp = ex.nlp
     nlp.pipe_names  # noqa: B018 - loaded
-    t_ex, t_sp = [], []
+    # Wall-clock and CPU time (process_time: robust when other jobs share the machine).
+    t_ex, t_sp, c_ex, c_sp = [], [], [], []
     ex.extract_many(batch[:64])
     list(nlp.pipe(batch[:64]))
     from manualbot.instructions import _LABEL_COMPONENT
@@ -145,20 +146,25 @@ def main(argv: list[str] | None = None) -> int:
         # The peer: the same spaCy pipeline (tokenizer, tagger, parser) without manualbot's
         # label component, on the raw sentences.
         with nlp.select_pipes(disable=[_LABEL_COMPONENT]):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             list(nlp.pipe(batch, batch_size=ex.batch_size))
             t_sp.append(time.perf_counter() - t0)
-        t0 = time.perf_counter()
+            c_sp.append(time.process_time() - c0)
+        t0, c0 = time.perf_counter(), time.process_time()
         ex.extract_many(batch)
         t_ex.append(time.perf_counter() - t0)
+        c_ex.append(time.process_time() - c0)
     med_ex = statistics.median(t_ex)
     med_sp = statistics.median(t_sp)
+    cpu_ex = statistics.median(c_ex)
+    cpu_sp = statistics.median(c_sp)
     n = len(batch)
-    print(f"\n{'throughput (1 core)':<28} {'median s':>10} {'sent/s':>10}")
-    print(f"{'spaCy pipeline alone':<28} {med_sp:>10.3f} {n / med_sp:>10.0f}")
-    print(f"{'manualbot Extractor':<28} {med_ex:>10.3f} {n / med_ex:>10.0f}")
+    print(f"\n{'throughput (1 core)':<28} {'median s':>10} {'sent/s':>10} {'CPU s':>10} {'sent/CPU s':>11}")
+    print(f"{'spaCy pipeline alone':<28} {med_sp:>10.3f} {n / med_sp:>10.0f} {cpu_sp:>10.3f} {n / cpu_sp:>11.0f}")
+    print(f"{'manualbot Extractor':<28} {med_ex:>10.3f} {n / med_ex:>10.0f} {cpu_ex:>10.3f} {n / cpu_ex:>11.0f}")
     overhead = med_ex / med_sp - 1.0
-    print(f"extractor overhead over spaCy: {overhead:+.1%}")
+    overhead_cpu = cpu_ex / cpu_sp - 1.0
+    print(f"extractor overhead over spaCy: {overhead:+.1%} wall, {overhead_cpu:+.1%} CPU")
     summary = {
         "files": {k: {kk: v[kk] for kk in ("n", "exact", "exact_rate", "precision", "recall", "f1",
                                             "precision_no_neg", "recall_no_neg", "f1_no_neg")}
@@ -169,6 +175,10 @@ def main(argv: list[str] | None = None) -> int:
         "sentences_per_s": n / med_ex,
         "spacy_sentences_per_s": n / med_sp,
         "overhead_vs_spacy": overhead,
+        "median_cpu_s_extractor": cpu_ex,
+        "median_cpu_s_spacy": cpu_sp,
+        "sentences_per_cpu_s": n / cpu_ex,
+        "overhead_vs_spacy_cpu": overhead_cpu,
         "ratio_extractor_vs_spacy": med_ex / med_sp,
     }
     print(json.dumps(summary))
