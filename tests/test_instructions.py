@@ -22,6 +22,8 @@ from manualbot.instructions import (
 HERE = Path(__file__).resolve().parent
 SHARED = HERE.parents[0] / ".." / "shared" / "data" / "instructions"
 OWN_SET = HERE / "data" / "instructions_manuals.jsonl"
+# Written after the extractor and first scored untouched (47/52; 48/52 after one label fix).
+HELD_OUT = HERE / "data" / "instructions_heldout.jsonl"
 
 
 def _norm(words: list[str]) -> str:
@@ -75,8 +77,9 @@ def test_own_manual_set_is_big_and_well_formed() -> None:
             assert isinstance(g["object"], list) and isinstance(g["negated"], bool)
 
 
-def test_own_manual_set_at_least_90_percent_exact(ex: Extractor) -> None:
-    rows = [json.loads(line) for line in OWN_SET.read_text(encoding="utf-8").splitlines() if line.strip()]
+@pytest.mark.parametrize("path", [OWN_SET, HELD_OUT], ids=["manuals", "heldout"])
+def test_own_manual_sets_at_least_90_percent_exact(ex: Extractor, path: Path) -> None:
+    rows = [json.loads(line) for line in path.read_text(encoding="utf-8").splitlines() if line.strip()]
     plans = ex.extract_many([r["text"] for r in rows])
     exact = sum(_keys(p.pairs()) == _gold(r) for r, p in zip(rows, plans))
     assert exact / len(rows) >= 0.90, f"{exact}/{len(rows)} exact"

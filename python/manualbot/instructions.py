@@ -654,6 +654,10 @@ def _chunk_at(doc: Any, i: int, limit: int, stops: set[int]) -> _Chunk | None:
         if toks and u.dep_ in ("advmod", "oprd", "acomp", "npadvmod", "xcomp", "ccomp", "attr") \
                 and u.head.i < u.i and _headlike(toks[-1], u):
             break
+        if toks and (toks[-1].tag_ in _NOUN_TAGS or toks[-1]._.mb_label) and (
+                u.tag_ in ("CD", "DT", "PDT", "PRP$") or (u.tag_ in ("JJ", "JJS") and not _noun_modifier_adjective(u))):
+            break  # 'rinse the rice two or three times', 'press PULSE several times'
+
         if _np_internal(u):
             toks.append(u)
             j += 1
@@ -893,9 +897,17 @@ def _negated(v: Any) -> bool:
     return i >= lo and doc[i].lower_ == "don't"
 
 
+_PHRASAL = frozenset({("turn", "on"), ("turn", "off"), ("switch", "on"), ("switch", "off"),
+                      ("plug", "in"), ("pick", "up"), ("take", "out"), ("take", "off"),
+                      ("put", "on"), ("put", "away"), ("pull", "out"), ("wind", "up")})
+
+
 def _is_particle_token(u: Any, nxt: Any | None) -> bool:
     if u.lower_ in ("back", "again", "together"):
         return False
+    if u.i > 0 and (u.doc[u.i - 1].lower_, u.lower_) in _PHRASAL and \
+            (nxt is None or nxt.lower_ not in ("to", "into", "onto", "of", "from")):
+        return True  # 'Turn on the water tap': the tagger's preposition is the particle
     if (u.dep_ == "prt" or u.tag_ == "RP") and u.lower_ in _PARTICLE_WORDS:
         return nxt is None or nxt.lower_ not in ("to", "into", "onto", "of", "from")
     return False
@@ -906,7 +918,7 @@ def _late_particle(u: Any, nxt: Any | None) -> bool:
     if u.lower_ not in _PARTICLE_WORDS:
         return False
     if nxt is not None and (nxt.lower_ in ("to", "into", "onto", "of", "from", "the", "a", "an")
-                            or nxt.tag_ in _NOUN_TAGS or nxt.tag_ in ("DT", "PRP$", "CD", "JJ")):
+                            or _np_internal(nxt)):
         return False
     return u.tag_ in ("RP", "RB", "IN") or u.dep_ in ("prt", "advmod", "prep")
 
