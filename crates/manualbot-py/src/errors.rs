@@ -55,6 +55,16 @@ impl IntoPyErr for pointcloud::Error {
         use pointcloud::Error as E;
         let class = match &self {
             E::InvalidParameter(_) => "InvalidParameter",
+            E::InvalidInput(_) => "InvalidInput",
+            E::FileFormat { .. } => "FileFormatError",
+            E::Io { source, .. } => {
+                let msg = self.to_string();
+                return match source.kind() {
+                    std::io::ErrorKind::NotFound => pyo3::exceptions::PyFileNotFoundError::new_err(msg),
+                    std::io::ErrorKind::PermissionDenied => pyo3::exceptions::PyPermissionError::new_err(msg),
+                    _ => pyo3::exceptions::PyOSError::new_err(msg),
+                };
+            }
         };
         manualbot_error(class, self.to_string())
     }
@@ -64,7 +74,10 @@ impl IntoPyErr for ik::Error {
     fn into_py_err(self) -> PyErr {
         use ik::Error as E;
         let class = match &self {
-            E::InvalidParameter(_) => "InvalidParameter",
+            E::InvalidParameter(_) | E::NotApplicable(_) => "InvalidParameter",
+            E::InvalidInput(_) => "InvalidInput",
+            E::Unreachable(_) => "Unreachable",
+            E::UrdfFormat(_) => "FileFormatError",
         };
         manualbot_error(class, self.to_string())
     }

@@ -7,11 +7,15 @@ use pyo3::prelude::*;
 
 mod dmp;
 mod errors;
+mod ik;
+mod pointcloud;
 
 /// The extension module; each file registers its own classes and functions.
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     dmp::register(m)?;
+    pointcloud::register(m)?;
+    ik::register(m)?;
     Ok(())
 }

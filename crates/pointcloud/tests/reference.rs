@@ -38,11 +38,11 @@ fn plane_and_clusters_match_pcl() {
         let p = ransac::segment_plane(&v.points, &ransac::PlaneParams::default()).unwrap().unwrap();
         let rel = (p.inliers.len() as f64 - inl as f64).abs() / inl as f64;
         eprintln!("{name}: {} inliers vs PCL {inl} ({:.2} %), {:?} vs {:?}", p.inliers.len(), rel * 100.0, p.coefficients, coef);
-        // RANSAC draws other samples than PCL's: README tolerances (count 3 %, angle 1 deg, d 5 mm)
-        assert!(rel < 0.03, "{name}: {} inliers vs {inl}", p.inliers.len());
-        let cosang: f64 = (0..3).map(|k| p.coefficients[k] * coef[k]).sum();
-        assert!(cosang.abs() > 1f64.to_radians().cos(), "{name}: plane normal off");
-        assert!((p.coefficients[3] - coef[3]).abs() < 0.005, "{name}: plane offset off");
+        // the default seed draws PCL's samples: same plane, same inliers (1 % allowed)
+        assert!(rel < 0.01, "{name}: {} inliers vs {inl}", p.inliers.len());
+        for k in 0..4 {
+            assert!((p.coefficients[k] - coef[k]).abs() < 1e-4, "{name}: {:?} vs {coef:?}", p.coefficients);
+        }
         let obj = io_pcd::read_pcd(d.join("reference").join(name).join("scene_objects.pcd")).unwrap();
         let cl = cluster::euclidean_clusters(&obj.points, &cluster::ClusterParams::default()).unwrap();
         assert_eq!(cl.iter().map(Vec::len).collect::<Vec<_>>(), sizes, "{name}");

@@ -1,0 +1,278 @@
+//! Functions over `pointcloud` (the private `_pc_*` layer under `manualbot.perception`).
+//!
+//! Points cross as C-contiguous `(N, 3)` float32 arrays borrowed without copying; results are
+//! returned as new numpy arrays that take ownership of the Rust buffers. Every long call runs
+//! with the GIL released.
+
+use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use pointcloud::{Point, PointCloud, cluster, crh, depth, icp, io_pcd, io_ply, normals, pipeline, ransac, vfh, voxel};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList};
+
+use crate::errors::{ResultExt, invalid_input};
+
+fn points_of<'a>(name: &str, a: &'a PyReadonlyArray2<'_, f32>) -> PyResult<&'a [Point]> {
+    let shape = a.shape();
+    if shape[1] != 3 {
+        return Err(invalid_input(format!("{name} must have shape (N, 3), got ({}, {})", shape[0], shape[1])));
+    }
+    let s = a.as_slice().map_err(|_| invalid_input(format!("{name} must be C-contiguous")))?;
+    Ok(s.as_chunks::<3>().0)
+}
+
+fn points_array<'py>(py: Python<'py>, v: Vec<Point>) -> PyResult<Bound<'py, PyArray2<f32>>> {
+    let n = v.len();
+    PyArray1::from_vec(py, v.into_flattened()).reshape([n, 3])
+}
+
+fn u32_array(py: Python<'_>, v: Vec<u32>) -> Bound<'_, PyArray1<i64>> {
+    PyArray1::from_vec(py, v.into_iter().map(i64::from).collect())
+}
+
+fn cloud_dict<'py>(py: Python<'py>, c: PointCloud) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("width", c.width)?;
+    d.set_item("height", c.height)?;
+    d.set_item("viewpoint", c.viewpoint.to_vec())?;
+    d.set_item("points", points_array(py, c.points)?)?;
+    if let Some(v) = c.rgba {
+        d.set_item("rgba", PyArray1::from_vec(py, v))?;
+    }
+    if let Some(v) = c.normals {
+        d.set_item("normals", points_array(py, v)?)?;
+    }
+    if let Some(v) = c.curvature {
+        d.set_item("curvature", PyArray1::from_vec(py, v))?;
+    }
+    if let Some(v) = c.labels {
+        d.set_item("labels", PyArray1::from_vec(py, v))?;
+    }
+    Ok(d)
+}
+
+#[pyfunction]
+fn _pc_read(py: Python<'_>, path: std::path::PathBuf, ply: bool) -> PyResult<Bound<'_, PyDict>> {
+    let c = py.detach(|| if ply { io_ply::read_ply(&path) } else { io_pcd::read_pcd(&path) }).py_err()?;
+    cloud_dict(py, c)
+}
+
+#[pyfunction]
+#[pyo3(signature = (path, points, rgba, normals, curvature, labels, width, height, viewpoint, data, ply))]
+#[allow(clippy::too_many_arguments)]
+fn _pc_write(
+    py: Python<'_>,
+    path: std::path::PathBuf,
+    points: PyReadonlyArray2<'_, f32>,
+    rgba: Option<PyReadonlyArray1<'_, u32>>,
+    normals: Option<PyReadonlyArray2<'_, f32>>,
+    curvature: Option<PyReadonlyArray1<'_, f32>>,
+    labels: Option<PyReadonlyArray1<'_, u32>>,
+    width: usize,
+    height: usize,
+    viewpoint: [f64; 7],
+    data: &str,
+    ply: bool,
+) -> PyResult<()> {
+    let vec1 = |a: &Option<PyReadonlyArray1<'_, u32>>| a.as_ref().map(|a| a.as_array().to_vec());
+    let cloud = PointCloud {
+        points: points_of("points", &points)?.to_vec(),
+        rgba: vec1(&rgba),
+        normals: match &normals { Some(n) => Some(points_of("normals", n)?.to_vec()), None => None },
+        curvature: curvature.as_ref().map(|a| a.as_array().to_vec()),
+        labels: vec1(&labels),
+        width,
+        height,
+        viewpoint,
+    };
+    if ply {
+        let f = io_ply::PlyFormat::parse(data).py_err()?;
+        py.detach(|| io_ply::write_ply(&path, &cloud, f)).py_err()
+    } else {
+        let f = io_pcd::PcdData::parse(data).py_err()?;
+        py.detach(|| io_pcd::write_pcd(&path, &cloud, f)).py_err()
+    }
+}
+
+#[pyfunction]
+fn _pc_from_depth<'py>(py: Python<'py>, depth: PyReadonlyArray2<'py, f32>, fx: f64, fy: f64, cx: f64, cy: f64, depth_scale: f64) -> PyResult<Bound<'py, PyArray2<f32>>> {
+    let shape = depth.shape();
+    let (h, w) = (shape[0], shape[1]);
+    let s = depth.as_slice().map_err(|_| invalid_input("depth must be C-contiguous"))?;
+    let k = depth::Intrinsics { fx, fy, cx, cy };
+    let c = py.detach(|| depth::from_depth(s, w, h, &k, depth_scale)).py_err()?;
+    points_array(py, c.points)
+}
+
+#[pyfunction]
+fn _pc_voxel<'py>(py: Python<'py>, points: PyReadonlyArray2<'py, f32>, voxel_size: f64) -> PyResult<(Bound<'py, PyArray2<f32>>, Bound<'py, PyArray1<i64>>)> {
+    let p = points_of("points", &points)?;
+    let r = py.detach(|| voxel::voxel_down_sample_with_map(p, voxel_size)).py_err()?;
+    let inv: Vec<i64> = r.point_to_voxel.iter().map(|&v| if v == u32::MAX { -1 } else { i64::from(v) }).collect();
+    Ok((points_array(py, r.points)?, PyArray1::from_vec(py, inv)))
+}
+
+#[pyfunction]
+fn _pc_segment_plane<'py>(py: Python<'py>, points: PyReadonlyArray2<'py, f32>, distance_threshold: f64, max_iterations: usize, probability: f64, seed: u64, refine: bool) -> PyResult<(Option<[f64; 4]>, Bound<'py, PyArray1<i64>>)> {
+    let p = points_of("points", &points)?;
+    let params = ransac::PlaneParams { distance_threshold, max_iterations, probability, seed, refine };
+    let r = py.detach(|| ransac::segment_plane(p, &params)).py_err()?;
+    Ok(match r {
+        Some(pl) => (Some(pl.coefficients), u32_array(py, pl.inliers)),
+        None => (None, u32_array(py, Vec::new())),
+    })
+}
+
+#[pyfunction]
+fn _pc_clusters<'py>(py: Python<'py>, points: PyReadonlyArray2<'py, f32>, tolerance: f64, min_size: usize, max_size: usize) -> PyResult<Bound<'py, PyList>> {
+    let p = points_of("points", &points)?;
+    let params = cluster::ClusterParams { tolerance, min_size, max_size };
+    let r = py.detach(|| cluster::euclidean_clusters(p, &params)).py_err()?;
+    PyList::new(py, r.into_iter().map(|c| u32_array(py, c)))
+}
+
+#[pyfunction]
+#[pyo3(signature = (points, radius, k, viewpoint, parallel, surface=None))]
+fn _pc_normals<'py>(py: Python<'py>, points: PyReadonlyArray2<'py, f32>, radius: Option<f64>, k: Option<usize>, viewpoint: [f32; 3], parallel: bool, surface: Option<PyReadonlyArray2<'py, f32>>) -> PyResult<(Bound<'py, PyArray2<f32>>, Bound<'py, PyArray1<f32>>)> {
+    let p = points_of("points", &points)?;
+    let s = match &surface { Some(s) => points_of("surface", s)?, None => p };
+    let nb = match (radius, k) {
+        (Some(r), None) => normals::Neighbourhood::Radius(r),
+        (None, Some(k)) => normals::Neighbourhood::Knn(k),
+        (Some(r), Some(k)) => normals::Neighbourhood::Hybrid(r, k),
+        (None, None) => return Err(crate::errors::manualbot_error("InvalidParameter", "give radius, k, or both")),
+    };
+    let (n, c) = py.detach(|| normals::estimate_normals(p, s, nb, viewpoint, parallel)).py_err()?;
+    Ok((points_array(py, n)?, PyArray1::from_vec(py, c)))
+}
+
+#[pyfunction]
+fn _pc_vfh<'py>(py: Python<'py>, points: PyReadonlyArray2<'py, f32>, normals: PyReadonlyArray2<'py, f32>, size_component: bool, viewpoint: [f32; 3]) -> PyResult<Bound<'py, PyArray1<f32>>> {
+    let p = points_of("points", &points)?;
+    let n = points_of("normals", &normals)?;
+    let h = py.detach(|| vfh::vfh(p, n, &vfh::VfhParams { size_component, viewpoint })).py_err()?;
+    Ok(PyArray1::from_vec(py, h.to_vec()))
+}
+
+#[pyfunction]
+fn _pc_crh<'py>(py: Python<'py>, points: PyReadonlyArray2<'py, f32>, normals: PyReadonlyArray2<'py, f32>, centroid: Option<[f64; 3]>) -> PyResult<Bound<'py, PyArray1<f32>>> {
+    let p = points_of("points", &points)?;
+    let n = points_of("normals", &normals)?;
+    let h = py.detach(|| crh::crh(p, n, centroid)).py_err()?;
+    Ok(PyArray1::from_vec(py, h.to_vec()))
+}
+
+#[pyfunction]
+#[pyo3(signature = (source, target, target_normals, init, max_correspondence_distance, point_to_plane, max_iterations, transformation_epsilon, relative_rmse))]
+#[allow(clippy::too_many_arguments)]
+fn _pc_icp<'py>(
+    py: Python<'py>,
+    source: PyReadonlyArray2<'py, f32>,
+    target: PyReadonlyArray2<'py, f32>,
+    target_normals: Option<PyReadonlyArray2<'py, f32>>,
+    init: Option<[[f64; 4]; 4]>,
+    max_correspondence_distance: f64,
+    point_to_plane: bool,
+    max_iterations: usize,
+    transformation_epsilon: f64,
+    relative_rmse: f64,
+) -> PyResult<Bound<'py, PyDict>> {
+    let s = points_of("source", &source)?;
+    let t = points_of("target", &target)?;
+    let tn = match &target_normals { Some(n) => Some(points_of("target_normals", n)?), None => None };
+    let params = icp::IcpParams {
+        max_correspondence_distance,
+        method: if point_to_plane { icp::IcpMethod::PointToPlane } else { icp::IcpMethod::PointToPoint },
+        max_iterations,
+        transformation_epsilon,
+        relative_rmse,
+    };
+    let r = py.detach(|| icp::icp(s, t, tn, init, &params)).py_err()?;
+    let d = PyDict::new(py);
+    d.set_item("transform", r.transform.to_vec())?;
+    d.set_item("fitness", r.fitness)?;
+    d.set_item("inlier_rmse", r.inlier_rmse)?;
+    d.set_item("iterations", r.iterations)?;
+    d.set_item("converged", r.converged)?;
+    Ok(d)
+}
+
+#[pyfunction]
+#[pyo3(signature = (points, voxel_size, plane_threshold, plane_max_iterations, seed, cluster_tolerance, min_cluster_size, max_cluster_size, normal_radius, viewpoint, vfh_size_component, parallel))]
+#[allow(clippy::too_many_arguments)]
+fn _pc_segment_objects<'py>(
+    py: Python<'py>,
+    points: PyReadonlyArray2<'py, f32>,
+    voxel_size: f64,
+    plane_threshold: f64,
+    plane_max_iterations: usize,
+    seed: u64,
+    cluster_tolerance: f64,
+    min_cluster_size: usize,
+    max_cluster_size: usize,
+    normal_radius: f64,
+    viewpoint: [f32; 3],
+    vfh_size_component: bool,
+    parallel: bool,
+) -> PyResult<Bound<'py, PyDict>> {
+    let p = points_of("points", &points)?;
+    let params = pipeline::SegmentParams {
+        voxel_size,
+        plane_threshold,
+        plane_max_iterations,
+        seed,
+        cluster_tolerance,
+        min_cluster_size,
+        max_cluster_size,
+        normal_radius,
+        viewpoint,
+        vfh_size_component,
+        parallel,
+    };
+    let f = py.detach(|| pipeline::segment_objects(p, &params)).py_err()?;
+    let d = PyDict::new(py);
+    d.set_item("plane", f.plane.map(|c| c.to_vec()))?;
+    d.set_item("plane_inliers", f.plane_inliers)?;
+    d.set_item("voxels", f.voxels)?;
+    d.set_item("timings", f.timings.to_vec())?;
+    let clusters = PyList::empty(py);
+    for c in f.clusters {
+        let cd = PyDict::new(py);
+        cd.set_item("points", points_array(py, c.points)?)?;
+        cd.set_item("normals", points_array(py, c.normals)?)?;
+        cd.set_item("curvature", PyArray1::from_vec(py, c.curvature))?;
+        cd.set_item("centroid", c.centroid.to_vec())?;
+        cd.set_item("bbox_min", c.bbox_min.to_vec())?;
+        cd.set_item("bbox_max", c.bbox_max.to_vec())?;
+        cd.set_item("vfh", PyArray1::from_vec(py, c.vfh.to_vec()))?;
+        cd.set_item("crh", PyArray1::from_vec(py, c.crh.to_vec()))?;
+        cd.set_item("indices", u32_array(py, c.indices))?;
+        clusters.append(cd)?;
+    }
+    d.set_item("clusters", clusters)?;
+    Ok(d)
+}
+
+#[pyfunction]
+fn _pc_chi_squared(a: PyReadonlyArray1<'_, f32>, b: PyReadonlyArray1<'_, f32>) -> PyResult<f64> {
+    let (a, b) = (a.as_array(), b.as_array());
+    if a.len() != b.len() {
+        return Err(invalid_input(format!("histograms have {} and {} bins", a.len(), b.len())));
+    }
+    Ok(vfh::chi_squared(&a.to_vec(), &b.to_vec()))
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(_pc_read, m)?)?;
+    m.add_function(wrap_pyfunction!(_pc_write, m)?)?;
+    m.add_function(wrap_pyfunction!(_pc_from_depth, m)?)?;
+    m.add_function(wrap_pyfunction!(_pc_voxel, m)?)?;
+    m.add_function(wrap_pyfunction!(_pc_segment_plane, m)?)?;
+    m.add_function(wrap_pyfunction!(_pc_clusters, m)?)?;
+    m.add_function(wrap_pyfunction!(_pc_normals, m)?)?;
+    m.add_function(wrap_pyfunction!(_pc_vfh, m)?)?;
+    m.add_function(wrap_pyfunction!(_pc_crh, m)?)?;
+    m.add_function(wrap_pyfunction!(_pc_icp, m)?)?;
+    m.add_function(wrap_pyfunction!(_pc_segment_objects, m)?)?;
+    m.add_function(wrap_pyfunction!(_pc_chi_squared, m)?)?;
+    Ok(())
+}

@@ -1,0 +1,293 @@
+"""Point-cloud processing stages (PCL 1.13 semantics), each a function over ``(N, 3)`` arrays.
+
+All lengths are metres. Every function accepts a :class:`PointCloud` or any ``(N, 3)`` array
+(float32 is used as is, other dtypes are converted once); NaN/inf points are skipped. Long calls
+run in Rust with the GIL released; ``parallel=False`` keeps a call on one thread.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from manualbot import _core
+from manualbot.errors import InvalidParameter
+
+from .cloud import PointCloud, as_points
+
+__all__ = [
+    "voxel_down_sample", "segment_plane", "euclidean_clusters", "estimate_normals", "vfh", "crh",
+    "chi_squared", "icp", "IcpResult", "Cluster", "Frame", "segment_frame", "segment_objects",
+]
+
+_MAX_SIZE = 2**63 - 1
+
+
+def voxel_down_sample(points: PointCloud | np.ndarray, voxel_size: float, return_inverse: bool = False):
+    """One centroid per occupied voxel of edge ``voxel_size`` metres (PCL ``VoxelGrid``).
+
+    Voxel indices use PCL's float32 ``floor(x * (1/leaf))`` with the grid at the origin, so the
+    count equals PCL's. Voxels come in PCL's order (x fastest, then y, then z).
+
+    Returns:
+        ``(M, 3)`` float32 centroids; with ``return_inverse`` also ``(N,)`` int64: the voxel of
+        every input point (-1 for non-finite points).
+    """
+    pts, inverse = _core._pc_voxel(as_points(points), float(voxel_size))
+    return (pts, inverse) if return_inverse else pts
+
+
+def segment_plane(
+    points: PointCloud | np.ndarray,
+    distance_threshold: float,
+    max_iterations: int = 1000,
+    seed: int = 0,
+    probability: float = 0.99,
+    refine: bool = True,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The dominant plane by RANSAC (PCL ``SACSegmentation``, ``SACMODEL_PLANE``).
+
+    Deterministic for a given ``seed``. With ``refine`` the plane is re-fitted to its inliers by
+    least squares and the inliers re-selected (PCL ``setOptimizeCoefficients(true)``).
+
+    Returns:
+        ``coefficients`` ``(4,)`` float64 ``[a, b, c, d]`` of ``a x + b y + c z + d = 0`` with a unit
+        normal oriented towards the origin's side (``d >= 0``), and ``inlier_indices`` int64
+        ascending. With no plane to find (fewer than 3 points): NaN coefficients, no indices.
+    """
+    coef, inl = _core._pc_segment_plane(
+        as_points(points), float(distance_threshold), int(max_iterations), float(probability), int(seed), bool(refine)
+    )
+    c = np.full(4, np.nan) if coef is None else np.asarray(coef, dtype=np.float64)
+    return c, inl
+
+
+def euclidean_clusters(
+    points: PointCloud | np.ndarray, tolerance: float, min_size: int = 100, max_size: int | None = None
+) -> list[np.ndarray]:
+    """Euclidean clusters (PCL ``EuclideanClusterExtraction``): index arrays, largest first.
+
+    Points closer than ``tolerance`` metres are connected; clusters of ``min_size`` to
+    ``max_size`` points are returned, each index array ascending.
+    """
+    if min_size < 0 or (max_size is not None and max_size < 0):
+        raise InvalidParameter("min_size and max_size must be >= 0")
+    return list(_core._pc_clusters(as_points(points), float(tolerance), int(min_size), _MAX_SIZE if max_size is None else int(max_size)))
+
+
+def estimate_normals(
+    points: PointCloud | np.ndarray,
+    radius: float | None = None,
+    k: int | None = None,
+    viewpoint: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    surface: PointCloud | np.ndarray | None = None,
+    parallel: bool = True,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Normals by PCA of each point's neighbourhood (PCL ``NormalEstimation``).
+
+    Args:
+        radius: neighbours closer than this, metres; ``k``: the k nearest; both: the k nearest
+            within the radius. One of them is required.
+        viewpoint: normals are flipped to face it, metres.
+        surface: where neighbours are searched (default: ``points``).
+
+    Returns:
+        ``(N, 3)`` float32 unit normals and ``(N,)`` float32 curvature ``λ0/(λ0+λ1+λ2)``; NaN for
+        points with fewer than 3 neighbours.
+    """
+    if radius is None and k is None:
+        raise InvalidParameter("estimate_normals needs radius, k, or both")
+    pts = as_points(points)
+    surf = None if surface is None else as_points(surface, "surface")
+    return _core._pc_normals(
+        pts, None if radius is None else float(radius), None if k is None else int(k),
+        [float(v) for v in viewpoint], bool(parallel), surf,
+    )
+
+
+def vfh(
+    points: PointCloud | np.ndarray,
+    normals: np.ndarray,
+    size_component: bool = False,
+    viewpoint: tuple[float, float, float] = (0.0, 0.0, 0.0),
+) -> np.ndarray:
+    """Viewpoint Feature Histogram, ``(308,)`` float32, PCL 1.13 layout and defaults.
+
+    Bins: f1 ``[0:45]``, f2 ``[45:90]``, f3 ``[90:135]``, size ``[135:180]`` (zero unless
+    ``size_component``, which fills it with normalized centroid distances), viewpoint
+    ``[180:308]``. Matches PCL's ``VFHEstimation`` to float rounding.
+    """
+    return _core._pc_vfh(as_points(points), as_points(normals, "normals"), bool(size_component), [float(v) for v in viewpoint])
+
+
+def crh(points: PointCloud | np.ndarray, normals: np.ndarray, centroid: np.ndarray | None = None) -> np.ndarray:
+    """Camera Roll Histogram, ``(90,)`` float32: the normalized real FFT of the 90-bin (4°)
+    histogram of normal directions about the view ray through ``centroid`` (default: mean)."""
+    c = None if centroid is None else [float(v) for v in np.asarray(centroid).reshape(3)]
+    return _core._pc_crh(as_points(points), as_points(normals, "normals"), c)
+
+
+def chi_squared(a: np.ndarray, b: np.ndarray) -> float:
+    """Chi-squared distance ``Σ (a-b)²/(a+b)`` between histograms (FLANN's VFH metric)."""
+    return float(_core._pc_chi_squared(np.ascontiguousarray(a, dtype=np.float32), np.ascontiguousarray(b, dtype=np.float32)))
+
+
+@dataclass(frozen=True)
+class IcpResult:
+    """Outcome of :func:`icp`.
+
+    Attributes:
+        transform: ``(4, 4)`` ``T_target_source`` (maps source points onto the target), metres.
+        fitness: fraction of source points with a correspondence at the end.
+        inlier_rmse: RMSE of those correspondences, metres.
+        iterations: iterations run.
+        converged: a convergence criterion was met before ``max_iterations``.
+    """
+
+    transform: np.ndarray
+    fitness: float
+    inlier_rmse: float
+    iterations: int
+    converged: bool
+
+
+def icp(
+    source: PointCloud | np.ndarray,
+    target: PointCloud | np.ndarray,
+    max_correspondence_distance: float,
+    method: Literal["point_to_plane", "point_to_point"] = "point_to_plane",
+    max_iterations: int = 50,
+    init: np.ndarray | None = None,
+    target_normals: np.ndarray | None = None,
+    transformation_epsilon: float = 1e-8,
+    relative_rmse: float = 1e-7,
+) -> IcpResult:
+    """Iterative Closest Point aligning ``source`` onto ``target``.
+
+    Point-to-plane uses ``target_normals`` (or the target cloud's normals, or 30-NN normals it
+    estimates). Stops when the increment is below ``transformation_epsilon`` (rad and m) or the
+    inlier RMSE changes by less than ``relative_rmse`` (relative).
+    """
+    if method not in ("point_to_plane", "point_to_point"):
+        raise InvalidParameter(f"method must be 'point_to_plane' or 'point_to_point', got {method!r}")
+    if target_normals is None and isinstance(target, PointCloud) and target.normals is not None:
+        target_normals = target.normals
+    init_l = None if init is None else np.asarray(init, dtype=np.float64).reshape(4, 4).tolist()
+    d = _core._pc_icp(
+        as_points(source, "source"), as_points(target, "target"),
+        None if target_normals is None else as_points(target_normals, "target_normals"), init_l,
+        float(max_correspondence_distance), method == "point_to_plane", int(max_iterations),
+        float(transformation_epsilon), float(relative_rmse),
+    )
+    return IcpResult(np.asarray(d["transform"]), d["fitness"], d["inlier_rmse"], d["iterations"], d["converged"])
+
+
+@dataclass
+class Cluster:
+    """One object found by :func:`segment_objects`.
+
+    Attributes:
+        points: ``(M, 3)`` float32 voxel centroids of the object, metres.
+        normals: ``(M, 3)`` float32 normals (radius search inside the cluster, facing the sensor).
+        curvature: ``(M,)`` float32.
+        centroid: ``(3,)`` mean of ``points``, metres.
+        bbox_min, bbox_max: ``(3,)`` axis-aligned bounding box, metres.
+        vfh: ``(308,)`` Viewpoint Feature Histogram.
+        crh: ``(90,)`` Camera Roll Histogram.
+        indices: int64 indices of the *input* points in this object (for an organized frame:
+            pixel ``v * width + u``).
+    """
+
+    points: np.ndarray
+    normals: np.ndarray
+    curvature: np.ndarray
+    centroid: np.ndarray
+    bbox_min: np.ndarray
+    bbox_max: np.ndarray
+    vfh: np.ndarray
+    crh: np.ndarray
+    indices: np.ndarray
+
+    def summary(self) -> dict:
+        """JSON-ready summary (sizes, centroid, box; no arrays of points)."""
+        return {
+            "points": int(len(self.points)),
+            "input_points": int(len(self.indices)),
+            "centroid": [round(float(v), 6) for v in self.centroid],
+            "bbox_min": [round(float(v), 6) for v in self.bbox_min],
+            "bbox_max": [round(float(v), 6) for v in self.bbox_max],
+            "vfh_sum": round(float(self.vfh.sum()), 4),
+        }
+
+
+@dataclass
+class Frame:
+    """Everything :func:`segment_frame` found in one frame.
+
+    Attributes:
+        clusters: objects, largest first.
+        plane: ``(4,)`` support plane ``[a, b, c, d]`` (NaN when none).
+        plane_inliers: voxels on the plane.
+        voxels: voxels after downsampling.
+        timings: seconds per stage: ``voxel``, ``plane``, ``cluster``, ``features``.
+    """
+
+    clusters: list[Cluster]
+    plane: np.ndarray
+    plane_inliers: int
+    voxels: int
+    timings: dict[str, float] = field(default_factory=dict)
+
+
+def segment_frame(
+    cloud: PointCloud | np.ndarray,
+    voxel_size: float = 0.005,
+    plane_threshold: float = 0.01,
+    cluster_tolerance: float = 0.02,
+    min_cluster_size: int = 100,
+    max_cluster_size: int | None = None,
+    normal_radius: float = 0.03,
+    viewpoint: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    plane_max_iterations: int = 1000,
+    seed: int = 0,
+    vfh_size_component: bool = False,
+    parallel: bool = True,
+) -> Frame:
+    """Voxel grid → RANSAC support plane → Euclidean clusters → per-cluster normals, VFH, CRH.
+
+    The same stages as :func:`voxel_down_sample`, :func:`segment_plane`,
+    :func:`euclidean_clusters`, :func:`estimate_normals`, :func:`vfh` and :func:`crh` (thesis
+    ch. 4, PCL reference parameters by default). ``min_cluster_size`` counts voxels.
+    """
+    d = _core._pc_segment_objects(
+        as_points(cloud), float(voxel_size), float(plane_threshold), int(plane_max_iterations), int(seed),
+        float(cluster_tolerance), int(min_cluster_size), _MAX_SIZE if max_cluster_size is None else int(max_cluster_size),
+        float(normal_radius), [float(v) for v in viewpoint], bool(vfh_size_component), bool(parallel),
+    )
+    clusters = [
+        Cluster(
+            c["points"], c["normals"], c["curvature"], np.asarray(c["centroid"]), np.asarray(c["bbox_min"]),
+            np.asarray(c["bbox_max"]), c["vfh"], c["crh"], c["indices"],
+        )
+        for c in d["clusters"]
+    ]
+    plane = np.full(4, np.nan) if d["plane"] is None else np.asarray(d["plane"])
+    timings = dict(zip(("voxel", "plane", "cluster", "features"), d["timings"], strict=True))
+    return Frame(clusters, plane, int(d["plane_inliers"]), int(d["voxels"]), timings)
+
+
+def segment_objects(
+    cloud: PointCloud | np.ndarray,
+    voxel_size: float = 0.005,
+    plane_threshold: float = 0.01,
+    cluster_tolerance: float = 0.02,
+    min_cluster_size: int = 100,
+    **kwargs: object,
+) -> list[Cluster]:
+    """The objects on the support plane of a frame, largest first (see :func:`segment_frame`)."""
+    return segment_frame(
+        cloud, voxel_size=voxel_size, plane_threshold=plane_threshold, cluster_tolerance=cluster_tolerance,
+        min_cluster_size=min_cluster_size, **kwargs,  # type: ignore[arg-type]
+    ).clusters
