@@ -74,10 +74,7 @@ impl IntoPyErr for ik::Error {
     fn into_py_err(self) -> PyErr {
         use ik::Error as E;
         let class = match &self {
-            E::InvalidParameter(_) | E::NotApplicable(_) => "InvalidParameter",
-            E::InvalidInput(_) => "InvalidInput",
-            E::Unreachable(_) => "Unreachable",
-            E::UrdfFormat(_) => "FileFormatError",
+            E::InvalidParameter(_) => "InvalidParameter",
         };
         manualbot_error(class, self.to_string())
     }
