@@ -15,6 +15,7 @@ from manualbot.errors import ManualbotError
 COMMAND_MODULES: tuple[str, ...] = (
     "manualbot.commands.dmp",
     "manualbot.commands.instructions",
+    "manualbot.commands.ik",
 )
 
 

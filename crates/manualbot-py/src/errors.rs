@@ -74,7 +74,10 @@ impl IntoPyErr for ik::Error {
     fn into_py_err(self) -> PyErr {
         use ik::Error as E;
         let class = match &self {
-            E::InvalidParameter(_) => "InvalidParameter",
+            E::InvalidParameter(_) | E::NotApplicable(_) => "InvalidParameter",
+            E::InvalidInput(_) => "InvalidInput",
+            E::Unreachable(_) => "Unreachable",
+            E::UrdfFormat(_) => "FileFormatError",
         };
         manualbot_error(class, self.to_string())
     }
