@@ -16,6 +16,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "manualbot.commands.dmp",
     "manualbot.commands.instructions",
     "manualbot.commands.ik",
+    "manualbot.commands.perceive",
 )
 
 

@@ -1,0 +1,80 @@
+"""``manualbot perceive``: segment the objects of a point-cloud frame (PCD or PLY)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from manualbot.errors import InvalidInput
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "perceive",
+        help="segment a point-cloud frame: voxel grid, table plane, object clusters with VFH/CRH",
+        description="Run the perception pipeline (PCL semantics) on a PCD or PLY frame and list the objects.",
+    )
+    p.add_argument("cloud", type=Path, help="frame to segment (.pcd or .ply, metres, camera frame)")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.add_argument("--plot", type=Path, help="write a PNG of the clusters over the frame and their VFHs")
+    p.add_argument("--voxel-size", type=float, default=0.005, help="voxel edge, m (default 0.005)")
+    p.add_argument("--plane-threshold", type=float, default=0.01, help="table-plane inlier distance, m (default 0.01)")
+    p.add_argument("--cluster-tolerance", type=float, default=0.02, help="clustering gap, m (default 0.02)")
+    p.add_argument("--min-cluster-size", type=int, default=100, help="smallest object, voxels (default 100)")
+    p.add_argument("--normal-radius", type=float, default=0.03, help="normal-estimation radius, m (default 0.03)")
+    p.add_argument("--vfh", action="store_true", help="include the 308 VFH bins of each cluster in the JSON")
+    p.add_argument("--threads", choices=("all", "one"), default="all", help="parallel per-cluster work (default all)")
+    p.set_defaults(run=run_perceive)
+
+
+def run_perceive(args: argparse.Namespace) -> int:
+    from manualbot import perception as P
+
+    suffix = args.cloud.suffix.lower()
+    if suffix == ".pcd":
+        cloud = P.read_pcd(args.cloud)
+    elif suffix == ".ply":
+        cloud = P.read_ply(args.cloud)
+    else:
+        raise InvalidInput(f"{args.cloud}: expected a .pcd or .ply file")
+    frame = P.segment_frame(
+        cloud, voxel_size=args.voxel_size, plane_threshold=args.plane_threshold,
+        cluster_tolerance=args.cluster_tolerance, min_cluster_size=args.min_cluster_size,
+        normal_radius=args.normal_radius, parallel=args.threads == "all",
+    )
+    if args.plot is not None:
+        from manualbot.perception.plots import plot_frame
+
+        plot_frame(cloud, frame.clusters, path=args.plot)
+    if args.json:
+        out = {
+            "file": str(args.cloud),
+            "points": len(cloud),
+            "finite_points": int(cloud.finite_mask.sum()),
+            "voxels": frame.voxels,
+            "plane": None if np.isnan(frame.plane).any() else [round(float(v), 9) for v in frame.plane],
+            "plane_inliers": frame.plane_inliers,
+            "timings_ms": {k: round(v * 1e3, 3) for k, v in frame.timings.items()},
+            "clusters": [
+                {**c.summary(), **({"vfh": [float(v) for v in c.vfh]} if args.vfh else {})} for c in frame.clusters
+            ],
+        }
+        print(json.dumps(out))
+        return 0
+    print(f"{args.cloud}: {len(cloud)} points, {frame.voxels} voxels, plane inliers {frame.plane_inliers}")
+    if not np.isnan(frame.plane).any():
+        a, b, c, d = frame.plane
+        print(f"plane: {a:+.5f} x {b:+.5f} y {c:+.5f} z {d:+.5f} = 0")
+    print(f"{'cluster':>7} {'points':>7} {'centroid x, y, z [m]':>28} {'size x, y, z [m]':>24}")
+    for k, c in enumerate(frame.clusters):
+        size = c.bbox_max - c.bbox_min
+        print(f"{k:>7} {len(c.points):>7} {c.centroid[0]:>9.4f} {c.centroid[1]:>9.4f} {c.centroid[2]:>9.4f}"
+              f" {size[0]:>7.3f} {size[1]:>7.3f} {size[2]:>7.3f}")
+    t = frame.timings
+    print("time: " + ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in t.items()))
+    if args.plot is not None:
+        print(f"plot: {args.plot}")
+    return 0
