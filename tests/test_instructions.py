@@ -281,3 +281,12 @@ def test_extract_file_and_parameters(ex: Extractor, tmp_path: Path) -> None:
         Extractor(batch_size=0)
     with pytest.raises(InvalidParameter):
         Extractor(model="")
+
+
+def test_bracketed_labels_and_spans_include_closing_marks(ex: Extractor) -> None:
+    text = "Press [START] and hold <Menu> for 3 seconds.\nPlug the cooker in and press [COOK]."
+    tp = ex.extract(text)
+    assert tp.pairs() == [("press", ["START"], False), ("hold", ["Menu"], False),
+                          ("plug in", ["cooker"], False), ("press", ["COOK"], False)]
+    assert [text[s.span[0]:s.span[1]] for s in tp.steps] == [
+        "Press [START]", "hold <Menu>", "Plug the cooker in", "press [COOK]"]

@@ -162,3 +162,12 @@ def test_cli_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert "InvalidInput" in capsys.readouterr().err
     assert main(["extract", "builtin:nope"]) == 1
     assert "available" in capsys.readouterr().err
+
+
+def test_plug_in_an_appliance_and_hold_a_named_control(ex: Extractor) -> None:
+    sp = plan(ex.extract("Plug the cooker in. Press and hold START."))
+    plug = [s for s in sp.skills if s.action == "plug in"]
+    assert {s.target for s in plug} == {"plug"}
+    assert plug[-1].name == "ReleasingObject" and plug[-1].destination == "outlet"
+    hold = [s.name for s in sp.skills if s.action == "hold"]
+    assert hold == ["MovingToPos", "PressingButton"]

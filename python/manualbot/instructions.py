@@ -230,6 +230,8 @@ _QUOTED = re.compile(
     r"(?:(?<=^)|(?<=[\s(\[/]))(?P<q>['\"\u2018\u201c`])(?P<label>[^'\"\u2018\u2019\u201c\u201d`\n]{1,40}?)"
     r"(?P<c>['\"\u2019\u201d])(?=$|[\s.,;:!?)\]/-])"
 )
+# '[START]', '<Menu>': control labels in brackets, as many manuals print them
+_BRACKETED = re.compile(r"(?P<q>[\[<])(?P<label>[A-Za-z0-9][^\[\]<>\n]{0,39}?)(?P<c>[\]>])")
 _TERMINAL = (".", "!", "?", ":", ";")
 
 
@@ -240,6 +242,7 @@ class _Block:
     marker: str
     heading: str
     labels: list[tuple[int, int]]  # quoted-label spans in cleaned coordinates
+    closers: dict[int, int] = field(default_factory=dict)  # label end -> source end after its quote
 
     def to_source(self, i: int) -> int:
         if i < len(self.src):
@@ -285,13 +288,18 @@ class _BlockBuilder:
         # otherwise) and remember the label so the label component merges it into one token.
         labels: list[tuple[int, int]] = []
         keep = bytearray(b"\x01") * len(text)
-        for m in _QUOTED.finditer(text):
+        matches = sorted([*_QUOTED.finditer(text), *_BRACKETED.finditer(text)], key=lambda m: m.start())
+        last_end = -1
+        closers: dict[int, int] = {}
+        for m in matches:
             label = m.group("label")
-            if not label.strip() or label != label.strip():
+            if not label.strip() or label != label.strip() or m.start() < last_end:
                 continue
+            last_end = m.end()
             keep[m.start("q")] = 0
             keep[m.end("label")] = 0
             labels.append((m.start("label"), m.end("label")))
+            closers[m.end("label")] = self.src[m.end("label")] + 1
         if not labels:
             return _Block(text, self.src, self.marker, self.heading, [])
         new_index = array("q", [0]) * (len(text) + 1)
@@ -306,7 +314,8 @@ class _BlockBuilder:
                 n += 1
         new_index[len(text)] = n
         labels = [(new_index[a], new_index[b]) for a, b in labels]
-        return _Block("".join(out_chars), src, self.marker, self.heading, labels)
+        ends = {new_index[a]: e for a, e in closers.items()}
+        return _Block("".join(out_chars), src, self.marker, self.heading, labels, ends)
 
 
 def _split_blocks(text: str) -> list[_Block]:
@@ -380,8 +389,9 @@ def _split_blocks(text: str) -> list[_Block]:
                 out.append(b)
                 break
             labels = [(s0 - start, e0 - start) for s0, e0 in b.labels if s0 >= start and e0 <= end]
+            closers = {e0 - start: v for e0, v in b.closers.items() if start < e0 <= end}
             out.append(_Block(b.text[start:end], b.src[start:end], b.marker if start == 0 else "",
-                              b.heading, labels))
+                              b.heading, labels, closers))
             start = end
     return out
 
@@ -633,6 +643,11 @@ class _Parsed:
     def src(self, char: int) -> int:
         return self.block.to_source(char)
 
+    def src_end(self, char_end: int) -> int:
+        """Source offset just past doc char ``char_end - 1`` (past a label's closing quote)."""
+        closer = self.block.closers.get(char_end)
+        return closer if closer is not None else self.block.to_source(char_end - 1) + 1
+
 
 class _Chunk:
     __slots__ = ("tokens", "words", "head", "end")
@@ -665,6 +680,8 @@ def _chunk_at(doc: Any, i: int, limit: int, stops: set[int]) -> _Chunk | None:
                 u.tag_ in ("CD", "DT", "PDT", "PRP$") or (u.tag_ in ("JJ", "JJS") and not _noun_modifier_adjective(u))):
             break  # 'rinse the rice two or three times', 'press PULSE several times'
 
+        if u.tag_ == "VBG" and toks and j + 1 < limit and doc[j + 1].tag_ in ("DT", "PRP$", "PRP", "CD"):
+            break  # 'measure the rice using the cup': a participle adjunct with its own object
         if _np_internal(u):
             toks.append(u)
             j += 1
@@ -842,7 +859,7 @@ def _imperative_verbs(p: _Parsed) -> list[Any]:
                 out.append(t)
                 continue
             # A base-form verb coordinated with a finite one ('until it clicks and plug in').
-            if t.dep_ == "conj" and t.head.tag_ in ("VBZ", "VBD", "VBN", "VBG", "VBP") and \
+            if t.dep_ == "conj" and t.head.tag_ in ("VBZ", "VBD", "VBN", "VBG", "VBP", "IN", "RP", "RB") and \
                     _clause_initial(t, sent, skip, True):
                 out.append(t)
             continue
@@ -1132,7 +1149,7 @@ def _steps_of(p: _Parsed, sentence_index: int) -> list[Step]:
                 object=[w.text for w in words],
                 negated=cl.negated,
                 sentence_index=sentence_index,
-                span=(p.src(start), p.src(end - 1) + 1),
+                span=(p.src(start), p.src_end(end)),
                 destination=dest,
             ))
     return steps

@@ -301,11 +301,14 @@ class _Planner:
             else:
                 self.unmapped.append(Unmapped(k, a, [], f"'{a}' needs an object"))
                 return
-        if family == "place" and a.startswith("plug") and (head in _OUTLETS or not step.object):
-            dest, target = target, "plug"
+        if family == "place" and a.startswith("plug") and target != "plug":
+            # 'plug into the outlet' names where the plug goes; 'plug the cooker in' whose plug.
+            dest = target if (head in _OUTLETS or not step.object) else (dest or "outlet")
+            target = "plug"
         if family in ("press", "rotate") and head in _ROTARY:
             family = "rotate"
-        if family == "pick" and a == "hold" and (head in _CONTROLS or step.object and step.object[-1] in _CONTROLS):
+        named_control = len(step.object) == 1 and step.object[0][:1].isupper()  # 'hold START'
+        if family == "pick" and a == "hold" and (head in _CONTROLS or named_control):
             family = "press"  # 'press and hold the START button'
         if family == "release" and self.holding != target and (head in _CONTROLS):
             family = "press_release"
