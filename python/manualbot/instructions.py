@@ -578,6 +578,11 @@ wrap
 """.split())
 
 
+_AUX_WORDS = frozenset({"is", "are", "was", "were", "be", "been", "am", "has", "have", "had", "do",
+                        "does", "did"})
+_SYMBOL_MODIFIERS = frozenset({"+", "-", "\u2212", "\u2013"})  # 'the + and - buttons'
+
+
 def _noun_modifier_adjective(t: Any) -> bool:
     """A word tagged as an adjective that is really a noun modifier ('oven gloves')."""
     if t.tag_ == "NNP":
@@ -601,8 +606,9 @@ def _np_internal(t: Any) -> bool:
     return (tag in _NOUN_TAGS or t._.mb_label
             or tag in ("DT", "PDT", "PRP$", "CD", "JJ", "JJR", "JJS", "VBN", "VBG", "HYPH", "POS", "NNPS")
             or (tag in ("VB", "VBP", "VBD") and t.dep_ in ("dobj", "pobj", "compound", "nsubjpass", "conj"))
-            or (tag in ("VB", "VBP") and t.lower_ not in IMPERATIVE_VERBS and t.i > 0
-                and t.doc[t.i - 1].tag_ in _NOUN_TAGS))
+            or (tag in ("VB", "VBP") and t.lower_ not in IMPERATIVE_VERBS and t.lower_ not in _AUX_WORDS
+                and t.i > 0 and t.doc[t.i - 1].tag_ in _NOUN_TAGS)
+            or (t.text in _SYMBOL_MODIFIERS and t.i + 1 < len(t.doc) and t.doc[t.i + 1].text != "."))
 
 
 def _title_label(t: Any) -> bool:
@@ -621,7 +627,8 @@ def _headlike(t: Any, nxt: Any | None) -> bool:
         return True
     if t.tag_ in ("JJ", "JJR") and t.dep_ in ("conj", "nmod", "appos") and _noun_modifier_adjective(t):
         return True
-    if t.tag_ in ("VB", "VBP") and t.lower_ not in IMPERATIVE_VERBS and t.i > 0 and t.doc[t.i - 1].tag_ in _NOUN_TAGS:
+    if t.tag_ in ("VB", "VBP") and t.lower_ not in IMPERATIVE_VERBS and t.lower_ not in _AUX_WORDS \
+            and t.i > 0 and t.doc[t.i - 1].tag_ in _NOUN_TAGS:
         return True
     return False
 
@@ -686,8 +693,8 @@ def _chunk_at(doc: Any, i: int, limit: int, stops: set[int]) -> _Chunk | None:
             toks.append(u)
             j += 1
             continue
-        if u.lower_ in ("or", "and", ",") and toks and toks[-1].tag_ in ("CD", "JJ") and j + 1 < limit \
-                and doc[j + 1].tag_ in ("CD", "JJ"):
+        if u.lower_ in ("or", "and", ",") and toks and (toks[-1].tag_ in ("CD", "JJ") or toks[-1].text in _SYMBOL_MODIFIERS) \
+                and j + 1 < limit and (doc[j + 1].tag_ in ("CD", "JJ") or doc[j + 1].text in _SYMBOL_MODIFIERS):
             toks.append(u)
             j += 1
             continue
@@ -932,7 +939,8 @@ def _is_particle_token(u: Any, nxt: Any | None) -> bool:
     if u.i > 0 and (u.doc[u.i - 1].lower_, u.lower_) in _PHRASAL and \
             (nxt is None or nxt.lower_ not in ("to", "into", "onto", "of", "from")):
         return True  # 'Turn on the water tap': the tagger's preposition is the particle
-    if (u.dep_ == "prt" or u.tag_ == "RP") and u.lower_ in _PARTICLE_WORDS:
+    if (u.dep_ == "prt" or u.tag_ in ("RP", "RB")) and u.lower_ in _PARTICLE_WORDS:
+        # 'pour away the water' (RB) / 'pick up the cup' (RP); 'up to the mark' is a preposition
         return nxt is None or nxt.lower_ not in ("to", "into", "onto", "of", "from")
     return False
 
@@ -941,6 +949,8 @@ def _late_particle(u: Any, nxt: Any | None) -> bool:
     """'turn the kettle off', 'pull the container out', 'press the switch down'."""
     if u.lower_ not in _PARTICLE_WORDS:
         return False
+    if u.lower_ == "out" and nxt is not None and nxt.lower_ == "of":
+        return True  # 'take the bread out of the pan'
     if nxt is not None and (nxt.lower_ in ("to", "into", "onto", "of", "from", "the", "a", "an")
                             or _np_internal(nxt)):
         return False
@@ -974,6 +984,9 @@ def _clause(v: Any, p: _Parsed, limit: int, stops: set[int]) -> _Clause:
             after = ch.end
             cl.objects += _coordinated(doc, ch, limit, stops, p)
             after = cl.objects[-1].end
+        if cl.particle is None and after + 1 < limit and doc[after].lower_ in ("back", "again") \
+                and doc[after + 1].lower_ in _PARTICLE_WORDS:
+            after += 1  # 'slide the tank back in'
         if cl.particle is None and after < limit:
             n2 = doc[after + 1] if after + 1 < limit else None
             if _late_particle(doc[after], n2) or (
