@@ -17,6 +17,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "manualbot.commands.instructions",
     "manualbot.commands.ik",
     "manualbot.commands.perceive",
+    "manualbot.commands.execute",
 )
 
 

@@ -230,10 +230,14 @@ class SimWorld:
         if key not in self._renderers:
             try:
                 self._renderers[key] = mujoco.Renderer(self.model, height, width)
-            except Exception as err:  # no GL context: EGL/OSMesa missing
+            except Exception as err:  # no GL context: EGL/OSMesa missing, or chosen too late
+                from mujoco.rendering.classic import gl_context
+
+                chosen = getattr(gl_context, "_MUJOCO_GL", "?") or "glfw (default)"
                 raise ModelNotFound(
-                    f"MuJoCo cannot render offscreen (MUJOCO_GL={__import__('os').environ.get('MUJOCO_GL')}): {err}; "
-                    "install libegl1 + libgl1-mesa-dri (or libosmesa6 with MUJOCO_GL=osmesa)"
+                    f"MuJoCo cannot render offscreen with back end {chosen!r}: {err}. Install libegl1 + "
+                    "libgl1-mesa-dri (or libosmesa6 and MUJOCO_GL=osmesa); if mujoco was imported before "
+                    "manualbot.sim, set MUJOCO_GL=egl in the environment"
                 ) from err
         return self._renderers[key]
 

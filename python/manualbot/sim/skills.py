@@ -95,7 +95,8 @@ class DmpMotion:
         yg = _dmp_goal(dmp, n_dims)
         s[:], g[:] = y0, yg  # keep non-position dims as demonstrated
         s[:3], g[:3] = start, goal
-        traj = dmp.rollout(start=s, goal=g, tau=float(duration), dt=float(dt))
+        # a 30 % tail lets the DMP settle on the goal (it converges asymptotically)
+        traj = dmp.rollout(start=s, goal=g, tau=float(duration), dt=float(dt), tail=0.3 * float(duration))
         y = np.asarray(traj.y, dtype=float)[:, :3]
         if len(y) < 2 or not np.all(np.isfinite(y)):
             return self.fallback.path(label, start, goal, duration, dt)
@@ -313,6 +314,7 @@ class GraspingObject:
     reach_duration: float = 2.5
     yaw_offsets_deg: tuple[float, ...] = (0.0, 15.0, -15.0, 30.0, -30.0, 45.0, -45.0)
     from_above: bool = True
+    reach: bool = True  # False: the hand is already at the pre-grasp pose (a MovingToPos did it)
 
     def _pregrasp_position(self, R: np.ndarray) -> np.ndarray:
         p = np.asarray(self.position, float)
@@ -351,10 +353,10 @@ class GraspingObject:
         a = R[:, 2]
         pre = pose(R, self._pregrasp_position(R))
         robot.set_gripper(robot.gripper_max, timeout=0.5)
-        steps = [
-            FollowingTrajectory(self.reach_label, pre, self.reach_duration, target=f"{self.target} pre-grasp"),
-            MovingToPos(pose(R, np.asarray(self.position, float)), 1.2, target=f"{self.target} approach"),
-        ]
+        steps: list[FollowingTrajectory | MovingToPos] = []
+        if self.reach:
+            steps.append(FollowingTrajectory(self.reach_label, pre, self.reach_duration, target=f"{self.target} pre-grasp"))
+        steps.append(MovingToPos(pose(R, np.asarray(self.position, float)), 1.2, target=f"{self.target} approach"))
         for s in steps:
             r = s.run(ctx)
             if not r.ok:
@@ -415,19 +417,31 @@ class PressingButton:
     standoff: float = 0.06
     reach_label: str = "pressing"
     reach_duration: float = 2.5
+    reach: bool = True  # False: the hand is already at the pre-press pose (a MovingToPos did it)
+
+    def _frames(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        d = np.asarray(self.direction, float)
+        d = d / np.linalg.norm(d)
+        R = side_rotation(math.atan2(d[1], d[0]))
+        tip_to_tcp = (FINGERTIP_OFFSET - TCP_OFFSET) * d
+        return d, R, tip_to_tcp, np.asarray(self.face, float)
+
+    def pre_pose(self) -> np.ndarray:
+        """TCP pose with the finger tips ``standoff`` in front of the key face."""
+        d, R, tip_to_tcp, face = self._frames()
+        return pose(R, face - self.standoff * d - tip_to_tcp)
 
     def run(self, ctx: SkillContext) -> SkillResult:
         robot = ctx.robot
         t0 = robot.time
-        d = np.asarray(self.direction, float)
-        d /= np.linalg.norm(d)
-        R = side_rotation(math.atan2(d[1], d[0]))
-        tip_to_tcp = (FINGERTIP_OFFSET - TCP_OFFSET) * d
-        face = np.asarray(self.face, float)
-        pre = pose(R, face - self.standoff * d - tip_to_tcp)
+        d, R, tip_to_tcp, face = self._frames()
+        pre = self.pre_pose()
         pushed = pose(R, face + self.depth * d - tip_to_tcp)
         robot.set_gripper(0.0, timeout=0.5)
-        r = FollowingTrajectory(self.reach_label, pre, self.reach_duration, target=f"{self.target} pre-press").run(ctx)
+        if self.reach:
+            r = FollowingTrajectory(self.reach_label, pre, self.reach_duration, target=f"{self.target} pre-press").run(ctx)
+        else:
+            r = MovingToPos(pre, 0.6, target=f"{self.target} pre-press").run(ctx)
         if not r.ok:
             return _record(ctx, SkillResult("PressingButton", self.target, False, f"{r.target}: {r.reason}", t0, robot.time))
         # The key stops the fingers: a tracking error here is the press itself, not a fault.

@@ -1,0 +1,213 @@
+"""The run report folder written by ``manualbot.execute.run_task(..., out=DIR)``.
+
+Files:
+
+- ``plan.json``: the manual's task plan, the skill plan (with inserted skills) and the grounded
+  steps the executor ran;
+- ``library.json``: the DMP library learned from the demonstration (or why there is none);
+- ``hand_trajectory.csv``: the tracked demonstration (thesis Table 3.1 columns) when tracked;
+- ``trajectory.csv`` / ``trajectory.json``: the commanded joint trajectory of the whole run
+  (time, 7 joint angles, gripper), the hand-over format for an external controller;
+- ``joints_measured.csv``: commanded vs measured joint angles and the TCP position over time;
+- ``fig_demo_segmentation.png`` (thesis Fig. 3.8/3.9 analogue): finger distance and mean squared
+  velocity of the demonstration with the segment boundaries;
+- ``fig_dmp_paths.png`` (Fig. 3.11/3.12 analogue): demonstrated hand path vs the TCP paths the
+  executor generated towards the perceived goals;
+- ``fig_perception.png`` (Fig. 3.18/3.19 analogue): the robot's Kinect frame, depth, and the
+  recognised cup;
+- ``fig_joints.png``: joint angles commanded vs measured and the TCP path;
+- ``strip.png`` (Fig. 3.20 analogue): the run as an image strip, one frame per plan skill;
+- ``summary.json`` (written by ``run_task``): success, checks, errors, per-stage timings.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from manualbot.sim.trajectory import JointTrajectory
+
+
+def _plt() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def write_report(out: Path, knowledge: Any, result: Any, art: dict[str, Any]) -> None:
+    """Write every report file that the run's artefacts allow (see module doc)."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    _plan(out, knowledge)
+    _library(out, knowledge)
+    if knowledge.hand is not None and hasattr(knowledge.hand, "to_csv"):
+        knowledge.hand.to_csv(out / "hand_trajectory.csv")
+    trajs: list[JointTrajectory] = art.get("trajectories") or []
+    if trajs:
+        full = JointTrajectory.concatenate(trajs, label=f"{result.task} seed {result.seed}")
+        full.to_csv(out / "trajectory.csv")
+        full.to_json(out / "trajectory.json")
+    log = art.get("log")
+    if log is not None and len(log["t"]):
+        _joint_log_csv(out / "joints_measured.csv", log, art.get("joint_names", ()))
+        _fig_joints(out / "fig_joints.png", log, result)
+    if knowledge.segmentation is not None:
+        _fig_segmentation(out / "fig_demo_segmentation.png", knowledge.segmentation)
+    if art.get("cartesian"):
+        _fig_paths(out / "fig_dmp_paths.png", knowledge, art["cartesian"])
+    if art.get("perception") is not None:
+        _fig_perception(out / "fig_perception.png", *art["perception"])
+    if art.get("snapshots"):
+        _strip(out / "strip.png", art["snapshots"])
+
+
+def _plan(out: Path, k: Any) -> None:
+    d: dict[str, Any] = {"task": k.task, "manual": k.manual}
+    if k.task_plan is not None:
+        d["task_plan"] = k.task_plan.to_dict()
+    if k.skill_plan is not None:
+        d["skill_plan"] = k.skill_plan.to_dict()
+    d["executed_steps"] = [s.to_dict() for s in k.steps]
+    (out / "plan.json").write_text(json.dumps(d, indent=2, default=str))
+
+
+def _library(out: Path, k: Any) -> None:
+    lib = k.library
+    path = out / "library.json"
+    if lib is None:
+        why = next((s.message for s in k.stages if s.name == "learning"), "no demonstration was learned")
+        path.write_text(json.dumps({"available": False, "reason": why or "no demonstration was learned"}, indent=2))
+        return
+    for attr in ("save", "to_file", "write"):
+        fn = getattr(lib, attr, None)
+        if fn is not None:
+            fn(str(path))
+            return
+    if hasattr(lib, "to_json"):
+        path.write_text(lib.to_json())
+
+
+def _joint_log_csv(path: Path, log: dict[str, np.ndarray], names: tuple[str, ...]) -> None:
+    n = log["q"].shape[1]
+    names = tuple(names) or tuple(f"q{i + 1}" for i in range(n))
+    header = ["t_s", *[f"{j}_rad" for j in names], *[f"{j}_cmd_rad" for j in names], "tcp_x_m", "tcp_y_m", "tcp_z_m", "gripper_m"]
+    data = np.column_stack([log["t"], log["q"], log["q_des"], log["tcp"], log["gripper"]])
+    np.savetxt(path, data, delimiter=",", header=",".join(header), comments="", fmt="%.6f")
+
+
+def _fig_joints(path: Path, log: dict[str, np.ndarray], result: Any) -> None:
+    plt = _plt()
+    fig, ax = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
+    t = log["t"]
+    for j in range(log["q"].shape[1]):
+        (line,) = ax[0].plot(t, log["q"][:, j], lw=1.2, label=f"joint {j + 1}")
+        ax[0].plot(t, log["q_des"][:, j], "--", lw=0.8, color=line.get_color())
+    ax[0].set_ylabel("joint angle [rad] (solid measured, dashed commanded)")
+    ax[0].legend(ncol=7, fontsize=7, loc="upper center")
+    for k, lab in enumerate("xyz"):
+        ax[1].plot(t, log["tcp"][:, k], label=f"TCP {lab}")
+    ax[1].plot(t, log["gripper"], label="finger opening")
+    for s in result.skills:
+        if s.skill in ("GraspingObject", "ReleasingObject", "PressingButton"):
+            ax[1].axvspan(s.t_start, s.t_end, alpha=0.08, color="k")
+            ax[1].text(s.t_start, ax[1].get_ylim()[1] * 0.95, s.skill.replace("Object", "").replace("Button", ""), fontsize=7)
+    ax[1].set_xlabel("time [s]")
+    ax[1].set_ylabel("[m]")
+    ax[1].legend(fontsize=7)
+    fig.suptitle(f"{result.task}: joint trajectories and TCP ({'success' if result.success else 'failed'})")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _fig_segmentation(path: Path, seg: Any) -> None:
+    plt = _plt()
+    fig, ax = plt.subplots(2, 1, figsize=(10, 5), sharex=True)
+    t = np.asarray(seg.t)
+    ax[0].plot(t, np.asarray(seg.finger_distance) * 1000, color="tab:blue")
+    ax[0].set_ylabel("finger distance L [mm]")
+    ax[1].plot(t, np.asarray(seg.msv), color="tab:red")
+    ax[1].set_ylabel("MSV [m²/s²]")
+    ax[1].set_xlabel("time [s]")
+    for s in seg.segments:
+        for a in ax:
+            a.axvline(t[s.start], color="k", lw=0.5, alpha=0.5)
+        ax[0].text(t[s.start], ax[0].get_ylim()[1] * 0.9, s.label, fontsize=7, rotation=90, va="top")
+    fig.suptitle("demonstration: finger distance and mean squared velocity with segment boundaries")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _fig_paths(path: Path, k: Any, cartesian: list[tuple[str, np.ndarray]]) -> None:
+    plt = _plt()
+    fig = plt.figure(figsize=(9, 7))
+    ax = fig.add_subplot(111, projection="3d")
+    hand = k.hand
+    if hand is not None and hasattr(hand, "position"):
+        p = np.asarray(hand.position)
+        ok = np.all(np.isfinite(p), axis=1)
+        ax.plot(p[ok, 0], p[ok, 1], p[ok, 2], color="0.6", lw=1, label="demonstrated hand (B)")
+    seen = set()
+    for motion, xyz in cartesian:
+        kind = "DMP" if motion.startswith("dmp") else ("arc" if motion == "arc" else "min-jerk")
+        col = {"DMP": "tab:red", "min-jerk": "tab:blue", "arc": "tab:green"}[kind]
+        lab = None if kind in seen else f"robot TCP ({kind})"
+        seen.add(kind)
+        ax.plot(xyz[:, 0], xyz[:, 1], xyz[:, 2], color=col, lw=1.5, label=lab)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.legend(fontsize=8)
+    ax.set_title("demonstration vs generated TCP paths (world frame)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _fig_perception(path: Path, rgb: np.ndarray, depth: np.ndarray, scale: float, det: Any, cam: Any) -> None:
+    plt = _plt()
+    fig, ax = plt.subplots(1, 2, figsize=(12, 4.6))
+    ax[0].imshow(rgb)
+    idx = np.asarray(det.pixel_indices)
+    if idx.size:
+        v, u = np.divmod(idx, cam.width)
+        ax[0].scatter(u, v, s=0.3, c="lime", alpha=0.4)
+    p = np.append(det.position, 1.0)
+    pc = np.linalg.inv(cam.T_world_camera) @ p
+    uc, vc = cam.fx * pc[0] / pc[2] + cam.cx, cam.fy * pc[1] / pc[2] + cam.cy
+    ax[0].plot(uc, vc, "r+", ms=14, mew=2)
+    ax[0].set_title(f"recognised cup: VFH chi2 {det.vfh_distance:.0f}, {det.candidates} cup-sized of {det.clusters} objects")
+    im = ax[1].imshow(np.asarray(depth, float) * scale, cmap="viridis")
+    fig.colorbar(im, ax=ax[1], label="depth [m]")
+    ax[1].set_title("Kinect depth (with sensor noise)")
+    for a in ax:
+        a.axis("off")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _strip(path: Path, snaps: list[tuple[str, np.ndarray]]) -> None:
+    plt = _plt()
+    n = len(snaps)
+    cols = min(5, n)
+    rows = (n + cols - 1) // cols
+    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.6 * rows), squeeze=False)
+    for a in axes.ravel():
+        a.axis("off")
+    for a, (label, img) in zip(axes.ravel(), snaps, strict=False):
+        a.imshow(img)
+        a.set_title(label, fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+__all__ = ["write_report"]

@@ -1,0 +1,92 @@
+"""End to end: manual -> plan, demonstration -> DMPs, perception, IK, execution, verification."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import manualbot.sim  # noqa: F401  (picks the headless GL back end before mujoco loads)
+
+pytest.importorskip("mujoco")
+pytest.importorskip("spacy")
+
+from manualbot import execute  # noqa: E402
+from manualbot.cli import main  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def knowledge_no_demo():
+    k = execute.learn("dispensing-water", seed=0, demonstration=False)
+    assert k.ok, k.failure
+    return k
+
+
+def test_run_task_end_to_end_with_demonstration_writes_report(tmp_path) -> None:
+    """The full chain with the synthetic demonstration: DMPs drive the reaches, report complete."""
+    res = execute.run_task("dispensing-water", seed=3, out=tmp_path / "rep")
+    assert res.success, (res.failure, {k: v.detail for k, v in res.checks.items()})
+    stages = {s.name: s.status for s in res.stages}
+    for name in ("instructions", "plan", "demonstration", "tracking", "segmentation", "learning", "perception", "execution", "verification"):
+        assert stages.get(name) == "ok", (name, stages)
+    assert any(s.motion.startswith("dmp:reach") for s in res.skills)
+    assert any(s.motion.startswith("dmp:transport") for s in res.skills)
+    # the perceived cup is where the simulator put it
+    assert np.linalg.norm(np.array(res.cup_detected[:2]) - np.array(res.cup_pose[:2])) < 0.008
+    rep = res.report_dir
+    for f in ("plan.json", "library.json", "trajectory.csv", "trajectory.json", "joints_measured.csv", "summary.json",
+              "strip.png", "fig_joints.png", "fig_dmp_paths.png", "fig_perception.png", "fig_demo_segmentation.png"):
+        assert (rep / f).is_file(), f
+    summary = json.loads((rep / "summary.json").read_text())
+    assert summary["success"] is True and set(summary["checks"]) >= {"cup_under_spout", "water_in_cup", "push_key_pressed"}
+    assert summary["timings_s"]["execution"] > 0
+    plan = json.loads((rep / "plan.json").read_text())
+    assert [s["skill"] for s in plan["executed_steps"]][:2] == ["MovingToPos", "GraspingObject"]
+    assert plan["executed_steps"][1]["inserted"] is True  # the pick-up the manual left out
+    from manualbot.sim.trajectory import JointTrajectory
+
+    tr = JointTrajectory.from_csv(rep / "trajectory.csv")
+    assert tr.q.shape[1] == 7 and tr.duration > 10
+
+
+def test_execute_once_checks_the_result(knowledge_no_demo) -> None:
+    res, _ = execute.execute_once(knowledge_no_demo, execute.trial_cup_pose(11), seed=11)
+    assert res.success, res.failure
+    c = res.checks
+    assert c["cup_under_spout"].value < 0.01 and c["water_in_cup"].value > 100
+    assert res.appliance["locked"] is False and res.appliance["keys"]["push_key"]["presses"] == 1
+
+
+def test_bad_inputs_stop_with_a_reason(knowledge_no_demo) -> None:
+    from manualbot.sim.perceive import CupModel
+
+    # a manual without any usable action
+    res = execute.run_task("dispensing-water", manual="The pot keeps water hot for hours.", demonstration=False)
+    assert not res.success and "no usable action" in res.failure
+    # a cup the camera cannot see (behind the microwave, out of view)
+    res, _ = execute.execute_once(knowledge_no_demo, (1.15, -0.55, 0.0), seed=1)
+    assert not res.success and "not visible" in res.failure
+    # a cup of another colour is not taken for the cup
+    k = execute.Knowledge(**{**knowledge_no_demo.__dict__, "cup_model": CupModel(None, np.array([255.0, 0.0, 255.0]))})
+    res, _ = execute.execute_once(k, execute.trial_cup_pose(1), seed=1)
+    assert not res.success and "not visible" in res.failure
+    # a cup too close to the arm's base to be grasped
+    res, _ = execute.execute_once(knowledge_no_demo, (0.40, -0.20, 0.0), seed=1)
+    assert not res.success and "unreachable" in res.failure.lower()
+    assert "perception" in {s.name for s in res.stages}
+    # a cup pose off the table
+    res, _ = execute.execute_once(knowledge_no_demo, (5.0, 0.0, 0.0), seed=1)
+    assert not res.success and "off the table" in res.failure
+    with pytest.raises(execute.InvalidInput, match="unknown task"):
+        execute.run_task("make-coffee")
+
+
+def test_cli_run_and_eval(tmp_path, capsys) -> None:
+    rc = main(["run", "dispensing-water", "--seed", "5", "--no-demonstration", "--quiet", "--out", str(tmp_path / "r")])
+    out = capsys.readouterr().out
+    assert rc == 0 and "SUCCESS" in out and (tmp_path / "r" / "summary.json").is_file()
+    rc = main(["eval", "dispensing-water", "--trials", "3", "--seed", "7", "--jobs", "1", "--no-demonstration", "--json"])
+    d = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert d["trials"] == 3 and d["successes"] == 3 and d["success_rate"] == 1.0 and d["failures"] == []
+    assert rc == 0 and d["timings_s"]["trial_median"] > 0
