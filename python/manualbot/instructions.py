@@ -471,9 +471,11 @@ def _make_label_component(nlp: Any) -> None:
                     for sp in merged:
                         if len(sp) > 1:
                             retok.merge(sp)
+                label_chars: set[int] = doc.user_data.setdefault("mb_label_chars", set())
                 for sp in merged:
                     if sp.start in label_starts:
                         doc[sp.start]._.mb_label = True
+                        label_chars.add(doc[sp.start].idx)
                 return doc
 
             return component
@@ -601,14 +603,15 @@ def _np_internal(t: Any) -> bool:
         return False  # 'clockwise', 'anticlockwise': manner adverbs the tagger calls nouns
     if _title_label(t):
         return True
-    if tag == "VBD" and t.i + 1 < len(t.doc) and (t.doc[t.i + 1].tag_ in _NOUN_TAGS or t.doc[t.i + 1]._.mb_label):
+    toks = _toks(t)
+    if tag == "VBD" and t.i + 1 < len(toks) and (toks[t.i + 1].tag_ in _NOUN_TAGS or _is_label(toks[t.i + 1])):
         return True  # 'Place chosen K-Cup': a participle the tagger read as past tense
-    return (tag in _NOUN_TAGS or t._.mb_label
+    return (tag in _NOUN_TAGS or _is_label(t)
             or tag in ("DT", "PDT", "PRP$", "CD", "JJ", "JJR", "JJS", "VBN", "VBG", "HYPH", "POS", "NNPS")
             or (tag in ("VB", "VBP", "VBD") and t.dep_ in ("dobj", "pobj", "compound", "nsubjpass", "conj"))
             or (tag in ("VB", "VBP") and t.lower_ not in IMPERATIVE_VERBS and t.lower_ not in _AUX_WORDS
-                and t.i > 0 and t.doc[t.i - 1].tag_ in _NOUN_TAGS)
-            or (t.text in _SYMBOL_MODIFIERS and t.i + 1 < len(t.doc) and t.doc[t.i + 1].text != "."))
+                and t.i > 0 and toks[t.i - 1].tag_ in _NOUN_TAGS)
+            or (t.text in _SYMBOL_MODIFIERS and t.i + 1 < len(toks) and toks[t.i + 1].text != "."))
 
 
 def _title_label(t: Any) -> bool:
@@ -619,7 +622,7 @@ def _title_label(t: Any) -> bool:
 
 def _headlike(t: Any, nxt: Any | None) -> bool:
     """Can ``t`` be the head noun of the chunk that ends at it?"""
-    if t.tag_ in _NOUN_TAGS or t._.mb_label or _title_label(t):
+    if t.tag_ in _NOUN_TAGS or _is_label(t) or _title_label(t):
         return True
     if t.tag_ == "VBG":
         return True  # nominal -ing at the end of a noun run ('the front facing')
@@ -628,7 +631,7 @@ def _headlike(t: Any, nxt: Any | None) -> bool:
     if t.tag_ in ("JJ", "JJR") and t.dep_ in ("conj", "nmod", "appos") and _noun_modifier_adjective(t):
         return True
     if t.tag_ in ("VB", "VBP") and t.lower_ not in IMPERATIVE_VERBS and t.lower_ not in _AUX_WORDS \
-            and t.i > 0 and t.doc[t.i - 1].tag_ in _NOUN_TAGS:
+            and t.i > 0 and _toks(t)[t.i - 1].tag_ in _NOUN_TAGS:
         return True
     return False
 
@@ -683,7 +686,7 @@ def _chunk_at(doc: Any, i: int, limit: int, stops: set[int]) -> _Chunk | None:
         if toks and u.dep_ in ("advmod", "oprd", "acomp", "npadvmod", "xcomp", "ccomp", "attr") \
                 and u.head.i < u.i and _headlike(toks[-1], u):
             break
-        if toks and (toks[-1].tag_ in _NOUN_TAGS or toks[-1]._.mb_label) and (
+        if toks and (toks[-1].tag_ in _NOUN_TAGS or _is_label(toks[-1])) and (
                 u.tag_ in ("CD", "DT", "PDT", "PRP$") or (u.tag_ in ("JJ", "JJS") and not _noun_modifier_adjective(u))):
             break  # 'rinse the rice two or three times', 'press PULSE several times'
 
@@ -725,7 +728,7 @@ def _chunk_at(doc: Any, i: int, limit: int, stops: set[int]) -> _Chunk | None:
     words = [head]
     if len(toks) >= 2:
         m = toks[-2]
-        if m._.mb_label or (m.tag_ in _NOUN_TAGS and m.lower_ not in _UNIT_WORDS) or m.tag_ == "VBG" \
+        if _is_label(m) or (m.tag_ in _NOUN_TAGS and m.lower_ not in _UNIT_WORDS) or m.tag_ == "VBG" \
                 or (m.tag_ in ("VB", "VBP") and m.dep_ == "compound") or _noun_modifier_adjective(m):
             if not (m.tag_ == "VBG" and m.lower_ in _COMMON_ADJECTIVES):
                 words = [m, head]
@@ -768,7 +771,7 @@ class _Clause:
 
 def _has_subject(v: Any, skip: int) -> bool:
     """A real subject: not the injected 'You', not split from the verb by a comma."""
-    doc = v.doc
+    doc = _toks(v)
     for c in v.children:
         if c.dep_ in _SUBJ and c.i != skip:
             lo, hi = sorted((c.right_edge.i, v.i))
@@ -783,7 +786,7 @@ def _has_to_or_modal(v: Any) -> bool:
 
 def _preceded_by_to(v: Any) -> bool:
     i = v.i - 1
-    doc = v.doc
+    doc = _toks(v)
     lo = _bounds(v)[0]
     while i >= lo and doc[i].tag_ == "RB":
         i -= 1
@@ -794,7 +797,7 @@ def _clause_initial(v: Any, sent: Any, skip: int, loose: bool) -> bool:
     """``v`` opens a main clause: sentence start (after openers and 'do not'), after '(' or ';',
     after the comma closing a leading subordinate clause, or (``loose``) after 'and' / 'or' /
     ',' / 'then'."""
-    doc = v.doc
+    doc = _toks(v)
     i = v.i - 1
     then = False
     while i >= sent.start:
@@ -849,7 +852,7 @@ def _imperative_verbs(p: _Parsed) -> list[Any]:
     sent = p.sent
     skip = p.skip
     out: list[Any] = []
-    for t in sent:
+    for t in _toks(sent.root)[sent.start:sent.end]:
         if t.i == skip or not t.is_alpha:
             continue
         tag = t.tag_
@@ -882,7 +885,7 @@ def _imperative_verbs(p: _Parsed) -> list[Any]:
 
 def _opens_predicate(t: Any) -> bool:
     """The next word can follow a verb: an object, particle, preposition, adverb or the end."""
-    doc = t.doc
+    doc = _toks(t)
     n = t.i + 1
     hi = _bounds(t)[1]
     if n >= hi:
@@ -915,7 +918,7 @@ def _negated(v: Any) -> bool:
     for c in v.children:
         if c.dep_ == "neg" or (c.lower_ in _NEG_WORDS and c.i < v.i):
             return True
-    doc = v.doc
+    doc = _toks(v)
     i = v.i - 1
     lo = _bounds(v)[0]
     while i >= lo and doc[i].tag_ == "RB" and doc[i].lower_ not in _NEG_WORDS:
@@ -936,7 +939,7 @@ _PHRASAL = frozenset({("turn", "on"), ("turn", "off"), ("switch", "on"), ("switc
 def _is_particle_token(u: Any, nxt: Any | None) -> bool:
     if u.lower_ in ("back", "again", "together"):
         return False
-    if u.i > 0 and (u.doc[u.i - 1].lower_, u.lower_) in _PHRASAL and \
+    if u.i > 0 and (_toks(u)[u.i - 1].lower_, u.lower_) in _PHRASAL and \
             (nxt is None or nxt.lower_ not in ("to", "into", "onto", "of", "from")):
         return True  # 'Turn on the water tap': the tagger's preposition is the particle
     if (u.dep_ == "prt" or u.tag_ in ("RP", "RB")) and u.lower_ in _PARTICLE_WORDS:
@@ -958,7 +961,7 @@ def _late_particle(u: Any, nxt: Any | None) -> bool:
 
 
 def _clause(v: Any, p: _Parsed, limit: int, stops: set[int]) -> _Clause:
-    doc = v.doc
+    doc = _toks(v)
     cl = _Clause(v)
     cl.negated = _negated(v)
     i = v.i + 1
@@ -1045,7 +1048,7 @@ def _np_internal_strict(w: Any) -> bool:
 
 
 def _destination(v: Any, used: set[int], limit: int, stops: set[int]) -> list[Any]:
-    doc = v.doc
+    doc = _toks(v)
     for k in range(v.i + 1, limit):
         t = doc[k]
         if k in stops:
@@ -1063,7 +1066,7 @@ def _shared_objects(clauses: list[_Clause]) -> None:
         c, nxt = clauses[a], clauses[a + 1]
         if c.objects or c.passive or nxt.passive:
             continue
-        doc = c.verb.doc
+        doc = _toks(c.verb)
         i = (c.particle.i if c.particle is not None else c.verb.i) + 1
         if i < len(doc) and doc[i].lower_ in ("and", "or", "&", ","):
             i += 1
@@ -1078,8 +1081,8 @@ def _shared_objects(clauses: list[_Clause]) -> None:
 def _modal_passives(p: _Parsed) -> list[_Clause]:
     """'Eggs ... should not be heated': action = participle, object = the subject."""
     out = []
-    doc = p.sent.doc
-    for t in p.sent:
+    doc = _toks(p.sent.root)
+    for t in doc[p.sent.start:p.sent.end]:
         if t.tag_ != "VBN":
             continue
         kids = list(t.children)
@@ -1138,14 +1141,42 @@ def _is_cross_reference(cl: _Clause) -> bool:
     return not cl.objects or any(ch.head.lower_.rstrip(".") in _REFERENCE_NOUNS for ch in cl.objects)
 
 
+class _DocCache:
+    """Per-doc lookups the rules use many times: the token list (``doc[i]`` builds a new Token
+    each call), label start offsets, and the bounds of the sentence being read."""
+
+    __slots__ = ("toks", "label_chars", "bounds")
+
+    def __init__(self, doc: Any) -> None:
+        self.toks = list(doc)
+        self.label_chars = doc.user_data.get("mb_label_chars", set())
+        self.bounds = (0, len(doc))
+
+
+def _cache(t: Any) -> _DocCache:
+    c = t.doc.user_data.get("mb_cache")
+    if c is None:
+        c = t.doc.user_data["mb_cache"] = _DocCache(t.doc)
+    return c
+
+
+def _toks(t: Any) -> list[Any]:
+    return _cache(t).toks
+
+
+def _is_label(t: Any) -> bool:
+    """Token merged from a quoted / bracketed / ALL-CAPS label by the label component."""
+    return t.idx in _cache(t).label_chars
+
+
 def _bounds(t: Any) -> tuple[int, int]:
     """(start, end) token indices of the sentence being read (set by :func:`_steps_of`; much
     cheaper than ``Token.sent``)."""
-    return t.doc.user_data.get("mb_sent") or (t.sent.start, t.sent.end)
+    return _cache(t).bounds
 
 
 def _steps_of(p: _Parsed, sentence_index: int) -> list[Step]:
-    p.sent.doc.user_data["mb_sent"] = (p.sent.start, p.sent.end)
+    _cache(p.sent.root).bounds = (p.sent.start, p.sent.end)
     steps: list[Step] = []
     for cl in _clauses(p):
         action = cl.verb.lower_
