@@ -683,7 +683,7 @@ def _chunk_at(doc: Sequence[Token], i: int, limit: int, stops: set[int]) -> _Chu
             (i + 1 >= limit or not _np_internal(doc[i + 1]) or doc[i + 1].tag_ in ("DT",)):
         return _Chunk([t], [t], t, i + 1)
     j = i
-    toks: list[Any] = []
+    toks: list[Token] = []
     while j < limit and j not in stops:
         u = doc[j]
         if toks and u.dep_ in ("advmod", "oprd", "acomp", "npadvmod", "xcomp", "ccomp", "attr") \
@@ -851,10 +851,10 @@ def _in_purpose_clause(v: Token) -> bool:
     return False
 
 
-def _imperative_verbs(p: _Parsed) -> list[Any]:
+def _imperative_verbs(p: _Parsed) -> list[Token]:
     sent = p.sent
     skip = p.skip
-    out: list[Any] = []
+    out: list[Token] = []
     for t in _toks(sent.root)[sent.start:sent.end]:
         if t.i == skip or not t.is_alpha:
             continue
@@ -1050,7 +1050,7 @@ def _np_internal_strict(w: Token) -> bool:
         w.head.tag_ not in ("VB",) and w.head.i > w.i
 
 
-def _destination(v: Token, used: set[int], limit: int, stops: set[int]) -> list[Any]:
+def _destination(v: Token, used: set[int], limit: int, stops: set[int]) -> list[Token]:
     doc = _toks(v)
     for k in range(v.i + 1, limit):
         t = doc[k]
@@ -1163,7 +1163,7 @@ def _cache(t: Token) -> _DocCache:
     return c
 
 
-def _toks(t: Token) -> list[Any]:
+def _toks(t: Token) -> list[Token]:
     return _cache(t).toks
 
 
