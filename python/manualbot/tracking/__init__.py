@@ -1,0 +1,27 @@
+"""Human demonstrations: RGB-D recordings, the glove tracker, hand trajectories, synthetic demos.
+
+- :mod:`~manualbot.tracking.recording`: :class:`Demonstration` (folder of PNGs + JSON, or NPZ).
+- :mod:`~manualbot.tracking.tracker`: :class:`GloveTracker` (OpenCV) -> :class:`HandTrajectory`.
+- :mod:`~manualbot.tracking.hand`: the thesis's hand frame, axis-angle, finger distance, CSV.
+- :mod:`~manualbot.tracking.synth`: :func:`render_demo`, demonstrations rendered in the
+  simulation's kitchen scene with ground truth.
+"""
+
+from __future__ import annotations
+
+from manualbot.tracking.hand import HandTrajectory
+from manualbot.tracking.recording import Demonstration, GroundTruth, Intrinsics
+from manualbot.tracking.tracker import ColorRange, GloveTracker, Markers, TrackerConfig, default_colors
+
+
+def render_demo(*args, **kwargs):  # type: ignore[no-untyped-def]
+    """See :func:`manualbot.tracking.synth.render_demo` (imported lazily: it loads MuJoCo)."""
+    from manualbot.tracking.synth import render_demo as _render
+
+    return _render(*args, **kwargs)
+
+
+__all__ = [
+    "ColorRange", "Demonstration", "GloveTracker", "GroundTruth", "HandTrajectory", "Intrinsics",
+    "Markers", "TrackerConfig", "default_colors", "render_demo",
+]
