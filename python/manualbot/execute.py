@@ -49,12 +49,33 @@ import numpy as np
 
 from manualbot.errors import ExecutionError, InvalidInput, InvalidParameter, ManualbotError
 
-TASK_MANUALS: dict[str, str] = {"dispensing-water": "thermos_pot"}
-"""Task -> embedded manual (``manualbot.instructions.load_default_manual``)."""
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """A task the executor knows: where its instructions come from and how success is checked.
+
+    ``manual`` names an embedded manual (``manualbot.instructions.load_default_manual``);
+    ``text`` is the instruction text used when no manual for the appliance is embedded (the
+    thesis's Text 2 sentence for the microwave); ``demo`` names the synthetic demonstration.
+    """
+
+    manual: str | None
+    text: str | None
+    demo: str
+
+
+TASKS: dict[str, TaskSpec] = {
+    "dispensing-water": TaskSpec("thermos_pot", None, "dispensing-water"),
+    "open-microwave-door": TaskSpec(None, "Push the button and open the door.", "open-microwave-door"),
+}
+TASK_MANUALS = TASKS  # backwards-compatible name: the known tasks
 
 DISPENSE_SECONDS = 5.0  # how long the Push key is held (s): ~150 ml at the pot's 30 ml/s
 MIN_WATER_ML = 50.0
 PLACE_TOLERANCE = 0.01  # m, cup axis to spout axis
+DOOR_OPEN_TARGET = math.radians(88.0)  # the arc the hand drives the door to
+DOOR_OPENED_DEG = 80.0  # thesis Exp. 3 success: door opened at least this far
 UPRIGHT_DEG = 10.0
 
 Progress = Callable[[str], None]
@@ -220,6 +241,14 @@ def ground(target: str) -> str:
     raise ExecutionError(f"the scene has nothing called {target!r}")
 
 
+def _groundable(target: str) -> bool:
+    try:
+        ground(target)
+    except ExecutionError:
+        return False
+    return True
+
+
 def _steps_from_skill_plan(sp: Any) -> list[PlanStep]:
     return [PlanStep(s.name, s.target, s.destination, bool(s.inserted), s.action) for s in sp.skills]
 
@@ -279,9 +308,14 @@ def learn(task: str = "dispensing-water", seed: int = 0, progress: Progress | No
     with _Stage("instructions", st, progress) as rec:
         from manualbot.instructions import Extractor, load_default_manual
 
-        k.manual = load_default_manual(TASK_MANUALS[task]) if manual is None else manual
+        spec = TASKS[task]
+        if manual is not None:
+            k.manual, which = manual, "given manual"
+        elif spec.manual is not None:
+            k.manual, which = load_default_manual(spec.manual), f"{spec.manual} manual"
+        else:
+            k.manual, which = str(spec.text), "thesis Text 2 sentence (no embedded manual)"
         k.task_plan = Extractor().extract(k.manual)
-        which = f"{TASK_MANUALS[task]} manual" if manual is None else "given manual"
         rec.source = f"manualbot.instructions ({which}, {len(k.task_plan.actions)} actions)"
         if not k.task_plan.actions:
             raise ExecutionError("the manual has no usable action (no imperative step)")
@@ -296,10 +330,9 @@ def learn(task: str = "dispensing-water", seed: int = 0, progress: Progress | No
         rec.source = f"manualbot.plan ({len(k.steps)} skills, {sum(s.inserted for s in k.steps)} inserted)"
         if not k.steps:
             raise ExecutionError("the plan has no skill the robot can execute")
-        for s in k.steps:
-            ground(s.target)
-            if s.destination:
-                ground(s.destination)
+        missing = sorted({t for s in k.steps for t in (s.target, s.destination) if t and not _groundable(t)})
+        if missing:  # executed as far as the scene allows; the run stops at the first of these
+            rec.source += f"; not in the scene: {', '.join(missing)}"
     if st[-1].status != "ok":
         k.failure = st[-1].message or "planner unavailable"
         return k
@@ -321,7 +354,7 @@ def _learn_from_demonstration(k: Knowledge, progress: Progress | None) -> None:
     with _Stage("demonstration", st, progress) as rec:
         from manualbot.tracking.synth import render_demo
 
-        demo = render_demo(k.task, seed=k.seed, clutter=True, noise=True)
+        demo = render_demo(TASKS[k.task].demo, seed=k.seed, clutter=True, noise=True)
         k.demonstration_frames = int(len(demo.t))
         rec.source = f"synthetic gloved-hand demonstration, {k.demonstration_frames} RGB-D frames"
     if st[-1].status == "failed":
@@ -380,14 +413,15 @@ def _cup_reference() -> Any:
 class _Executor:
     """Runs grounded plan steps on a backend, with the perceived cup and the learned motions."""
 
-    def __init__(self, sim: Any, robot: Any, ctx: Any, cup_position: np.ndarray, snapshots: list[tuple[str, np.ndarray]] | None) -> None:
+    def __init__(self, sim: Any, robot: Any, ctx: Any, cup_position: np.ndarray | None, snapshots: list[tuple[str, np.ndarray]] | None) -> None:
         from manualbot.sim.scene import CUP_HEIGHT
 
         self.sim, self.robot, self.ctx = sim, robot, ctx
-        self.cup = np.asarray(cup_position, float)  # cup axis at half height (perceived)
+        self.cup = None if cup_position is None else np.asarray(cup_position, float)  # perceived cup axis
         self.grasp_offset = np.array([0.0, 0.0, 0.01])  # grasp 1 cm above the cup's centre
         self.cup_height = CUP_HEIGHT
         self.snapshots = snapshots
+        self._grasp_R: dict[str, np.ndarray] = {}
 
     def _snap(self, label: str) -> None:
         if self.snapshots is not None:
@@ -395,67 +429,93 @@ class _Executor:
             self.snapshots.append((label, rgb))
 
     def _press_face(self, role: str) -> tuple[np.ndarray, np.ndarray]:
+        if role not in ("lock_key", "push_key", "microwave_button"):
+            raise ExecutionError(f"{role} is not a key or button")
         return self.sim.site_pose(role)[:3, 3], np.array([1.0, 0.0, 0.0])  # keys are pushed along +x
 
     def _place_position(self) -> np.ndarray:
         sp = self.sim.site_pose("spout")[:3, 3]
         return np.array([sp[0], sp[1], self.cup_height / 2 + 0.001]) + self.grasp_offset + np.array([0, 0, 0.003])
 
+    def _door_frame(self) -> tuple[np.ndarray, np.ndarray]:
+        """Handle position and the approach direction (the door's inward normal), world frame."""
+        T = self.sim.site_pose("door_handle")
+        return T[:3, 3], T[:3, 0]
+
+    def _grasp(self, role: str, target: str, reach: bool) -> Any:
+        from manualbot.sim import skills as sk
+        from manualbot.sim.scene import CUP_RADIUS, HANDLE_RADIUS
+
+        if role == "cup":
+            if self.cup is None:
+                raise ExecutionError("the cup was not perceived")
+            return sk.GraspingObject(target, self.cup + self.grasp_offset, CUP_RADIUS, R=self._grasp_R.get(role), reach=reach)
+        if role == "door_handle":
+            p, a = self._door_frame()
+            R = sk.side_rotation(math.atan2(a[1], a[0]))
+            return sk.GraspingObject(target, p, HANDLE_RADIUS, R=R, from_above=False, lift=0.0, pregrasp=0.08, reach=reach)
+        raise ExecutionError(f"cannot grasp {target!r} ({role}) in this scene")
+
     def run(self, steps: list[PlanStep], dispense_seconds: float) -> list[Any]:
         from manualbot.sim import skills as sk
-        from manualbot.sim.scene import CUP_RADIUS
 
         results: list[Any] = []
-        i = 0
-        while i < len(steps):
-            s = steps[i]
+        for i, s in enumerate(steps):
             nxt = steps[i + 1] if i + 1 < len(steps) else None
+            prev_move = i > 0 and steps[i - 1].skill == "MovingToPos"
             role = ground(s.target)
             r: Any
-            if s.skill == "MovingToPos" and nxt is not None and ground(nxt.target) == role:
+            if s.skill == "MovingToPos":
                 # the move that brings the hand to where the next skill starts: a learned reach
+                if nxt is None or ground(nxt.target) != role:
+                    raise ExecutionError(f"MovingToPos {s.target!r}: no following skill on it gives the goal")
                 if nxt.skill == "GraspingObject":
-                    g = sk.GraspingObject(s.target, self.cup + self.grasp_offset, CUP_RADIUS)
+                    g = self._grasp(role, s.target, True)
                     R = g.approach_rotation(self.ctx)
+                    self._grasp_R[role] = R
                     goal = sk.pose(R, g._pregrasp_position(R))
                     r = sk.FollowingTrajectory("reach:pick", goal, 2.5, target=f"{s.target} pre-grasp").run(self.ctx)
-                    self._grasp_R = R
                 elif nxt.skill == "PressingButton":
                     face, d = self._press_face(role)
-                    pb = sk.PressingButton(s.target, face, d)
-                    r = sk.FollowingTrajectory("reach:press", pb.pre_pose(), 2.5, target=f"{s.target} pre-press").run(self.ctx)
+                    r = sk.FollowingTrajectory("reach:press", sk.PressingButton(s.target, face, d).pre_pose(), 2.5,
+                                               target=f"{s.target} pre-press").run(self.ctx)
                 else:
-                    raise ExecutionError(f"no motion defined for {s.skill} before {nxt.skill}")
+                    raise ExecutionError(f"no motion defined for MovingToPos before {nxt.skill}")
             elif s.skill == "GraspingObject":
-                r = sk.GraspingObject(s.target, self.cup + self.grasp_offset, CUP_RADIUS, R=getattr(self, "_grasp_R", None),
-                                      reach=not (i > 0 and steps[i - 1].skill == "MovingToPos")).run(self.ctx)
-            elif s.skill == "FollowingTrajectory":
-                if ground(s.destination or s.target) not in ("spout", "cup"):
-                    raise ExecutionError(f"cannot carry {s.target} to {s.destination!r}")
+                r = self._grasp(role, s.target, not prev_move).run(self.ctx)
+            elif s.skill == "FollowingTrajectory" and role == "cup":
+                if ground(s.destination or "spout") != "spout":
+                    raise ExecutionError(f"cannot carry {s.target} to {s.destination!r} in this scene")
                 place = self._place_position()
                 R = sk.side_rotation(0.0)
                 pre = place - 0.08 * R[:, 2] + np.array([0, 0, 0.02])
-                r = sk.FollowingTrajectory("transport:place", sk.pose(R, pre), 2.5, target=f"{s.target} to {s.destination or 'goal'}").run(self.ctx)
+                r = sk.FollowingTrajectory("transport:place", sk.pose(R, pre), 2.5, target=f"{s.target} to {s.destination or 'spout'}").run(self.ctx)
                 if r.ok:
                     r2 = sk.MovingToPos(sk.pose(R, place), 1.2, target=f"{s.target} set down").run(self.ctx)
-                    if not r2.ok:
-                        r = r2
+                    r = r if r2.ok else r2
+            elif s.skill in ("FollowingTrajectory", "RotatingObject") and role == "door_handle":
+                # the door swings about its hinge: the hand follows the arc (no joint-space detour)
+                hinge = self.sim.site_pose("door_hinge")[:3, 3]
+                angle = DOOR_OPEN_TARGET - self.sim.door_angle()
+                saved = self.ctx.joint_space_fallback
+                self.ctx.joint_space_fallback = False
+                try:
+                    r = sk.RotatingObject(s.target, hinge, np.array([0.0, 0.0, 1.0]), angle, duration=4.0).run(self.ctx)
+                finally:
+                    self.ctx.joint_space_fallback = saved
             elif s.skill == "ReleasingObject":
                 r = sk.ReleasingObject(s.target).run(self.ctx)
             elif s.skill == "PressingButton":
                 face, d = self._press_face(role)
                 hold = dispense_seconds if role == "push_key" else 0.3
-                r = sk.PressingButton(s.target, face, d, hold=hold,
-                                      reach=not (i > 0 and steps[i - 1].skill == "MovingToPos")).run(self.ctx)
-            elif s.skill == "MovingToPos":
-                raise ExecutionError(f"MovingToPos {s.target!r}: no following skill gives it a goal")
+                snap = (lambda lab=f"{i + 1}. {s.skill} {s.target} (held)": self._snap(lab)) if role == "push_key" else None
+                r = sk.PressingButton(s.target, face, d, hold=hold, while_held=snap, reach=not prev_move).run(self.ctx)
             else:
                 raise ExecutionError(f"skill {s.skill} on {s.target!r} is not supported in this scene")
             results.append((s, r))
             self._snap(f"{i + 1}. {s.skill} {s.target}")
             if not r.ok:
                 raise ExecutionError(f"step {i + 1} {s.skill} {s.target!r} failed: {r.reason}")
-            i += 1
         return results
 
 
@@ -499,27 +559,31 @@ def execute_once(knowledge: Knowledge, cup_pose: tuple[float, float, float], see
     det = None
     try:
         sim.step(50)  # let the scene settle
-        with _Stage("perception", st, progress) as rec:
-            rgb, depth, cam = robot.capture()
-            scale = 1.0
-            try:
-                from manualbot.tracking.synth import NoiseModel
+        needs_cup = any(_groundable(s.target) and ground(s.target) == "cup" for s in knowledge.steps)
+        if needs_cup:
+            with _Stage("perception", st, progress) as rec:
+                rgb, depth, cam = robot.capture()
+                scale = 1.0
+                try:
+                    from manualbot.tracking.synth import NoiseModel
 
-                rgb, depth = NoiseModel().apply(rgb, depth, np.random.default_rng(seed))
-                scale = 0.001
-                rec.source = "Kinect-like noise"
-            except ImportError:
-                rec.source = "noise-free frame"
-            det = locate_cup(rgb, depth, cam, knowledge.cup_model, depth_scale=scale)
-            res.cup_detected = det.position.tolist()
-            err = float(np.linalg.norm(det.position[:2] - sim.cup_pose()[:2, 3]))
-            rec.source += f", cup found {err * 1000:.1f} mm from the truth among {det.clusters} objects"
-            if record:
-                art["perception"] = (rgb, depth, scale, det, cam)
-        if st[-1].status != "ok":
-            raise _Stop(st[-1].message)
+                    rgb, depth = NoiseModel().apply(rgb, depth, np.random.default_rng(seed))
+                    scale = 0.001
+                    rec.source = "Kinect-like noise"
+                except ImportError:
+                    rec.source = "noise-free frame"
+                det = locate_cup(rgb, depth, cam, knowledge.cup_model, depth_scale=scale)
+                res.cup_detected = det.position.tolist()
+                err = float(np.linalg.norm(det.position[:2] - sim.cup_pose()[:2, 3]))
+                rec.source += f", cup found {err * 1000:.1f} mm from the truth among {det.clusters} objects"
+                if record:
+                    art["perception"] = (rgb, depth, scale, det, cam)
+            if st[-1].status != "ok":
+                raise _Stop(st[-1].message)
+        else:
+            st.append(StageRecord("perception", "skipped", 0.0, "the plan handles no loose object; appliance parts from the scene map"))
         snaps: list[tuple[str, np.ndarray]] | None = [] if record else None
-        ex = _Executor(sim, robot, ctx, det.position, snaps)  # type: ignore[union-attr]
+        ex = _Executor(sim, robot, ctx, None if det is None else det.position, snaps)
         if snaps is not None:
             ex._snap("0. start")
         with _Stage("execution", st, progress) as rec:
@@ -529,10 +593,10 @@ def execute_once(knowledge: Knowledge, cup_pose: tuple[float, float, float], see
         if record:
             art["snapshots"] = snaps
         if st[-1].status != "ok":
-            res.checks = verify(sim)
+            res.checks = verify(sim, knowledge.task)
             raise _Stop(st[-1].message)
         with _Stage("verification", st, progress) as rec:
-            res.checks = verify(sim)
+            res.checks = verify(sim, knowledge.task)
             failed = [k for k, c in res.checks.items() if not c.ok]
             rec.source = "all checks passed" if not failed else f"failed: {', '.join(failed)}"
             if failed:
@@ -561,9 +625,19 @@ class _Stop(Exception):
     """Internal: a stage failed; the run ends with its message."""
 
 
-def verify(sim: Any) -> dict[str, Check]:
+def verify(sim: Any, task: str = "dispensing-water") -> dict[str, Check]:
     """The task's success checks on the simulator's state."""
     from manualbot.sim.scene import CUP_HEIGHT
+
+    st = sim.state
+    if task == "open-microwave-door":
+        deg = math.degrees(sim.door_angle())
+        b = st.keys["microwave_button"]
+        return {
+            "button_pressed": Check(b.presses >= 1 and not st.door_latched, float(b.presses), ">= 1 press, door unlatched",
+                                   f"{b.presses} presses, door {'latched' if st.door_latched else 'released'}"),
+            "door_opened": Check(deg >= DOOR_OPENED_DEG, deg, f">= {DOOR_OPENED_DEG} deg", f"door open {deg:.1f} deg"),
+        }
 
     cup = sim.cup_pose()
     spout = sim.site_pose("spout")[:3, 3]

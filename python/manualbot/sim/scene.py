@@ -83,6 +83,7 @@ CUP_MAX_OFFSET = 0.10
 MICRO_POS = (0.82, -0.56)
 MICRO_HALF = (0.17, 0.22, 0.14)
 DOOR_THICK = 0.02
+HANDLE_RADIUS = 0.008  # microwave door handle bar (m)
 CAMERA_WIDTH = 640
 CAMERA_HEIGHT = 480
 CAMERA_F = 525.0  # Kinect v1 focal length (px)
@@ -466,12 +467,12 @@ def _microwave(wb: ET.Element) -> None:
     door_w = 2 * hy - 2 * panel_w
     hinge_y = -hy
     door = _sub(mw, "body", name="microwave_door", pos=(-hx - DOOR_THICK / 2, hinge_y, 0))
-    _sub(door, "joint", name="door_hinge", type="hinge", axis=(0, 0, -1), range=(0, math.radians(110)), limited="true", damping=0.15, armature=0.005, frictionloss=0.02)
+    _sub(door, "joint", name="door_hinge", type="hinge", axis=(0, 0, 1), range=(0, math.radians(110)), limited="true", damping=0.15, armature=0.005, frictionloss=0.02)
     _geom(door, _ENV, name="door_panel", type="box", size=(DOOR_THICK / 2, door_w / 2, hz - 0.005), pos=(0, door_w / 2, hz), material="micro", mass=0.8)
     _geom(door, _VISUAL, name="door_window", type="box", size=(0.001, door_w / 2 - 0.04, hz - 0.04), pos=(-DOOR_THICK / 2 - 0.001, door_w / 2 - 0.01, hz), material="glass")
     # Handle: a vertical bar standing off the door near its free (+y) edge.
     hy_h = door_w - 0.03
-    _geom(door, _ENV, name="door_handle_bar", type="capsule", size=(0.008, 0.06), pos=(-DOOR_THICK / 2 - 0.03, hy_h, hz), material="steel", friction=(1.2, 0.02, 0.002))
+    _geom(door, _ENV, name="door_handle_bar", type="capsule", size=(HANDLE_RADIUS, 0.06), pos=(-DOOR_THICK / 2 - 0.03, hy_h, hz), material="steel", friction=(1.2, 0.02, 0.002))
     _geom(door, _ENV, name="door_handle_post1", type="box", size=(0.015, 0.005, 0.005), pos=(-DOOR_THICK / 2 - 0.015, hy_h, hz + 0.05), material="steel")
     _geom(door, _ENV, name="door_handle_post2", type="box", size=(0.015, 0.005, 0.005), pos=(-DOOR_THICK / 2 - 0.015, hy_h, hz - 0.05), material="steel")
     _sub(door, "site", name="door_handle", pos=(-DOOR_THICK / 2 - 0.03, hy_h, hz), size=(0.005,), rgba=(1, 0, 0, 0))
@@ -520,7 +521,7 @@ def _camera(wb: ET.Element) -> CameraInfo:
     cam = CameraInfo("kinect", CAMERA_WIDTH, CAMERA_HEIGHT, CAMERA_F, CAMERA_F, CAMERA_WIDTH / 2 - 0.5, CAMERA_HEIGHT / 2 - 0.5, T)
     _sub(wb, "camera", name=cam.name, pos=T[:3, 3], quat=_mat2quat(R_mj), fovy=cam.fovy_deg)
     # A second, oblique camera for the report's image strip (not a sensor).
-    Tv = look_at((-0.35, -0.9, 0.95), (0.5, -0.05, 0.12))
+    Tv = look_at((0.15, -0.75, 0.75), (0.72, 0.12, 0.10))
     _sub(wb, "camera", name="overview", pos=Tv[:3, 3], quat=_mat2quat(Tv[:3, :3] @ np.diag([1.0, -1.0, -1.0])), fovy=45)
     return cam
 

@@ -418,6 +418,7 @@ class PressingButton:
     reach_label: str = "pressing"
     reach_duration: float = 2.5
     reach: bool = True  # False: the hand is already at the pre-press pose (a MovingToPos did it)
+    while_held: Any = None  # optional callback f() run once mid-hold (e.g. a snapshot)
 
     def _frames(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         d = np.asarray(self.direction, float)
@@ -449,7 +450,10 @@ class PressingButton:
         ctx.max_tracking_error = math.inf
         try:
             MovingToPos(pushed, 0.8, target=f"{self.target} push").run(ctx)
-            robot.wait(self.hold)
+            robot.wait(self.hold / 2)
+            if self.while_held is not None:
+                self.while_held()
+            robot.wait(self.hold / 2)
             pressed_tcp = robot.tcp_pose()[:3, 3]
         finally:
             ctx.max_tracking_error = saved
