@@ -112,3 +112,24 @@ def test_grouping_rules() -> None:
             Segment("transport", 25, 40), Segment("release", 41, 45), Segment("withdraw", 46, 60)]
     subs = group_sub_actions(segs)
     assert [(a.label, a.start, a.end) for a in subs] == [("pick", 0, 20), ("place", 25, 60)]
+
+
+def test_segments_go_straight_into_a_primitive_library(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from manualbot.dmp import PrimitiveLibrary
+    from manualbot.segmentation import learn_library, segment_data
+
+    traj, truth = _noisy("dispensing-water", 0, sigma=0.5e-3)
+    result = segment_task(traj)
+    lib = learn_library(traj, result)
+    assert len(lib) == len(result.segments)
+    path = lib.save(tmp_path / "lib.json")
+    back = PrimitiveLibrary.load(path)
+    first = next(iter(back))
+    assert first.label == "00-reach" and first.meta["sub_action"] == "pick"
+    t, Y = segment_data(traj, result.segments[0])
+    roll = first.dmp.rollout(start=Y[0], goal=Y[-1], tau=float(t[-1]), dt=float(t[1] - t[0]))
+    pos = roll.y[:, :3]
+    n = min(len(pos), len(Y))
+    assert np.max(np.linalg.norm(pos[:n] - Y[:n, :3], axis=1)) < 0.01  # reproduces the reach within 1 cm
+    with pytest.raises(InvalidInput):
+        learn_library(traj, [])

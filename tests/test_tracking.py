@@ -327,3 +327,29 @@ def test_tracked_demo_segments_into_the_plans_sub_actions(water_demo: Demonstrat
     # the thesis's plan: pick up the cup, place it under the spout, press the key, pick it up again
     assert [a.label for a in result.sub_actions] == ["pick", "place", "press", "pick"]
     assert [a["label"] for a in water_demo.truth.sub_actions] == ["pick", "place", "press", "pick"]
+
+
+# ------------------------------------------------------------------ command line
+def test_cli_track_segment_synth(water_demo: Demonstration, water_track: HandTrajectory, tmp_path: Path,
+                                 capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    from manualbot.cli import main
+
+    d = water_demo
+    Demonstration(d.rgb[:60], d.depth[:60], d.t[:60], d.intrinsics, d.T_robot_camera).save(tmp_path / "clip")
+    assert main(["track", str(tmp_path / "clip"), "-o", str(tmp_path / "hand.csv"), "--plot"]) == 0
+    assert len(HandTrajectory.from_csv(tmp_path / "hand.csv")) == 60
+    assert (tmp_path / "hand_3d.png").stat().st_size > 10_000
+    capsys.readouterr()
+    water_track.to_csv(tmp_path / "full.csv")
+    assert main(["segment", str(tmp_path / "full.csv"), "--json", "--library", str(tmp_path / "lib.json"),
+                 "--plot", str(tmp_path / "seg.png")]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [a["label"] for a in out["sub_actions"]] == ["pick", "place", "press", "pick"]
+    assert (tmp_path / "lib.json").exists() and (tmp_path / "seg.png").exists()
+    assert main(["synth-demo", "dispensing-water", "-o", str(tmp_path / "s.npz"), "--frames", "3", "--no-clutter"]) == 0
+    small = Demonstration.load(tmp_path / "s.npz")
+    assert len(small) == 3 and not small.meta["clutter"]
+    assert main(["track", str(tmp_path / "missing"), "-o", str(tmp_path / "x.csv")]) == 1
+    assert "no demonstration" in capsys.readouterr().err

@@ -18,6 +18,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "manualbot.commands.ik",
     "manualbot.commands.perceive",
     "manualbot.commands.execute",
+    "manualbot.commands.tracking",
 )
 
 

@@ -210,9 +210,9 @@ class GloveTracker:
         lo, hi = int(cfg.depth_min * 1000), int(cfg.depth_max * 1000)
         fg = cv2.inRange(dcrop, lo, hi)
         if background is not None:
-            margin = int(round(cfg.foreground_margin * 1000))
-            bg = background[y0:y1, x0:x1].astype(np.int32)
-            fg = cv2.bitwise_and(fg, ((dcrop.astype(np.int32) < bg - margin) | (bg == 0)).view(np.uint8) * 255)
+            bg = background[y0:y1, x0:x1]
+            near = cv2.compare(dcrop, cv2.subtract(bg, int(round(cfg.foreground_margin * 1000))), cv2.CMP_LT)
+            fg = cv2.bitwise_and(fg, cv2.bitwise_or(near, cv2.inRange(bg, 0, 0)))
         fg = cv2.bitwise_or(fg, cv2.inRange(dcrop, 0, 0))
         cands: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         for name in MARKERS:
@@ -237,7 +237,12 @@ class GloveTracker:
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Blobs of ``mask`` -> (K, 3) camera-frame centres [m], (K, 2) pixels, (K,) areas."""
         cfg = self.config
-        n, labels, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        bx, by, bw, bh = cv2.boundingRect(mask)  # labelling only where the mask has pixels
+        if bw == 0 or bh == 0:
+            return np.zeros((0, 3)), np.zeros((0, 2)), np.zeros(0)
+        mask, depth = mask[by:by + bh, bx:bx + bw], depth[by:by + bh, bx:bx + bw]
+        x0, y0 = x0 + bx, y0 + by
+        n, labels, stats, cents = cv2.connectedComponentsWithStatsWithAlgorithm(mask, 8, cv2.CV_32S, cv2.CCL_GRANA)
         areas = stats[1:, cv2.CC_STAT_AREA]
         order = np.argsort(-areas)[: cfg.max_candidates]
         order = order[areas[order] >= cfg.min_area]

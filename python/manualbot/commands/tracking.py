@@ -1,0 +1,107 @@
+"""``manualbot track``, ``manualbot segment`` and ``manualbot synth-demo``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("track", help="track the glove in an RGB-D demonstration -> hand CSV")
+    p.add_argument("demo", type=Path, help="demonstration folder (demo.json + rgb/ + depth/) or .npz")
+    p.add_argument("-o", "--output", type=Path, required=True, help="hand trajectory CSV (thesis Table 3.1 columns)")
+    p.add_argument("--plot", action="store_true", help="also write <output>_3d.png (thesis Fig. 3.7)")
+    p.add_argument("--smoothing", choices=("moving-average", "savgol", "none"), default="moving-average")
+    p.add_argument("--window", type=int, default=5, help="smoothing window [frames] (odd)")
+    p.add_argument("--no-background", action="store_true", help="no depth foreground mask (colour + geometry only)")
+    p.set_defaults(run=_track)
+
+    s = subparsers.add_parser("segment", help="segment a hand CSV into reach/grasp/... and sub-actions")
+    s.add_argument("csv", type=Path, help="hand trajectory CSV from `manualbot track` (or thesis 8-D CSV)")
+    s.add_argument("--json", action="store_true", help="print the segments as JSON")
+    s.add_argument("--plot", type=Path, help="write the L / MSV figure (thesis Figs. 3.8, 3.9) here")
+    s.add_argument("--library", type=Path, help="fit one DMP per segment and save the PrimitiveLibrary here")
+    s.set_defaults(run=_segment)
+
+    d = subparsers.add_parser("synth-demo", help="render a synthetic gloved-hand demonstration with ground truth")
+    d.add_argument("task", choices=("dispensing-water", "open-microwave-door"))
+    d.add_argument("-o", "--output", type=Path, required=True, help="output folder (or a .npz file)")
+    d.add_argument("--seed", type=int, default=0)
+    d.add_argument("--no-clutter", action="store_true", help="leave out the look-alike objects")
+    d.add_argument("--no-noise", action="store_true", help="clean frames (no Kinect-like noise)")
+    d.add_argument("--frames", type=int, help="render only the first N frames")
+    d.set_defaults(run=_synth)
+
+
+def _track(args: argparse.Namespace) -> int:
+    from manualbot.tracking import Demonstration, GloveTracker, HandTrajectory, TrackerConfig
+    from manualbot.tracking.plots import marker_errors, plot_trajectory_3d
+
+    demo = Demonstration.load(args.demo)
+    cfg = TrackerConfig(smoothing=args.smoothing, smoothing_window=args.window)
+    tracker = GloveTracker(demo.intrinsics, demo.T_robot_camera, config=cfg)
+    t0 = time.perf_counter()
+    traj = tracker.track(demo, use_background=not args.no_background)
+    dt = time.perf_counter() - t0
+    traj.to_csv(args.output)
+    gaps = traj.gaps()
+    print(f"{len(demo)} frames tracked in {dt:.2f} s ({len(demo) / dt:.0f} fps); "
+          f"{int(traj.interpolated.sum())} interpolated, {int((~traj.valid).sum())} lost")
+    for a, b in gaps:
+        print(f"  gap: frames {a}..{b} ({demo.t[a]:.2f}-{demo.t[b]:.2f} s) - hand not found")
+    truth = None
+    if demo.truth is not None:
+        truth = HandTrajectory(demo.t, demo.truth.B, demo.truth.I, demo.truth.T)
+        err = marker_errors(traj, truth)
+        print("against ground truth: " + ", ".join(f"{k} {v:.2f}" if isinstance(v, float) else f"{k} {v}"
+                                                   for k, v in err.items()))
+    print(f"wrote {args.output}")
+    if args.plot:
+        png = args.output.with_name(args.output.stem + "_3d.png")
+        plot_trajectory_3d(traj, png, truth)
+        print(f"wrote {png}")
+    return 0
+
+
+def _segment(args: argparse.Namespace) -> int:
+    from manualbot.segmentation import learn_library, segment_task
+    from manualbot.tracking import HandTrajectory
+    from manualbot.tracking.plots import plot_segmentation
+
+    traj = HandTrajectory.from_csv(args.csv)
+    result = segment_task(traj)
+    if args.json:
+        print(json.dumps(result.to_dict(), indent=1))
+    else:
+        print(f"{'#':>2} {'segment':<10} {'frames':>11} {'time [s]':>13}  sub-action")
+        for k, s in enumerate(result.segments):
+            print(f"{k:>2} {s.label:<10} {s.start:>5}-{s.end:<5} {traj.t[s.start]:>6.2f}-{traj.t[s.end]:<6.2f}  {s.sub_action or '-'}")
+        print("sub-actions: " + ", ".join(f"{a.label} ({'+'.join(x.label for x in a.segments)})" for a in result.sub_actions))
+        for a, b in result.gaps:
+            print(f"note: frames {a}..{b} had no hand and were interpolated for segmentation")
+    if args.plot:
+        plot_segmentation(result, args.plot)
+        if not args.json:
+            print(f"wrote {args.plot}")
+    if args.library:
+        lib = learn_library(traj, result)
+        lib.save(args.library)
+        if not args.json:
+            print(f"wrote {args.library} ({len(result.segments)} DMPs)")
+    return 0
+
+
+def _synth(args: argparse.Namespace) -> int:
+    from manualbot.tracking.synth import render_demo
+
+    t0 = time.perf_counter()
+    demo = render_demo(args.task, seed=args.seed, clutter=not args.no_clutter, noise=not args.no_noise,
+                       max_frames=args.frames)
+    dt = time.perf_counter() - t0
+    demo.save(args.output)
+    print(f"rendered {len(demo)} frames of '{args.task}' in {dt:.1f} s; wrote {args.output}")
+    if demo.truth is not None:
+        print("ground-truth segments: " + ", ".join(f"{s['label']} {s['start']}-{s['end']}" for s in demo.truth.segments))
+    return 0
