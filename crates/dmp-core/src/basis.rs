@@ -3,9 +3,12 @@
 use crate::canonical::CanonicalSystem;
 use crate::error::{Error, Result};
 
-/// Beyond `h (s − c)² > CUTOFF` a basis function is below `e^−36 ≈ 2e−16` of its peak and is
-/// skipped: the sum is unchanged at double precision and each phase touches only a few functions.
-const CUTOFF: f64 = 36.0;
+/// Beyond `h (s − c)² > CUTOFF` a basis function is below `e^−25 ≈ 1.4e−11` of its peak and is
+/// skipped (fit and rollout skip the same ones, so they stay consistent): each phase then touches
+/// about ten functions instead of all of them.
+const CUTOFF: f64 = 25.0;
+
+use crate::fastexp::exp_neg;
 
 /// `n` Gaussians `ψᵢ(s) = exp(−hᵢ (s − cᵢ)²)`, normalised so that `Σᵢ ψᵢ(s) / Σⱼ ψⱼ(s)` = 1.
 ///
@@ -83,28 +86,47 @@ impl GaussianBasis {
     /// the whole weight, which is the limit of the normalised basis.
     pub fn activations(&self, s: f64, out: &mut [f64]) -> (usize, usize) {
         let n = self.centres.len();
-        let (mut lo, mut hi) = (n, 0);
-        let mut sum = 0.0;
-        for i in 0..n {
+        // Centres decrease; start at the nearest one and widen the window while the functions
+        // are above the cut-off (their argument grows monotonically away from the nearest).
+        let first_below = self.centres.partition_point(|&c| c > s);
+        let nearest = if first_below == 0 {
+            0
+        } else if first_below == n || self.centres[first_below - 1] - s < s - self.centres[first_below] {
+            first_below - 1
+        } else {
+            first_below
+        };
+        let arg = |i: usize| {
             let d = s - self.centres[i];
-            let arg = self.widths[i] * d * d;
-            if arg <= CUTOFF {
-                let psi = (-arg).exp();
-                out[i] = psi;
-                sum += psi;
-                lo = lo.min(i);
-                hi = i + 1;
-            } else {
-                out[i] = 0.0;
-            }
-        }
-        if sum < 1e-300 {
-            let nearest = if s >= self.centres[0] { 0 } else { n - 1 };
+            self.widths[i] * d * d
+        };
+        if arg(nearest) > CUTOFF {
+            // Far past the outermost centre: the nearest function takes the whole weight, which
+            // is the limit of the normalised basis.
             out[nearest] = 1.0;
             return (nearest, nearest + 1);
         }
+        let mut lo = nearest;
+        while lo > 0 && arg(lo - 1) <= CUTOFF {
+            lo -= 1;
+        }
+        let mut hi = nearest + 1;
+        while hi < n && arg(hi) <= CUTOFF {
+            hi += 1;
+        }
+        // Arguments first, then one straight pass of exponentials the compiler can vectorise.
+        let window = &mut out[lo..hi];
+        for ((o, c), h) in window.iter_mut().zip(&self.centres[lo..hi]).zip(&self.widths[lo..hi]) {
+            let d = s - c;
+            *o = -h * d * d;
+        }
+        let mut sum = 0.0;
+        for o in window.iter_mut() {
+            *o = exp_neg(*o);
+            sum += *o;
+        }
         let inv = 1.0 / sum;
-        for value in &mut out[lo..hi] {
+        for value in window.iter_mut() {
             *value *= inv;
         }
         (lo, hi)
@@ -124,7 +146,11 @@ mod tests {
             let (lo, hi) = basis.activations(s, &mut out);
             let total: f64 = out[lo..hi].iter().sum();
             assert!((total - 1.0).abs() < 1e-12, "s={s} total={total}");
-            assert!(out[..lo].iter().chain(&out[hi..]).all(|&v| v == 0.0));
+            // Everything outside the window is negligible.
+            for i in (0..50).filter(|i| !(lo..hi).contains(i)) {
+                let d = s - basis.centres()[i];
+                assert!(basis.widths()[i] * d * d > CUTOFF);
+            }
         }
     }
 

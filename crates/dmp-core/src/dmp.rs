@@ -343,9 +343,8 @@ impl Dmp {
         let nd = self.config.n_dims;
         let (lo, hi) = self.basis.activations(s, act);
         out.fill(0.0);
-        for i in lo..hi {
-            let a = act[i] * s;
-            let row = &self.weights[i * nd..(i + 1) * nd];
+        for (a, row) in act[lo..hi].iter().zip(self.weights[lo * nd..hi * nd].chunks_exact(nd)) {
+            let a = a * s;
             for (o, w) in out.iter_mut().zip(row) {
                 *o += a * w;
             }
@@ -406,10 +405,9 @@ impl Dmp {
             return Ok(self.rollout_coupled(&plan, obstacles));
         }
         let nd = self.config.n_dims;
-        let phases = self.cs.phases_uniform(plan.n_samples, plan.dt, plan.tau);
-        let forcing = self.forcing_at(&phases);
-        let step = Step::new(self.config.k, self.config.d, plan.tau, plan.dt);
         let n = plan.n_samples;
+        let inputs = self.inputs(&plan);
+        let step = Step::new(self.config.k, self.config.d, plan.tau, plan.dt);
         let mut traj = Trajectory {
             t: (0..n).map(|i| i as f64 * plan.dt).collect(),
             y: vec![0.0; n * nd],
@@ -417,26 +415,61 @@ impl Dmp {
             ydd: vec![0.0; n * nd],
         };
         let (k, d, tau) = (self.config.k, self.config.d, plan.tau);
-        let formulation = self.config.formulation;
-        let gains: Vec<f64> = traj.t.iter().map(|&t| tail_gain(t, tau)).collect();
-        for j in 0..nd {
-            let (x0, g) = (plan.start[j], plan.goal[j]);
-            let input = |i: usize| gains[i] * formulation.input(k, phases[i], x0, g, forcing[i * nd + j]);
-            let (mut e, mut v) = (x0 - g, 0.0);
-            let mut u = input(0);
-            for i in 0..n {
-                let idx = i * nd + j;
-                traj.y[idx] = e + g;
-                traj.yd[idx] = v / tau;
-                traj.ydd[idx] = (-k * e - d * v + u) / (tau * tau);
-                if i + 1 < n {
-                    let u_next = input(i + 1);
-                    (e, v) = step.advance(e, v, u, u_next);
-                    u = u_next;
+        let (inv_tau, inv_tau2) = (1.0 / tau, 1.0 / (tau * tau));
+        let scale: Vec<f64> = (0..nd).map(|j| plan.goal[j] - plan.start[j]).collect();
+        let mut e: Vec<f64> = (0..nd).map(|j| plan.start[j] - plan.goal[j]).collect();
+        let mut v = vec![0.0; nd];
+        // Samples outer, dimensions inner: the dimensions are independent chains, so the loop
+        // runs at arithmetic throughput instead of one step's latency per sample.
+        let mut u = vec![0.0; nd];
+        let mut u_next = vec![0.0; nd];
+        inputs.row(0, &scale, &mut u);
+        for i in 0..n {
+            let row = i * nd..(i + 1) * nd;
+            let (y, yd, ydd) = (&mut traj.y[row.clone()], &mut traj.yd[row.clone()], &mut traj.ydd[row]);
+            for j in 0..nd {
+                y[j] = e[j] + plan.goal[j];
+                yd[j] = v[j] * inv_tau;
+                ydd[j] = (-k * e[j] - d * v[j] + u[j]) * inv_tau2;
+            }
+            if i + 1 < n {
+                inputs.row(i + 1, &scale, &mut u_next);
+                for j in 0..nd {
+                    (e[j], v[j]) = step.advance(e[j], v[j], u[j], u_next[j]);
                 }
+                std::mem::swap(&mut u, &mut u_next);
             }
         }
         Ok(traj)
+    }
+
+    /// The inputs `u` of every sample of a plan (see [`Inputs`]).
+    fn inputs(&self, plan: &Plan) -> Inputs {
+        let nd = self.config.n_dims;
+        let n = plan.n_samples;
+        let phases = self.cs.phases_uniform(n, plan.dt, plan.tau);
+        let mut base = self.forcing_at(&phases);
+        let k = self.config.k;
+        let mut per_sample = vec![0.0; n];
+        for i in 0..n {
+            let gain = tail_gain(i as f64 * plan.dt, plan.tau);
+            match self.config.formulation {
+                // u = gain K (f − (g − x₀) s)
+                Formulation::Pastor => {
+                    per_sample[i] = gain * k * phases[i];
+                    for f in &mut base[i * nd..(i + 1) * nd] {
+                        *f *= gain * k;
+                    }
+                }
+                // u = gain (g − x₀) f
+                Formulation::Ijspeert => {
+                    for f in &mut base[i * nd..(i + 1) * nd] {
+                        *f *= gain;
+                    }
+                }
+            }
+        }
+        Inputs { formulation: self.config.formulation, base, per_sample, nd }
     }
 
     /// Rollout with a state-dependent coupling term: inputs held over each step (zero-order).
@@ -475,25 +508,25 @@ impl Dmp {
         }
         let plan = self.plan(options)?;
         let n = plan.n_samples;
-        let phases = self.cs.phases_uniform(n, plan.dt, plan.tau);
-        let forcing = self.forcing_at(&phases);
+        let inputs = self.inputs(&plan);
         let step = Step::new(self.config.k, self.config.d, plan.tau, plan.dt);
-        let (k, formulation) = (self.config.k, self.config.formulation);
-        let gains: Vec<f64> = (0..n).map(|i| tail_gain(i as f64 * plan.dt, plan.tau)).collect();
         let mut out = vec![0.0; goals.len() / nd * n * nd];
         out.par_chunks_mut(n * nd).zip(goals.par_chunks(nd)).for_each(|(traj, goal)| {
-            for j in 0..nd {
-                let (x0, g) = (plan.start[j], goal[j]);
-                let input = |i: usize| gains[i] * formulation.input(k, phases[i], x0, g, forcing[i * nd + j]);
-                let (mut e, mut v) = (x0 - g, 0.0);
-                let mut u = input(0);
-                traj[j] = x0;
-                for i in 1..n {
-                    let u_next = input(i);
-                    (e, v) = step.advance(e, v, u, u_next);
-                    u = u_next;
-                    traj[i * nd + j] = e + g;
+            // Only the goal-dependent scale differs between rollouts.
+            let scale: Vec<f64> = (0..nd).map(|j| goal[j] - plan.start[j]).collect();
+            let mut e: Vec<f64> = (0..nd).map(|j| plan.start[j] - goal[j]).collect();
+            let mut v = vec![0.0; nd];
+            let mut u = vec![0.0; nd];
+            let mut u_next = vec![0.0; nd];
+            inputs.row(0, &scale, &mut u);
+            traj[..nd].copy_from_slice(&plan.start);
+            for (i, y) in traj.chunks_exact_mut(nd).enumerate().skip(1) {
+                inputs.row(i, &scale, &mut u_next);
+                for j in 0..nd {
+                    (e[j], v[j]) = step.advance(e[j], v[j], u[j], u_next[j]);
+                    y[j] = e[j] + goal[j];
                 }
+                std::mem::swap(&mut u, &mut u_next);
             }
         });
         Ok((out, n))
@@ -508,6 +541,38 @@ impl Dmp {
         let mut exec = Execution::from_plan(self.clone(), &plan);
         exec.obstacles = options.obstacles.clone();
         Ok(exec)
+    }
+}
+
+/// The inputs `u(i, j)` of the linear system for sample `i`, dimension `j`, split into a
+/// goal-free part and the goal scale `(g − x₀)_j` so a batch of goals shares the expensive
+/// forcing term: Pastor `u = base[i, j] − scale_j · per_sample[i]`; Ijspeert
+/// `u = scale_j · base[i, j]`.
+struct Inputs {
+    formulation: Formulation,
+    base: Vec<f64>,
+    per_sample: Vec<f64>,
+    nd: usize,
+}
+
+impl Inputs {
+    /// Writes `u(i, ·)` for the goal scales `scale` into `out`.
+    #[inline(always)]
+    fn row(&self, i: usize, scale: &[f64], out: &mut [f64]) {
+        let base = &self.base[i * self.nd..(i + 1) * self.nd];
+        match self.formulation {
+            Formulation::Pastor => {
+                let p = self.per_sample[i];
+                for ((o, b), s) in out.iter_mut().zip(base).zip(scale) {
+                    *o = b - s * p;
+                }
+            }
+            Formulation::Ijspeert => {
+                for ((o, b), s) in out.iter_mut().zip(base).zip(scale) {
+                    *o = s * b;
+                }
+            }
+        }
     }
 }
 

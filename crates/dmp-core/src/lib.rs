@@ -28,6 +28,7 @@ pub mod derivatives;
 pub mod discretize;
 pub mod dmp;
 pub mod error;
+mod fastexp;
 pub mod formulation;
 pub mod quaternion;
 pub mod sequence;

@@ -3,12 +3,13 @@
 use crate::dmp::{Dmp, RolloutOptions, Trajectory};
 use crate::error::{Error, Result};
 
-/// Velocity (per second, in the DMP's units) below which a segment counts as settled.
-const SETTLE_SPEED: f64 = 1e-6;
+/// A segment counts as settled once every velocity component is below this fraction of the
+/// segment's peak speed.
+const SETTLE_FRACTION: f64 = 1e-5;
 
 /// Several DMPs of the same dimension played one after another. Each segment starts where the
 /// previous one ended, at rest: a segment runs past its duration (its tail) until its speed is
-/// below `SETTLE_SPEED` or `max_tail` seconds have passed, so position is continuous and the
+/// below `SETTLE_FRACTION` of its peak or `max_tail` seconds have passed, so position is continuous and the
 /// velocity at every joint is (numerically) zero.
 #[derive(Debug, Clone)]
 pub struct DmpSequence {
@@ -78,8 +79,10 @@ impl DmpSequence {
             let tau = options.tau.unwrap_or(dmp.tau());
             // Cut the tail where the segment has settled.
             let n_main = ((tau / dt).round() as usize + 1).min(seg.t.len());
+            let peak = seg.yd.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+            let settle_speed = SETTLE_FRACTION * peak;
             let settled = (n_main..seg.t.len())
-                .find(|&k| seg.yd[k * nd..(k + 1) * nd].iter().all(|v| v.abs() < SETTLE_SPEED))
+                .find(|&k| seg.yd[k * nd..(k + 1) * nd].iter().all(|v| v.abs() <= settle_speed))
                 .map_or(seg.t.len(), |k| k + 1);
             let t_offset = out.t.last().copied().unwrap_or(0.0);
             let skip = usize::from(i > 0);
