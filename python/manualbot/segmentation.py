@@ -187,6 +187,7 @@ def segment_task(traj: HandTrajectory, config: SegmentationConfig | None = None)
     w = cfg.derivative_window
     msv = np.mean(_derivative(B, dt, w) ** 2, axis=1)
     Ls = savgol(L[:, None], w, 2)[:, 0]
+    Bs = savgol(B, w, 2)
     dL = _derivative(L[:, None], dt, w)[:, 0]
     peak = float(np.percentile(msv, 99.5))
     if np.sqrt(3 * peak) < cfg.min_peak_speed:
@@ -219,7 +220,7 @@ def segment_task(traj: HandTrajectory, config: SegmentationConfig | None = None)
     rate_thr = cfg.grasp_rate_fraction * peak_rate
     events: list[Segment] = []
     for p0, p1 in pauses:
-        events.extend(_pause_events(p0, p1, B, Ls, L, dL, rate_thr, cfg))
+        events.extend(_pause_events(p0, p1, Bs, Ls, L, dL, rate_thr, cfg))
     segs = sorted([Segment("move", a, b) for a, b in moves] + events, key=lambda s: (s.start, s.end))
     segs = _label_motions(segs, Ls)
     subs = group_sub_actions(segs)
@@ -255,10 +256,13 @@ def _pause_events(p0: int, p1: int, B: np.ndarray, L: np.ndarray, L_raw: np.ndar
     if p1 - p0 + 1 < 5:
         return out
     ref = np.median(B[p0:p0 + 3], axis=0)  # rest position at the start of the pause
-    d = np.linalg.norm(B[p0:p1 + 1] - ref, axis=1)
-    D = float(d.max())
+    dist = np.linalg.norm(B[p0:p1 + 1] - ref, axis=1)
+    k = int(np.argmax(dist))
+    D = float(dist[k])
     if D >= cfg.press_min_displacement and np.linalg.norm(B[p1] - ref) < 0.5 * D:
-        k = int(np.argmax(d))
+        # excursion along the press direction (projected: unbiased by noise across it)
+        u = (B[p0 + k] - ref) / D
+        d = (B[p0:p1 + 1] - ref) @ u
         above = d > cfg.press_fraction * D
         r = [(a, b) for a, b in runs(above) if a <= k <= b]
         if r:
@@ -281,8 +285,11 @@ def _level_bounds(L: np.ndarray, ext: tuple[int, int], core: tuple[int, int], p0
     # tolerance: a fraction of the change, but above the noise of L at rest (3 robust sigmas)
     noise = 1.4826 * float(np.median(np.abs(np.concatenate([rest_b - before, rest_a - after]))))
     tol = max(frac * abs(after - before), 3.0 * noise)
-    left = np.flatnonzero(np.abs(L[a:bc + 1] - before) > tol)
-    right = np.flatnonzero(np.abs(L[ac:b + 1] - after) <= tol)
+    # two frames in a row, so that one noisy sample does not move a boundary
+    away = np.abs(L[a:bc + 2] - before) > tol
+    left = np.flatnonzero(away[:-1] & away[1:])
+    back = np.abs(L[ac:b + 2] - after) <= tol
+    right = np.flatnonzero(back[:-1] & back[1:])
     start = a + int(left[0]) - 1 if left.size else a
     end = ac + int(right[0]) if right.size else b
     return (max(start, a), min(end, b)) if start < end else (a, b)
