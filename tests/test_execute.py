@@ -90,3 +90,12 @@ def test_cli_run_and_eval(tmp_path, capsys) -> None:
     d = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert d["trials"] == 3 and d["successes"] == 3 and d["success_rate"] == 1.0 and d["failures"] == []
     assert rc == 0 and d["timings_s"]["trial_median"] > 0
+
+
+def test_microwave_door_runs_as_far_as_the_arm_reaches() -> None:
+    """'Push the button and open the door': the button unlatches the door; pulling it open from
+    the handle is out of the LWA3's reach from this base, and the run says so."""
+    res = execute.run_task("open-microwave-door", seed=1, demonstration=False)
+    assert res.checks["button_pressed"].ok
+    assert 3.0 < res.checks["door_opened"].value < 80.0  # popped ajar, not opened
+    assert not res.success and "unreachable" in res.failure.lower() and "door" in res.failure

@@ -431,14 +431,16 @@ class _Executor:
     def _press_face(self, role: str) -> tuple[np.ndarray, np.ndarray]:
         if role not in ("lock_key", "push_key", "microwave_button"):
             raise ExecutionError(f"{role} is not a key or button")
-        return self.sim.site_pose(role)[:3, 3], np.array([1.0, 0.0, 0.0])  # keys are pushed along +x
+        T = self.sim.site_pose(role)
+        return T[:3, 3], T[:3, 0]  # a key slides along its body's x axis
 
     def _place_position(self) -> np.ndarray:
         sp = self.sim.site_pose("spout")[:3, 3]
         return np.array([sp[0], sp[1], self.cup_height / 2 + 0.001]) + self.grasp_offset + np.array([0, 0, 0.003])
 
     def _door_frame(self) -> tuple[np.ndarray, np.ndarray]:
-        """Handle position and the approach direction (the door's inward normal), world frame."""
+        """Handle position and the approach direction (into the door, along its normal), world
+        frame; the fingers close across the vertical bar."""
         T = self.sim.site_pose("door_handle")
         return T[:3, 3], T[:3, 0]
 
@@ -496,7 +498,7 @@ class _Executor:
             elif s.skill in ("FollowingTrajectory", "RotatingObject") and role == "door_handle":
                 # the door swings about its hinge: the hand follows the arc (no joint-space detour)
                 hinge = self.sim.site_pose("door_hinge")[:3, 3]
-                angle = DOOR_OPEN_TARGET - self.sim.door_angle()
+                angle = DOOR_OPEN_TARGET - self.sim.door_angle()  # the hinge axis is +z
                 saved = self.ctx.joint_space_fallback
                 self.ctx.joint_space_fallback = False
                 try:

@@ -521,7 +521,7 @@ def _camera(wb: ET.Element) -> CameraInfo:
     cam = CameraInfo("kinect", CAMERA_WIDTH, CAMERA_HEIGHT, CAMERA_F, CAMERA_F, CAMERA_WIDTH / 2 - 0.5, CAMERA_HEIGHT / 2 - 0.5, T)
     _sub(wb, "camera", name=cam.name, pos=T[:3, 3], quat=_mat2quat(R_mj), fovy=cam.fovy_deg)
     # A second, oblique camera for the report's image strip (not a sensor).
-    Tv = look_at((0.15, -0.75, 0.75), (0.72, 0.12, 0.10))
+    Tv = look_at((0.22, -0.62, 0.62), (0.70, 0.12, 0.12))
     _sub(wb, "camera", name="overview", pos=Tv[:3, 3], quat=_mat2quat(Tv[:3, :3] @ np.diag([1.0, -1.0, -1.0])), fovy=45)
     return cam
 
