@@ -11,17 +11,10 @@ from __future__ import annotations
 
 from manualbot.tracking.hand import HandTrajectory
 from manualbot.tracking.recording import Demonstration, GroundTruth, Intrinsics
+from manualbot.tracking.synth import demo_truth, render_demo
 from manualbot.tracking.tracker import ColorRange, GloveTracker, Markers, TrackerConfig, default_colors
-
-
-def render_demo(*args, **kwargs):  # type: ignore[no-untyped-def]
-    """See :func:`manualbot.tracking.synth.render_demo` (imported lazily: it loads MuJoCo)."""
-    from manualbot.tracking.synth import render_demo as _render
-
-    return _render(*args, **kwargs)
-
 
 __all__ = [
     "ColorRange", "Demonstration", "GloveTracker", "GroundTruth", "HandTrajectory", "Intrinsics",
-    "Markers", "TrackerConfig", "default_colors", "render_demo",
+    "Markers", "TrackerConfig", "default_colors", "demo_truth", "render_demo",
 ]

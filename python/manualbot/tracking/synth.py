@@ -145,25 +145,24 @@ class _Script:
         tau = np.arange(1, k + 1) / k
         s = 10 * tau**3 - 15 * tau**4 + 6 * tau**5
         q0, q1 = matrix_to_quaternion(s0.R[None])[0], matrix_to_quaternion(target.R[None])[0]
-        for j, sj in enumerate(s):
-            if door_path is not None:
-                door = s0.door + (target.door - s0.door) * sj
-                B, R = door_path(door)
+        door = s0.door + (target.door - s0.door) * s
+        if door_path is not None:
+            poses = [door_path(float(angle)) for angle in door]  # one MuJoCo kinematics call each
+            B = np.array([p[0] for p in poses])
+            R = np.array([p[1] for p in poses])
+        else:
+            if via is None:
+                B = s0.B + (target.B - s0.B) * s[:, None]
             else:
-                door = s0.door + (target.door - s0.door) * sj
-                if via is None:
-                    B = s0.B + (target.B - s0.B) * sj
-                else:
-                    B = (1 - sj) ** 2 * s0.B + 2 * (1 - sj) * sj * via + sj**2 * target.B
-                R = _quat_to_matrix(_slerp(q0, q1, sj))
-            self.B.append(np.asarray(B, float))
-            self.R.append(R)
-            self.L.append(s0.L + (target.L - s0.L) * sj)
-            self.key.append(s0.key + (target.key - s0.key) * sj)
-            self.door.append(door)
-            self.attached.append(self.holding)
-            self.follow_door.append(door_path is not None)
-            del j
+                B = ((1 - s) ** 2)[:, None] * s0.B + (2 * (1 - s) * s)[:, None] * via + (s**2)[:, None] * target.B
+            R = _quat_to_matrix(_slerp(q0, q1, s))
+        self.B.extend(B)
+        self.R.extend(R)
+        self.L.extend(s0.L + (target.L - s0.L) * s)
+        self.key.extend(s0.key + (target.key - s0.key) * s)
+        self.door.extend(door)
+        self.attached.extend([self.holding] * k)
+        self.follow_door.extend([door_path is not None] * k)
         self.state = _State(self.B[-1].copy(), self.R[-1].copy(), self.L[-1], self.key[-1], self.door[-1])
         if label != "idle":
             self.phases.append({"label": label, "start": start, "end": self.n - 1, "sub_action": sub_action})
@@ -174,21 +173,25 @@ class _Script:
 
 
 def _quat_to_matrix(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = q
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    """(..., 4) unit quaternions (w, x, y, z) -> (..., 3, 3) rotation matrices."""
+    w, x, y, z = np.moveaxis(np.asarray(q, float), -1, 0)
+    rows = [[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]]
+    return np.stack([np.stack(r, axis=-1) for r in rows], axis=-2)
 
 
-def _slerp(q0: np.ndarray, q1: np.ndarray, s: float) -> np.ndarray:
+def _slerp(q0: np.ndarray, q1: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Spherical interpolation from q0 to q1 at fractions ``s`` (K,) -> (K, 4)."""
+    s = np.atleast_1d(np.asarray(s, float))[:, None]
     d = float(np.dot(q0, q1))
     if d < 0:
         q1, d = -q1, -d
     if d > 0.9995:
         q = q0 + s * (q1 - q0)
-        return q / np.linalg.norm(q)
+        return q / np.linalg.norm(q, axis=1, keepdims=True)
     th = math.acos(d)
-    return (math.sin((1 - s) * th) * q0 + math.sin(s * th) * q1) / math.sin(th)
+    return (np.sin((1 - s) * th) * q0 + np.sin(s * th) * q1) / math.sin(th)
 
 
 def _hand_frame(forward: np.ndarray, up: np.ndarray = np.array([0.0, 0.0, 1.0])) -> np.ndarray:
