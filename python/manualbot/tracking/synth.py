@@ -36,8 +36,6 @@ MARKER_RADIUS = 0.012  # glove marker spheres [m]
 B_TO_M = 0.065  # back-of-hand marker -> midpoint of the finger-tip markers [m]
 MARKER_COLORS = {"T": (0.85, 0.1, 0.1), "I": (0.1, 0.2, 0.85), "B": (0.95, 0.85, 0.1)}  # the scene's look-alikes
 GLOVE_RGBA = (0.22, 0.22, 0.25, 1.0)
-# Events of the hand and the sub-action each one defines (with its reach before, withdraw after).
-SUB_ACTION_OF_EVENT = {"grasp": "pick", "release": "place", "press": "press"}
 
 
 @dataclass(frozen=True)

@@ -224,7 +224,7 @@ class GloveTracker:
 
     def _roi(self, prior: Markers | None) -> tuple[int, int, int, int]:
         w, h = self.intrinsics.width, self.intrinsics.height
-        if prior is None or not prior.found or not prior.pixels:
+        if prior is None or not prior.found or len(prior.pixels) < 3 or len(prior.camera) < 3:
             return 0, 0, w, h
         uv = np.array([prior.pixels[m] for m in MARKERS])
         z = max(min(float(prior.camera[m][2]) for m in MARKERS), self.config.depth_min)
@@ -289,7 +289,7 @@ class GloveTracker:
               & (bt <= cfg.bt_range[1]) & (it >= cfg.it_range[0]) & (it <= cfg.it_range[1]))
         # prefer big blobs (markers are the largest matching blobs near the hand)
         cost = -sum(np.log(cands[m][2][combos[:, j]]) for j, m in enumerate(MARKERS)) * 1e-3
-        if prior is not None and prior.found:
+        if prior is not None and prior.found and all(m in prior.camera for m in MARKERS):
             gate = cfg.gate + cfg.gate_growth * max(frames_since_prior - 1, 0)
             jump = np.stack([np.linalg.norm(P[m] - prior.camera[m], axis=1) for m in MARKERS], axis=1)
             ok &= np.all(jump <= gate, axis=1)
