@@ -406,11 +406,11 @@ class DMPSequence:
         """Return the joined trajectory and the sample index where each segment ends.
 
         Each segment runs past its duration until it is at rest (or ``max_tail`` seconds, by
-        default as long as the longest segment)."""
+        default twice the longest segment's duration)."""
         goals = list(goals) if goals is not None else []
         taus = list(taus) if taus is not None else []
         if max_tail is None:
-            max_tail = max((t if t is not None else d.tau) for d, t in zip(self.dmps, taus + [None] * len(self.dmps)))
+            max_tail = 2.0 * max((t if t is not None else d.tau) for d, t in zip(self.dmps, taus + [None] * len(self.dmps)))
         traj, joints = _core._dmp_sequence_rollout(
             [d._core for d in self.dmps],
             _vector("start", start),
