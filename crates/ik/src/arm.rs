@@ -67,6 +67,17 @@ pub struct Arm {
 /// `InvalidInput` when it holds NaN/inf, its last row is not `0 0 0 1`, or its rotation block is
 /// not orthonormal with determinant +1 (tolerance 1e-6).
 pub fn pose_from_matrix(m: &Matrix4<f64>) -> Result<Isometry3<f64>> {
+    let (r, p) = rigid_parts(m)?;
+    let rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r));
+    Ok(Isometry3::from_parts(Translation3::from(p), rot))
+}
+
+/// Rotation and translation (m) of a validated 4x4 rigid transform (checks as
+/// [`pose_from_matrix`]).
+///
+/// # Errors
+/// `InvalidInput` as [`pose_from_matrix`].
+pub fn rigid_parts(m: &Matrix4<f64>) -> Result<(Matrix3<f64>, Vector3<f64>)> {
     if m.iter().any(|v| !v.is_finite()) {
         return Err(Error::InvalidInput("pose holds NaN or inf".into()));
     }
@@ -82,8 +93,7 @@ pub fn pose_from_matrix(m: &Matrix4<f64>) -> Result<Isometry3<f64>> {
             r.determinant()
         )));
     }
-    let rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r));
-    Ok(Isometry3::from_parts(Translation3::new(m[(0, 3)], m[(1, 3)], m[(2, 3)]), rot))
+    Ok((r, Vector3::new(m[(0, 3)], m[(1, 3)], m[(2, 3)])))
 }
 
 /// A rigid transform from a position (m) and a unit quaternion `w x y z`.
@@ -331,6 +341,60 @@ impl Arm {
             |((qc, okc), tc)| {
                 for ((qr, o), t) in qc.chunks_mut(n).zip(okc.iter_mut()).zip(tc) {
                     if let Ok(sol) = self.ik_unchecked(t, method, q_ref, false) {
+                        qr.copy_from_slice(&sol);
+                        *o = true;
+                    }
+                }
+            },
+        );
+        Ok((q, ok))
+    }
+}
+
+impl Arm {
+    /// IK of many poses given as 4x4 row-major matrices (`poses.len() == 16 * B`), in parallel,
+    /// each from the same `q_ref`: `B * n` joint values (NaN rows where unreachable) and one
+    /// success flag per pose. The closed-form solvers work on the matrices directly.
+    ///
+    /// # Errors
+    /// `InvalidInput` naming the first pose that is not a rigid transform (or a length that is not
+    /// a multiple of 16); `NotApplicable` / `InvalidInput` as [`Arm::ik`].
+    pub fn ik_batch_matrices(&self, poses: &[f64], method: Method, q_ref: Option<&[f64]>) -> Result<(Vec<f64>, Vec<bool>)> {
+        if poses.len() % 16 != 0 {
+            return Err(Error::InvalidInput(format!("{} values are not a whole number of 4x4 poses", poses.len())));
+        }
+        if let Some(r) = q_ref {
+            self.chain.check_q(r)?;
+        }
+        if method != Method::Numeric && self.srs.is_none() {
+            return Err(Error::NotApplicable(
+                "the analytic solvers need a 7-DOF S-R-S arm of the LWA3 layout; use method \"numeric\"".into(),
+            ));
+        }
+        let b = poses.len() / 16;
+        let n = self.n_dof();
+        let parts: Vec<(Matrix3<f64>, Vector3<f64>)> = poses
+            .par_chunks(16)
+            .enumerate()
+            .map(|(i, m)| rigid_parts(&Matrix4::from_row_slice(m)).map_err(|e| Error::InvalidInput(format!("pose {i}: {e}"))))
+            .collect::<Result<_>>()?;
+        let mut q = vec![f64::NAN; b * n];
+        let mut ok = vec![false; b];
+        let q_ref7 = q_ref.and_then(|r| <&[f64; 7]>::try_from(r).ok());
+        let chunk = if method == Method::Numeric { 4 } else { 512 };
+        q.par_chunks_mut(n * chunk).zip(ok.par_chunks_mut(chunk)).zip(parts.par_chunks(chunk)).for_each(
+            |((qc, okc), pc)| {
+                for ((qr, o), (r, p)) in qc.chunks_mut(n).zip(okc.iter_mut()).zip(pc) {
+                    let sol = match (method, &self.srs) {
+                        (Method::ArmAngle, Some(s)) => s.solve_arm_angle(r, p, q_ref7, false).map(|v| v.to_vec()),
+                        (Method::Thesis, Some(s)) => s.solve_thesis(r, p, q_ref7).map(|v| v.to_vec()),
+                        _ => {
+                            let rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(*r));
+                            let t = Isometry3::from_parts(Translation3::from(*p), rot);
+                            self.ik_unchecked(&t, Method::Numeric, q_ref, false)
+                        }
+                    };
+                    if let Ok(sol) = sol {
                         qr.copy_from_slice(&sol);
                         *o = true;
                     }

@@ -30,7 +30,7 @@ pub mod urdf;
 /// The linear-algebra crate of the public API (poses are `nalgebra` types).
 pub use nalgebra;
 
-pub use arm::{pose_from_matrix, pose_from_position_quaternion, Arm, Method};
+pub use arm::{pose_from_matrix, pose_from_position_quaternion, rigid_parts, Arm, Method};
 pub use chain::{Chain, Joint, JointKind};
 pub use error::{Error, Result};
 pub use numeric::NumericOptions;

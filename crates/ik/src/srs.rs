@@ -59,6 +59,8 @@ pub struct SrsModel {
     sign: [f64; 7],
     lower: [f64; 7],
     upper: [f64; 7],
+    /// Joint range reaches beyond (−π, π]: 2π-equivalents must be searched.
+    wide: [bool; 7],
 }
 
 /// Geometry of one target shared by every arm angle.
@@ -104,6 +106,17 @@ fn rz(a: f64) -> Matrix3<f64> {
 #[inline]
 #[must_use]
 pub fn wrap(a: f64) -> f64 {
+    // Fast path for the usual |a| < 3π.
+    let b = if a > PI {
+        a - TAU
+    } else if a <= -PI {
+        a + TAU
+    } else {
+        return a;
+    };
+    if b > -PI && b <= PI {
+        return b;
+    }
     let r = (a + PI).rem_euclid(TAU) - PI;
     if r <= -PI { r + TAU } else { r }
 }
@@ -193,6 +206,7 @@ impl SrsModel {
             sign,
             lower,
             upper,
+            wide: std::array::from_fn(|i| lower[i] < -PI || upper[i] > PI),
         };
         // Verify on deterministic pseudo-random configurations.
         let mut seed = 0x2545_F491_4F6C_DD1Du64;
@@ -258,7 +272,9 @@ impl SrsModel {
     }
 
     /// Local wrist geometry of a target pose; `Unreachable` when the wrist centre is out of reach.
-    fn target(&self, r: &Matrix3<f64>, p: &Vector3<f64>) -> Result<Target> {
+    /// Local wrist orientation and wrist centre of a target; `Unreachable` when out of reach.
+    #[inline]
+    fn wrist(&self, r: &Matrix3<f64>, p: &Vector3<f64>) -> Result<(Matrix3<f64>, Vector3<f64>, f64)> {
         let rbt = self.rb.transpose();
         let rf = rbt * r * self.rt.transpose();
         let x = rbt * (p - self.pb) - rf * self.pt;
@@ -269,6 +285,11 @@ impl SrsModel {
                 "wrist centre at {l:.4} m from the shoulder, reachable range is [{lo:.4}, {hi:.4}] m"
             )));
         }
+        Ok((rf, x, l))
+    }
+
+    fn target(&self, r: &Matrix3<f64>, p: &Vector3<f64>) -> Result<Target> {
+        let (rf, x, l) = self.wrist(r, p)?;
         let xh = x / l;
         let ca = ((self.d_se * self.d_se + l * l - self.d_ew * self.d_ew) / (2.0 * self.d_se * l)).clamp(-1.0, 1.0);
         let sa = (1.0 - ca * ca).max(0.0).sqrt();
@@ -291,6 +312,13 @@ impl SrsModel {
         for i in 0..7 {
             let mut a = wrap(self.sign[i] * th[i]);
             let (lo, hi) = (self.lower[i] - LIMIT_TOL, self.upper[i] + LIMIT_TOL);
+            if !self.wide[i] {
+                if a < lo || a > hi {
+                    return None;
+                }
+                q[i] = a;
+                continue;
+            }
             // The 2π multiple nearest the reference, then into the limits if possible.
             let k = ((reference[i] - a) / TAU).round();
             a += k * TAU;
@@ -406,8 +434,9 @@ impl SrsModel {
     ///
     /// `r`, `p`: target tool rotation and position (m) in the base frame. `q_ref`: the
     /// configuration to stay near (its elbow picks the arm angle, then the nearest branch is
-    /// taken); without it the arm angle farthest from the pitch limits and the branch nearest the
-    /// middle of the joint ranges are used.
+    /// taken); without it the feasible arm angle nearest "elbow up" (ψ = 0: the elbow in the
+    /// vertical plane through the shoulder–wrist line, on the upper side) and the branch nearest
+    /// the middle of the joint ranges are used.
     ///
     /// # Errors
     /// `Unreachable` when no configuration within the joint limits reaches the pose.
@@ -443,7 +472,8 @@ impl SrsModel {
         let reference = q_ref.copied().unwrap_or(mid);
         let psi = match q_ref {
             Some(qr) => arcs.nearest(self.psi_of_elbow(&t, &self.elbow(qr))),
-            None => arcs.widest_mid(),
+            // Elbow up: ψ = 0 puts the elbow on the side of the base z axis.
+            None => arcs.nearest(0.0),
         };
         if let Some(found) = self.best_at(&t, psi, &reference) {
             if refine && q_ref.is_some() {
@@ -451,7 +481,25 @@ impl SrsModel {
             }
             return Ok(found.0);
         }
-        // Roll-joint limits failed at that arm angle: sample the feasible arcs.
+        // Roll-joint limits failed at that arm angle (e.g. a symmetric pose that puts a roll
+        // joint exactly at ±π with limits of ±3.1415): nearby arm angles first, then the whole
+        // feasible arcs.
+        for dpsi in [1e-3, 3e-3, 1e-2, 3e-2, 0.1] {
+            let mut found: Option<([f64; 7], f64)> = None;
+            for cand in [psi + dpsi, psi - dpsi] {
+                if !arcs.contains(cand) {
+                    continue;
+                }
+                if let Some((q, d)) = self.best_at(&t, cand, &reference) {
+                    if found.is_none_or(|(_, bd)| d < bd) {
+                        found = Some((q, d));
+                    }
+                }
+            }
+            if let Some((q, _)) = found {
+                return Ok(q);
+            }
+        }
         let mut best: Option<([f64; 7], f64)> = None;
         for k in 0..arcs.n {
             let (lo, hi) = arcs.pieces[k];
@@ -528,30 +576,30 @@ impl SrsModel {
     /// # Errors
     /// `Unreachable` when the wrist centre is out of reach.
     pub fn thesis_branches(&self, r: &Matrix3<f64>, p: &Vector3<f64>, q_ref: Option<&[f64; 7]>) -> Result<Vec<[f64; 7]>> {
-        let t = self.target(r, p)?;
+        let (rf, x, _) = self.wrist(r, p)?;
         let mut out = Vec::with_capacity(4);
-        self.thesis_each(&t, q_ref, |q| out.push(q));
+        self.thesis_each(&rf, &x, q_ref, |q| out.push(q));
         Ok(out)
     }
 
-    fn thesis_each(&self, t: &Target, q_ref: Option<&[f64; 7]>, mut sink: impl FnMut([f64; 7])) {
+    fn thesis_each(&self, rf: &Matrix3<f64>, x: &Vector3<f64>, q_ref: Option<&[f64; 7]>, mut sink: impl FnMut([f64; 7])) {
         let mid: [f64; 7] = std::array::from_fn(|i| mid_range(self.lower[i], self.upper[i]));
         let reference = q_ref.copied().unwrap_or(mid);
         let th_ref: [f64; 7] = std::array::from_fn(|i| self.sign[i] * reference[i]);
         let (d1, d2) = (self.d_se, self.d_ew);
-        let c4 = ((t.x.norm_squared() - d1 * d1 - d2 * d2) / (2.0 * d1 * d2)).clamp(-1.0, 1.0);
+        let c4 = ((x.norm_squared() - d1 * d1 - d2 * d2) / (2.0 * d1 * d2)).clamp(-1.0, 1.0);
         // q4 = sign4 · θ4 > 0.
         let th4 = self.sign[3] * c4.acos();
         let (s4, c4) = th4.sin_cos();
         let (k1, k2) = (d1 + d2 * c4, d2 * s4);
         let beta = k2.atan2(k1);
-        let rxy = t.x.x.hypot(t.x.y);
-        let az = if rxy > 1e-10 { t.x.y.atan2(t.x.x) } else { th_ref[0] };
+        let rxy = x.x.hypot(x.y);
+        let az = if rxy > 1e-10 { x.y.atan2(x.x) } else { th_ref[0] };
         for (th1, rp) in [(az, rxy), (az + PI, -rxy)] {
-            let th2 = rp.atan2(t.x.z) - beta;
+            let th2 = rp.atan2(x.z) - beta;
             let mut r04 = rz(th1);
             mul_ry(&mut r04, th2 + th4);
-            let r47 = r04.transpose() * t.rf;
+            let r47 = r04.transpose() * rf;
             let (th5, th6, th7) = zyz(&r47, th_ref[4]);
             for flip in [false, true] {
                 let th = if flip {
@@ -572,11 +620,11 @@ impl SrsModel {
     /// # Errors
     /// `Unreachable` when no branch reaches the pose within the joint limits.
     pub fn solve_thesis(&self, r: &Matrix3<f64>, p: &Vector3<f64>, q_ref: Option<&[f64; 7]>) -> Result<[f64; 7]> {
-        let t = self.target(r, p)?;
+        let (rf, x, _) = self.wrist(r, p)?;
         let mid: [f64; 7] = std::array::from_fn(|i| mid_range(self.lower[i], self.upper[i]));
         let reference = q_ref.copied().unwrap_or(mid);
         let mut best: Option<([f64; 7], f64)> = None;
-        self.thesis_each(&t, q_ref, |q| {
+        self.thesis_each(&rf, &x, q_ref, |q| {
             let d: f64 = q.iter().zip(&reference).map(|(a, b)| (a - b) * (a - b)).sum();
             if best.is_none_or(|(_, bd)| d < bd) {
                 best = Some((q, d));
@@ -664,6 +712,11 @@ impl Arcs {
         best.1
     }
 
+    /// True when `psi` lies in one of the intervals.
+    fn contains(&self, psi: f64) -> bool {
+        self.pieces[..self.n].iter().any(|&(lo, hi)| (psi - lo).rem_euclid(TAU) <= hi - lo)
+    }
+
     /// The window `[psi0 − half, psi0 + half]` clipped to the interval holding `psi0`, in that
     /// interval's coordinates.
     fn window(&self, psi0: f64, half: f64) -> (f64, f64) {
@@ -678,17 +731,6 @@ impl Arcs {
             }
         }
         (psi0, psi0)
-    }
-
-    /// Middle of the widest interval.
-    fn widest_mid(&self) -> f64 {
-        let mut best = (f64::NEG_INFINITY, 0.0);
-        for &(lo, hi) in &self.pieces[..self.n] {
-            if hi - lo > best.0 {
-                best = (hi - lo, 0.5 * (lo + hi));
-            }
-        }
-        best.1
     }
 }
 

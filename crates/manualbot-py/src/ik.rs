@@ -213,15 +213,19 @@ impl IkArm {
         method: &str,
         q_ref: Option<PyReadonlyArray1<'_, f64>>,
     ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<bool>>)> {
-        let ts = poses_of(&poses)?;
+        let shape = poses.shape();
+        if shape[1] != 4 || shape[2] != 4 {
+            return Err(invalid_input(format!("poses must have shape (B, 4, 4), got {shape:?}")));
+        }
+        let flat = poses.as_slice().map_err(|_| invalid_input("poses must be C-contiguous"))?;
         let m = method_of(method)?;
         let r = match &q_ref {
             Some(a) => Some(q_of(&self.arm, "q_ref", a)?),
             None => None,
         };
         let arm = &self.arm;
-        let (q, ok) = py.detach(|| arm.ik_batch(&ts, m, r)).py_err()?;
-        let b = ts.len();
+        let (q, ok) = py.detach(|| arm.ik_batch_matrices(flat, m, r)).py_err()?;
+        let b = shape[0];
         Ok((PyArray1::from_vec(py, q).reshape([b, arm.n_dof()])?, PyArray1::from_vec(py, ok)))
     }
 
