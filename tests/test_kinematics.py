@@ -366,6 +366,29 @@ def test_path_on_reference_demonstration(arm: Arm) -> None:
     assert np.abs(path2.q[0] - q_start).max() < 0.02
 
 
+def test_path_on_dmp_rollouts_of_reference_demonstration(arm: Arm) -> None:
+    """The executor's case: a Cartesian DMP learned from the demonstration, rolled out to the
+    demonstrated goal and to a moved goal, then solved into a joint path."""
+    dmp_mod = pytest.importorskip("manualbot.dmp")
+    csv = needs_data(DATA / "demos" / "demo_8d.csv")
+    d = np.loadtxt(csv, delimiter=",", skiprows=1)
+    t, P = d[:, 0], d[:, 1:4] / 1000.0
+    axis = d[:, 4:7] / np.linalg.norm(d[:, 4:7], axis=1, keepdims=True)
+    half = d[:, 7] / 2
+    Q = np.c_[np.cos(half), axis * np.sin(half)[:, None]]
+    dmp = dmp_mod.CartesianDMP(n_basis=50).fit(t, P, Q)
+    place = np.array([0.40, -0.20, 0.10]) - P.mean(axis=0)
+    for goal in (P[-1], P[-1] + np.array([-0.08, 0.10, -0.05])):
+        r = dmp.rollout(goal=goal, dt=0.01)
+        Ts = np.stack([pose_matrix(p + place, q) for p, q in zip(r.p, r.q, strict=True)])
+        Ts = Ts @ np.diag([1.0, -1.0, -1.0, 1.0])  # hand z down
+        path = arm.ik_path(Ts, dt=0.01)
+        assert path.continuous, (path.unreachable_stretches(), path.discontinuities)
+        dp, dr = pose_errors(arm.fk_batch(path.q), Ts)
+        assert dp.max() < 1e-9 and dr.max() < 1e-7
+        np.testing.assert_allclose(Ts[-1][:3, 3], goal + place, atol=1e-2)  # the rollout heads for the goal
+
+
 # -- CLI ----------------------------------------------------------------------------------------
 
 
