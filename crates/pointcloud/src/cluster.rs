@@ -1,11 +1,17 @@
 //! Euclidean cluster extraction (PCL `EuclideanClusterExtraction`).
 //!
-//! Region growing in input order: an unvisited point seeds a cluster, which grows by every point
-//! closer than `tolerance` (FLANN's strict `d² < tol²` in float32) to a member. Clusters with
+//! The clusters are the connected components of the graph "closer than `tolerance`" (FLANN's
+//! strict `d² < tol²` in float32), which is exactly what PCL's region growing finds. Clusters with
 //! `min_size <= size <= max_size` are kept, their indices ascending, the clusters sorted largest
-//! first (as PCL returns them).
+//! first (as PCL returns them; ties in order of their first point).
+//!
+//! Computed on a grid of cells of edge `tol / √3` (any two points of one cell are neighbours):
+//! cells are united with a union-find when some pair of points across them is within the
+//! tolerance, so the cost is about linear in the number of points (PCL's kd-tree region growing
+//! needs a radius search per point).
 
 use crate::grid::Grid;
+use crate::math::floor_i64;
 use crate::{Error, Point, Result, check_positive};
 
 /// Parameters of [`euclidean_clusters`].
@@ -31,6 +37,164 @@ pub fn euclidean_clusters(points: &[Point], params: &ClusterParams) -> Result<Ve
     if params.max_size < params.min_size {
         return Err(Error::InvalidParameter(format!("max_size {} < min_size {}", params.max_size, params.min_size)));
     }
+    match cell_components(points, params.tolerance) {
+        Some(comp) => Ok(collect(points.len(), &comp, params)),
+        None => region_growing(points, params),
+    }
+}
+
+fn find(parent: &mut [u32], mut a: u32) -> u32 {
+    while parent[a as usize] != a {
+        let g = parent[parent[a as usize] as usize];
+        parent[a as usize] = g;
+        a = g;
+    }
+    a
+}
+
+/// Component label per input point (`u32::MAX` for non-finite), or None when the cell grid
+/// would be too large (then region growing is used).
+fn cell_components(points: &[Point], tolerance: f64) -> Option<Vec<u32>> {
+    let r2 = (tolerance * tolerance) as f32;
+    let edge = (tolerance / 3f64.sqrt() * (1.0 - 1e-4)) as f32;
+    let inv = 1.0 / edge;
+    let mut lo = [i64::MAX; 3];
+    let mut hi = [i64::MIN; 3];
+    let coord = |p: &Point| [floor_i64(p[0] * inv), floor_i64(p[1] * inv), floor_i64(p[2] * inv)];
+    let mut any = false;
+    for p in points.iter().filter(|p| crate::is_finite(p)) {
+        let c = coord(p);
+        for d in 0..3 {
+            lo[d] = lo[d].min(c[d]);
+            hi[d] = hi[d].max(c[d]);
+        }
+        any = true;
+    }
+    if !any {
+        return Some(vec![u32::MAX; points.len()]);
+    }
+    let dims = [hi[0] - lo[0] + 1, hi[1] - lo[1] + 1, hi[2] - lo[2] + 1];
+    let total = dims[0] as u128 * dims[1] as u128 * dims[2] as u128;
+    if total > 1u128 << 48 {
+        return None;
+    }
+    let bits = 128 - (total.max(2) - 1).leading_zeros();
+    let mut keys = Vec::with_capacity(points.len());
+    let mut idx = Vec::with_capacity(points.len());
+    for (i, p) in points.iter().enumerate() {
+        if crate::is_finite(p) {
+            let c = coord(p);
+            keys.push((c[0] - lo[0]) as u64 + (c[1] - lo[1]) as u64 * dims[0] as u64 + (c[2] - lo[2]) as u64 * (dims[0] * dims[1]) as u64);
+            idx.push(i as u32);
+        }
+    }
+    crate::voxel::radix_sort_by_key(&mut keys, &mut idx, bits);
+    let sorted: Vec<Point> = idx.iter().map(|&i| points[i as usize]).collect();
+    // cells
+    let mut cell_key: Vec<u64> = Vec::new();
+    let mut start: Vec<u32> = Vec::new();
+    for (n, &k) in keys.iter().enumerate() {
+        if cell_key.last() != Some(&k) {
+            cell_key.push(k);
+            start.push(n as u32);
+        }
+    }
+    start.push(keys.len() as u32);
+    let nc = cell_key.len();
+    let cap = (nc * 2).next_power_of_two().max(16);
+    let mask = cap - 1;
+    let hash = |k: u64| (k.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 24) as usize & mask;
+    let mut table = vec![u32::MAX; cap];
+    for (c, &k) in cell_key.iter().enumerate() {
+        let mut h = hash(k);
+        while table[h] != u32::MAX {
+            h = (h + 1) & mask;
+        }
+        table[h] = c as u32;
+    }
+    let lookup = |k: u64| -> Option<usize> {
+        let mut h = hash(k);
+        loop {
+            let c = table[h];
+            if c == u32::MAX {
+                return None;
+            }
+            if cell_key[c as usize] == k {
+                return Some(c as usize);
+            }
+            h = (h + 1) & mask;
+        }
+    };
+    // half of the neighbourhood (lexicographically positive offsets) that can hold a point
+    // closer than the tolerance: offsets in -2..=2 except those with three components of size 2
+    let mut offsets: Vec<[i64; 3]> = Vec::new();
+    for dz in -2i64..=2 {
+        for dy in -2i64..=2 {
+            for dx in -2i64..=2 {
+                let far = [dx, dy, dz].iter().map(|d| (d.abs() - 1).max(0).pow(2)).sum::<i64>();
+                if far < 3 && (dz, dy, dx) > (0, 0, 0) {
+                    offsets.push([dx, dy, dz]);
+                }
+            }
+        }
+    }
+    let mut parent: Vec<u32> = (0..nc as u32).collect();
+    for a in 0..nc {
+        let k = cell_key[a];
+        let ca = [(k % dims[0] as u64) as i64, ((k / dims[0] as u64) % dims[1] as u64) as i64, (k / (dims[0] * dims[1]) as u64) as i64];
+        let (sa, ea) = (start[a] as usize, start[a + 1] as usize);
+        for o in &offsets {
+            let cb = [ca[0] + o[0], ca[1] + o[1], ca[2] + o[2]];
+            if (0..3).any(|d| cb[d] < 0 || cb[d] >= dims[d]) {
+                continue;
+            }
+            let kb = cb[0] as u64 + cb[1] as u64 * dims[0] as u64 + cb[2] as u64 * (dims[0] * dims[1]) as u64;
+            let Some(b) = lookup(kb) else { continue };
+            let (ra, rb) = (find(&mut parent, a as u32), find(&mut parent, b as u32));
+            if ra == rb {
+                continue;
+            }
+            let (sb, eb) = (start[b] as usize, start[b + 1] as usize);
+            let close = sorted[sa..ea].iter().any(|p| sorted[sb..eb].iter().any(|q| crate::grid::dist2(p, q) < r2));
+            if close {
+                let (x, y) = if ra < rb { (ra, rb) } else { (rb, ra) };
+                parent[y as usize] = x;
+            }
+        }
+    }
+    let mut comp = vec![u32::MAX; points.len()];
+    for c in 0..nc {
+        let r = find(&mut parent, c as u32);
+        for s in start[c] as usize..start[c + 1] as usize {
+            comp[idx[s] as usize] = r;
+        }
+    }
+    Some(comp)
+}
+
+/// Groups points by component label: clusters in order of their first point, filtered by size,
+/// stably sorted by size (largest first).
+fn collect(n: usize, comp: &[u32], params: &ClusterParams) -> Vec<Vec<u32>> {
+    let mut slot: std::collections::HashMap<u32, usize> = std::collections::HashMap::new();
+    let mut groups: Vec<Vec<u32>> = Vec::new();
+    for i in 0..n {
+        let c = comp[i];
+        if c == u32::MAX {
+            continue;
+        }
+        let g = *slot.entry(c).or_insert_with(|| {
+            groups.push(Vec::new());
+            groups.len() - 1
+        });
+        groups[g].push(i as u32);
+    }
+    let mut out: Vec<Vec<u32>> = groups.into_iter().filter(|g| g.len() >= params.min_size && g.len() <= params.max_size).collect();
+    out.sort_by(|a, b| b.len().cmp(&a.len()));
+    out
+}
+
+/// PCL's region growing on the hash grid (used when the cell grid would be too large).
+fn region_growing(points: &[Point], params: &ClusterParams) -> Result<Vec<Vec<u32>>> {
     let tol = params.tolerance as f32;
     let r2 = (params.tolerance * params.tolerance) as f32;
     let grid = Grid::new(points, tol);
@@ -88,5 +252,17 @@ mod tests {
         assert_eq!(euclidean_clusters(&line, &ClusterParams { tolerance: 0.5, min_size: 1, max_size: 10 }).unwrap().len(), 5);
         assert!(euclidean_clusters(&pts, &ClusterParams { tolerance: 0.0, ..Default::default() }).is_err());
         assert!(euclidean_clusters(&[], &ClusterParams::default()).unwrap().is_empty());
+        // cell components agree with region growing on random data
+        let mut s = 99u64;
+        let mut rnd = || { s ^= s << 13; s ^= s >> 7; s ^= s << 17; (s % 100000) as f32 / 100000.0 };
+        let pts: Vec<Point> = (0..3000).map(|_| [rnd() * 0.5, rnd() * 0.5, rnd() * 0.05]).collect();
+        let p = ClusterParams { tolerance: 0.012, min_size: 1, max_size: usize::MAX };
+        let a = euclidean_clusters(&pts, &p).unwrap();
+        let mut b = region_growing(&pts, &p).unwrap();
+        b.sort_by(|x, y| y.len().cmp(&x.len()).then(x[0].cmp(&y[0])));
+        let mut a2 = a.clone();
+        a2.sort_by(|x, y| y.len().cmp(&x.len()).then(x[0].cmp(&y[0])));
+        assert_eq!(a2, b);
+        assert!(a.len() > 5);
     }
 }

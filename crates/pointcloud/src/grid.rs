@@ -94,7 +94,7 @@ impl Grid {
 
     #[inline]
     fn coord(inv: f32, p: &Point) -> [i32; 3] {
-        [(p[0] * inv).floor() as i32, (p[1] * inv).floor() as i32, (p[2] * inv).floor() as i32]
+        [crate::math::floor_i64(p[0] * inv).clamp(-(1 << 30), 1 << 30) as i32, crate::math::floor_i64(p[1] * inv).clamp(-(1 << 30), 1 << 30) as i32, crate::math::floor_i64(p[2] * inv).clamp(-(1 << 30), 1 << 30) as i32]
     }
 
     #[inline]
@@ -161,6 +161,48 @@ impl Grid {
         best
     }
 
+    /// Nearest neighbour of `q` with squared distance `< max_d2`, for any `max_d2` (searches
+    /// cell shells outwards and stops as soon as no closer point can exist).
+    #[must_use]
+    pub fn nearest_bounded(&self, q: &Point, max_d2: f32) -> Option<(u32, f32)> {
+        if self.order.is_empty() {
+            return None;
+        }
+        let c = Self::coord(self.inv, q);
+        let mut best: Option<(u32, f32)> = None;
+        let mut bd = max_d2;
+        let smax = (max_d2.sqrt() / self.cell).ceil() as i32 + 1;
+        for s in 0..=smax {
+            for di in -s..=s {
+                for dj in -s..=s {
+                    let face = di.abs() == s || dj.abs() == s;
+                    let mut dk = -s;
+                    while dk <= s {
+                        if let Some((a, b)) = self.cell_range(pack(c[0] + di, c[1] + dj, c[2] + dk)) {
+                            for t in a..b {
+                                let d = dist2(&self.sorted[t], q);
+                                if d < bd {
+                                    bd = d;
+                                    best = Some((self.order[t], d));
+                                }
+                            }
+                        }
+                        dk += if face || s == 0 { 1 } else { 2 * s };
+                    }
+                }
+            }
+            let reach = s as f32 * self.cell;
+            if bd <= reach * reach {
+                break;
+            }
+            let covered = (0..3).all(|d| c[d] - s <= self.lo[d] && c[d] + s >= self.hi[d]);
+            if covered {
+                break;
+            }
+        }
+        best
+    }
+
     /// The `k` nearest neighbours of `q` (closest first), searching outwards cell shell by shell.
     #[must_use]
     pub fn knn(&self, q: &Point, k: usize) -> Vec<(u32, f32)> {
@@ -201,6 +243,39 @@ impl Grid {
         best
     }
 
+    /// The occupied cells: `(first, end)` ranges into [`Grid::sorted_points`] / [`Grid::sorted_index`].
+    #[must_use]
+    pub fn cells(&self) -> Vec<(usize, usize)> {
+        (0..self.starts.len() - 1).map(|c| (self.starts[c] as usize, self.starts[c + 1] as usize)).collect()
+    }
+
+    /// Points sorted by cell.
+    #[must_use]
+    pub fn sorted_points(&self) -> &[Point] {
+        &self.sorted
+    }
+
+    /// Input index of each sorted point.
+    #[must_use]
+    pub fn sorted_index(&self) -> &[u32] {
+        &self.order
+    }
+
+    /// Calls `f(first, end)` for every occupied cell within `reach` cells (Chebyshev) of the
+    /// cell containing `q`.
+    pub fn for_each_cell_near(&self, q: &Point, reach: i32, mut f: impl FnMut(usize, usize)) {
+        let c = Self::coord(self.inv, q);
+        for di in -reach..=reach {
+            for dj in -reach..=reach {
+                for dk in -reach..=reach {
+                    if let Some((a, b)) = self.cell_range(pack(c[0] + di, c[1] + dj, c[2] + dk)) {
+                        f(a, b);
+                    }
+                }
+            }
+        }
+    }
+
     /// Number of indexed (finite) points.
     #[must_use]
     pub fn len(&self) -> usize {
@@ -234,6 +309,10 @@ mod tests {
             let mut d: Vec<f32> = pts.iter().map(|p| dist2(p, q)).collect();
             d.sort_by(f32::total_cmp);
             assert_eq!(nn.len(), 7);
+            let fine = Grid::new(&pts, 0.004);
+            let (_, d1) = fine.nearest_bounded(&[q[0] + 0.001, q[1], q[2]], 0.01).unwrap();
+            let want = pts.iter().map(|p| dist2(p, &[q[0] + 0.001, q[1], q[2]])).fold(f32::MAX, f32::min);
+            assert_eq!(d1, want);
             for (a, b) in nn.iter().zip(&d) {
                 assert_eq!(a.1, *b);
             }

@@ -7,7 +7,7 @@
 
 use nalgebra::{Matrix3, Matrix4, Matrix6, Vector3, Vector6};
 
-use crate::grid::Grid;
+use crate::kdtree::KdTree;
 use crate::normals::{Neighbourhood, estimate_normals};
 use crate::{Error, Point, Result, check_positive};
 
@@ -92,7 +92,7 @@ pub fn icp(source: &[Point], target: &[Point], target_normals: Option<&[Point]>,
         _ => None,
     };
     let md = params.max_correspondence_distance as f32;
-    let grid = Grid::new(target, md);
+    let tree = KdTree::new(target);
     let md2 = md * md;
     let correspond = |t: &Matrix4<f64>| -> Vec<(usize, u32, Vector3<f64>, f64)> {
         src.iter()
@@ -100,7 +100,7 @@ pub fn icp(source: &[Point], target: &[Point], target_normals: Option<&[Point]>,
             .filter_map(|(i, p)| {
                 let q = apply(t, p);
                 let qf = [q.x as f32, q.y as f32, q.z as f32];
-                grid.nearest_within(&qf, md2).map(|(j, _)| {
+                tree.nearest(&qf, md2).map(|(j, _)| {
                     let tp = target[j as usize];
                     let d2 = (q - Vector3::new(f64::from(tp[0]), f64::from(tp[1]), f64::from(tp[2]))).norm_squared();
                     (i, j, q, d2)

@@ -14,6 +14,7 @@ pub mod grid;
 pub mod icp;
 pub mod io_pcd;
 pub mod io_ply;
+pub mod kdtree;
 pub mod lzf;
 pub mod math;
 pub mod normals;

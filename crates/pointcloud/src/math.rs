@@ -1,6 +1,15 @@
 //! Small dense linear algebra: 3x3 covariance, symmetric eigen-decomposition (PCL's `eigen33`
 //! approach: analytic roots, eigenvector from row cross products), in f64.
 
+/// `floor(x)` as an integer without a libm call (baseline x86-64 has no `roundss`); exact for
+/// every finite `x` with `|x| < 2^62` (callers pass finite values).
+#[inline]
+#[must_use]
+pub fn floor_i64(x: f32) -> i64 {
+    let t = x as i64;
+    if (t as f32) > x { t - 1 } else { t }
+}
+
 /// Mean and covariance (divided by n) of the given points, computed in f64.
 #[must_use]
 pub fn mean_and_covariance<I: IntoIterator<Item = [f32; 3]>>(points: I) -> ([f64; 3], [[f64; 3]; 3], usize) {

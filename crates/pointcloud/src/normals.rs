@@ -60,6 +60,11 @@ pub fn estimate_normals(
             (vol * k.unwrap_or(10) as f32 / n).cbrt().clamp(1e-4, 10.0)
         }
     };
+    if let (Some(r), None) = (radius, k) {
+        if std::ptr::eq(points, surface) {
+            return Ok(radius_normals_self(points, r, viewpoint, parallel));
+        }
+    }
     let grid = Grid::new(surface, cell);
     let r2 = radius.map(|r| (r * r) as f32);
     let one = |p: &Point| -> (Point, f32) {
@@ -87,6 +92,88 @@ pub fn estimate_normals(
     };
     let res: Vec<(Point, f32)> = if parallel { points.par_iter().with_min_len(256).map(one).collect() } else { points.iter().map(one).collect() };
     Ok(res.into_iter().unzip())
+}
+
+/// Radius normals of a cloud over itself, cell by cell: the candidates of all points of one
+/// cell (edge r/2, the 5x5x5 cells around it) are gathered once into flat arrays and every
+/// point of the cell scans them with a branch-free 4-lane float32 accumulation of the moments
+/// (shifted by the query point, like PCL's float32 covariance).
+fn radius_normals_self(points: &[Point], r: f64, viewpoint: [f32; 3], parallel: bool) -> (Vec<Point>, Vec<f32>) {
+    let grid = Grid::new(points, (r / 2.0) as f32);
+    let r2 = (r * r) as f32;
+    let sorted = grid.sorted_points();
+    let order = grid.sorted_index();
+    let cells = grid.cells();
+    let per_cell = |&(a, b): &(usize, usize)| -> Vec<(u32, Point, f32)> {
+        let mut xs: Vec<f32> = Vec::with_capacity(512);
+        let mut ys: Vec<f32> = Vec::with_capacity(512);
+        let mut zs: Vec<f32> = Vec::with_capacity(512);
+        grid.for_each_cell_near(&sorted[a], 2, |s, e| {
+            for q in &sorted[s..e] {
+                xs.push(q[0]);
+                ys.push(q[1]);
+                zs.push(q[2]);
+            }
+        });
+        let m = xs.len();
+        let pad = (4 - m % 4) % 4;
+        for _ in 0..pad {
+            xs.push(1e18);
+            ys.push(1e18);
+            zs.push(1e18);
+        }
+        let mut out = Vec::with_capacity(b - a);
+        for t in a..b {
+            let p = sorted[t];
+            let mut acc = [[0.0f32; 4]; 10];
+            for ch in 0..xs.len() / 4 {
+                for l in 0..4 {
+                    let i = ch * 4 + l;
+                    let dx = xs[i] - p[0];
+                    let dy = ys[i] - p[1];
+                    let dz = zs[i] - p[2];
+                    let d2 = dx * dx + dy * dy + dz * dz;
+                    let w = if d2 < r2 { 1.0f32 } else { 0.0 };
+                    let (wx, wy, wz) = (w * dx, w * dy, w * dz);
+                    acc[0][l] += w;
+                    acc[1][l] += wx;
+                    acc[2][l] += wy;
+                    acc[3][l] += wz;
+                    acc[4][l] += wx * dx;
+                    acc[5][l] += wx * dy;
+                    acc[6][l] += wx * dz;
+                    acc[7][l] += wy * dy;
+                    acc[8][l] += wy * dz;
+                    acc[9][l] += wz * dz;
+                }
+            }
+            let sum: [f64; 10] = std::array::from_fn(|j| acc[j].iter().map(|&v| f64::from(v)).sum());
+            let n = sum[0];
+            if n < 3.0 {
+                out.push((order[t], [f32::NAN; 3], f32::NAN));
+                continue;
+            }
+            let mu = [sum[1] / n, sum[2] / n, sum[3] / n];
+            let c00 = sum[4] / n - mu[0] * mu[0];
+            let c01 = sum[5] / n - mu[0] * mu[1];
+            let c02 = sum[6] / n - mu[0] * mu[2];
+            let c11 = sum[7] / n - mu[1] * mu[1];
+            let c12 = sum[8] / n - mu[1] * mu[2];
+            let c22 = sum[9] / n - mu[2] * mu[2];
+            let cov = [[c00, c01, c02], [c01, c11, c12], [c02, c12, c22]];
+            let (nrm, curv) = normal_from_covariance(&cov, &p, viewpoint);
+            out.push((order[t], nrm, curv));
+        }
+        out
+    };
+    let res: Vec<Vec<(u32, Point, f32)>> = if parallel { cells.par_iter().map(per_cell).collect() } else { cells.iter().map(per_cell).collect() };
+    let mut normals = vec![[f32::NAN; 3]; points.len()];
+    let mut curvature = vec![f32::NAN; points.len()];
+    for (i, n, c) in res.into_iter().flatten() {
+        normals[i as usize] = n;
+        curvature[i as usize] = c;
+    }
+    (normals, curvature)
 }
 
 /// Normal (smallest eigenvector, flipped towards `viewpoint`) and curvature of a covariance.

@@ -6,6 +6,7 @@
 //! `milk_cartoon_all_small_clorox.pcd` at 5 mm) where float64 `floor(x / leaf)` gives 66193.
 //! Output voxels are ordered by PCL's linear voxel index (x fastest, then y, then z).
 
+use crate::math::floor_i64;
 use crate::{Point, Result, check_positive};
 
 /// Result of [`voxel_down_sample_with_map`].
@@ -32,18 +33,15 @@ pub fn voxel_down_sample_with_map(points: &[Point], leaf: f64) -> Result<VoxelRe
     let mut lo = [i64::MAX; 3];
     let mut hi = [i64::MIN; 3];
     let mut finite = 0usize;
-    let mut ijk: Vec<[i64; 3]> = Vec::with_capacity(points.len());
+    let ijk = |p: &Point| [floor_i64(p[0] * inv), floor_i64(p[1] * inv), floor_i64(p[2] * inv)];
     for p in points {
         if crate::is_finite(p) {
-            let c = [(p[0] * inv).floor() as i64, (p[1] * inv).floor() as i64, (p[2] * inv).floor() as i64];
+            let c = ijk(p);
             for d in 0..3 {
                 lo[d] = lo[d].min(c[d]);
                 hi[d] = hi[d].max(c[d]);
             }
-            ijk.push(c);
             finite += 1;
-        } else {
-            ijk.push([i64::MIN; 3]);
         }
     }
     let mut point_to_voxel = vec![u32::MAX; points.len()];
@@ -61,8 +59,9 @@ pub fn voxel_down_sample_with_map(points: &[Point], leaf: f64) -> Result<VoxelRe
     // keys of finite points, then a stable LSD radix sort of their indices by key
     let mut keys: Vec<u64> = Vec::with_capacity(finite);
     let mut idx: Vec<u32> = Vec::with_capacity(finite);
-    for (i, c) in ijk.iter().enumerate() {
-        if c[0] != i64::MIN {
+    for (i, p) in points.iter().enumerate() {
+        if crate::is_finite(p) {
+            let c = ijk(p);
             let k = (c[0] - lo[0]) as u64 + (c[1] - lo[1]) as u64 * dims[0] as u64 + (c[2] - lo[2]) as u64 * (dims[0] * dims[1]) as u64;
             keys.push(k);
             idx.push(i as u32);
@@ -93,7 +92,7 @@ pub fn voxel_down_sample_with_map(points: &[Point], leaf: f64) -> Result<VoxelRe
 }
 
 /// Stable LSD radix sort of `(keys, vals)` by key, using the low `bits` bits.
-fn radix_sort_by_key(keys: &mut Vec<u64>, vals: &mut Vec<u32>, bits: u32) {
+pub(crate) fn radix_sort_by_key(keys: &mut Vec<u64>, vals: &mut Vec<u32>, bits: u32) {
     const D: u32 = 11;
     let n = keys.len();
     let mut k2 = vec![0u64; n];

@@ -1,0 +1,36 @@
+//! Prints single-thread wall times of each stage on a PCD frame:
+//! `cargo run --release -p pointcloud --example stage_times -- FRAME.pcd`
+use std::time::Instant;
+
+use pointcloud::{cluster, icp, io_pcd, normals, ransac, vfh, voxel};
+
+fn med(mut f: impl FnMut(), reps: usize) -> f64 {
+    let mut t: Vec<f64> = (0..reps).map(|_| { let s = Instant::now(); f(); s.elapsed().as_secs_f64() * 1e3 }).collect();
+    t.sort_by(f64::total_cmp);
+    t[reps / 2]
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let path = std::env::args().nth(1).ok_or("usage: stage_times FRAME.pcd")?;
+    let c = io_pcd::read_pcd(&path)?;
+    let reps = 11;
+    let mut v = Vec::new();
+    println!("voxel   {:.3} ms", med(|| v = voxel::voxel_down_sample(&c.points, 0.005).unwrap_or_default(), reps));
+    let mut pl = None;
+    println!("plane   {:.3} ms", med(|| pl = ransac::segment_plane(&v, &ransac::PlaneParams::default()).ok().flatten(), reps));
+    let inl = pl.map(|p| p.inliers).unwrap_or_default();
+    let (obj, _) = ransac::extract_outliers(&v, &inl);
+    let mut cl = Vec::new();
+    println!("cluster {:.3} ms", med(|| cl = cluster::euclidean_clusters(&obj, &cluster::ClusterParams::default()).unwrap_or_default(), reps));
+    let pts: Vec<Vec<[f32; 3]>> = cl.iter().map(|c| c.iter().map(|&i| obj[i as usize]).collect()).collect();
+    let mut ns = Vec::new();
+    println!("normals {:.3} ms", med(|| ns = pts.iter().map(|p| normals::estimate_normals(p, p, normals::Neighbourhood::Radius(0.03), [0.0; 3], false).map(|r| r.0).unwrap_or_default()).collect(), reps));
+    println!("vfh     {:.3} ms", med(|| { for (p, n) in pts.iter().zip(&ns) { let _ = vfh::vfh(p, n, &vfh::VfhParams::default()); } }, reps));
+    let finite: Vec<[f32; 3]> = c.points.iter().copied().filter(|p| p[0].is_finite()).collect();
+    println!("cluster full {:.3} ms", med(|| { let _ = cluster::euclidean_clusters(&finite, &cluster::ClusterParams::default()); }, 3));
+    let t = &pts[0];
+    let s: Vec<[f32; 3]> = t.iter().map(|p| [p[0] + 0.01, p[1], p[2] + 0.005]).collect();
+    let tn = &ns[0];
+    println!("icp     {:.3} ms", med(|| { let _ = icp::icp(&s, t, Some(tn), None, &icp::IcpParams::default()); }, reps));
+    Ok(())
+}
