@@ -743,10 +743,12 @@ def _run_chunk(task: str, seed: int, trials: list[int], demonstration: bool) -> 
 
 
 def evaluate(task: str = "dispensing-water", trials: int = 100, seed: int = 0, jobs: int | None = None,
-             progress: Progress | None = None, demonstration: bool = True) -> EvalResult:
+             progress: Progress | None = None, demonstration: bool = True, ray_address: str | None = None) -> EvalResult:
     """Run ``trials`` executions with the cup displaced up to +-10 cm and rotated at random
-    (trial i uses seed ``seed * 100003 + i + 1``), learning once per worker process; ``jobs``
-    worker processes (default: CPU count, 1 = in this process)."""
+    (trial i uses seed ``seed * 100003 + i + 1``), learning once per worker; ``jobs`` worker
+    processes (default: CPU count, 1 = in this process). With ``ray_address`` (``"auto"`` for a
+    running cluster, ``"local"`` for a local one; needs the ``ray`` extra) the ``jobs`` chunks
+    run as Ray tasks instead."""
     if task not in TASK_MANUALS:
         raise InvalidInput(f"unknown task {task!r}; known: {', '.join(TASK_MANUALS)}")
     if trials < 1:
@@ -756,7 +758,11 @@ def evaluate(task: str = "dispensing-water", trials: int = 100, seed: int = 0, j
     chunks = [list(range(j, trials, jobs)) for j in range(jobs)]
     rows: list[dict[str, Any]] = []
     learn_s: list[float] = []
-    if jobs == 1:
+    if ray_address is not None:
+        for r, tm in _run_on_ray(ray_address, task, seed, chunks, demonstration):
+            rows.extend(r)
+            learn_s.append(tm["learn"])
+    elif jobs == 1:
         r, tm = _run_chunk(task, seed, chunks[0], demonstration)
         rows, learn_s = r, [tm["learn"]]
     else:
@@ -789,6 +795,19 @@ def _json_default(o: Any) -> Any:
 def to_json(d: dict[str, Any], indent: int | None = 2) -> str:
     """JSON text of a result dict (numpy scalars and arrays converted)."""
     return json.dumps(d, indent=indent, default=_json_default)
+
+
+def _run_on_ray(address: str, task: str, seed: int, chunks: list[list[int]], demonstration: bool) -> list[Any]:
+    try:
+        import ray
+    except ImportError as err:
+        from manualbot.errors import ModelNotFound
+
+        raise ModelNotFound("Ray is not installed: pip install 'manualbot[ray]'") from err
+    if not ray.is_initialized():
+        ray.init(address=None if address == "local" else address, include_dashboard=False, log_to_driver=False)
+    remote = ray.remote(_run_chunk)
+    return list(ray.get([remote.remote(task, seed, c, demonstration) for c in chunks]))
 
 
 def print_progress(msg: str) -> None:
