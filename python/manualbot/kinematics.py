@@ -126,6 +126,8 @@ def _axis_angle(axis: NDArray[np.float64], angle: float) -> NDArray[np.float64]:
 
 
 def _array(x: ArrayLike, name: str, shape: tuple[int | None, ...]) -> NDArray[np.float64]:
+    if type(x) is np.ndarray and x.dtype == np.float64 and x.shape == shape and x.flags.c_contiguous:
+        return x  # fast path for single poses / configurations
     try:
         a = np.ascontiguousarray(x, dtype=np.float64)
     except (TypeError, ValueError) as err:
@@ -201,6 +203,7 @@ class Arm:
         lower, upper, velocity = core.limits()
         self._limits = (np.asarray(lower), np.asarray(upper))
         self._velocity = np.asarray(velocity)
+        self._auto = "arm_angle" if core.has_closed_form else "numeric"
 
     # -- construction -------------------------------------------------------------------------
 
@@ -313,7 +316,7 @@ class Arm:
 
     def _method(self, method: Method) -> str:
         if method == "auto":
-            return "arm_angle" if self.has_closed_form else "numeric"
+            return self._auto
         return str(method)
 
     def ik(self, T: ArrayLike, method: Method = "auto", q_ref: ArrayLike | None = None) -> NDArray[np.float64]:

@@ -352,6 +352,27 @@ impl Arm {
 }
 
 impl Arm {
+    /// IK of one pose given as a 4x4 homogeneous matrix (validated as [`pose_from_matrix`]); the
+    /// closed-form solvers use the matrix directly.
+    ///
+    /// # Errors
+    /// `InvalidInput` when `m` is not a rigid transform; otherwise as [`Arm::ik`].
+    pub fn ik_matrix(&self, m: &Matrix4<f64>, method: Method, q_ref: Option<&[f64]>) -> Result<Vec<f64>> {
+        if let Some(r) = q_ref {
+            self.chain.check_q(r)?;
+        }
+        let (r, p) = rigid_parts(m)?;
+        let q_ref7 = q_ref.and_then(|r| <&[f64; 7]>::try_from(r).ok());
+        match (method, &self.srs) {
+            (Method::ArmAngle, Some(s)) => Ok(s.solve_arm_angle(&r, &p, q_ref7, false)?.to_vec()),
+            (Method::Thesis, Some(s)) => Ok(s.solve_thesis(&r, &p, q_ref7)?.to_vec()),
+            _ => {
+                let rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r));
+                self.ik_unchecked(&Isometry3::from_parts(Translation3::from(p), rot), method, q_ref, false)
+            }
+        }
+    }
+
     /// IK of many poses given as 4x4 row-major matrices (`poses.len() == 16 * B`), in parallel,
     /// each from the same `q_ref`: `B * n` joint values (NaN rows where unreachable) and one
     /// success flag per pose. The closed-form solvers work on the matrices directly.

@@ -213,3 +213,27 @@ fn malformed_urdf_is_an_error() {
     let q = arm.ik(&pose, Method::Numeric, None).unwrap();
     assert!((q[0] - 0.5).abs() < 1e-6);
 }
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(300))]
+    /// Any in-limit configuration, any tool length: the arm-angle solver reaches its pose, and the
+    /// batch API agrees with the single call.
+    #[test]
+    fn arm_angle_reaches_any_in_limit_pose(
+        q in proptest::array::uniform7(-1.0f64..1.0),
+        tool in 0.0f64..0.3,
+    ) {
+        let arm = Arm::lwa3(tool).unwrap();
+        let lim = [3.1415, 1.97, 3.1415, 1.97, 3.1415, 1.97, 3.1415];
+        let q: Vec<f64> = q.iter().zip(lim).map(|(v, l)| v * l).collect();
+        let t = arm.fk(&q).unwrap();
+        let sol = arm.ik_matrix(&t, Method::ArmAngle, None).unwrap();
+        let (dp, dr) = errors(&arm.fk(&sol).unwrap(), &t);
+        proptest::prop_assert!(dp < 1e-9 && dr < 1e-7, "{dp} {dr}");
+        proptest::prop_assert!(arm.chain().within_limits(&sol, 1e-9));
+        let flat: Vec<f64> = (0..16).map(|k| t[(k / 4, k % 4)]).collect();
+        let (bq, ok) = arm.ik_batch_matrices(&flat, Method::ArmAngle, None).unwrap();
+        proptest::prop_assert!(ok[0]);
+        proptest::prop_assert!(bq.iter().zip(&sol).all(|(a, b)| (a - b).abs() < 1e-12));
+    }
+}

@@ -193,14 +193,24 @@ impl IkArm {
         method: &str,
         q_ref: Option<PyReadonlyArray1<'_, f64>>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let t = pose_of(&pose)?;
+        let shape = pose.shape();
+        if shape != [4, 4] {
+            return Err(invalid_input(format!("a pose must be a (4, 4) matrix, got shape {shape:?}")));
+        }
+        let flat = pose.as_slice().map_err(|_| invalid_input("the pose must be C-contiguous"))?;
+        let t = Matrix4::from_row_slice(flat);
         let m = method_of(method)?;
         let r = match &q_ref {
             Some(a) => Some(q_of(&self.arm, "q_ref", a)?),
             None => None,
         };
         let arm = &self.arm;
-        let q = if m == Method::Numeric { py.detach(|| arm.ik(&t, m, r)) } else { arm.ik(&t, m, r) }.py_err()?;
+        let q = if m == Method::Numeric {
+            py.detach(|| arm.ik_matrix(&t, m, r))
+        } else {
+            arm.ik_matrix(&t, m, r)
+        }
+        .py_err()?;
         Ok(PyArray1::from_vec(py, q))
     }
 
