@@ -15,7 +15,7 @@ fn configs(n: usize, q3_zero: bool) -> Vec<[f64; 7]> {
     (0..n)
         .map(|_| {
             let mut q: [f64; 7] = std::array::from_fn(|i| {
-                let lim = if i % 2 == 0 { 3.1415 } else { 1.97 };
+                let lim = if i % 2 == 0 { ik::arm::LWA3_ROLL_LIMIT } else { 1.97 };
                 (2.0 * next() - 1.0) * lim
             });
             if q3_zero {

@@ -21,7 +21,8 @@ pub const LWA3_D_SE: f64 = 0.328;
 pub const LWA3_D_EW: f64 = 0.2765;
 /// LWA3 wrist centre to the bare tool flange (m), `l4` without a tool.
 pub const LWA3_D_WF: f64 = 0.1825;
-/// LWA3 roll-joint limit (rad), joints 1, 3, 5, 7.
+/// LWA3 roll-joint limit (rad), joints 1, 3, 5, 7: the URDF's 3.1415, deliberately not π.
+#[allow(clippy::approx_constant)]
 pub const LWA3_ROLL_LIMIT: f64 = 3.1415;
 /// LWA3 pitch-joint limit (rad), joints 2, 4, 6.
 pub const LWA3_PITCH_LIMIT: f64 = 1.97;

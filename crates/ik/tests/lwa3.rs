@@ -224,7 +224,7 @@ proptest::proptest! {
         tool in 0.0f64..0.3,
     ) {
         let arm = Arm::lwa3(tool).unwrap();
-        let lim = [3.1415, 1.97, 3.1415, 1.97, 3.1415, 1.97, 3.1415];
+        let lim = [ik::arm::LWA3_ROLL_LIMIT, 1.97, ik::arm::LWA3_ROLL_LIMIT, 1.97, ik::arm::LWA3_ROLL_LIMIT, 1.97, ik::arm::LWA3_ROLL_LIMIT];
         let q: Vec<f64> = q.iter().zip(lim).map(|(v, l)| v * l).collect();
         let t = arm.fk(&q).unwrap();
         let sol = arm.ik_matrix(&t, Method::ArmAngle, None).unwrap();
