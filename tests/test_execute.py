@@ -92,10 +92,11 @@ def test_cli_run_and_eval(tmp_path, capsys) -> None:
     assert rc == 0 and d["timings_s"]["trial_median"] > 0
 
 
-def test_microwave_door_runs_as_far_as_the_arm_reaches() -> None:
-    """'Push the button and open the door': the button unlatches the door; pulling it open from
-    the handle is out of the LWA3's reach from this base, and the run says so."""
+def test_microwave_door_opened() -> None:
+    """Thesis Exp. 3, 'Push the button and open the door': the button unlatches the door, the
+    hand grasps the handle and follows the hinge's arc; success = door opened >= 80 deg."""
     res = execute.run_task("open-microwave-door", seed=1, demonstration=False)
-    assert res.checks["button_pressed"].ok
-    assert 3.0 < res.checks["door_opened"].value < 80.0  # popped ajar, not opened
-    assert not res.success and "unreachable" in res.failure.lower() and "door" in res.failure
+    assert res.success, res.failure
+    assert res.checks["button_pressed"].ok and res.checks["door_opened"].value >= 80.0
+    assert [s.skill for s in res.skills if s.skill in ("PressingButton", "GraspingObject", "RotatingObject", "ReleasingObject")] == [
+        "PressingButton", "GraspingObject", "RotatingObject", "ReleasingObject"]

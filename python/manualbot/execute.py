@@ -74,7 +74,7 @@ TASK_MANUALS = TASKS  # backwards-compatible name: the known tasks
 DISPENSE_SECONDS = 5.0  # how long the Push key is held (s): ~150 ml at the pot's 30 ml/s
 MIN_WATER_ML = 50.0
 PLACE_TOLERANCE = 0.01  # m, cup axis to spout axis
-DOOR_OPEN_TARGET = math.radians(88.0)  # the arc the hand drives the door to
+DOOR_OPEN_TARGET = math.radians(84.0)  # the arc the hand drives the door to (the arm can still let go there)
 DOOR_OPENED_DEG = 80.0  # thesis Exp. 3 success: door opened at least this far
 UPRIGHT_DEG = 10.0
 
@@ -662,11 +662,12 @@ def verify(sim: Any, task: str = "dispensing-water") -> dict[str, Check]:
 # ---- public entry points -------------------------------------------------------------------------
 
 
-def trial_cup_pose(seed: int) -> tuple[float, float, float]:
-    """The cup pose of run/trial ``seed``: displaced up to +-10 cm and rotated at random."""
+def trial_cup_pose(seed: int, task: str = "dispensing-water") -> tuple[float, float, float]:
+    """The cup pose of run/trial ``seed``: displaced up to +-10 cm from the task's nominal pose
+    and rotated at random."""
     from manualbot.sim.scene import sample_cup_pose
 
-    return sample_cup_pose(np.random.default_rng([seed, 0x6375]))
+    return sample_cup_pose(np.random.default_rng([seed, 0x6375]), task=task)
 
 
 def run_task(name: str, seed: int = 0, out: str | Path | None = None, *, progress: Progress | None = None,
@@ -678,7 +679,7 @@ def run_task(name: str, seed: int = 0, out: str | Path | None = None, *, progres
         raise InvalidInput(f"unknown task {name!r}; known: {', '.join(TASK_MANUALS)}")
     t0 = time.perf_counter()
     knowledge = learn(name, seed, progress, demonstration=demonstration, manual=manual)
-    pose = cup_pose if cup_pose is not None else trial_cup_pose(seed)
+    pose = cup_pose if cup_pose is not None else trial_cup_pose(seed, name)
     res, art = execute_once(knowledge, pose, seed, record=out is not None, progress=progress)
     res.timings["total"] = time.perf_counter() - t0
     if out is not None:
@@ -737,7 +738,7 @@ def _run_chunk(task: str, seed: int, trials: list[int], demonstration: bool) -> 
     out = []
     for i in trials:
         s = seed * 100003 + i + 1
-        res, _ = execute_once(k, trial_cup_pose(s), s)
+        res, _ = execute_once(k, trial_cup_pose(s, task), s)
         out.append(_trial_summary(res, i))
     return out, {"learn": t_learn, "trials": time.perf_counter() - t0 - t_learn}
 

@@ -91,13 +91,15 @@ class SimWorld:
         m = self.model
         self._key_qadr: dict[str, int] = {}
         for role in ("lock_key", "push_key", "microwave_button"):
+            if role not in world.appliance_joints:  # a layout without the thermos pot
+                continue
             jid = world.joint_id(world.appliance_joints[role])
             self._key_qadr[role] = int(m.jnt_qposadr[jid])
         self._door_qadr = int(m.jnt_qposadr[world.joint_id(world.appliance_joints["door"])])
         self._door_dofadr = int(m.jnt_dofadr[world.joint_id(world.appliance_joints["door"])])
         self._cup_qadr = int(m.jnt_qposadr[world.joint_id(world.appliance_joints["cup"])])
         self._latch_eq = int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_EQUALITY, "door_latch"))
-        self._spout_site = world.site_id("spout")
+        self._spout_site = world.site_id("spout") if "spout" in world.sites else -1
         self._rim_site = world.site_id("cup_rim")
         self._stream_geom = int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "water_stream"))
         self._water_geom = int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "cup_water"))
@@ -185,7 +187,7 @@ class SimWorld:
                     self.data.qvel[self._door_dofadr] = 1.2  # the door pops ajar
             # hysteresis: released once back above half the threshold
             ks.pressed = down or (ks.pressed and depth > 0.5 * threshold)
-        st.flowing = (not st.locked) and st.keys["push_key"].pressed
+        st.flowing = "push_key" in st.keys and (not st.locked) and st.keys["push_key"].pressed
         if st.flowing:
             dv = self.flow_rate * self.dt
             st.flow_time += self.dt
@@ -206,6 +208,8 @@ class SimWorld:
         return bool(upright and below and horiz < CUP_RADIUS - CUP_WALL - 0.004)
 
     def _update_visuals(self) -> None:
+        if self._stream_geom < 0:
+            return
         m = self.model
         m.geom_rgba[self._stream_geom, 3] = 0.6 if self.state.flowing else 0.0
         if self.state.flowing:

@@ -333,15 +333,16 @@ def look_at(eye: Sequence[float], target: Sequence[float], up: Sequence[float] =
 
 
 def sample_cup_pose(
-    rng: np.random.Generator, max_offset: float = CUP_MAX_OFFSET
+    rng: np.random.Generator, max_offset: float = CUP_MAX_OFFSET, task: str = "dispensing-water"
 ) -> tuple[float, float, float]:
-    """Cup pose displaced uniformly by up to ``max_offset`` metres in x and y from the nominal
-    pose and rotated uniformly about z (the issue's evaluation distribution)."""
+    """Cup pose displaced uniformly by up to ``max_offset`` metres in x and y from the task's
+    nominal pose and rotated uniformly about z (the issue's evaluation distribution)."""
     if not (0.0 <= max_offset <= 0.15):
         raise InvalidParameter(f"max_offset must be in [0, 0.15] m, got {max_offset}")
+    nominal = layout(task).cup
     dx, dy = rng.uniform(-max_offset, max_offset, size=2)
     yaw = rng.uniform(-math.pi, math.pi)
-    return (CUP_NOMINAL[0] + float(dx), CUP_NOMINAL[1] + float(dy), float(yaw))
+    return (nominal[0] + float(dx), nominal[1] + float(dy), float(yaw))
 
 
 # ---- MJCF generation -------------------------------------------------------------------------
@@ -406,8 +407,8 @@ def _spring_key(parent: ET.Element, name: str, pos: Sequence[float], half: Seque
     _sub(key, "site", name=name, pos=face, size=(0.004,), rgba=(1, 0, 1, 0))
 
 
-def _thermos(wb: ET.Element) -> None:
-    px, py = POT_POS
+def _thermos(wb: ET.Element, pos: tuple[float, float] = POT_POS) -> None:
+    px, py = pos
     pot = _sub(wb, "body", name="thermos_pot", pos=(px, py, 0))
     _geom(pot, _ENV, name="pot_body", type="cylinder", size=(POT_RADIUS, POT_HEIGHT / 2), pos=(0, 0, POT_HEIGHT / 2), material="pot")
     _geom(pot, _ENV, name="pot_base", type="cylinder", size=(POT_RADIUS + 0.008, 0.01), pos=(0, 0, 0.01), material="pot_dark")
@@ -447,8 +448,36 @@ def _cup(wb: ET.Element, pose: tuple[float, float, float]) -> None:
     _sub(cup, "site", name="cup_rim", pos=(0, 0, CUP_HEIGHT / 2), size=(0.005,), rgba=(0, 1, 0, 0))
 
 
-def _microwave(wb: ET.Element) -> None:
-    mx, my = MICRO_POS
+@dataclass(frozen=True)
+class Layout:
+    """Where the appliances stand for a task (world frame, metres).
+
+    ``dispensing-water`` (and ``cooking-food``) use the thesis's kitchen-table layout. For
+    ``open-microwave-door`` the oven stands straight in front of the robot with its control panel
+    right of the hinge, so that the LWA3 can follow the handle's arc to 85 degrees; the thermos
+    pot and the cup stand aside (``pot=None`` would leave the pot out).
+    """
+
+    pot: tuple[float, float] | None
+    microwave: tuple[float, float]
+    panel_right: bool  # control panel right (-y) of the door's hinge
+    cup: tuple[float, float, float]
+    clutter_regions: tuple[tuple[tuple[float, float], tuple[float, float]], ...]
+    camera_eye: tuple[float, float, float] = CAMERA_POS
+    camera_target: tuple[float, float, float] = CAMERA_TARGET
+
+
+def layout(task: str) -> Layout:
+    """The appliance layout of ``task`` (see :class:`Layout`)."""
+    if task == "open-microwave-door":
+        return Layout((1.06, -0.45), (0.98, 0.12), True, (0.62, -0.30, 0.0),
+                      (((0.30, 0.62), (-0.85, -0.52)), ((1.02, 1.20), (0.45, 0.85))),
+                      camera_eye=(0.42, 0.14, 1.25), camera_target=(0.76, 0.14, 0.0))
+    return Layout(POT_POS, MICRO_POS, False, CUP_NOMINAL, _CLUTTER_REGIONS)
+
+
+def _microwave(wb: ET.Element, pos: tuple[float, float] = MICRO_POS, panel_right: bool = False) -> None:
+    mx, my = pos
     hx, hy, hz = MICRO_HALF
     mw = _sub(wb, "body", name="microwave", pos=(mx, my, 0))
     wall = 0.01
@@ -459,13 +488,14 @@ def _microwave(wb: ET.Element) -> None:
     _geom(mw, _ENV, name="mw_left", type="box", size=(hx, wall, hz), pos=(0, hy - wall, hz), material="micro")
     _geom(mw, _ENV, name="mw_right", type="box", size=(hx, wall, hz), pos=(0, -hy + wall, hz), material="micro")
     panel_w = 0.05
-    _geom(mw, _ENV, name="mw_panel", type="box", size=(0.01, panel_w, hz), pos=(-hx + 0.01, hy - panel_w, hz), material="micro")
+    panel_y = -hy + panel_w if panel_right else hy - panel_w
+    _geom(mw, _ENV, name="mw_panel", type="box", size=(0.01, panel_w, hz), pos=(-hx + 0.01, panel_y, hz), material="micro")
     _geom(mw, _VISUAL, name="mw_turntable", type="cylinder", size=(0.1, 0.003), pos=(0, -0.03, 2 * wall + 0.003), material="glass")
     # Door-release button on the panel (pressed along +x).
-    _spring_key(mw, "microwave_button", (-hx - 0.006 + 0.001, hy - panel_w, hz - 0.03), (0.006, 0.015, 0.01), "button")
-    # Door: hinged on a vertical axis at the front right (-y) edge, opens towards the robot.
+    _spring_key(mw, "microwave_button", (-hx - 0.006 + 0.001, panel_y, hz - 0.03), (0.006, 0.015, 0.01), "button")
+    # Door: hinged on a vertical axis at its right (-y) edge, opens towards the robot.
     door_w = 2 * hy - 2 * panel_w
-    hinge_y = -hy
+    hinge_y = -hy + (2 * panel_w if panel_right else 0.0)
     door = _sub(mw, "body", name="microwave_door", pos=(-hx - DOOR_THICK / 2, hinge_y, 0))
     _sub(door, "joint", name="door_hinge", type="hinge", axis=(0, 0, 1), range=(0, math.radians(110)), limited="true", damping=0.15, armature=0.005, frictionloss=0.02)
     _geom(door, _ENV, name="door_panel", type="box", size=(DOOR_THICK / 2, door_w / 2, hz - 0.005), pos=(0, door_w / 2, hz), material="micro", mass=0.8)
@@ -492,16 +522,17 @@ _CLUTTER_KINDS = (
 )
 
 
-def _clutter(wb: ET.Element, rng: np.random.Generator) -> tuple[str, ...]:
+def _clutter(wb: ET.Element, rng: np.random.Generator, regions: tuple[tuple[tuple[float, float], tuple[float, float]], ...] = _CLUTTER_REGIONS,
+             pot: tuple[float, float] | None = POT_POS) -> tuple[str, ...]:
     placed: list[tuple[float, float, float]] = []
     names: list[str] = []
     for name, kind, size, mat in _CLUTTER_KINDS:
         radius = size[0] if kind == "cylinder" else math.hypot(size[0], size[1])
         half_h = size[1] if kind == "cylinder" else size[2]
         for _ in range(50):
-            (x0, x1), (y0, y1) = _CLUTTER_REGIONS[int(rng.integers(len(_CLUTTER_REGIONS)))]
+            (x0, x1), (y0, y1) = regions[int(rng.integers(len(regions)))]
             x, y = rng.uniform(x0 + radius, x1 - radius), rng.uniform(y0 + radius, y1 - radius)
-            if all(math.hypot(x - px, y - py) > radius + pr + 0.02 for px, py, pr in placed) and math.hypot(x - POT_POS[0], y - POT_POS[1]) > POT_RADIUS + radius + 0.03:
+            if all(math.hypot(x - px, y - py) > radius + pr + 0.02 for px, py, pr in placed) and (pot is None or math.hypot(x - pot[0], y - pot[1]) > POT_RADIUS + radius + 0.03):
                 break
         else:
             continue
@@ -514,8 +545,8 @@ def _clutter(wb: ET.Element, rng: np.random.Generator) -> tuple[str, ...]:
     return tuple(names)
 
 
-def _camera(wb: ET.Element) -> CameraInfo:
-    T = look_at(CAMERA_POS, CAMERA_TARGET)
+def _camera(wb: ET.Element, eye: tuple[float, float, float] = CAMERA_POS, target: tuple[float, float, float] = CAMERA_TARGET) -> CameraInfo:
+    T = look_at(eye, target)
     # MuJoCo camera frame: x right, y up, looks along -z  ->  optical frame flips y and z.
     R_mj = T[:3, :3] @ np.diag([1.0, -1.0, -1.0])
     cam = CameraInfo("kinect", CAMERA_WIDTH, CAMERA_HEIGHT, CAMERA_F, CAMERA_F, CAMERA_WIDTH / 2 - 0.5, CAMERA_HEIGHT / 2 - 0.5, T)
@@ -660,10 +691,10 @@ def build_world(
         raise InvalidInput(f"unknown task {task!r}; known tasks: {', '.join(TASKS)}")
     if not (1e-4 <= timestep <= 0.01):
         raise InvalidParameter(f"timestep must be in [1e-4, 0.01] s, got {timestep}")
-    pose = tuple(float(v) for v in (cup_pose if cup_pose is not None else CUP_NOMINAL))
+    pose = tuple(float(v) for v in (cup_pose if cup_pose is not None else layout(task).cup))
     if len(pose) != 3 or not all(math.isfinite(v) for v in pose):
         raise InvalidInput(f"cup_pose must be three finite numbers (x, y, yaw), got {cup_pose!r}")
-    _check_cup_pose(pose)
+    _check_cup_pose(pose, layout(task))
     T_base = default_base_pose() if base_pose is None else np.asarray(base_pose, dtype=float)
     if T_base.shape != (4, 4) or not np.all(np.isfinite(T_base)):
         raise InvalidInput("base_pose must be a finite 4x4 matrix")
@@ -688,11 +719,13 @@ def build_world(
     _sub(wb, "light", name="ceiling", pos=(0.5, 0, 2.5), dir=(0, 0, -1), diffuse=(0.7, 0.7, 0.7), castshadow="true")
     _sub(wb, "light", name="fill", pos=(-0.5, -1, 2), dir=(0.4, 0.4, -1), diffuse=(0.3, 0.3, 0.3), castshadow="false")
     _table(wb)
-    _thermos(wb)
+    lay = layout(task)
+    if lay.pot is not None:
+        _thermos(wb, lay.pot)
     _cup(wb, pose)  # type: ignore[arg-type]
-    _microwave(wb)
-    cam = _camera(wb)
-    clutter_names = _clutter(wb, np.random.default_rng(seed)) if clutter else ()
+    _microwave(wb, lay.microwave, lay.panel_right)
+    cam = _camera(wb, lay.camera_eye, lay.camera_target)
+    clutter_names = _clutter(wb, np.random.default_rng(seed), lay.clutter_regions, lay.pot) if clutter else ()
     arm_joints: tuple[str, ...] = ()
     arm_act: tuple[str, ...] = ()
     grip_act: tuple[str, ...] = ()
@@ -703,8 +736,10 @@ def build_world(
         wb.append(_parse_fragment(frag, "extra_bodies"))
     # Moving appliance parts do not collide with the housings they are mounted in.
     contact = _sub(root, "contact")
-    for b1, b2 in (("thermos_pot", "lock_key_body"), ("thermos_pot", "push_key_body"),
-                   ("microwave", "microwave_button_body"), ("microwave", "microwave_door")):
+    pairs = [("microwave", "microwave_button_body"), ("microwave", "microwave_door")]
+    if lay.pot is not None:
+        pairs += [("thermos_pot", "lock_key_body"), ("thermos_pot", "push_key_body")]
+    for b1, b2 in pairs:
         _sub(contact, "exclude", body1=b1, body2=b2)
     # Weld-free latch of the microwave door (runtime switches it off when the button is pressed).
     eq = _sub(root, "equality")
@@ -717,23 +752,25 @@ def build_world(
     home = np.asarray(arm_home if arm_home is not None else ARM_HOME[: len(arm_joints)], dtype=float)
     if with_arm and home.shape != (len(arm_joints),):
         raise InvalidInput(f"arm_home must have {len(arm_joints)} angles, got shape {home.shape}")
-    sites = {k: v for k, v in SITES.items() if with_arm or k not in ("tcp", "fingertip", "flange")}
+    pot_roles = () if layout(task).pot is not None else ("spout", "lock_key", "push_key", "pot")
+    sites = {k: v for k, v in SITES.items() if (with_arm or k not in ("tcp", "fingertip", "flange")) and k not in pot_roles}
+    joints = {k: v for k, v in APPLIANCE_JOINTS.items() if k not in pot_roles}
     return World(
         model=model, xml=xml, task=task, seed=seed, cup_pose=pose,  # type: ignore[arg-type]
-        camera=cam, T_world_base=T_base, sites=sites, appliance_joints=dict(APPLIANCE_JOINTS),
+        camera=cam, T_world_base=T_base, sites=sites, appliance_joints=joints,
         arm_joints=arm_joints, arm_actuators=arm_act, gripper_actuators=grip_act,
         clutter=clutter_names, arm_home=home if with_arm else np.zeros(0), chain=chain if with_arm else None,
     )
 
 
-def _check_cup_pose(pose: tuple[float, ...]) -> None:
+def _check_cup_pose(pose: tuple[float, ...], lay: Layout) -> None:
     x, y, _ = pose
     hx, hy, _ = TABLE_HALF
     if not (TABLE_CENTRE[0] - hx + CUP_RADIUS <= x <= TABLE_CENTRE[0] + hx - CUP_RADIUS and abs(y) <= hy - CUP_RADIUS):
         raise InvalidInput(f"cup_pose ({x:.3f}, {y:.3f}) is off the table")
-    if math.hypot(x - POT_POS[0], y - POT_POS[1]) < POT_RADIUS + SPOUT_LENGTH + CUP_RADIUS - 0.02 and x > POT_POS[0] - POT_RADIUS - SPOUT_LENGTH - CUP_RADIUS:
+    if lay.pot is not None and math.hypot(x - lay.pot[0], y - lay.pot[1]) < POT_RADIUS + SPOUT_LENGTH + CUP_RADIUS - 0.02 and x > lay.pot[0] - POT_RADIUS - SPOUT_LENGTH - CUP_RADIUS:
         raise InvalidInput(f"cup_pose ({x:.3f}, {y:.3f}) overlaps the thermos pot")
-    mx, my = MICRO_POS
+    mx, my = lay.microwave
     if abs(x - mx) < MICRO_HALF[0] + CUP_RADIUS + 0.05 and abs(y - my) < MICRO_HALF[1] + CUP_RADIUS:
         raise InvalidInput(f"cup_pose ({x:.3f}, {y:.3f}) overlaps the microwave oven")
     if x < TABLE_CENTRE[0] - hx + CUP_RADIUS:

@@ -391,8 +391,20 @@ class ReleasingObject:
         t0 = robot.time
         opening = robot.set_gripper(robot.gripper_max, timeout=0.8)
         T = robot.tcp_pose()
-        back = T[:3, 3] - self.retreat * T[:3, 2] + np.array([0, 0, self.up])
-        r = MovingToPos(pose(T[:3, :3], back), 1.0, target=f"{self.target} withdraw").run(ctx)
+        # the full withdrawal if the arm can reach it, else the shortest that clears the fingers
+        goal = None
+        for back_d, up in ((self.retreat, self.up), (0.05, 0.05), (0.04, 0.08)):
+            cand = pose(T[:3, :3], T[:3, 3] - back_d * T[:3, 2] + np.array([0, 0, up]))
+            try:
+                ctx.ik.solve_pose(cand, robot.joint_positions())
+            except Unreachable:
+                continue
+            goal = cand
+            break
+        if goal is None:
+            return _record(ctx, SkillResult("ReleasingObject", self.target, False, "unreachable: no withdrawal pose within reach",
+                                            t0, robot.time, details={"finger_opening_m": opening}))
+        r = MovingToPos(goal, 1.0, target=f"{self.target} withdraw").run(ctx)
         return _record(ctx, SkillResult("ReleasingObject", self.target, r.ok, r.reason, t0, robot.time, details={"finger_opening_m": opening}))
 
 
