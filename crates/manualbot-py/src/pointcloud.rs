@@ -104,9 +104,13 @@ fn _pc_from_depth<'py>(py: Python<'py>, depth: PyReadonlyArray2<'py, f32>, fx: f
 }
 
 #[pyfunction]
-fn _pc_voxel<'py>(py: Python<'py>, points: PyReadonlyArray2<'py, f32>, voxel_size: f64) -> PyResult<(Bound<'py, PyArray2<f32>>, Bound<'py, PyArray1<i64>>)> {
+fn _pc_voxel<'py>(py: Python<'py>, points: PyReadonlyArray2<'py, f32>, voxel_size: f64, return_inverse: bool) -> PyResult<(Bound<'py, PyArray2<f32>>, Bound<'py, PyArray1<i64>>)> {
     let p = points_of("points", &points)?;
-    let r = py.detach(|| voxel::voxel_down_sample_with_map(p, voxel_size)).py_err()?;
+    let r = if return_inverse {
+        py.detach(|| voxel::voxel_down_sample_with_map(p, voxel_size)).py_err()?
+    } else {
+        voxel::VoxelResult { points: py.detach(|| voxel::voxel_down_sample(p, voxel_size)).py_err()?, point_to_voxel: Vec::new() }
+    };
     let inv: Vec<i64> = r.point_to_voxel.iter().map(|&v| if v == u32::MAX { -1 } else { i64::from(v) }).collect();
     Ok((points_array(py, r.points)?, PyArray1::from_vec(py, inv)))
 }

@@ -1,19 +1,33 @@
-//! Prints single-thread wall times of each stage on a PCD frame:
+//! Prints single-thread CPU times of each stage on a PCD frame:
 //! `cargo run --release -p pointcloud --example stage_times -- FRAME.pcd`
 use std::time::Instant;
 
 use pointcloud::{cluster, icp, io_pcd, normals, ransac, vfh, voxel};
 
+/// Time this thread spent on a CPU (Linux schedstat), falling back to wall time: stable on a busy
+/// machine where wall time counts the waits for a core.
+fn cpu_ms() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    Some(s.split_whitespace().next()?.parse::<f64>().ok()? / 1e6)
+}
+
+/// Mean CPU milliseconds per call over `reps` calls (after one warm-up call).
 fn med(mut f: impl FnMut(), reps: usize) -> f64 {
-    let mut t: Vec<f64> = (0..reps).map(|_| { let s = Instant::now(); f(); s.elapsed().as_secs_f64() * 1e3 }).collect();
-    t.sort_by(f64::total_cmp);
-    t[reps / 2]
+    f();
+    let (c0, w0) = (cpu_ms(), Instant::now());
+    for _ in 0..reps {
+        f();
+    }
+    match (c0, cpu_ms()) {
+        (Some(a), Some(b)) => (b - a) / reps as f64,
+        _ => w0.elapsed().as_secs_f64() * 1e3 / reps as f64,
+    }
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let path = std::env::args().nth(1).ok_or("usage: stage_times FRAME.pcd")?;
     let c = io_pcd::read_pcd(&path)?;
-    let reps = 11;
+    let reps = 40;
     let mut v = Vec::new();
     println!("voxel   {:.3} ms", med(|| v = voxel::voxel_down_sample(&c.points, 0.005).unwrap_or_default(), reps));
     let mut pl = None;

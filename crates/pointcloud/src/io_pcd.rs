@@ -196,6 +196,9 @@ pub fn parse_pcd(bytes: &[u8], name: &str) -> Result<PointCloud> {
             if body.len() - 8 < csize {
                 return Err(fmt_err(name, format!("byte offset {}", pos), format!("compressed size {csize} but only {} bytes follow", body.len() - 8)));
             }
+            if need > csize.saturating_mul(90).saturating_add(64) {
+                return Err(fmt_err(name, format!("byte offset {}", pos + 4), format!("uncompressed size {need} is impossible for {csize} bytes of LZF data")));
+            }
             let soa = if need == 0 { Vec::new() } else {
                 lzf::decompress(&body[8..8 + csize], need).map_err(|(off, msg)| {
                     fmt_err(name, format!("byte offset {}", pos + 8 + off), format!("bad LZF data: {msg}"))
@@ -220,9 +223,14 @@ pub fn parse_pcd(bytes: &[u8], name: &str) -> Result<PointCloud> {
 
 fn parse_ascii_body(body: &[u8], base: usize, layout: &[Field], record: usize, n: usize, name: &str) -> Result<Vec<u8>> {
     let text = std::str::from_utf8(body).map_err(|e| fmt_err(name, format!("byte offset {}", base + e.valid_up_to()), "ASCII data is not valid text"))?;
+    let values_per_point: usize = layout.iter().map(|f| f.count).sum();
+    // every value takes at least one character and one separator: reject lying sizes before
+    // allocating for them
+    if n.saturating_mul(values_per_point.saturating_mul(2)) > body.len() + 1 {
+        return Err(fmt_err(name, format!("byte offset {}", base + body.len()), format!("{} bytes of ASCII data cannot hold the {n} points the header declares", body.len())));
+    }
     let mut out = vec![0u8; n * record];
     let mut lines = text.lines().filter(|l| !l.trim().is_empty());
-    let values_per_point: usize = layout.iter().map(|f| f.count).sum();
     for i in 0..n {
         let Some(line) = lines.next() else {
             return Err(fmt_err(name, format!("byte offset {}", base + body.len()), format!("ASCII data has {i} points, header declares {n}")));

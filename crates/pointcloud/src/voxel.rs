@@ -20,11 +20,15 @@ pub struct VoxelResult {
 
 /// Downsamples `points` to one centroid per occupied voxel of edge `leaf` metres.
 pub fn voxel_down_sample(points: &[Point], leaf: f64) -> Result<Vec<Point>> {
-    Ok(voxel_down_sample_with_map(points, leaf)?.points)
+    Ok(voxelize(points, leaf, false)?.points)
 }
 
 /// Like [`voxel_down_sample`], also returning the voxel of every input point.
 pub fn voxel_down_sample_with_map(points: &[Point], leaf: f64) -> Result<VoxelResult> {
+    voxelize(points, leaf, true)
+}
+
+fn voxelize(points: &[Point], leaf: f64, want_map: bool) -> Result<VoxelResult> {
     check_positive("voxel_size", leaf)?;
     let inv = 1.0f32 / (leaf as f32);
     if !inv.is_finite() || inv <= 0.0 {
@@ -44,7 +48,7 @@ pub fn voxel_down_sample_with_map(points: &[Point], leaf: f64) -> Result<VoxelRe
             finite += 1;
         }
     }
-    let mut point_to_voxel = vec![u32::MAX; points.len()];
+    let mut point_to_voxel = if want_map { vec![u32::MAX; points.len()] } else { Vec::new() };
     if finite == 0 {
         return Ok(VoxelResult { points: Vec::new(), point_to_voxel });
     }
@@ -82,7 +86,11 @@ pub fn voxel_down_sample_with_map(points: &[Point], leaf: f64) -> Result<VoxelRe
             acc[0] += p[0];
             acc[1] += p[1];
             acc[2] += p[2];
-            point_to_voxel[i as usize] = v;
+        }
+        if want_map {
+            for &i in &idx[s..e] {
+                point_to_voxel[i as usize] = v;
+            }
         }
         let n = (e - s) as f32;
         out.push([acc[0] / n, acc[1] / n, acc[2] / n]);
@@ -93,16 +101,19 @@ pub fn voxel_down_sample_with_map(points: &[Point], leaf: f64) -> Result<VoxelRe
 
 /// Stable LSD radix sort of `(keys, vals)` by key, using the low `bits` bits.
 pub(crate) fn radix_sort_by_key(keys: &mut Vec<u64>, vals: &mut Vec<u32>, bits: u32) {
-    const D: u32 = 11;
+    // digits of at most 14 bits (a 64 KiB histogram stays in cache), as few passes as possible
+    let passes = bits.div_ceil(14).max(1);
+    let d_bits = bits.div_ceil(passes);
     let n = keys.len();
     let mut k2 = vec![0u64; n];
     let mut v2 = vec![0u32; n];
     let mut shift = 0;
-    let mut count = vec![0usize; 1 << D];
+    let mask = (1u64 << d_bits) - 1;
+    let mut count = vec![0u32; 1 << d_bits];
     while shift < bits {
         count.iter_mut().for_each(|c| *c = 0);
         for &k in keys.iter() {
-            count[((k >> shift) & ((1 << D) - 1)) as usize] += 1;
+            count[((k >> shift) & mask) as usize] += 1;
         }
         let mut sum = 0;
         for c in count.iter_mut() {
@@ -111,15 +122,15 @@ pub(crate) fn radix_sort_by_key(keys: &mut Vec<u64>, vals: &mut Vec<u32>, bits: 
             sum += t;
         }
         for i in 0..n {
-            let b = ((keys[i] >> shift) & ((1 << D) - 1)) as usize;
-            let d = count[b];
+            let b = ((keys[i] >> shift) & mask) as usize;
+            let d = count[b] as usize;
             count[b] += 1;
             k2[d] = keys[i];
             v2[d] = vals[i];
         }
         std::mem::swap(keys, &mut k2);
         std::mem::swap(vals, &mut v2);
-        shift += D;
+        shift += d_bits;
     }
 }
 

@@ -35,7 +35,7 @@ def voxel_down_sample(points: PointCloud | np.ndarray, voxel_size: float, return
         ``(M, 3)`` float32 centroids; with ``return_inverse`` also ``(N,)`` int64: the voxel of
         every input point (-1 for non-finite points).
     """
-    pts, inverse = _core._pc_voxel(as_points(points), float(voxel_size))
+    pts, inverse = _core._pc_voxel(as_points(points), float(voxel_size), bool(return_inverse))
     return (pts, inverse) if return_inverse else pts
 
 
