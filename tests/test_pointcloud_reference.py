@@ -207,3 +207,18 @@ def test_mosd_objects_match_ground_truth(name: str) -> None:
             ious.append(scores[k])
     assert ious, "every object touches another"
     assert np.mean(ious) >= 0.9
+
+
+def test_depth_frame_to_objects() -> None:
+    """The issue-8 path: a depth image -> from_depth -> segment_objects -> per-object pixel masks."""
+    c = scene("mosd_test36.pcd")
+    z = c.points[:, 2].reshape(480, 640)
+    depth_mm = np.where(np.isfinite(z), np.round(z * 1000), 0).astype(np.uint16)
+    cloud = P.from_depth(depth_mm, fx=525.0, fy=525.0, cx=319.5, cy=239.5, depth_scale=0.001)
+    objects = P.segment_objects(cloud)
+    assert len(objects) == 3
+    gt = (c.labels // 10).astype(np.int64)
+    for o in objects:
+        assert o.indices.max() < 640 * 480
+        labels, counts = np.unique(gt[o.indices], return_counts=True)
+        assert labels[np.argmax(counts)] >= 2 and counts.max() > 0.9 * len(o.indices)
