@@ -319,6 +319,25 @@ def test_path_continuous_on_a_smooth_sweep(arm: Arm) -> None:
         path.check()
 
 
+@pytest.mark.parametrize(
+    ("qa", "qb"),
+    [
+        ([0.2, 0.6, -0.3, 1.2, 0.4, -0.5, 0.3], [0.5, 0.8, 0.2, 1.0, -0.3, 0.5, -0.2]),  # wrist: q6 through 0
+        ([0.2, -0.4, 0.3, 1.2, 0.4, 0.8, 0.3], [0.6, 0.5, -0.2, 1.0, -0.3, 0.9, -0.2]),  # shoulder: q2 through 0
+        ([0.2, 0.6, 0.3, -0.4, 0.4, 0.8, 0.3], [0.6, 0.5, -0.2, 0.5, -0.3, 0.9, -0.2]),  # elbow stretched: q4 through 0
+    ],
+    ids=["wrist", "shoulder", "elbow"],
+)
+def test_path_continuous_through_singularities(qa: list[float], qb: list[float]) -> None:
+    arm = Arm.lwa3(tool_length=0.1)
+    s = np.linspace(0, 1, 400)[:, None]
+    Ts = arm.fk_batch(np.array(qa) + (np.array(qb) - np.array(qa)) * s)
+    path = arm.ik_path(Ts, q_start=qa, dt=0.01)
+    assert path.continuous, path.discontinuities
+    dp, dr = pose_errors(arm.fk_batch(path.q), Ts)
+    assert dp.max() < 1e-6 and dr.max() < 1e-6
+
+
 def test_path_reports_jumps(arm: Arm) -> None:
     qa = np.array([0.2, 0.6, -0.3, 1.2, 0.4, -0.8, 0.3])
     qb = np.array([-2.0, -1.0, 1.5, -1.0, 2.0, 1.0, -2.0])
