@@ -100,3 +100,10 @@ def test_microwave_door_opened() -> None:
     assert res.checks["button_pressed"].ok and res.checks["door_opened"].value >= 80.0
     assert [s.skill for s in res.skills if s.skill in ("PressingButton", "GraspingObject", "RotatingObject", "ReleasingObject")] == [
         "PressingButton", "GraspingObject", "RotatingObject", "ReleasingObject"]
+
+
+def test_cooking_food_plan_runs_as_far_as_the_scene_goes() -> None:
+    """Text 2's whole plan: the door is opened, then the run stops at the food the scene lacks."""
+    res = execute.run_task("cooking-food", seed=2, demonstration=False)
+    assert not res.success and "nothing called 'food'" in res.failure and "executed 6 of" in res.failure
+    assert res.checks["door_opened"].ok

@@ -68,6 +68,10 @@ class TaskSpec:
 TASKS: dict[str, TaskSpec] = {
     "dispensing-water": TaskSpec("thermos_pot", None, "dispensing-water"),
     "open-microwave-door": TaskSpec(None, "Push the button and open the door.", "open-microwave-door"),
+    # Text 2 of the thesis, executed as far as the scene and the skills go (there is no food)
+    "cooking-food": TaskSpec(None, "Push the button and open the door. Place the food on the turntable or on the grill jack. "
+                             "Select the function and cooking time required. Close the door and press the Start button.",
+                             "open-microwave-door"),
 }
 TASK_MANUALS = TASKS  # backwards-compatible name: the known tasks
 
@@ -314,7 +318,7 @@ def learn(task: str = "dispensing-water", seed: int = 0, progress: Progress | No
         elif spec.manual is not None:
             k.manual, which = load_default_manual(spec.manual), f"{spec.manual} manual"
         else:
-            k.manual, which = str(spec.text), "thesis Text 2 sentence (no embedded manual)"
+            k.manual, which = str(spec.text), "thesis Text 2 (no embedded microwave manual)"
         k.task_plan = Extractor().extract(k.manual)
         rec.source = f"manualbot.instructions ({which}, {len(k.task_plan.actions)} actions)"
         if not k.task_plan.actions:
@@ -465,7 +469,10 @@ class _Executor:
         for i, s in enumerate(steps):
             nxt = steps[i + 1] if i + 1 < len(steps) else None
             prev_move = i > 0 and steps[i - 1].skill == "MovingToPos"
-            role = ground(s.target)
+            try:
+                role = ground(s.target)
+            except ExecutionError as err:
+                raise ExecutionError(f"step {i + 1} {s.skill} {s.target!r}: {err}; executed {i} of {len(steps)} plan skills") from err
             r: Any
             if s.skill == "MovingToPos":
                 # the move that brings the hand to where the next skill starts: a learned reach
@@ -632,7 +639,7 @@ def verify(sim: Any, task: str = "dispensing-water") -> dict[str, Check]:
     from manualbot.sim.scene import CUP_HEIGHT
 
     st = sim.state
-    if task == "open-microwave-door":
+    if task in ("open-microwave-door", "cooking-food"):
         deg = math.degrees(sim.door_angle())
         b = st.keys["microwave_button"]
         return {

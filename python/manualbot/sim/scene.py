@@ -18,7 +18,10 @@ Frames and units (metres, radians, kilograms):
   coordinates (``cx = W/2 - 0.5``). Depth images from :meth:`SimWorld.render` are planar z-depth
   in metres (the Kinect convention), not ray length.
 
-Scene layout (nominal, world frame):
+Scene layout (world frame) for ``dispensing-water`` and ``cooking-food``; ``open-microwave-door``
+moves the appliances (see :func:`layout`: the oven straight in front of the robot, its door
+hinged at the right edge with the control panel right of the hinge, the pot and cup aside, the
+camera aimed at the oven):
 
 - thermos pot: a cylinder at (0.81, 0.36) with a spout on its front face (towards the robot),
   outlet site ``"spout"`` 0.15 m above the table; a control panel above the spout carries the
@@ -29,8 +32,9 @@ Scene layout (nominal, world frame):
   ``cup_pose=(x, y, yaw)``. ``sample_cup_pose`` draws the issue's "displaced up to +-10 cm and
   rotated at random" poses.
 - microwave oven at (0.82, -0.56): a box with a door hinged on a vertical axis at its right
-  (-y) front edge, a handle (site ``"door_handle"``) and a spring-loaded door-release button
-  (``"microwave_button"``) on the front panel.
+  (-y) front edge (site ``"door_hinge"``), latched shut until the spring-loaded door-release
+  button (``"microwave_button"``) is pressed, and a vertical handle bar (site ``"door_handle"``,
+  frame = the door's, x into the oven).
 - clutter (``clutter=True``): look-alike objects in the glove markers' colours (red, blue, yellow)
   and a second cup, placed at random from ``seed`` outside the cup's sampling region.
 - camera ``"kinect"``: 640x480, fx = fy = 525 px (Kinect v1), 1.25 m above the table looking
@@ -469,7 +473,7 @@ class Layout:
 
 def layout(task: str) -> Layout:
     """The appliance layout of ``task`` (see :class:`Layout`)."""
-    if task == "open-microwave-door":
+    if task in ("open-microwave-door", "cooking-food"):
         return Layout((1.06, -0.45), (0.98, 0.12), True, (0.62, -0.30, 0.0),
                       (((0.30, 0.62), (-0.85, -0.52)), ((1.02, 1.20), (0.45, 0.85))),
                       camera_eye=(0.42, 0.14, 1.25), camera_target=(0.76, 0.14, 0.0))
