@@ -1,7 +1,8 @@
 """The executor: manual + demonstration + perception -> skills -> robot, end to end.
 
 ``run_task("dispensing-water", seed=0, out=None) -> RunResult`` runs the whole chain of the
-thesis in the MuJoCo simulation:
+thesis in the MuJoCo simulation (tasks: :data:`TASKS` - ``dispensing-water``, thesis Exp. 3
+``open-microwave-door``, and ``cooking-food``, Text 2 executed as far as the scene goes):
 
 1. **instructions**: the embedded thermos-pot manual -> ``TaskPlan`` (``manualbot.instructions``);
 2. **plan**: ``TaskPlan`` -> ``SkillPlan`` with the inferred pick-up (``manualbot.plan``);
@@ -73,7 +74,6 @@ TASKS: dict[str, TaskSpec] = {
                              "Select the function and cooking time required. Close the door and press the Start button.",
                              "open-microwave-door"),
 }
-TASK_MANUALS = TASKS  # backwards-compatible name: the known tasks
 
 DISPENSE_SECONDS = 5.0  # how long the Push key is held (s): ~150 ml at the pot's 30 ml/s
 MIN_WATER_ML = 50.0
@@ -305,8 +305,8 @@ def learn(task: str = "dispensing-water", seed: int = 0, progress: Progress | No
     ``manual``: the manual's text (default: the task's embedded manual).
     ``demonstration=False`` skips stages 3-6 (motions are then minimum jerk).
     """
-    if task not in TASK_MANUALS:
-        raise InvalidInput(f"unknown task {task!r}; known: {', '.join(TASK_MANUALS)}")
+    if task not in TASKS:
+        raise InvalidInput(f"unknown task {task!r}; known: {', '.join(TASKS)}")
     k = Knowledge(task, seed)
     st = k.stages
     with _Stage("instructions", st, progress) as rec:
@@ -682,8 +682,8 @@ def run_task(name: str, seed: int = 0, out: str | Path | None = None, *, progres
     """Run task ``name`` end to end (see module doc) with the cup at ``cup_pose`` (default: drawn
     from ``seed``) and the task's embedded manual (or ``manual`` text); write the report to
     ``out`` when given. Never raises for a failing stage: ``RunResult.failure`` says why."""
-    if name not in TASK_MANUALS:
-        raise InvalidInput(f"unknown task {name!r}; known: {', '.join(TASK_MANUALS)}")
+    if name not in TASKS:
+        raise InvalidInput(f"unknown task {name!r}; known: {', '.join(TASKS)}")
     t0 = time.perf_counter()
     knowledge = learn(name, seed, progress, demonstration=demonstration, manual=manual)
     pose = cup_pose if cup_pose is not None else trial_cup_pose(seed, name)
@@ -757,8 +757,8 @@ def evaluate(task: str = "dispensing-water", trials: int = 100, seed: int = 0, j
     processes (default: CPU count, 1 = in this process). With ``ray_address`` (``"auto"`` for a
     running cluster, ``"local"`` for a local one; needs the ``ray`` extra) the ``jobs`` chunks
     run as Ray tasks instead."""
-    if task not in TASK_MANUALS:
-        raise InvalidInput(f"unknown task {task!r}; known: {', '.join(TASK_MANUALS)}")
+    if task not in TASKS:
+        raise InvalidInput(f"unknown task {task!r}; known: {', '.join(TASKS)}")
     if trials < 1:
         raise InvalidParameter(f"trials must be >= 1, got {trials}")
     jobs = max(1, min(jobs or (os.cpu_count() or 1), trials))
@@ -825,5 +825,5 @@ def print_progress(msg: str) -> None:
 
 __all__ = [
     "RunResult", "EvalResult", "Check", "StageRecord", "Knowledge", "PlanStep", "run_task", "evaluate", "learn",
-    "execute_once", "verify", "ground", "trial_cup_pose", "primitives_from_library", "TASK_MANUALS",
+    "execute_once", "verify", "ground", "trial_cup_pose", "primitives_from_library", "TASKS",
 ]

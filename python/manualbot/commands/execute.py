@@ -8,7 +8,7 @@ from pathlib import Path
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    from manualbot.execute import TASK_MANUALS
+    from manualbot.execute import TASKS
 
     run = subparsers.add_parser(
         "run",
@@ -16,7 +16,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Read the task's manual, learn from a synthetic demonstration, find the cup in the Kinect frame, "
         "execute the plan on the simulated LWA3 and verify the result. Exit code 0 when every check passes.",
     )
-    run.add_argument("task", choices=sorted(TASK_MANUALS), help="task to run")
+    run.add_argument("task", choices=sorted(TASKS), help="task to run")
     run.add_argument("--out", type=Path, help="report folder (plan.json, library.json, trajectory.csv, plots, strip.png, summary.json)")
     run.add_argument("--seed", type=int, default=0, help="seed of the cup pose, clutter, demonstration and noise (default 0)")
     run.add_argument("--no-demonstration", action="store_true", help="skip the demonstration (minimum-jerk motions instead of DMPs)")
@@ -29,7 +29,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="success rate of a task over trials with the cup displaced up to +-10 cm and rotated at random",
         description="Learn once per worker process, then run TRIALS executions with random cup poses.",
     )
-    ev.add_argument("task", choices=sorted(TASK_MANUALS), help="task to evaluate")
+    ev.add_argument("task", choices=sorted(TASKS), help="task to evaluate")
     ev.add_argument("--trials", type=int, default=100, help="number of trials (default 100)")
     ev.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
     ev.add_argument("--jobs", type=int, default=None, help="worker processes (default: CPU count)")
