@@ -79,6 +79,62 @@ impl GaussianBasis {
         &self.widths
     }
 
+    /// The cut-off half-width of function `i` in phase: it is negligible where
+    /// `|s − cᵢ| > radius(i)`.
+    #[must_use]
+    pub(crate) fn radius(&self, i: usize) -> f64 {
+        (CUTOFF / self.widths[i]).sqrt()
+    }
+
+    /// `Σᵢ ψᵢ(s) wᵢ / Σᵢ ψᵢ(s)` for every phase of a non-increasing sequence (a time grid),
+    /// row-major `len × nd`, with `weights` row-major `n_basis × nd`.
+    ///
+    /// Works function by function: each is active on one contiguous run of samples, so its
+    /// exponentials form a straight loop the compiler vectorises, and the sums stay in cache.
+    /// Gives the same values as [`Self::activations`] sample by sample.
+    #[must_use]
+    pub(crate) fn weighted_sum_monotone(&self, phases: &[f64], weights: &[f64], nd: usize) -> Vec<f64> {
+        let n = phases.len();
+        let mut num = vec![0.0; n * nd];
+        let mut den = vec![0.0; n];
+        let mut psi = vec![0.0; n];
+        for (i, w) in weights.chunks_exact(nd).enumerate() {
+            let (c, h, r) = (self.centres[i], self.widths[i], self.radius(i));
+            // phases decrease: [first, last) is where |s − c| ≤ r.
+            let first = phases.partition_point(|&s| s > c + r);
+            let last = phases.partition_point(|&s| s >= c - r);
+            if first >= last {
+                continue;
+            }
+            let run = &mut psi[first..last];
+            for (p, s) in run.iter_mut().zip(&phases[first..last]) {
+                let d = s - c;
+                // Same cut-off test as `activations` (argument ≤ CUTOFF), so both agree exactly.
+                let arg = h * d * d;
+                *p = if arg <= CUTOFF { exp_neg(-arg) } else { 0.0 };
+            }
+            for (k, p) in run.iter().enumerate() {
+                den[first + k] += p;
+            }
+            for (row, p) in num[first * nd..last * nd].chunks_exact_mut(nd).zip(run.iter()) {
+                for (acc, wd) in row.iter_mut().zip(w) {
+                    *acc += p * wd;
+                }
+            }
+        }
+        for (k, (row, d)) in num.chunks_exact_mut(nd).zip(&den).enumerate() {
+            if *d > 0.0 {
+                let inv = 1.0 / d;
+                row.iter_mut().for_each(|v| *v *= inv);
+            } else {
+                // No function within reach: the nearest takes the whole weight, as in `activations`.
+                let nearest = if phases[k] >= self.centres[0] { 0 } else { self.centres.len() - 1 };
+                row.copy_from_slice(&weights[nearest * nd..(nearest + 1) * nd]);
+            }
+        }
+        num
+    }
+
     /// Writes the normalised activations `ψᵢ(s) / Σⱼ ψⱼ(s)` into `out` (length `len()`), and
     /// returns the index range `[lo, hi)` outside which they are zero.
     ///
@@ -150,6 +206,25 @@ mod tests {
             for i in (0..50).filter(|i| !(lo..hi).contains(i)) {
                 let d = s - basis.centres()[i];
                 assert!(basis.widths()[i] * d * d > CUTOFF);
+            }
+        }
+    }
+
+    #[test]
+    fn monotone_sum_matches_per_sample() {
+        let basis = GaussianBasis::new(25, &CanonicalSystem::default()).unwrap();
+        let nd = 3;
+        let weights: Vec<f64> = (0..25 * nd).map(|k| (k as f64 * 0.37).sin() * 10.0).collect();
+        // Includes phases past both ends of the centres (s > 1 cannot occur; s → 0 in the tail).
+        let phases: Vec<f64> = (0..3000).map(|k| (-4.6 * 1.6 * k as f64 / 2999.0).exp()).collect();
+        let fast = basis.weighted_sum_monotone(&phases, &weights, nd);
+        let mut act = vec![0.0; 25];
+        for (k, s) in phases.iter().enumerate() {
+            let (lo, hi) = basis.activations(*s, &mut act);
+            for j in 0..nd {
+                let want: f64 = (lo..hi).map(|i| act[i] * weights[i * nd + j]).sum();
+                let got = fast[k * nd + j];
+                assert!((got - want).abs() <= 1e-12 * want.abs().max(1.0), "s={s} j={j}: {got} vs {want}");
             }
         }
     }

@@ -354,6 +354,13 @@ impl Dmp {
     /// Forcing term on the grid of `phases`, row-major `len × D`.
     pub fn forcing_at(&self, phases: &[f64]) -> Vec<f64> {
         let nd = self.config.n_dims;
+        if phases.windows(2).all(|w| w[1] <= w[0]) {
+            let mut out = self.basis.weighted_sum_monotone(phases, &self.weights, nd);
+            for (row, s) in out.chunks_exact_mut(nd).zip(phases) {
+                row.iter_mut().for_each(|v| *v *= s);
+            }
+            return out;
+        }
         let mut act = vec![0.0; self.config.n_basis];
         let mut out = vec![0.0; phases.len() * nd];
         for (s, row) in phases.iter().zip(out.chunks_exact_mut(nd)) {
@@ -424,18 +431,20 @@ impl Dmp {
         let mut u = vec![0.0; nd];
         let mut u_next = vec![0.0; nd];
         inputs.row(0, &scale, &mut u);
-        for i in 0..n {
-            let row = i * nd..(i + 1) * nd;
-            let (y, yd, ydd) = (&mut traj.y[row.clone()], &mut traj.yd[row.clone()], &mut traj.ydd[row]);
-            for j in 0..nd {
-                y[j] = e[j] + plan.goal[j];
-                yd[j] = v[j] * inv_tau;
-                ydd[j] = (-k * e[j] - d * v[j] + u[j]) * inv_tau2;
+        let rows = traj.y.chunks_exact_mut(nd).zip(traj.yd.chunks_exact_mut(nd)).zip(traj.ydd.chunks_exact_mut(nd));
+        for (i, ((y, yd), ydd)) in rows.enumerate() {
+            // Iterator zips (no indexing) so the dimension loops vectorise without bounds checks.
+            for (((((y, yd), ydd), e), v), (u, g)) in
+                y.iter_mut().zip(yd.iter_mut()).zip(ydd.iter_mut()).zip(&e).zip(&v).zip(u.iter().zip(&plan.goal))
+            {
+                *y = e + g;
+                *yd = v * inv_tau;
+                *ydd = (-k * e - d * v + u) * inv_tau2;
             }
             if i + 1 < n {
                 inputs.row(i + 1, &scale, &mut u_next);
-                for j in 0..nd {
-                    (e[j], v[j]) = step.advance(e[j], v[j], u[j], u_next[j]);
+                for (((e, v), u0), u1) in e.iter_mut().zip(v.iter_mut()).zip(&u).zip(&u_next) {
+                    (*e, *v) = step.advance(*e, *v, *u0, *u1);
                 }
                 std::mem::swap(&mut u, &mut u_next);
             }
@@ -522,9 +531,9 @@ impl Dmp {
             traj[..nd].copy_from_slice(&plan.start);
             for (i, y) in traj.chunks_exact_mut(nd).enumerate().skip(1) {
                 inputs.row(i, &scale, &mut u_next);
-                for j in 0..nd {
-                    (e[j], v[j]) = step.advance(e[j], v[j], u[j], u_next[j]);
-                    y[j] = e[j] + goal[j];
+                for (((((e, v), u0), u1), y), g) in e.iter_mut().zip(v.iter_mut()).zip(&u).zip(&u_next).zip(y.iter_mut()).zip(goal) {
+                    (*e, *v) = step.advance(*e, *v, *u0, *u1);
+                    *y = *e + g;
                 }
                 std::mem::swap(&mut u, &mut u_next);
             }
