@@ -96,7 +96,7 @@ pub fn estimate_normals(
 
 /// Radius normals of a cloud over itself, cell by cell: the candidates of all points of one
 /// cell (edge r/2, the 5x5x5 cells around it) are gathered once into flat arrays and every
-/// point of the cell scans them with a branch-free 4-lane float32 accumulation of the moments
+/// point of the cell scans them with branch-free, lane-parallel float32 sums of the moments
 /// (shifted by the query point, like PCL's float32 covariance).
 fn radius_normals_self(points: &[Point], r: f64, viewpoint: [f32; 3], parallel: bool) -> (Vec<Point>, Vec<f32>) {
     let grid = Grid::new(points, (r / 2.0) as f32);
@@ -116,7 +116,7 @@ fn radius_normals_self(points: &[Point], r: f64, viewpoint: [f32; 3], parallel: 
             }
         });
         let m = xs.len();
-        let pad = (4 - m % 4) % 4;
+        let pad = (16 - m % 16) % 16;
         for _ in 0..pad {
             xs.push(1e18);
             ys.push(1e18);
@@ -125,13 +125,13 @@ fn radius_normals_self(points: &[Point], r: f64, viewpoint: [f32; 3], parallel: 
         let mut out = Vec::with_capacity(b - a);
         for t in a..b {
             let p = sorted[t];
-            let mut acc = [[0.0f32; 4]; 10];
-            for ch in 0..xs.len() / 4 {
-                for l in 0..4 {
-                    let i = ch * 4 + l;
-                    let dx = xs[i] - p[0];
-                    let dy = ys[i] - p[1];
-                    let dz = zs[i] - p[2];
+            // 16 independent lanes over exact chunks: no bounds checks, vectorises to SIMD
+            let mut acc = [[0.0f32; 16]; 10];
+            for ((cx, cy), cz) in xs.chunks_exact(16).zip(ys.chunks_exact(16)).zip(zs.chunks_exact(16)) {
+                for l in 0..16 {
+                    let dx = cx[l] - p[0];
+                    let dy = cy[l] - p[1];
+                    let dz = cz[l] - p[2];
                     let d2 = dx * dx + dy * dy + dz * dz;
                     let w = if d2 < r2 { 1.0f32 } else { 0.0 };
                     let (wx, wy, wz) = (w * dx, w * dy, w * dz);
