@@ -57,16 +57,28 @@ def test_learn_reports_bad_files(tmp_path: Path) -> None:
     assert missing.returncode == 1 and "nope.csv" in missing.stderr
 
 
-def test_demo_learns_and_replays(tmp_path: Path) -> None:
+def test_demo_runs_the_main_job(tmp_path: Path) -> None:
     proc = manualbot("demo", "--out", str(tmp_path))
-    assert "reproduction RMSE" in proc.stdout
-    summary = json.loads((tmp_path / "dmp" / "dmp_summary.json").read_text())
-    assert summary["reproduction_rmse"] < 1e-4  # metres
-    assert max(summary["shifted_goal_errors"]) < 1e-4
-    assert summary["goal_change_error"] < 1e-3
-    assert summary["goal_change_peak_acceleration_ratio"] < 1.5
+    assert "dispensing-water (seed 0): SUCCESS" in proc.stdout
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["success"] is True
+    dmp = json.loads((tmp_path / "dmp" / "dmp_summary.json").read_text())
+    assert dmp["reproduction_rmse"] < 1e-4  # metres
+    assert max(dmp["shifted_goal_errors"]) < 1e-4
+    assert dmp["goal_change_error"] < 1e-3
+    assert dmp["goal_change_peak_acceleration_ratio"] < 1.5
     for key in ("fig_reproduction", "fig_adapted", "fig_goal_change"):
-        assert Path(summary["files"][key]).stat().st_size > 10_000
+        assert Path(dmp["files"][key]).stat().st_size > 10_000
     lib = PrimitiveLibrary.load(tmp_path / "dmp" / "library.json")
-    traj = lib.get("reach").rollout()
-    assert np.isfinite(traj.y).all()
+    assert np.isfinite(lib.get("reach").rollout().y).all()
+
+
+def test_learn_replay_report(tmp_path: Path) -> None:
+    from manualbot.learn import learn_and_replay
+    from manualbot.reference_motion import reach_demonstration
+
+    reach = reach_demonstration()
+    report = learn_and_replay(reach.t, reach.Y, reach.columns, tmp_path, units=reach.units)
+    assert report.reproduction_rmse < 1e-4 and report.slow_path_rmse < 1e-4
+    assert report.goal_change_peak_acceleration_ratio < 1.5
+    assert (tmp_path / "reproduction.csv").read_text().startswith("# units: t [s]")

@@ -1,10 +1,12 @@
-"""``manualbot learn`` (a demonstration CSV -> a primitive library) and ``manualbot demo``."""
+"""``manualbot learn``: a demonstration CSV -> a primitive library (JSON)."""
 
 from __future__ import annotations
 
 import argparse
 import json
 from pathlib import Path
+
+import numpy as np
 
 from manualbot.dmp import DMP, PrimitiveLibrary, read_demonstration_csv
 
@@ -25,12 +27,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     learn.add_argument("--json", action="store_true", help="print the result as JSON")
     learn.set_defaults(run=run_learn)
 
-    demo = subparsers.add_parser(
-        "demo",
-        help="the main job on embedded defaults: learn and replay the embedded demonstration, write the report",
-    )
-    demo.add_argument("--out", type=Path, default=Path("manualbot-report"), help="report folder (default manualbot-report/)")
-    demo.set_defaults(run=run_demo)
+
+def reproduction_rmse(dmp: DMP, t: np.ndarray, Y: np.ndarray) -> float:
+    """RMSE over all dimensions of the replay against the demonstration, at its time stamps."""
+    replay = dmp.rollout(dt=float(np.min(np.diff(t))) / 4)
+    on_demo = np.column_stack([np.interp(t - t[0], replay.t, replay.y[:, j]) for j in range(Y.shape[1])])
+    return float(np.sqrt(np.mean((on_demo - Y) ** 2)))
 
 
 def run_learn(args: argparse.Namespace) -> int:
@@ -46,36 +48,13 @@ def run_learn(args: argparse.Namespace) -> int:
         "columns": data.columns,
         "n_samples": len(data.t),
         "duration_s": dmp.tau,
-        "reproduction_rmse": float(((dmp.rollout(dt=dmp.dt).y[: len(data.t)] - data.Y) ** 2).mean() ** 0.5)
-        if abs(dmp.dt * (len(data.t) - 1) - dmp.tau) < 1e-9
-        else None,
+        "reproduction_rmse": reproduction_rmse(dmp, data.t, data.Y),
         "primitives": library.labels,
     }
     if args.json:
         print(json.dumps(result))
     else:
-        print(f"learned {args.label!r}: {len(data.columns)} dimensions, {len(data.t)} samples, {dmp.tau:.3f} s -> {args.output}")
+        print(f"learned {args.label!r}: {len(data.columns)} dimensions, {len(data.t)} samples, {dmp.tau:.3f} s, "
+              f"reproduction RMSE {result['reproduction_rmse']:.3g} (file units) -> {args.output}")
         print(f"library now holds: {', '.join(library.labels)}")
-    return 0
-
-
-def run_demo(args: argparse.Namespace) -> int:
-    from manualbot.learn import learn_and_replay
-    from manualbot.reference_motion import reach_demonstration
-
-    demo = reach_demonstration()
-    print(f"manualbot demo: learning the embedded reach demonstration ({len(demo.t)} samples, {demo.t[-1]:.1f} s, 8-D)")
-    report = learn_and_replay(demo.t, demo.Y, demo.columns, args.out / "dmp", units=demo.units)
-    mm = 1e3
-    print(f"  fit                     {report.fit_ms:8.3f} ms")
-    print(f"  reproduction RMSE       {report.reproduction_rmse * mm:8.4f} mm")
-    print(f"  goal error              {report.goal_error * mm:8.4f} mm")
-    for err in report.shifted_goal_errors:
-        print(f"  moved-goal error        {err * mm:8.4f} mm")
-    print(f"  1.5x slower, path RMSE  {report.slow_path_rmse * mm:8.4f} mm")
-    print(f"  online goal change      {report.goal_change_error * mm:8.4f} mm from the new goal, "
-          f"peak acceleration {report.goal_change_peak_acceleration_ratio:.2f}x the reproduction's")
-    print(f"report written to {args.out / 'dmp'}/")
-    for name, path in report.files.items():
-        print(f"  {name:18s} {path}")
     return 0

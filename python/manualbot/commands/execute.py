@@ -5,9 +5,14 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from manualbot.execute import RunResult
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    register_demo(subparsers)
     from manualbot.execute import TASKS
 
     run = subparsers.add_parser(
@@ -41,6 +46,39 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     ev.set_defaults(run=cmd_eval)
 
 
+def register_demo(subparsers: argparse._SubParsersAction) -> None:
+    demo = subparsers.add_parser(
+        "demo",
+        help="the main job on embedded defaults: 'dispensing water' end to end in simulation, plus the DMP replay figures",
+        description="Runs 'manualbot run dispensing-water' on the embedded manual, a rendered demonstration and "
+        "the simulated scene, then learns and replays the embedded reach demonstration (thesis Fig. 3.11-3.13). "
+        "Exit code 0 when the task succeeded.",
+    )
+    demo.add_argument("--out", type=Path, default=Path("manualbot-report"), help="report folder (default manualbot-report/)")
+    demo.add_argument("--seed", type=int, default=0, help="seed of the cup placement and the demonstration (default 0)")
+    demo.set_defaults(run=cmd_demo)
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from manualbot.execute import print_progress, run_task
+    from manualbot.learn import learn_and_replay
+    from manualbot.reference_motion import reach_demonstration
+
+    print("manualbot demo: 'dispensing water' from the thermos-pot manual and a demonstration, in simulation", file=sys.stderr)
+    res = run_task("dispensing-water", seed=args.seed, out=args.out, progress=print_progress)
+    print_run_result("dispensing-water", args.seed, res)
+
+    reach = reach_demonstration()
+    report = learn_and_replay(reach.t, reach.Y, reach.columns, args.out / "dmp", units=reach.units)
+    mm = 1e3
+    print(f"DMP replay of the embedded reach ({len(reach.t)} samples, 8-D): reproduction RMSE "
+          f"{report.reproduction_rmse * mm:.4f} mm, moved goals reached within {max(report.shifted_goal_errors) * mm:.4f} mm, "
+          f"online goal change {report.goal_change_error * mm:.3f} mm from the new goal at "
+          f"{report.goal_change_peak_acceleration_ratio:.2f}x the peak acceleration")
+    print(f"  figures: {args.out / 'dmp'}/")
+    return 0 if res.success else 1
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     from manualbot.execute import print_progress, run_task, to_json
 
@@ -49,15 +87,20 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.json:
         print(to_json(res.to_dict()))
     else:
-        print(f"{args.task} (seed {args.seed}): {'SUCCESS' if res.success else 'FAILED'}")
-        for name, c in res.checks.items():
-            print(f"  {'ok  ' if c.ok else 'FAIL'} {name}: {c.detail}")
-        if res.failure:
-            print(f"  reason: {res.failure}")
-        print(f"  total {res.timings.get('total', 0.0):.1f} s; " + ", ".join(f"{s.name} {s.seconds:.2f}" for s in res.stages))
-        if res.report_dir is not None:
-            print(f"  report: {res.report_dir}")
+        print_run_result(args.task, args.seed, res)
     return 0 if res.success else 1
+
+
+def print_run_result(task: str, seed: int, res: RunResult) -> None:
+    """The human-readable summary of one run: verdict, each check, stage timings, report folder."""
+    print(f"{task} (seed {seed}): {'SUCCESS' if res.success else 'FAILED'}")
+    for name, c in res.checks.items():
+        print(f"  {'ok  ' if c.ok else 'FAIL'} {name}: {c.detail}")
+    if res.failure:
+        print(f"  reason: {res.failure}")
+    print(f"  total {res.timings.get('total', 0.0):.1f} s; " + ", ".join(f"{s.name} {s.seconds:.2f}" for s in res.stages))
+    if res.report_dir is not None:
+        print(f"  report: {res.report_dir}")
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
