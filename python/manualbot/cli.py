@@ -19,6 +19,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "manualbot.commands.perceive",
     "manualbot.commands.execute",
     "manualbot.commands.tracking",
+    "manualbot.commands.recognition",
 )
 
 

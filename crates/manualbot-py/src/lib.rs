@@ -9,6 +9,7 @@ mod dmp;
 mod errors;
 mod ik;
 mod pointcloud;
+mod scan;
 
 /// The extension module; each file registers its own classes and functions.
 #[pymodule]
@@ -16,6 +17,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     dmp::register(m)?;
     pointcloud::register(m)?;
+    scan::register(m)?;
     ik::register(m)?;
     Ok(())
 }

@@ -20,6 +20,7 @@ pub mod math;
 pub mod normals;
 pub mod pipeline;
 pub mod ransac;
+pub mod scan;
 pub mod vfh;
 pub mod voxel;
 

@@ -1,0 +1,328 @@
+"""The object database of recognition (thesis §4.4): views of known objects with their VFH,
+CRH, centroid, view pose and label, plus one surface model per object for pose refinement.
+
+Views are described exactly as :func:`~manualbot.perception.segment_objects` describes a
+cluster (voxel grid, radius normals facing the sensor, VFH, CRH about the centroid), so a
+cluster and a view of the same object at the same viewpoint get the same histograms. The
+database is one ``.npz``-format file; loading checks its format version and that its
+descriptor settings are the ones asked for.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+from collections.abc import Callable, Mapping
+from dataclasses import asdict, dataclass
+from os import PathLike
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+from manualbot.errors import InvalidInput, InvalidParameter, LibraryFormatError
+
+from .features import estimate_normals, voxel_down_sample
+from .features import crh as _crh
+from .features import vfh as _vfh
+from .meshes import Mesh, read_mesh, virtual_scan
+
+__all__ = ["DescriptorSettings", "ObjectDatabase", "build_database", "describe_view", "FORMAT_VERSION"]
+
+#: Version of the database file layout; :meth:`ObjectDatabase.load` refuses other versions.
+FORMAT_VERSION = 1
+
+Metric = Literal["chi_squared", "l1", "l2", "hellinger"]
+
+
+@dataclass(frozen=True)
+class DescriptorSettings:
+    """How views and clusters are described (must match between database and scene).
+
+    Attributes:
+        voxel_size: voxel grid edge, metres (``segment_objects``'s default 0.005).
+        normal_radius: normal-estimation radius, metres (0.03).
+        vfh_size_component: VFH size bins filled.
+        model_voxel: voxel edge of the per-object surface model used by ICP, metres.
+    """
+
+    voxel_size: float = 0.005
+    normal_radius: float = 0.03
+    vfh_size_component: bool = False
+    model_voxel: float = 0.004
+
+
+def describe_view(points: np.ndarray, settings: DescriptorSettings, normals: np.ndarray | None = None) -> dict:
+    """Voxel grid → normals → VFH and CRH of one view in its camera frame (sensor at the origin).
+
+    Returns a dict of ``points`` (voxels), ``normals``, ``vfh`` ``(308,)``, ``crh`` ``(90,)`` and
+    ``centroid`` ``(3,)``. Raises :class:`InvalidInput` when the view sees (almost) nothing.
+    """
+    pts = np.asarray(points, dtype=np.float32).reshape(-1, 3)
+    pts = pts[np.isfinite(pts).all(axis=1)]
+    if len(pts) == 0:
+        raise InvalidInput("the view sees nothing (no finite points)")
+    if normals is None:
+        vox = voxel_down_sample(pts, settings.voxel_size)
+        nrm, _ = estimate_normals(vox, radius=settings.normal_radius)
+    else:
+        vox, nrm = pts, np.asarray(normals, dtype=np.float32).reshape(-1, 3)
+        if len(nrm) != len(vox):
+            raise InvalidInput(f"{len(nrm)} normals for {len(vox)} points")
+    ok = np.isfinite(nrm).all(axis=1)
+    vox, nrm = vox[ok], nrm[ok]
+    if len(vox) < 10:
+        raise InvalidInput(f"the view has only {len(vox)} points with normals (need >= 10)")
+    c = vox.mean(axis=0).astype(np.float64)
+    return {
+        "points": vox, "normals": nrm, "centroid": c,
+        "vfh": _vfh(vox, nrm, size_component=settings.vfh_size_component),
+        "crh": _crh(vox, nrm, c),
+    }
+
+
+def _distances(query: np.ndarray, hist: np.ndarray, metric: Metric) -> np.ndarray:
+    q = query[None, :].astype(np.float64)
+    h = hist.astype(np.float64)
+    if metric == "chi_squared":
+        s = q + h
+        d = np.where(s > 0, (q - h) ** 2 / np.where(s > 0, s, 1.0), 0.0)
+        return d.sum(axis=1)
+    if metric == "l1":
+        return np.abs(q - h).sum(axis=1)
+    if metric == "l2":
+        return np.sqrt(((q - h) ** 2).sum(axis=1))
+    if metric == "hellinger":
+        qn = q / max(q.sum(), 1e-30)
+        hn = h / np.maximum(h.sum(axis=1, keepdims=True), 1e-30)
+        return np.sqrt(np.maximum(0.0, 1.0 - np.sqrt(qn * hn).sum(axis=1)))
+    raise InvalidParameter(f"metric must be chi_squared, l1, l2 or hellinger, got {metric!r}")
+
+
+class ObjectDatabase:
+    """Views of known objects and their surface models.
+
+    Per view: ``labels[i]``, ``vfh[i]`` ``(308,)``, ``crh[i]`` ``(90,)``, ``centroids[i]``
+    (camera frame, metres) and ``view_poses[i]`` ``T_object_camera`` ``(4, 4)``. Per label: a
+    model ``(M, 3)`` of surface points in the object frame with normals.
+    """
+
+    def __init__(self, settings: DescriptorSettings | None = None) -> None:
+        self.settings = settings or DescriptorSettings()
+        self.labels: list[str] = []
+        self.vfh = np.zeros((0, 308), np.float32)
+        self.crh = np.zeros((0, 90), np.float32)
+        self.centroids = np.zeros((0, 3), np.float64)
+        self.view_poses = np.zeros((0, 4, 4), np.float64)
+        self.models: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        self._model_parts: dict[str, list[np.ndarray]] = {}
+
+    def __len__(self) -> int:
+        return len(self.labels)
+
+    def __repr__(self) -> str:
+        return f"ObjectDatabase({len(self)} views of {sorted(set(self.labels))})"
+
+    @property
+    def objects(self) -> list[str]:
+        """The labels, in order of first appearance."""
+        return list(dict.fromkeys(self.labels))
+
+    def add_view(
+        self, label: str, points: np.ndarray, normals: np.ndarray | None = None, view_pose: np.ndarray | None = None,
+        _update_model: bool = True,
+    ) -> None:
+        """Adds one view of ``label``: ``points`` ``(N, 3)`` in the camera frame, metres.
+
+        ``view_pose`` is ``T_object_camera`` (default identity: the object frame is this view's
+        camera frame). With ``normals`` the points are taken as already voxelized.
+        """
+        if not label:
+            raise InvalidInput("label must be a non-empty string")
+        d = describe_view(points, self.settings, normals)
+        T = np.eye(4) if view_pose is None else np.asarray(view_pose, dtype=np.float64).reshape(4, 4)
+        if not np.all(np.isfinite(T)) or not np.allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-6):
+            raise InvalidInput("view_pose must be a rigid 4x4 transform")
+        self.labels.append(str(label))
+        self.vfh = np.vstack([self.vfh, d["vfh"][None]])
+        self.crh = np.vstack([self.crh, d["crh"][None]])
+        self.centroids = np.vstack([self.centroids, d["centroid"][None]])
+        self.view_poses = np.concatenate([self.view_poses, T[None]])
+        self._model_parts.setdefault(label, []).append(d["points"] @ T[:3, :3].T.astype(np.float32) + T[:3, 3].astype(np.float32))
+        if _update_model:
+            self._rebuild_model(label)
+
+    def add_mesh(
+        self, label: str, mesh: Mesh, views: int = 80, noise: bool = True, seed: int = 0,
+        min_elevation: float = -np.pi / 2, max_elevation: float = np.pi / 2, distance: float = 1.0,
+        progress: Callable[[int, int], None] | None = None,
+    ) -> int:
+        """Virtually scans ``mesh`` from ``views`` viewpoints and adds every view that sees it;
+        returns the number added. ``progress(done, total)`` is called after each view."""
+        scans = virtual_scan(mesh, views, noise=noise, seed=seed, min_elevation=min_elevation,
+                             max_elevation=max_elevation, distance=distance)
+        added = 0
+        for i, s in enumerate(scans):
+            if len(s.points) >= 10:
+                try:
+                    self.add_view(label, s.points, view_pose=s.pose, _update_model=False)
+                    added += 1
+                except InvalidInput:
+                    pass
+            if progress is not None:
+                progress(i + 1, len(scans))
+        if added == 0:
+            raise InvalidInput(f"no view of mesh {label!r} saw it (is it within {distance} m of the camera range?)")
+        self._rebuild_model(label)
+        return added
+
+    def _rebuild_model(self, label: str) -> None:
+        pts = np.concatenate(self._model_parts[label])
+        vox = voxel_down_sample(pts, self.settings.model_voxel)
+        nrm, _ = estimate_normals(vox, k=20)
+        ok = np.isfinite(nrm).all(axis=1)
+        self.models[label] = (vox[ok], nrm[ok])
+
+    def merge(self, other: ObjectDatabase) -> None:
+        """Adds all views and models of ``other`` (same settings required)."""
+        if other.settings != self.settings:
+            raise InvalidParameter(f"cannot merge databases with different settings: {self.settings} vs {other.settings}")
+        self.labels += other.labels
+        self.vfh = np.vstack([self.vfh, other.vfh])
+        self.crh = np.vstack([self.crh, other.crh])
+        self.centroids = np.vstack([self.centroids, other.centroids])
+        self.view_poses = np.concatenate([self.view_poses, other.view_poses])
+        for k, model in other.models.items():
+            known = k in self._model_parts
+            self._model_parts.setdefault(k, []).extend(other._model_parts.get(k, [model[0]]))
+            if known:
+                self._rebuild_model(k)
+            else:
+                self.models[k] = model
+
+    def knn(self, vfh: np.ndarray, k: int = 5, metric: Metric = "chi_squared") -> tuple[np.ndarray, np.ndarray]:
+        """The ``k`` views nearest to a VFH: ``(indices, distances)``, nearest first (exact)."""
+        if len(self) == 0:
+            raise InvalidInput("the database is empty")
+        q = np.asarray(vfh, dtype=np.float32).reshape(-1)
+        if q.shape != (self.vfh.shape[1],):
+            raise InvalidInput(f"vfh must have {self.vfh.shape[1]} bins, got {q.shape}")
+        d = _distances(q, self.vfh, metric)
+        k = min(int(k), len(d))
+        idx = np.argpartition(d, k - 1)[:k] if k < len(d) else np.arange(len(d))
+        idx = idx[np.argsort(d[idx], kind="stable")]
+        return idx, d[idx]
+
+    # -- files -----------------------------------------------------------------------------
+    def save(self, path: str | PathLike[str]) -> None:
+        """Writes the database to one file (NumPy ``.npz`` layout, any file name)."""
+        meta = {"format": "manualbot-object-db", "version": FORMAT_VERSION, "settings": asdict(self.settings),
+                "labels": self.labels, "objects": list(self.models)}
+        arrays = {"vfh": self.vfh, "crh": self.crh, "centroids": self.centroids, "view_poses": self.view_poses,
+                  "meta": np.frombuffer(json.dumps(meta).encode(), np.uint8)}
+        for i, (k, (p, n)) in enumerate(self.models.items()):
+            arrays[f"model_points_{i}"], arrays[f"model_normals_{i}"] = p, n
+        buf = io.BytesIO()
+        np.savez_compressed(buf, **arrays)
+        Path(path).write_bytes(buf.getvalue())
+
+    @classmethod
+    def load(cls, path: str | PathLike[str], settings: DescriptorSettings | None = None) -> ObjectDatabase:
+        """Reads a database written by :meth:`save`.
+
+        Raises :class:`~manualbot.errors.LibraryFormatError` for a file of another format or
+        version, or built with other descriptor settings than ``settings`` (when given).
+        """
+        p = Path(path)
+        try:
+            with np.load(io.BytesIO(p.read_bytes()), allow_pickle=False) as z:
+                meta = json.loads(bytes(z["meta"]).decode())
+                arrays = {k: z[k] for k in z.files}
+        except FileNotFoundError:
+            raise
+        except Exception as e:  # noqa: BLE001 - any decoding failure is a format error
+            raise LibraryFormatError(f"{p}: not an object database ({type(e).__name__}: {e})") from e
+        if meta.get("format") != "manualbot-object-db":
+            raise LibraryFormatError(f"{p}: not an object database")
+        if meta.get("version") != FORMAT_VERSION:
+            raise LibraryFormatError(f"{p}: database version {meta.get('version')}, this manualbot reads version {FORMAT_VERSION}")
+        try:
+            stored = DescriptorSettings(**meta["settings"])
+        except TypeError as e:
+            raise LibraryFormatError(f"{p}: unknown descriptor settings {meta['settings']}") from e
+        if settings is not None and settings != stored:
+            raise LibraryFormatError(f"{p}: built with descriptor settings {stored}, expected {settings}")
+        db = cls(stored)
+        db.labels = list(meta["labels"])
+        db.vfh, db.crh = arrays["vfh"].astype(np.float32), arrays["crh"].astype(np.float32)
+        db.centroids, db.view_poses = arrays["centroids"], arrays["view_poses"]
+        n = len(db.labels)
+        if not (len(db.vfh) == len(db.crh) == len(db.centroids) == len(db.view_poses) == n):
+            raise LibraryFormatError(f"{p}: inconsistent number of views")
+        for i, k in enumerate(meta["objects"]):
+            db.models[k] = (arrays[f"model_points_{i}"], arrays[f"model_normals_{i}"])
+            db._model_parts[k] = [arrays[f"model_points_{i}"]]
+        return db
+
+
+def _build_one(label: str, mesh: Mesh | str, views: int, settings: DescriptorSettings, seed: int, kwargs: dict) -> ObjectDatabase:
+    m = read_mesh(mesh) if isinstance(mesh, str | Path) else mesh
+    db = ObjectDatabase(settings)
+    db.add_mesh(label, m, views=views, seed=seed, **kwargs)
+    return db
+
+
+def build_database(
+    meshes: Mapping[str, Mesh | str | PathLike[str]],
+    views: int = 80,
+    executor: Literal["local", "ray"] = "local",
+    settings: DescriptorSettings | None = None,
+    seed: int = 0,
+    progress: bool = False,
+    ray_address: str | None = None,
+    **scan_kwargs: object,
+) -> ObjectDatabase:
+    """A database of ``views`` virtual scans of each mesh (``{label: Mesh or mesh file}``).
+
+    ``executor="local"`` scans in this process (ray casting parallel in Rust);
+    ``executor="ray"`` builds one partial database per mesh as a Ray task (``pip install
+    manualbot[distributed]``; connects to ``ray_address`` or the running/auto-started local
+    cluster) and merges them. ``progress`` prints a progress bar to stderr.
+    """
+    st = settings or DescriptorSettings()
+    items = [(str(k), str(v) if isinstance(v, PathLike) else v) for k, v in meshes.items()]
+    if not items:
+        raise InvalidInput("build_database needs at least one mesh")
+    db = ObjectDatabase(st)
+    if executor == "local":
+        for i, (label, mesh) in enumerate(items):
+            db.merge(_build_one(label, mesh, views, st, seed + i, dict(scan_kwargs)))
+            if progress:
+                _bar(i + 1, len(items), label)
+    elif executor == "ray":
+        try:
+            import ray
+        except ImportError as e:
+            raise InvalidParameter("executor='ray' needs Ray: pip install 'manualbot[distributed]'") from e
+        if not ray.is_initialized():
+            ray.init(address=ray_address, ignore_reinit_error=True, log_to_driver=False)
+        task = ray.remote(_build_one)
+        refs = [task.remote(label, mesh, views, st, seed + i, dict(scan_kwargs)) for i, (label, mesh) in enumerate(items)]
+        for i, ref in enumerate(refs):
+            db.merge(ray.get(ref))
+            if progress:
+                _bar(i + 1, len(items), items[i][0])
+    else:
+        raise InvalidParameter(f"executor must be 'local' or 'ray', got {executor!r}")
+    return db
+
+
+def _bar(done: int, total: int, what: str) -> None:
+    import sys
+
+    w = 30
+    fill = int(w * done / total)
+    sys.stderr.write(f"\r[{'#' * fill}{'.' * (w - fill)}] {done}/{total} {what:<20}")
+    if done == total:
+        sys.stderr.write("\n")
+    sys.stderr.flush()

@@ -1,0 +1,440 @@
+"""Triangle meshes of the thesis's test objects, mesh files, and virtual scanning.
+
+The procedural objects (:func:`cup`, :func:`can`, :func:`box`, :func:`bottle`) are written by
+the project with parametric sizes, so recognition works out of the box; users add their own
+meshes with :func:`read_mesh` (OBJ, STL, PLY). Object frames: z up, the base on ``z = 0``,
+centred on the z axis; metres.
+
+:func:`virtual_scan` renders a mesh from viewpoints on a sphere through a Kinect-like camera by
+ray casting in Rust (``pointcloud::scan``), giving partial views exactly as the sensor would.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from os import PathLike
+from pathlib import Path
+
+import numpy as np
+
+from manualbot import _core
+from manualbot.errors import FileFormatError, InvalidInput, InvalidParameter
+
+__all__ = [
+    "Mesh", "cup", "can", "box", "bottle", "standard_objects", "read_mesh", "write_mesh", "merge",
+    "Camera", "ScanView", "virtual_scan", "scan_poses", "sphere_viewpoints",
+]
+
+
+@dataclass
+class Mesh:
+    """A triangle mesh.
+
+    Attributes:
+        vertices: ``(V, 3)`` float64 positions, metres.
+        faces: ``(F, 3)`` int64 vertex indices, counter-clockwise seen from outside.
+        name: a label (the file stem or the procedural object's name).
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        self.vertices = np.ascontiguousarray(self.vertices, dtype=np.float64)
+        self.faces = np.ascontiguousarray(self.faces, dtype=np.int64)
+        if self.vertices.ndim != 2 or self.vertices.shape[1] != 3:
+            raise InvalidInput(f"vertices must have shape (V, 3), got {self.vertices.shape}")
+        if self.faces.ndim != 2 or self.faces.shape[1] != 3:
+            raise InvalidInput(f"faces must have shape (F, 3), got {self.faces.shape}")
+
+    @property
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(min, max)`` corners of the axis-aligned bounding box, metres."""
+        return self.vertices.min(axis=0), self.vertices.max(axis=0)
+
+    def transformed(self, T: np.ndarray) -> Mesh:
+        """The mesh moved by the 4x4 transform ``T`` (new frame <- mesh frame)."""
+        T = np.asarray(T, dtype=np.float64).reshape(4, 4)
+        return Mesh(self.vertices @ T[:3, :3].T + T[:3, 3], self.faces.copy(), self.name)
+
+    def area(self) -> float:
+        """Surface area, square metres."""
+        a, b, c = (self.vertices[self.faces[:, i]] for i in range(3))
+        return float(0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1).sum())
+
+
+def merge(meshes: list[Mesh], name: str = "scene") -> Mesh:
+    """One mesh holding all of ``meshes`` (e.g. a scene of objects on a table)."""
+    if not meshes:
+        raise InvalidInput("merge needs at least one mesh")
+    offsets = np.cumsum([0] + [len(m.vertices) for m in meshes[:-1]])
+    return Mesh(
+        np.concatenate([m.vertices for m in meshes]),
+        np.concatenate([m.faces + o for m, o in zip(meshes, offsets, strict=True)]),
+        name,
+    )
+
+
+def _lathe(profile: np.ndarray, segments: int, name: str) -> Mesh:
+    """Surface of revolution about z of a profile ``(K, 2)`` of ``(r, z)`` from the axis back to
+    the axis (r = 0 at both ends), a closed manifold surface."""
+    if segments < 3:
+        raise InvalidParameter(f"segments must be >= 3, got {segments}")
+    r, z = profile[:, 0], profile[:, 1]
+    inner = profile[1:-1]
+    phi = np.linspace(0.0, 2 * np.pi, segments, endpoint=False)
+    ring = np.stack(
+        [inner[:, :1] * np.cos(phi)[None], inner[:, :1] * np.sin(phi)[None], np.repeat(inner[:, 1:2], segments, 1)], axis=-1
+    ).reshape(-1, 3)
+    bottom, top = np.array([[0.0, 0.0, z[0]]]), np.array([[0.0, 0.0, z[-1]]])
+    verts = np.concatenate([bottom, ring, top])
+    k = len(inner)
+    j = np.arange(segments)
+    jn = (j + 1) % segments
+    faces = [np.stack([np.zeros(segments, int), 1 + jn, 1 + j], axis=1)]
+    for i in range(k - 1):
+        a, b = 1 + i * segments + j, 1 + i * segments + jn
+        c, d = a + segments, b + segments
+        faces += [np.stack([a, b, d], axis=1), np.stack([a, d, c], axis=1)]
+    last = 1 + (k - 1) * segments
+    faces.append(np.stack([last + j, last + jn, np.full(segments, len(verts) - 1)], axis=1))
+    del r
+    return Mesh(verts, np.concatenate(faces), name)
+
+
+def can(radius: float = 0.033, height: float = 0.122, segments: int = 48) -> Mesh:
+    """A closed cylinder (a drinks can), base at ``z = 0``; metres."""
+    _positive(radius=radius, height=height)
+    return _lathe(np.array([[0, 0], [radius, 0], [radius, height], [0, height]], float), segments, "can")
+
+
+def bottle(
+    radius: float = 0.035, height: float = 0.22, neck_radius: float = 0.013, neck_height: float = 0.06, segments: int = 48
+) -> Mesh:
+    """A bottle: cylindrical body, a conical shoulder and a capped neck; metres."""
+    _positive(radius=radius, height=height, neck_radius=neck_radius, neck_height=neck_height)
+    if neck_radius >= radius or neck_height >= 0.7 * height:
+        raise InvalidParameter("need neck_radius < radius and neck_height < 0.7 * height")
+    body = height - neck_height - 2.0 * (radius - neck_radius)
+    if body <= 0:
+        raise InvalidParameter("bottle too short for its shoulder")
+    prof = [[0, 0], [radius, 0], [radius, body], [neck_radius, height - neck_height], [neck_radius, height], [0, height]]
+    return _lathe(np.array(prof, float), segments, "bottle")
+
+
+def box(size: tuple[float, float, float] = (0.06, 0.095, 0.14)) -> Mesh:
+    """A rectangular box of edges ``(x, y, z)``, base at ``z = 0``; metres."""
+    sx, sy, sz = (float(s) for s in size)
+    _positive(x=sx, y=sy, z=sz)
+    c = np.array([[(i & 1), (i >> 1) & 1, (i >> 2) & 1] for i in range(8)], float)
+    v = (c - [0.5, 0.5, 0.0]) * [sx, sy, sz]
+    f = [[0, 2, 1], [1, 2, 3], [4, 5, 6], [5, 7, 6], [0, 1, 4], [1, 5, 4], [2, 6, 3], [3, 6, 7], [0, 4, 2], [2, 4, 6], [1, 3, 5], [3, 7, 5]]
+    return Mesh(v, np.array(f), "box")
+
+
+def cup(
+    radius: float = 0.04, height: float = 0.095, wall: float = 0.004, handle: bool = True, segments: int = 48
+) -> Mesh:
+    """An open cup (wall thickness ``wall``) with a ring handle on the +x side; metres."""
+    _positive(radius=radius, height=height, wall=wall)
+    if wall >= radius / 2 or wall >= height / 4:
+        raise InvalidParameter("wall too thick for the cup")
+    prof = [[0, 0], [radius, 0], [radius, height], [radius - wall, height], [radius - wall, wall], [0, wall]]
+    body = _lathe(np.array(prof, float), segments, "cup")
+    if not handle:
+        return body
+    # a half torus in the x-z plane, its ends sunk into the wall
+    R, rt = 0.32 * height, 0.09 * height
+    t = np.linspace(-np.pi / 2, np.pi / 2, 25)
+    cx, cz = radius - 0.15 * R, 0.52 * height
+    centre = np.stack([cx + R * np.cos(t), np.zeros_like(t), cz + R * np.sin(t)], axis=1)
+    ts = np.stack([-R * np.sin(t), np.zeros_like(t), R * np.cos(t)], axis=1)
+    ts /= np.linalg.norm(ts, axis=1, keepdims=True)
+    e2 = np.array([0.0, 1.0, 0.0])
+    e1 = np.cross(e2, ts)
+    psi = np.linspace(0, 2 * np.pi, 12, endpoint=False)
+    ring = centre[:, None] + rt * (np.cos(psi)[None, :, None] * e1[:, None] + 0.6 * np.sin(psi)[None, :, None] * e2)
+    m, s = ring.shape[:2]
+    verts = np.concatenate([ring.reshape(-1, 3), centre[[0, -1]]])
+    j, jn = np.arange(s), (np.arange(s) + 1) % s
+    faces = []
+    for i in range(m - 1):
+        a, b = i * s + j, i * s + jn
+        faces += [np.stack([a, a + s, b + s], 1), np.stack([a, b + s, b], 1)]
+    faces += [np.stack([np.full(s, m * s), jn, j], 1), np.stack([np.full(s, m * s + 1), (m - 1) * s + j, (m - 1) * s + jn], 1)]
+    return merge([body, Mesh(verts, np.concatenate(faces))], "cup")
+
+
+def standard_objects() -> dict[str, Mesh]:
+    """The thesis's four test objects at their default sizes: ``{"cup", "can", "box", "bottle"}``."""
+    return {"cup": cup(), "can": can(), "box": box(), "bottle": bottle()}
+
+
+def _positive(**values: float) -> None:
+    for k, v in values.items():
+        if not (np.isfinite(v) and v > 0):
+            raise InvalidParameter(f"{k} must be a finite number > 0 (metres), got {v}")
+
+
+# ---------------------------------------------------------------------------------------- files
+
+def read_mesh(path: str | PathLike[str], scale: float = 1.0) -> Mesh:
+    """Reads a triangle mesh from OBJ, STL (ASCII or binary) or PLY (ASCII or binary little endian).
+
+    Polygons are fan-triangulated. ``scale`` converts file units to metres (0.001 for a file in
+    millimetres). Raises ``FileNotFoundError`` or :class:`~manualbot.errors.FileFormatError`
+    naming the file and what is wrong.
+    """
+    p = Path(path)
+    data = p.read_bytes()
+    ext = p.suffix.lower()
+    try:
+        if ext == ".obj":
+            v, f = _read_obj(data.decode("utf-8", "replace"))
+        elif ext == ".stl":
+            v, f = _read_stl(data)
+        elif ext == ".ply":
+            v, f = _read_ply(data)
+        else:
+            raise FileFormatError(f"{p}: unknown mesh extension {ext!r} (use .obj, .stl or .ply)")
+    except (ValueError, IndexError, UnicodeDecodeError) as e:
+        if isinstance(e, FileFormatError):
+            raise FileFormatError(f"{p}: {e}") from None
+        raise FileFormatError(f"{p}: malformed {ext[1:].upper()} file: {e}") from e
+    if len(v) == 0 or len(f) == 0:
+        raise FileFormatError(f"{p}: no {'vertices' if len(v) == 0 else 'faces'}")
+    if f.min() < 0 or f.max() >= len(v):
+        raise FileFormatError(f"{p}: a face refers to vertex {int(f.max() if f.max() >= len(v) else f.min())} of {len(v)}")
+    return Mesh(v * float(scale), f, p.stem)
+
+
+def _fan(polys: list[list[int]]) -> np.ndarray:
+    tris = [(poly[0], poly[i], poly[i + 1]) for poly in polys for i in range(1, len(poly) - 1)]
+    return np.array(tris, dtype=np.int64).reshape(-1, 3)
+
+
+def _read_obj(text: str) -> tuple[np.ndarray, np.ndarray]:
+    verts: list[list[float]] = []
+    polys: list[list[int]] = []
+    for lineno, line in enumerate(text.splitlines(), 1):
+        parts = line.split()
+        if not parts:
+            continue
+        if parts[0] == "v":
+            if len(parts) < 4:
+                raise FileFormatError(f"line {lineno}: vertex needs 3 coordinates")
+            verts.append([float(x) for x in parts[1:4]])
+        elif parts[0] == "f":
+            idx = [int(tok.split("/")[0]) for tok in parts[1:]]
+            if len(idx) < 3:
+                raise FileFormatError(f"line {lineno}: face needs 3 vertices")
+            polys.append([i - 1 if i > 0 else len(verts) + i for i in idx])
+    return np.array(verts, float).reshape(-1, 3), _fan(polys)
+
+
+def _read_stl(data: bytes) -> tuple[np.ndarray, np.ndarray]:
+    if data[:5].lower() == b"solid" and b"facet" in data[:1000]:
+        nums = re.findall(rb"vertex\s+(\S+)\s+(\S+)\s+(\S+)", data)
+        tri = np.array(nums, dtype=np.float64).reshape(-1, 3)
+    else:
+        if len(data) < 84:
+            raise FileFormatError("binary STL shorter than its 84-byte header")
+        n = int(np.frombuffer(data, "<u4", 1, 80)[0])
+        if len(data) < 84 + 50 * n:
+            raise FileFormatError(f"binary STL declares {n} triangles but holds {(len(data) - 84) // 50}")
+        rec = np.frombuffer(data, np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)), ("a", "<u2")]), n, 84)
+        tri = rec["v"].reshape(-1, 3).astype(np.float64)
+    if len(tri) % 3:
+        raise FileFormatError("STL vertex count is not a multiple of 3")
+    v, inv = np.unique(tri, axis=0, return_inverse=True)
+    return v, inv.reshape(-1, 3).astype(np.int64)
+
+
+_PLY_TYPES = {
+    "char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2", "ushort": "u2",
+    "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4", "float": "f4", "float32": "f4",
+    "double": "f8", "float64": "f8",
+}
+
+
+def _read_ply(data: bytes) -> tuple[np.ndarray, np.ndarray]:
+    end = data.find(b"end_header")
+    if not data.startswith(b"ply") or end < 0:
+        raise FileFormatError("not a PLY file (no 'ply' magic or no end_header)")
+    header = data[:end].decode("ascii", "replace").splitlines()
+    body = data[data.index(b"\n", end) + 1:]
+    fmt = ""
+    elements: list[tuple[str, int, list[tuple[str, ...]]]] = []
+    for line in header:
+        t = line.split()
+        if not t:
+            continue
+        if t[0] == "format":
+            fmt = t[1]
+        elif t[0] == "element":
+            elements.append((t[1], int(t[2]), []))
+        elif t[0] == "property" and elements:
+            elements[-1][2].append(tuple(t[1:]))
+    if fmt not in ("ascii", "binary_little_endian"):
+        raise FileFormatError(f"PLY format {fmt!r} not supported (ascii, binary_little_endian)")
+    verts = faces = None
+    if fmt == "ascii":
+        tokens = body.split()
+        pos = 0
+        for name, count, props in elements:
+            if props and props[0][0] == "list":
+                rows = []
+                for _ in range(count):
+                    k = int(tokens[pos])
+                    rows.append([int(x) for x in tokens[pos + 1:pos + 1 + k]])
+                    pos += 1 + k + (len(props) - 1)
+                if name == "face":
+                    faces = _fan(rows)
+            else:
+                n = len(props)
+                arr = np.array(tokens[pos:pos + n * count], dtype=np.float64).reshape(count, n)
+                pos += n * count
+                if name == "vertex":
+                    names = [p[-1] for p in props]
+                    verts = arr[:, [names.index(c) for c in "xyz"]]
+    else:
+        off = 0
+        for name, count, props in elements:
+            if props and props[0][0] == "list":
+                ct, it = _PLY_TYPES[props[0][1]], _PLY_TYPES[props[0][2]]
+                if len(props) != 1:
+                    raise FileFormatError("binary PLY faces with extra properties are not supported")
+                first = int(np.frombuffer(body, ct, 1, off)[0]) if count else 3
+                isz = np.dtype(it).itemsize
+                rec = np.dtype([("k", ct), ("i", it, first)])
+                arr = np.frombuffer(body, rec, count, off)
+                if count and not np.all(arr["k"] == first):
+                    raise FileFormatError("binary PLY with mixed polygon sizes is not supported")
+                off += count * (np.dtype(ct).itemsize + first * isz)
+                if name == "face":
+                    faces = _fan(arr["i"].astype(np.int64).tolist()) if first != 3 else arr["i"].astype(np.int64)
+            else:
+                dt = np.dtype([(p[-1], "<" + _PLY_TYPES[p[0]]) for p in props])
+                arr = np.frombuffer(body, dt, count, off)
+                off += count * dt.itemsize
+                if name == "vertex":
+                    verts = np.stack([arr[c].astype(np.float64) for c in "xyz"], axis=1)
+    if verts is None or faces is None:
+        raise FileFormatError("PLY needs 'vertex' (x, y, z) and 'face' elements")
+    return verts, faces.reshape(-1, 3)
+
+
+def write_mesh(path: str | PathLike[str], mesh: Mesh) -> None:
+    """Writes ``mesh`` as OBJ, binary STL or binary PLY (by the file extension), metres."""
+    p = Path(path)
+    ext = p.suffix.lower()
+    if ext == ".obj":
+        lines = [f"# {mesh.name}"] + [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in mesh.vertices]
+        lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in mesh.faces]
+        p.write_text("\n".join(lines) + "\n")
+    elif ext == ".stl":
+        tri = mesh.vertices[mesh.faces].astype("<f4")
+        n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
+        rec = np.zeros(len(tri), np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)), ("a", "<u2")]))
+        rec["n"], rec["v"] = n, tri
+        p.write_bytes(b"manualbot".ljust(80, b" ") + np.uint32(len(tri)).tobytes() + rec.tobytes())
+    elif ext == ".ply":
+        head = (
+            f"ply\nformat binary_little_endian 1.0\nelement vertex {len(mesh.vertices)}\nproperty float x\n"
+            f"property float y\nproperty float z\nelement face {len(mesh.faces)}\nproperty list uchar int vertex_indices\nend_header\n"
+        )
+        fr = np.zeros(len(mesh.faces), np.dtype([("k", "u1"), ("i", "<i4", 3)]))
+        fr["k"], fr["i"] = 3, mesh.faces
+        p.write_bytes(head.encode() + mesh.vertices.astype("<f4").tobytes() + fr.tobytes())
+    else:
+        raise InvalidParameter(f"unknown mesh extension {ext!r} (use .obj, .stl or .ply)")
+
+
+# ------------------------------------------------------------------------------------- scanning
+
+@dataclass(frozen=True)
+class Camera:
+    """A pinhole depth camera (x right, y down, z forward); pixels and metres."""
+
+    width: int = 640
+    height: int = 480
+    fx: float = 525.0
+    fy: float = 525.0
+    cx: float = 319.5
+    cy: float = 239.5
+    min_depth: float = 0.4
+    max_depth: float = 8.0
+
+    @classmethod
+    def kinect(cls) -> Camera:
+        """The Kinect v1 depth camera: 640×480, f = 525 px, 0.4–8 m."""
+        return cls()
+
+    def _tuple(self) -> tuple:
+        return (int(self.width), int(self.height), float(self.fx), float(self.fy), float(self.cx), float(self.cy),
+                float(self.min_depth), float(self.max_depth))
+
+
+@dataclass
+class ScanView:
+    """One rendered view.
+
+    Attributes:
+        points: ``(N, 3)`` float32 hits in the camera frame, metres.
+        pose: ``(4, 4)`` ``T_mesh_camera``, the camera in the mesh frame.
+        pixels: ``(N,)`` int64 pixel index ``v * width + u`` of each point.
+    """
+
+    points: np.ndarray
+    pose: np.ndarray
+    pixels: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+
+
+def sphere_viewpoints(
+    views: int, radius: float, center: np.ndarray | tuple[float, float, float] = (0.0, 0.0, 0.0),
+    min_elevation: float = -np.pi / 2, max_elevation: float = np.pi / 2,
+) -> np.ndarray:
+    """``(views, 4, 4)`` camera poses on a sphere (Fibonacci lattice) looking at ``center``.
+
+    Elevations in radians above the x-y plane; image "up" points towards +z.
+    """
+    c = [float(x) for x in np.asarray(center, dtype=np.float64).reshape(3)]
+    return _core._scan_viewpoints(int(views), float(radius), c, float(min_elevation), float(max_elevation))
+
+
+def scan_poses(
+    mesh: Mesh, poses: np.ndarray, camera: Camera | None = None, noise: bool = True, seed: int = 0,
+    sigma_coefficient: float = 2.85e-3, quantize: bool = True,
+) -> list[ScanView]:
+    """Renders ``mesh`` from given camera poses ``T_mesh_camera`` (``(4, 4)`` or ``(P, 4, 4)``).
+
+    With ``noise`` the depth gets Kinect-like error: Gaussian σ = ``sigma_coefficient``·z² m and
+    (``quantize``) 1/8-pixel disparity steps over a 7.5 cm baseline. Deterministic per ``seed``.
+    Raises :class:`~manualbot.errors.InvalidInput` for an empty, huge (> 5 M faces), non-finite
+    or non-manifold mesh.
+    """
+    cam = Camera.kinect() if camera is None else camera
+    P = np.ascontiguousarray(np.asarray(poses, dtype=np.float64).reshape(-1, 4, 4))
+    nz = (float(sigma_coefficient), (0.075, 0.125) if quantize else None, int(seed)) if noise else None
+    out = _core._scan_virtual(mesh.vertices, mesh.faces, P, cam._tuple(), nz)
+    return [ScanView(pts, P[i].copy(), px) for i, (pts, px) in enumerate(out)]
+
+
+def virtual_scan(
+    mesh: Mesh, views: int = 80, camera: Camera | None = None, noise: bool = True, distance: float = 1.0,
+    min_elevation: float = -np.pi / 2, max_elevation: float = np.pi / 2, seed: int = 0,
+) -> list[ScanView]:
+    """Partial views of ``mesh`` from ``views`` viewpoints on a sphere of ``distance`` metres
+    around its bounding-box centre (elevations limited to ``min_elevation..max_elevation``,
+    radians), as a Kinect-like ``camera`` (default :meth:`Camera.kinect`) would see them.
+
+    Views that see nothing are returned with zero points (the caller decides).
+    """
+    if len(mesh.vertices) == 0 or len(mesh.faces) == 0:
+        raise InvalidInput(f"mesh {mesh.name!r} is empty ({len(mesh.vertices)} vertices, {len(mesh.faces)} faces)")
+    lo, hi = mesh.bounds
+    poses = sphere_viewpoints(views, distance, (lo + hi) / 2, min_elevation, max_elevation)
+    return scan_poses(mesh, poses, camera, noise=noise, seed=seed)

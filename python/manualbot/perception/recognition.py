@@ -1,0 +1,248 @@
+"""Object recognition and 6-DOF pose (thesis §4.4–4.5), composed of the existing stages.
+
+For each cluster of :func:`~manualbot.perception.segment_objects`:
+
+1. **match**: the ``k`` database views nearest by VFH (chi-squared), plus the best view of
+   every other object so that each label competes on geometry;
+2. **hypotheses**: per candidate view, the rolls about the view ray at the peaks of the CRH
+   cross-correlation; the view is turned onto the cluster's ray, rolled, and its centroid moved
+   onto the cluster's centroid, giving ``T_camera_object``;
+3. **refine**: point-to-plane :func:`~manualbot.perception.icp` of the cluster onto the
+   object's surface model (coarse, then fine);
+4. **verify**: the score is the fraction of cluster points within ``inlier_distance`` of the
+   model after ICP; the best hypothesis wins, and below ``min_score`` the label is ``"unknown"``.
+
+Poses are ``T_camera_object`` (4x4, metres); with ``T_robot_camera`` also ``T_robot_object``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from manualbot.errors import InvalidInput
+
+from .cloud import PointCloud
+from .database import ObjectDatabase, describe_view
+from .features import icp, segment_objects
+
+__all__ = ["Detection", "recognize", "recognize_cluster", "crh_rolls", "plot_matches", "UNKNOWN"]
+
+#: The label of a cluster that matches no object well enough.
+UNKNOWN = "unknown"
+
+
+@dataclass
+class Detection:
+    """A recognised (or unknown) object.
+
+    Attributes:
+        label: the object's label, or ``"unknown"`` when ``score < min_score``.
+        pose: ``(4, 4)`` ``T_camera_object`` of the best hypothesis, metres.
+        score: fraction of the cluster's points within ``inlier_distance`` of the posed model.
+        cluster: index of the cluster in ``segment_objects``'s list (-1 for a bare cluster).
+        rmse: RMS distance of those inliers, metres.
+        best_label: the best hypothesis's label even when ``label`` is ``"unknown"``.
+        view: database view that seeded the best hypothesis.
+        distance: its VFH distance.
+        pose_robot: ``T_robot_object`` when ``T_robot_camera`` was given.
+        points: ``(M, 3)`` the cluster's points (camera frame), for plots.
+    """
+
+    label: str
+    pose: np.ndarray
+    score: float
+    cluster: int = -1
+    rmse: float = float("nan")
+    best_label: str = UNKNOWN
+    view: int = -1
+    distance: float = float("nan")
+    pose_robot: np.ndarray | None = None
+    points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.float32), repr=False)
+
+    @property
+    def position(self) -> np.ndarray:
+        """``(3,)`` the object's origin in the camera frame, metres."""
+        return self.pose[:3, 3].copy()
+
+    def to_dict(self) -> dict:
+        """JSON-ready summary."""
+        d = {"label": self.label, "best_label": self.best_label, "score": round(self.score, 4),
+             "rmse": None if not np.isfinite(self.rmse) else round(self.rmse, 6), "cluster": self.cluster,
+             "view": self.view, "pose": np.round(self.pose, 6).tolist()}
+        if self.pose_robot is not None:
+            d["pose_robot"] = np.round(self.pose_robot, 6).tolist()
+        return d
+
+
+def _spectrum(h: np.ndarray) -> np.ndarray:
+    h = np.asarray(h, dtype=np.float64)
+    x = np.zeros(46, complex)
+    x[0], x[45] = h[0], h[89]
+    x[1:45] = h[1:89:2] + 1j * h[2:89:2]
+    return x
+
+
+def crh_rolls(scene_crh: np.ndarray, view_crh: np.ndarray, n: int = 2) -> np.ndarray:
+    """Roll angles (radians, about the view ray) that best turn a view's CRH into the scene's:
+    the ``n`` highest peaks of their circular cross-correlation (4° resolution)."""
+    corr = np.fft.irfft(_spectrum(scene_crh) * np.conj(_spectrum(view_crh)), 90)
+    peaks = np.flatnonzero((corr >= np.roll(corr, 1)) & (corr >= np.roll(corr, -1)))
+    peaks = peaks[np.argsort(-corr[peaks], kind="stable")][:n]
+    return np.radians(peaks * 4.0)
+
+
+def _ray_to_z(c: np.ndarray) -> np.ndarray:
+    """The rotation CRH uses: the view ray through ``c`` onto +z (minimal rotation)."""
+    c = np.asarray(c, dtype=np.float64)
+    pn = -c / max(np.linalg.norm(c), 1e-30)
+    axis = np.array([pn[1], -pn[0], 0.0])
+    an = np.linalg.norm(axis)
+    if an == 0:
+        return np.eye(3)
+    k = axis / an
+    ang = -np.arcsin(min(an, 1.0))
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + np.sin(ang) * K + (1 - np.cos(ang)) * K @ K
+
+
+def _rz(t: float) -> np.ndarray:
+    c, s = np.cos(t), np.sin(t)
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
+
+
+def _inv(T: np.ndarray) -> np.ndarray:
+    out = np.eye(4)
+    out[:3, :3] = T[:3, :3].T
+    out[:3, 3] = -T[:3, :3].T @ T[:3, 3]
+    return out
+
+
+def recognize_cluster(
+    points: np.ndarray,
+    normals: np.ndarray | None,
+    db: ObjectDatabase,
+    k: int = 5,
+    rolls: int = 2,
+    refine: int = 4,
+    inlier_distance: float = 0.008,
+    min_score: float = 0.9,
+    vfh: np.ndarray | None = None,
+    crh: np.ndarray | None = None,
+    T_robot_camera: np.ndarray | None = None,
+    cluster: int = -1,
+) -> Detection:
+    """Recognises one cluster (``points`` ``(N, 3)`` in the camera frame, sensor at the origin).
+
+    Without ``normals`` the cluster is voxelized and its normals estimated as for the database.
+    Every hypothesis gets a coarse ICP (3 × ``inlier_distance``); the ``refine`` best by
+    coarse fitness and RMSE get the fine ICP and the verification. A cluster too small for normals gives an ``"unknown"`` detection with score 0.
+    """
+    if len(db) == 0:
+        raise InvalidInput("the object database is empty")
+    pts = np.asarray(points, dtype=np.float32).reshape(-1, 3)
+    try:
+        if vfh is None or crh is None or normals is None:
+            d = describe_view(pts, db.settings, normals)
+            pts, vfh, crh = d["points"], d["vfh"], d["crh"]
+        else:
+            ok = np.isfinite(np.asarray(normals)).all(axis=1) & np.isfinite(pts).all(axis=1)
+            pts = pts[ok]
+            if len(pts) < 10:
+                raise InvalidInput("cluster too small")
+    except InvalidInput:
+        return Detection(UNKNOWN, np.full((4, 4), np.nan), 0.0, cluster, points=pts)
+    cs = pts.mean(axis=0).astype(np.float64)
+    order, dist = db.knn(vfh, len(db))
+    cand = {int(i): float(dd) for i, dd in zip(order[:k], dist[:k], strict=True)}
+    labels = np.asarray(db.labels)[order]
+    for lab in db.objects:
+        first = int(np.argmax(labels == lab))
+        cand.setdefault(int(order[first]), float(dist[first]))
+    Rs = _ray_to_z(cs)
+    coarse = []
+    for j, dj in cand.items():
+        model_pts, model_nrm = db.models[db.labels[j]]
+        Ri = _ray_to_z(db.centroids[j])
+        Tvo = _inv(db.view_poses[j])  # T_view_object
+        for theta in crh_rolls(crh, db.crh[j], rolls):
+            T_sv = np.eye(4)
+            T_sv[:3, :3] = Rs.T @ _rz(theta) @ Ri
+            T_sv[:3, 3] = cs - T_sv[:3, :3] @ db.centroids[j]
+            init = _inv(T_sv @ Tvo)  # T_object_camera
+            r1 = icp(pts, model_pts, 3 * inlier_distance, target_normals=model_nrm, init=init, max_iterations=20)
+            coarse.append((-r1.fitness, r1.inlier_rmse, j, dj, r1.transform))
+    coarse.sort(key=lambda c: (round(c[0], 2), c[1]))
+    best: tuple[float, float, np.ndarray, int, float] | None = None
+    for _, _, j, dj, T0 in coarse[:refine]:
+        model_pts, model_nrm = db.models[db.labels[j]]
+        r2 = icp(pts, model_pts, inlier_distance, target_normals=model_nrm, init=T0, max_iterations=30)
+        if best is None or (r2.fitness, -r2.inlier_rmse) > (best[0], -best[1]):
+            best = (r2.fitness, r2.inlier_rmse, _inv(r2.transform), j, dj)
+    score, rmse, pose, j, dj = best
+    lab = db.labels[j]
+    pose_robot = None if T_robot_camera is None else np.asarray(T_robot_camera, dtype=np.float64).reshape(4, 4) @ pose
+    return Detection(lab if score >= min_score else UNKNOWN, pose, float(score), cluster, float(rmse), lab, j, dj,
+                     pose_robot, pts)
+
+
+def recognize(
+    cloud: PointCloud | np.ndarray,
+    db: ObjectDatabase,
+    k: int = 5,
+    T_robot_camera: np.ndarray | None = None,
+    min_score: float = 0.9,
+    **segment_kwargs: object,
+) -> list[Detection]:
+    """Segments a frame (camera frame, sensor at the origin) and recognises every cluster.
+
+    Clusters come from :func:`segment_objects` with the database's voxel size and normal
+    radius (other keywords are passed on). Returns one :class:`Detection` per cluster, in
+    cluster order (largest first).
+    """
+    s = db.settings
+    clusters = segment_objects(cloud, voxel_size=s.voxel_size, normal_radius=s.normal_radius,
+                               vfh_size_component=s.vfh_size_component, **segment_kwargs)
+    return [
+        recognize_cluster(c.points, c.normals, db, k=k, vfh=c.vfh, crh=c.crh, T_robot_camera=T_robot_camera,
+                          cluster=i, min_score=min_score)
+        for i, c in enumerate(clusters)
+    ]
+
+
+def plot_matches(detections: list[Detection], db: ObjectDatabase, path: str | None = None):  # noqa: ANN201
+    """Each detection's cluster with the posed model over it (camera x–y, metres), and the
+    cluster's VFH against the matched view's (thesis Fig. 4.15). Returns the figure."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = max(len(detections), 1)
+    fig, axes = plt.subplots(2, n, figsize=(3.2 * n, 6.0), squeeze=False)
+    for i, d in enumerate(detections):
+        top, bottom = axes[0, i], axes[1, i]
+        top.scatter(d.points[:, 0], -d.points[:, 1], s=1, c="0.5", label="cluster")
+        if d.view >= 0 and np.isfinite(d.pose).all():
+            mp = db.models[db.labels[d.view]][0]
+            w = mp @ d.pose[:3, :3].T + d.pose[:3, 3]
+            w = w[(w[:, 2] < d.points[:, 2].max() + 0.01)]
+            top.scatter(w[:, 0], -w[:, 1], s=0.3, c="tab:red", alpha=0.4, label="model")
+            bottom.plot(db.vfh[d.view], color="tab:red", lw=0.8, label=f"view {d.view}")
+        if len(d.points) >= 10:
+            try:
+                bottom.plot(describe_view(d.points, db.settings)["vfh"], color="0.3", lw=0.8, label="cluster")
+            except InvalidInput:
+                pass
+        top.set_title(f"#{d.cluster} {d.label} ({d.score:.2f})", fontsize=9)
+        top.set_aspect("equal")
+        top.tick_params(labelsize=6)
+        bottom.set_xlabel("VFH bin", fontsize=7)
+        bottom.tick_params(labelsize=6)
+        bottom.legend(fontsize=6)
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+    return fig
