@@ -94,13 +94,20 @@ pub fn icp(source: &[Point], target: &[Point], target_normals: Option<&[Point]>,
     let md = params.max_correspondence_distance as f32;
     let tree = KdTree::new(target);
     let md2 = md * md;
+    // the previous correspondence of each source point seeds the next exact search
+    let hints: std::cell::RefCell<Vec<u32>> = std::cell::RefCell::new(vec![u32::MAX; src.len()]);
     let correspond = |t: &Matrix4<f64>| -> Vec<(usize, u32, Vector3<f64>, f64)> {
+        let mut hints = hints.borrow_mut();
         src.iter()
             .enumerate()
             .filter_map(|(i, p)| {
                 let q = apply(t, p);
                 let qf = [q.x as f32, q.y as f32, q.z as f32];
-                tree.nearest(&qf, md2).map(|(j, _)| {
+                let h = hints[i];
+                let hint = (h != u32::MAX).then(|| (h, crate::grid::dist2(&target[h as usize], &qf)));
+                let found = tree.nearest_from(&qf, md2, hint);
+                hints[i] = found.map_or(u32::MAX, |f| f.0);
+                found.map(|(j, _)| {
                     let tp = target[j as usize];
                     let d2 = (q - Vector3::new(f64::from(tp[0]), f64::from(tp[1]), f64::from(tp[2]))).norm_squared();
                     (i, j, q, d2)

@@ -38,30 +38,47 @@ impl KdTree {
     /// Nearest point with squared distance `< max_d2`: `(index, squared distance)`.
     #[must_use]
     pub fn nearest(&self, q: &Point, max_d2: f32) -> Option<(u32, f32)> {
+        self.nearest_from(q, max_d2, None)
+    }
+
+    /// Like [`KdTree::nearest`], starting from a known candidate `(index, squared distance)`
+    /// (e.g. the previous ICP correspondence): the search only looks for strictly closer points,
+    /// so a good hint prunes most of the tree. The answer is still the exact nearest neighbour.
+    #[must_use]
+    pub fn nearest_from(&self, q: &Point, max_d2: f32, hint: Option<(u32, f32)>) -> Option<(u32, f32)> {
         if self.nodes.is_empty() {
             return None;
         }
-        let mut best = (u32::MAX, max_d2);
-        self.search(0, q, &mut best);
-        (best.0 != u32::MAX).then(|| (self.idx[best.0 as usize], best.1))
+        let mut best = match hint {
+            Some((i, d)) if d < max_d2 => (i, d),
+            _ => (u32::MAX, max_d2),
+        };
+        self.search(0, q, &mut best, [0.0; 3], 0.0);
+        (best.0 != u32::MAX).then_some(best)
     }
 
-    fn search(&self, node: usize, q: &Point, best: &mut (u32, f32)) {
+    /// `off[d]` is the query's offset from the current region along `d` (0 inside), `rd` the
+    /// squared distance to the region (incremental bound, as nanoflann): a subtree is visited
+    /// only if its region is closer than the best point so far.
+    fn search(&self, node: usize, q: &Point, best: &mut (u32, f32), mut off: [f32; 3], rd: f32) {
         match self.nodes[node] {
             Node::Leaf { start, end } => {
                 for s in start as usize..end as usize {
                     let d = dist2(&self.pts[s], q);
                     if d < best.1 {
-                        *best = (s as u32, d);
+                        *best = (self.idx[s], d);
                     }
                 }
             }
             Node::Split { dim, value, right } => {
-                let diff = q[dim as usize] - value;
+                let d = dim as usize;
+                let diff = q[d] - value;
                 let (near, far) = if diff < 0.0 { (node + 1, right as usize) } else { (right as usize, node + 1) };
-                self.search(near, q, best);
-                if diff * diff < best.1 {
-                    self.search(far, q, best);
+                self.search(near, q, best, off, rd);
+                let far_rd = rd - off[d] * off[d] + diff * diff;
+                if far_rd < best.1 {
+                    off[d] = diff;
+                    self.search(far, q, best, off, far_rd);
                 }
             }
         }
