@@ -10,6 +10,26 @@ const CUTOFF: f64 = 25.0;
 
 use crate::fastexp::exp_neg;
 
+/// Normalised activations of many phases in band form (see [`GaussianBasis::band_monotone`]).
+#[derive(Debug, Clone)]
+pub(crate) struct Band {
+    lo: Vec<usize>,
+    width: usize,
+    values: Vec<f64>,
+    n_basis: usize,
+}
+
+impl Band {
+    /// First function index `lo` and the activations of functions `lo..lo + len` of sample `k`
+    /// (entries past the last active function are zero).
+    #[inline]
+    pub(crate) fn row(&self, k: usize) -> (usize, &[f64]) {
+        let lo = self.lo[k];
+        let len = self.width.min(self.n_basis - lo);
+        (lo, &self.values[k * self.width..k * self.width + len])
+    }
+}
+
 /// `n` Gaussians `ψᵢ(s) = exp(−hᵢ (s − cᵢ)²)`, normalised so that `Σᵢ ψᵢ(s) / Σⱼ ψⱼ(s)` = 1.
 ///
 /// Centres are spaced evenly in *time*: `cᵢ = exp(−α i / (n − 1))`, i.e. the phase at
@@ -86,53 +106,77 @@ impl GaussianBasis {
         (CUTOFF / self.widths[i]).sqrt()
     }
 
-    /// `Σᵢ ψᵢ(s) wᵢ / Σᵢ ψᵢ(s)` for every phase of a non-increasing sequence (a time grid),
-    /// row-major `len × nd`, with `weights` row-major `n_basis × nd`.
+    /// The normalised activations of every phase of a non-increasing sequence (a time grid), as
+    /// a band: sample `n` has its non-zero activations for functions `lo[n]..lo[n] + width`.
     ///
     /// Works function by function: each is active on one contiguous run of samples, so its
-    /// exponentials form a straight loop the compiler vectorises, and the sums stay in cache.
-    /// Gives the same values as [`Self::activations`] sample by sample.
+    /// exponentials form a straight loop the compiler vectorises. Gives the same values as
+    /// [`Self::activations`] sample by sample.
     #[must_use]
-    pub(crate) fn weighted_sum_monotone(&self, phases: &[f64], weights: &[f64], nd: usize) -> Vec<f64> {
+    pub(crate) fn band_monotone(&self, phases: &[f64]) -> Band {
         let n = phases.len();
-        let mut num = vec![0.0; n * nd];
-        let mut den = vec![0.0; n];
-        let mut psi = vec![0.0; n];
-        for (i, w) in weights.chunks_exact(nd).enumerate() {
-            let (c, h, r) = (self.centres[i], self.widths[i], self.radius(i));
-            // phases decrease: [first, last) is where |s − c| ≤ r.
-            let first = phases.partition_point(|&s| s > c + r);
-            let last = phases.partition_point(|&s| s >= c - r);
-            if first >= last {
-                continue;
-            }
-            let run = &mut psi[first..last];
-            for (p, s) in run.iter_mut().zip(&phases[first..last]) {
-                let d = s - c;
-                // Same cut-off test as `activations` (argument ≤ CUTOFF), so both agree exactly.
-                let arg = h * d * d;
-                *p = if arg <= CUTOFF { exp_neg(-arg) } else { 0.0 };
-            }
-            for (k, p) in run.iter().enumerate() {
-                den[first + k] += p;
-            }
-            for (row, p) in num[first * nd..last * nd].chunks_exact_mut(nd).zip(run.iter()) {
-                for (acc, wd) in row.iter_mut().zip(w) {
-                    *acc += p * wd;
-                }
+        let nb = self.centres.len();
+        // Runs of samples where each function is within its cut-off radius (phases decrease).
+        let runs: Vec<(usize, usize)> = (0..nb)
+            .map(|i| {
+                let (c, r) = (self.centres[i], self.radius(i));
+                (phases.partition_point(|&s| s > c + r), phases.partition_point(|&s| s >= c - r))
+            })
+            .collect();
+        let mut lo = vec![usize::MAX; n];
+        let mut count = vec![0usize; n];
+        for (i, &(first, last)) in runs.iter().enumerate() {
+            for k in first..last.max(first) {
+                lo[k] = lo[k].min(i);
+                count[k] += 1;
             }
         }
-        for (k, (row, d)) in num.chunks_exact_mut(nd).zip(&den).enumerate() {
-            if *d > 0.0 {
-                let inv = 1.0 / d;
+        let width = count.iter().copied().max().unwrap_or(1).max(1);
+        // Padding stays −∞ so that its exponential is 0.
+        let mut values = vec![f64::NEG_INFINITY; n * width];
+        for (i, &(first, last)) in runs.iter().enumerate() {
+            let (c, h) = (self.centres[i], self.widths[i]);
+            for k in first..last.max(first) {
+                let d = phases[k] - c;
+                let arg = h * d * d;
+                // Same cut-off test as `activations` (argument ≤ CUTOFF), so both agree exactly.
+                values[k * width + (i - lo[k])] = if arg <= CUTOFF { -arg } else { f64::NEG_INFINITY };
+            }
+        }
+        // One straight pass of exponentials over the whole band (e^−∞ = 0 for the padding).
+        for v in &mut values {
+            *v = if *v == f64::NEG_INFINITY { 0.0 } else { exp_neg(*v) };
+        }
+        for (k, row) in values.chunks_exact_mut(width).enumerate() {
+            let sum: f64 = row.iter().sum();
+            if sum > 0.0 {
+                let inv = 1.0 / sum;
                 row.iter_mut().for_each(|v| *v *= inv);
             } else {
                 // No function within reach: the nearest takes the whole weight, as in `activations`.
-                let nearest = if phases[k] >= self.centres[0] { 0 } else { self.centres.len() - 1 };
-                row.copy_from_slice(&weights[nearest * nd..(nearest + 1) * nd]);
+                lo[k] = if phases[k] >= self.centres[0] { 0 } else { nb - 1 };
+                row.fill(0.0);
+                row[0] = 1.0;
             }
         }
-        num
+        Band { lo, width, values, n_basis: nb }
+    }
+
+    /// `Σᵢ ψᵢ(s) wᵢ / Σᵢ ψᵢ(s)` for every phase of a non-increasing sequence, row-major
+    /// `len × nd`, with `weights` row-major `n_basis × nd`.
+    #[must_use]
+    pub(crate) fn weighted_sum_monotone(&self, phases: &[f64], weights: &[f64], nd: usize) -> Vec<f64> {
+        let band = self.band_monotone(phases);
+        let mut out = vec![0.0; phases.len() * nd];
+        for (k, row) in out.chunks_exact_mut(nd).enumerate() {
+            let (lo, act) = band.row(k);
+            for (a, w) in act.iter().zip(weights[lo * nd..].chunks_exact(nd)) {
+                for (o, wd) in row.iter_mut().zip(w) {
+                    *o += a * wd;
+                }
+            }
+        }
+        out
     }
 
     /// Writes the normalised activations `ψᵢ(s) / Σⱼ ψⱼ(s)` into `out` (length `len()`), and

@@ -302,8 +302,10 @@ impl Dmp {
                     &ydd_owned
                 }
             };
-            for i in 0..n {
-                let s = self.cs.phase(demo.t[i] - t0, tau);
+            let phases: Vec<f64> = demo.t.iter().map(|&t| self.cs.phase(t - t0, tau)).collect();
+            // Time stamps increase strictly, so the phases decrease: the banded basis applies.
+            let band = self.basis.band_monotone(&phases);
+            for (i, &s) in phases.iter().enumerate() {
                 for j in 0..nd {
                     let idx = i * nd + j;
                     targets[j] = formulation.forcing_target(
@@ -317,7 +319,8 @@ impl Dmp {
                         tau * tau * ydd[idx],
                     );
                 }
-                normal.add(&self.basis, s, &targets);
+                let (lo, act) = band.row(i);
+                normal.add_row(lo, act, s, &targets);
             }
             for j in 0..nd {
                 start_sum[j] += x0[j];
@@ -603,18 +606,25 @@ impl NormalEquations {
 
     /// Adds one sample: phase `s` and the forcing targets of every dimension.
     pub(crate) fn add(&mut self, basis: &GaussianBasis, s: f64, targets: &[f64]) {
-        let (nb, nd) = (self.nb, self.nd);
         let (lo, hi) = basis.activations(s, &mut self.act);
-        for a in &mut self.act[lo..hi] {
-            *a *= s;
-        }
-        for r in lo..hi {
-            let ar = self.act[r];
-            for c in lo..hi {
-                self.ata[r * nb + c] += ar * self.act[c];
+        let mut act = std::mem::take(&mut self.act);
+        self.add_row(lo, &act[lo..hi], s, targets);
+        act[lo..hi].fill(0.0);
+        self.act = act;
+    }
+
+    /// Adds one sample given its normalised activations `act` of functions `lo..lo + act.len()`.
+    pub(crate) fn add_row(&mut self, lo: usize, act: &[f64], s: f64, targets: &[f64]) {
+        let (nb, nd) = (self.nb, self.nd);
+        let hi = lo + act.len();
+        for (r, ar) in (lo..hi).zip(act) {
+            // Row of Φ: s ψ(s) / Σψ(s). Slices and zips, no indexing: the updates vectorise.
+            let phi_r = s * ar;
+            for (a, c) in self.ata[r * nb + lo..r * nb + hi].iter_mut().zip(act) {
+                *a += phi_r * s * c;
             }
             for (acc, target) in self.atb[r * nd..(r + 1) * nd].iter_mut().zip(targets) {
-                *acc += ar * target;
+                *acc += phi_r * target;
             }
         }
     }
