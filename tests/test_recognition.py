@@ -48,8 +48,11 @@ def _look_at(pos: np.ndarray, target: np.ndarray) -> np.ndarray:
 
 
 def _pose_error(label: str, est: np.ndarray, true: np.ndarray) -> tuple[float, float]:
-    """Translation (m) and rotation (deg) error modulo the object's symmetries."""
-    te = float(np.linalg.norm(est[:3, 3] - true[:3, 3]))
+    """Error of the object's bounding-box centre (m) and rotation error (deg) modulo the
+    object's symmetries (a box upside down is the same box)."""
+    lo, hi = M.standard_objects()[label].bounds
+    c = np.append((lo + hi) / 2, 1.0)
+    te = float(np.linalg.norm((est @ c - true @ c)[:3]))
     if label in ("can", "bottle"):  # axially symmetric: only the axis counts
         return te, float(np.degrees(np.arccos(np.clip(est[:3, 2] @ true[:3, 2], -1, 1))))
     syms = [np.eye(3)]

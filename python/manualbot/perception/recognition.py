@@ -25,7 +25,7 @@ from manualbot.errors import InvalidInput
 
 from .cloud import PointCloud
 from .database import ObjectDatabase, describe_view
-from .features import icp, segment_objects
+from .features import icp, segment_objects, voxel_down_sample
 
 __all__ = ["Detection", "recognize", "recognize_cluster", "crh_rolls", "plot_matches", "UNKNOWN"]
 
@@ -124,7 +124,7 @@ def recognize_cluster(
     normals: np.ndarray | None,
     db: ObjectDatabase,
     k: int = 5,
-    rolls: int = 2,
+    rolls: int = 4,
     refine: int = 4,
     inlier_distance: float = 0.008,
     min_score: float = 0.9,
@@ -136,7 +136,8 @@ def recognize_cluster(
     """Recognises one cluster (``points`` ``(N, 3)`` in the camera frame, sensor at the origin).
 
     Without ``normals`` the cluster is voxelized and its normals estimated as for the database.
-    Every hypothesis gets a coarse ICP (3 × ``inlier_distance``); the ``refine`` best by
+    Every hypothesis gets a coarse ICP (3 × ``inlier_distance``, cluster and model at twice
+    their voxel size); the ``refine`` best by
     coarse fitness and RMSE get the fine ICP and the verification. A cluster too small for normals gives an ``"unknown"`` detection with score 0.
     """
     if len(db) == 0:
@@ -162,8 +163,9 @@ def recognize_cluster(
         cand.setdefault(int(order[first]), float(dist[first]))
     Rs = _ray_to_z(cs)
     coarse = []
+    sub = voxel_down_sample(pts, 2 * db.settings.voxel_size)
     for j, dj in cand.items():
-        model_pts, model_nrm = db.models[db.labels[j]]
+        model_pts, model_nrm = db.coarse_model(db.labels[j])
         Ri = _ray_to_z(db.centroids[j])
         Tvo = _inv(db.view_poses[j])  # T_view_object
         for theta in crh_rolls(crh, db.crh[j], rolls):
@@ -171,7 +173,7 @@ def recognize_cluster(
             T_sv[:3, :3] = Rs.T @ _rz(theta) @ Ri
             T_sv[:3, 3] = cs - T_sv[:3, :3] @ db.centroids[j]
             init = _inv(T_sv @ Tvo)  # T_object_camera
-            r1 = icp(pts, model_pts, 3 * inlier_distance, target_normals=model_nrm, init=init, max_iterations=20)
+            r1 = icp(sub, model_pts, 3 * inlier_distance, target_normals=model_nrm, init=init, max_iterations=20)
             coarse.append((-r1.fitness, r1.inlier_rmse, j, dj, r1.transform))
     coarse.sort(key=lambda c: (round(c[0], 2), c[1]))
     best: tuple[float, float, np.ndarray, int, float] | None = None
