@@ -126,6 +126,7 @@ def recognize_cluster(
     k: int = 5,
     rolls: int = 4,
     refine: int = 4,
+    accept: float = 0.97,
     inlier_distance: float = 0.008,
     min_score: float = 0.9,
     vfh: np.ndarray | None = None,
@@ -138,7 +139,9 @@ def recognize_cluster(
     Without ``normals`` the cluster is voxelized and its normals estimated as for the database.
     Every hypothesis gets a coarse ICP (3 × ``inlier_distance``, cluster and model at twice
     their voxel size); the ``refine`` best by
-    coarse fitness and RMSE get the fine ICP and the verification. A cluster too small for normals gives an ``"unknown"`` detection with score 0.
+    coarse fitness and RMSE get the fine ICP and the verification. The VFH-nearest view is
+    tried first and accepted alone when its score reaches ``accept`` (1.0: always try all).
+    A cluster too small for normals gives an ``"unknown"`` detection with score 0.
     """
     if len(db) == 0:
         raise InvalidInput("the object database is empty")
@@ -162,26 +165,32 @@ def recognize_cluster(
         first = int(np.argmax(labels == lab))
         cand.setdefault(int(order[first]), float(dist[first]))
     Rs = _ray_to_z(cs)
-    coarse = []
     sub = voxel_down_sample(pts, 2 * db.settings.voxel_size)
-    for j, dj in cand.items():
-        model_pts, model_nrm = db.coarse_model(db.labels[j])
-        Ri = _ray_to_z(db.centroids[j])
-        Tvo = _inv(db.view_poses[j])  # T_view_object
-        for theta in crh_rolls(crh, db.crh[j], rolls):
-            T_sv = np.eye(4)
-            T_sv[:3, :3] = Rs.T @ _rz(theta) @ Ri
-            T_sv[:3, 3] = cs - T_sv[:3, :3] @ db.centroids[j]
-            init = _inv(T_sv @ Tvo)  # T_object_camera
-            r1 = icp(sub, model_pts, 3 * inlier_distance, target_normals=model_nrm, init=init, max_iterations=20)
-            coarse.append((-r1.fitness, r1.inlier_rmse, j, dj, r1.transform))
-    coarse.sort(key=lambda c: (round(c[0], 2), c[1]))
+    items = list(cand.items())
     best: tuple[float, float, np.ndarray, int, float] | None = None
-    for _, _, j, dj, T0 in coarse[:refine]:
-        model_pts, model_nrm = db.models[db.labels[j]]
-        r2 = icp(pts, model_pts, inlier_distance, target_normals=model_nrm, init=T0, max_iterations=30)
-        if best is None or (r2.fitness, -r2.inlier_rmse) > (best[0], -best[1]):
-            best = (r2.fitness, r2.inlier_rmse, _inv(r2.transform), j, dj)
+    # the VFH-nearest view first; the other candidates only if it is not accepted
+    for group in (items[:1], items[1:]):
+        coarse = []
+        for j, dj in group:
+            model_pts, model_nrm = db.coarse_model(db.labels[j])
+            Ri = _ray_to_z(db.centroids[j])
+            Tvo = _inv(db.view_poses[j])  # T_view_object
+            for theta in crh_rolls(crh, db.crh[j], rolls):
+                T_sv = np.eye(4)
+                T_sv[:3, :3] = Rs.T @ _rz(theta) @ Ri
+                T_sv[:3, 3] = cs - T_sv[:3, :3] @ db.centroids[j]
+                init = _inv(T_sv @ Tvo)  # T_object_camera
+                r1 = icp(sub, model_pts, 3 * inlier_distance, target_normals=model_nrm, init=init, max_iterations=20)
+                coarse.append((-r1.fitness, r1.inlier_rmse, j, dj, r1.transform))
+        coarse.sort(key=lambda c: (round(c[0], 2), c[1]))
+        for _, _, j, dj, T0 in coarse[:refine]:
+            model_pts, model_nrm = db.models[db.labels[j]]
+            r2 = icp(pts, model_pts, inlier_distance, target_normals=model_nrm, init=T0, max_iterations=30)
+            if best is None or (r2.fitness, -r2.inlier_rmse) > (best[0], -best[1]):
+                best = (r2.fitness, r2.inlier_rmse, _inv(r2.transform), j, dj)
+        if best is not None and best[0] >= accept:
+            break
+    assert best is not None
     score, rmse, pose, j, dj = best
     lab = db.labels[j]
     pose_robot = None if T_robot_camera is None else np.asarray(T_robot_camera, dtype=np.float64).reshape(4, 4) @ pose
