@@ -487,7 +487,7 @@ impl Dmp {
     /// Rollout with a state-dependent coupling term: inputs held over each step (zero-order).
     fn rollout_coupled(&self, plan: &Plan, obstacles: &ObstacleAvoidance) -> Trajectory {
         let mut exec = Execution::from_plan(self.clone(), plan);
-        exec.obstacles = Some(obstacles.clone());
+        exec.set_obstacles(Some(obstacles.clone()));
         let n = plan.n_samples;
         let nd = self.config.n_dims;
         let mut traj = Trajectory { t: Vec::with_capacity(n), y: Vec::with_capacity(n * nd), yd: Vec::with_capacity(n * nd), ydd: Vec::with_capacity(n * nd) };
@@ -551,7 +551,7 @@ impl Dmp {
             obstacles.validate(self.config.n_dims)?;
         }
         let mut exec = Execution::from_plan(self.clone(), &plan);
-        exec.obstacles = options.obstacles.clone();
+        exec.set_obstacles(options.obstacles.clone());
         Ok(exec)
     }
 }
@@ -674,8 +674,11 @@ pub struct Execution {
     /// Scaled velocity `v = τ ẋ`.
     v: Vec<f64>,
     act: Vec<f64>,
-    f0: Vec<f64>,
-    f1: Vec<f64>,
+    /// Forcing term at the current time, and scratch for the next step's.
+    f_now: Vec<f64>,
+    f_next: Vec<f64>,
+    /// Coupling term at the current state.
+    p: Vec<f64>,
     cached: Option<(f64, Step)>,
     obstacles: Option<ObstacleAvoidance>,
 }
@@ -695,14 +698,22 @@ impl Execution {
             tau: plan.tau,
             v: vec![0.0; nd],
             act: vec![0.0; nb],
-            f0: vec![0.0; nd],
-            f1: vec![0.0; nd],
+            f_now: vec![0.0; nd],
+            f_next: vec![0.0; nd],
+            p: vec![0.0; nd],
             cached: None,
             obstacles: None,
             dmp,
         };
+        exec.dmp.forcing(1.0, &mut exec.act, &mut exec.f_now);
         exec.update_acceleration();
         exec
+    }
+
+    fn set_obstacles(&mut self, obstacles: Option<ObstacleAvoidance>) {
+        self.obstacles = obstacles;
+        self.update_coupling();
+        self.update_acceleration();
     }
 
     /// Duration τ of this execution (s).
@@ -734,64 +745,60 @@ impl Execution {
         Ok(())
     }
 
-    fn coupling(&self, out: &mut [f64]) {
-        out.fill(0.0);
+    /// The coupling term at the current state, into `self.p`.
+    fn update_coupling(&mut self) {
+        self.p.fill(0.0);
         if let Some(obstacles) = &self.obstacles {
-            obstacles.add_coupling(&self.x, &self.v, out);
+            obstacles.add_coupling(&self.x, &self.v, &mut self.p);
         }
     }
 
+    /// The acceleration at the current time and state (forcing `f_now`, coupling `p`).
     fn update_acceleration(&mut self) {
         let cfg = &self.dmp.config;
         let s = self.dmp.cs.phase(self.t, self.tau);
-        let mut f = std::mem::take(&mut self.f0);
-        self.dmp.forcing(s, &mut self.act, &mut f);
-        let mut p = vec![0.0; cfg.n_dims];
-        self.coupling(&mut p);
         let gain = tail_gain(self.t, self.tau);
         for j in 0..cfg.n_dims {
-            let u = gain * cfg.formulation.input(cfg.k, s, self.start[j], self.goal[j], f[j]) + p[j];
+            let u = gain * cfg.formulation.input(cfg.k, s, self.start[j], self.goal[j], self.f_now[j]) + self.p[j];
             let e = self.x[j] - self.goal[j];
             self.xdd[j] = (-cfg.k * e - cfg.d * self.v[j] + u) / (self.tau * self.tau);
         }
-        self.f0 = f;
     }
 
     pub(crate) fn advance(&mut self, dt: f64) {
-        let cfg = self.dmp.config.clone();
+        let (k, d, goal_alpha, formulation) =
+            (self.dmp.config.k, self.dmp.config.d, self.dmp.config.goal_alpha, self.dmp.config.formulation);
         let step = match self.cached {
             Some((h, step)) if h == dt => step,
             _ => {
-                let step = Step::new(cfg.k, cfg.d, self.tau, dt);
+                let step = Step::new(k, d, self.tau, dt);
                 self.cached = Some((dt, step));
                 step
             }
         };
         let s0 = self.dmp.cs.phase(self.t, self.tau);
         let s1 = self.dmp.cs.phase(self.t + dt, self.tau);
-        let (mut f0, mut f1) = (std::mem::take(&mut self.f0), std::mem::take(&mut self.f1));
-        self.dmp.forcing(s0, &mut self.act, &mut f0);
-        self.dmp.forcing(s1, &mut self.act, &mut f1);
-        let mut p = vec![0.0; cfg.n_dims];
-        self.coupling(&mut p);
+        // The forcing at the step start is kept from the last step; only the end is new.
+        self.dmp.forcing(s1, &mut self.act, &mut self.f_next);
         let (gain0, gain1) = (tail_gain(self.t, self.tau), tail_gain(self.t + dt, self.tau));
-        for j in 0..cfg.n_dims {
+        for j in 0..self.x.len() {
             let (x0, g) = (self.start[j], self.goal[j]);
-            let u0 = gain0 * cfg.formulation.input(cfg.k, s0, x0, g, f0[j]) + p[j];
-            let u1 = gain1 * cfg.formulation.input(cfg.k, s1, x0, g, f1[j]) + p[j];
+            // The coupling is held over the step (zero-order): it depends on the state.
+            let u0 = gain0 * formulation.input(k, s0, x0, g, self.f_now[j]) + self.p[j];
+            let u1 = gain1 * formulation.input(k, s1, x0, g, self.f_next[j]) + self.p[j];
             let (e, v) = step.advance(self.x[j] - g, self.v[j], u0, u1);
             self.x[j] = e + g;
             self.v[j] = v;
             self.xd[j] = v / self.tau;
         }
-        self.f0 = f0;
-        self.f1 = f1;
+        std::mem::swap(&mut self.f_now, &mut self.f_next);
         self.t += dt;
         // The goal filter, integrated exactly over the step.
-        let decay = (-cfg.goal_alpha * dt / self.tau).exp();
+        let decay = (-goal_alpha * dt / self.tau).exp();
         for (g, target) in self.goal.iter_mut().zip(&self.goal_target) {
             *g = target + (*g - target) * decay;
         }
+        self.update_coupling();
         self.update_acceleration();
     }
 }
