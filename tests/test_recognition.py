@@ -323,3 +323,24 @@ def test_cli_db_build_and_recognize(tmp_path: Path, capsys: pytest.CaptureFixtur
     assert sorted(d["label"] for d in got["detections"]) == ["box", "cup"]
     assert (tmp_path / "m.png").stat().st_size > 10_000
     assert main(["recognize", str(tmp_path / "scene.pcd"), "--db", str(tmp_path / "none.db")]) == 1
+
+
+def test_objects_not_in_the_database_are_unknown(db: ObjectDatabase) -> None:
+    """A ball, a long flat bar and a wide flat tin fit parts of the known objects, but leave
+    much of the posed model unexplained: verification calls them unknown."""
+    t = np.linspace(-np.pi / 2, np.pi / 2, 20)
+    prof = np.stack([0.05 * np.cos(t), 0.05 + 0.05 * np.sin(t)], axis=1)
+    prof[0, 0] = prof[-1, 0] = 0.0
+    ball = M._lathe(prof, 32, "ball")
+    T = _look_at(np.array([0.0, -0.7, 0.7]), np.zeros(3))
+    for other in (ball, M.box((0.2, 0.03, 0.05)), M.can(radius=0.06, height=0.05)):
+        (d,) = recognize(M.scan_poses(M.merge([_table(), other]), T, seed=1)[0].points, db)
+        assert d.label == UNKNOWN and d.best_label != UNKNOWN and d.score < 0.9
+    (d,) = recognize(M.scan_poses(M.merge([_table(), M.bottle()]), T, seed=1)[0].points, db)
+    assert d.label == "bottle" and d.score > 0.95
+
+
+def test_bare_cluster_without_normals(db: ObjectDatabase) -> None:
+    v = M.virtual_scan(M.can(), views=6, min_elevation=0.4)[3]
+    d = recognize_cluster(v.points, None, db)
+    assert d.label == "can" and d.cluster == -1

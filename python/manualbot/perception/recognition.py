@@ -10,7 +10,9 @@ For each cluster of :func:`~manualbot.perception.segment_objects`:
 3. **refine**: point-to-plane :func:`~manualbot.perception.icp` of the cluster onto the
    object's surface model (coarse, then fine);
 4. **verify**: the score is the fraction of cluster points within ``inlier_distance`` of the
-   model after ICP; the best hypothesis wins, and below ``min_score`` the label is ``"unknown"``.
+   model after ICP times the fraction of the model's visible points the cluster explains
+   (:func:`model_coverage`); the best hypothesis wins, and below ``min_score`` the label is
+   ``"unknown"``.
 
 Poses are ``T_camera_object`` (4x4, metres); with ``T_robot_camera`` also ``T_robot_object``.
 """
@@ -25,9 +27,9 @@ from manualbot.errors import InvalidInput
 
 from .cloud import PointCloud
 from .database import ObjectDatabase, describe_view
-from .features import icp, segment_objects, voxel_down_sample
+from .features import estimate_normals, icp, segment_frame, voxel_down_sample
 
-__all__ = ["Detection", "recognize", "recognize_cluster", "crh_rolls", "plot_matches", "UNKNOWN"]
+__all__ = ["Detection", "recognize", "recognize_cluster", "crh_rolls", "model_coverage", "plot_matches", "UNKNOWN"]
 
 #: The label of a cluster that matches no object well enough.
 UNKNOWN = "unknown"
@@ -40,7 +42,8 @@ class Detection:
     Attributes:
         label: the object's label, or ``"unknown"`` when ``score < min_score``.
         pose: ``(4, 4)`` ``T_camera_object`` of the best hypothesis, metres.
-        score: fraction of the cluster's points within ``inlier_distance`` of the posed model.
+        score: fraction of the cluster's points within ``inlier_distance`` of the posed model
+            times the fraction of the model's visible points the cluster explains.
         cluster: index of the cluster in ``segment_objects``'s list (-1 for a bare cluster).
         rmse: RMS distance of those inliers, metres.
         best_label: the best hypothesis's label even when ``label`` is ``"unknown"``.
@@ -119,6 +122,40 @@ def _inv(T: np.ndarray) -> np.ndarray:
     return out
 
 
+def model_coverage(
+    model_points: np.ndarray, pose: np.ndarray, cluster_points: np.ndarray, radius: float = 0.012,
+    focal: float = 525.0, bin_pixels: int = 4, depth_tolerance: float = 0.01,
+    plane: np.ndarray | None = None, plane_distance: float = 0.0,
+) -> float:
+    """Fraction of the posed model's *visible* points that the cluster explains.
+
+    The model (object frame) is moved by ``pose`` (``T_camera_object``) and z-buffered in bins of
+    ``bin_pixels`` pixels of a ``focal``-pixel camera; points within ``depth_tolerance`` metres
+    of their bin's nearest one are visible. A visible point is explained when at least 3 cluster
+    points lie within ``radius`` metres (the radius search of :func:`estimate_normals`). A wrong
+    object that merely contains the cluster (a ball on a box face) leaves much of itself
+    unexplained. Model points closer than ``plane_distance`` to ``plane`` (``[a, b, c, d]``,
+    the support plane the segmentation removed) are not counted.
+    """
+    P = (np.asarray(model_points, np.float64) @ pose[:3, :3].T + pose[:3, 3]).astype(np.float32)
+    P = P[P[:, 2] > 1e-3]
+    if plane is not None and np.isfinite(plane).all() and plane_distance > 0:
+        P = P[np.abs(P @ np.asarray(plane[:3], np.float32) + np.float32(plane[3])) > plane_distance]
+    if len(P) == 0:
+        return 0.0
+    u = np.floor(focal * P[:, 0] / P[:, 2] / bin_pixels).astype(np.int64)
+    v = np.floor(focal * P[:, 1] / P[:, 2] / bin_pixels).astype(np.int64)
+    key = (u - u.min()) * (v.max() - v.min() + 1) + (v - v.min())
+    order = np.lexsort((P[:, 2], key))
+    ks = key[order]
+    first = np.r_[True, ks[1:] != ks[:-1]]
+    zmin = np.empty(len(P), np.float32)
+    zmin[order] = P[order[first], 2][np.cumsum(first) - 1]
+    visible = np.ascontiguousarray(P[P[:, 2] <= zmin + depth_tolerance])
+    nrm, _ = estimate_normals(visible, radius=radius, surface=np.asarray(cluster_points, np.float32))
+    return float(np.isfinite(nrm[:, 0]).mean())
+
+
 def recognize_cluster(
     points: np.ndarray,
     normals: np.ndarray | None,
@@ -133,6 +170,8 @@ def recognize_cluster(
     crh: np.ndarray | None = None,
     T_robot_camera: np.ndarray | None = None,
     cluster: int = -1,
+    plane: np.ndarray | None = None,
+    plane_distance: float = 0.0,
 ) -> Detection:
     """Recognises one cluster (``points`` ``(N, 3)`` in the camera frame, sensor at the origin).
 
@@ -141,7 +180,8 @@ def recognize_cluster(
     their voxel size); the ``refine`` best by
     coarse fitness and RMSE get the fine ICP and the verification. The VFH-nearest view is
     tried first and accepted alone when its score reaches ``accept`` (1.0: always try all).
-    A cluster too small for normals gives an ``"unknown"`` detection with score 0.
+    ``plane`` / ``plane_distance``: the support plane removed by the segmentation and its inlier
+    distance, so that the model's base is not expected in the cluster. A cluster too small for normals gives an ``"unknown"`` detection with score 0.
     """
     if len(db) == 0:
         raise InvalidInput("the object database is empty")
@@ -186,8 +226,10 @@ def recognize_cluster(
         for _, _, j, dj, T0 in coarse[:refine]:
             model_pts, model_nrm = db.models[db.labels[j]]
             r2 = icp(pts, model_pts, inlier_distance, target_normals=model_nrm, init=T0, max_iterations=30)
-            if best is None or (r2.fitness, -r2.inlier_rmse) > (best[0], -best[1]):
-                best = (r2.fitness, r2.inlier_rmse, _inv(r2.transform), j, dj)
+            pose = _inv(r2.transform)
+            sc = r2.fitness * model_coverage(model_pts, pose, pts, plane=plane, plane_distance=plane_distance)
+            if best is None or (sc, -r2.inlier_rmse) > (best[0], -best[1]):
+                best = (sc, r2.inlier_rmse, pose, j, dj)
         if best is not None and best[0] >= accept:
             break
     assert best is not None
@@ -208,17 +250,18 @@ def recognize(
 ) -> list[Detection]:
     """Segments a frame (camera frame, sensor at the origin) and recognises every cluster.
 
-    Clusters come from :func:`segment_objects` with the database's voxel size and normal
+    Clusters come from :func:`~manualbot.perception.segment_frame` with the database's voxel size and normal
     radius (other keywords are passed on). Returns one :class:`Detection` per cluster, in
     cluster order (largest first).
     """
     s = db.settings
-    clusters = segment_objects(cloud, voxel_size=s.voxel_size, normal_radius=s.normal_radius,
-                               vfh_size_component=s.vfh_size_component, **segment_kwargs)
+    threshold = float(segment_kwargs.pop("plane_threshold", 0.01))  # type: ignore[arg-type]
+    frame = segment_frame(cloud, voxel_size=s.voxel_size, normal_radius=s.normal_radius, plane_threshold=threshold,
+                          vfh_size_component=s.vfh_size_component, **segment_kwargs)  # type: ignore[arg-type]
     return [
         recognize_cluster(c.points, c.normals, db, k=k, vfh=c.vfh, crh=c.crh, T_robot_camera=T_robot_camera,
-                          cluster=i, min_score=min_score)
-        for i, c in enumerate(clusters)
+                          cluster=i, min_score=min_score, plane=frame.plane, plane_distance=1.5 * threshold)
+        for i, c in enumerate(frame.clusters)
     ]
 
 
