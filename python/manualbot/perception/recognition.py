@@ -2,8 +2,8 @@
 
 For each cluster of :func:`~manualbot.perception.segment_objects`:
 
-1. **match**: the ``k`` database views nearest by VFH (chi-squared), plus the best view of
-   every other object so that each label competes on geometry;
+1. **match**: the ``k`` database views nearest by VFH (chi-squared), plus the
+   ``per_label`` nearest views of every object, so that each label competes on geometry;
 2. **hypotheses**: per candidate view, the rolls about the view ray at the peaks of the CRH
    cross-correlation; the view is turned onto the cluster's ray, rolled, and its centroid moved
    onto the cluster's centroid, giving ``T_camera_object``;
@@ -163,6 +163,7 @@ def recognize_cluster(
     k: int = 5,
     rolls: int = 4,
     refine: int = 4,
+    per_label: int = 3,
     accept: float = 0.97,
     inlier_distance: float = 0.008,
     min_score: float = 0.9,
@@ -202,8 +203,8 @@ def recognize_cluster(
     cand = {int(i): float(dd) for i, dd in zip(order[:k], dist[:k], strict=True)}
     labels = np.asarray(db.labels)[order]
     for lab in db.objects:
-        first = int(np.argmax(labels == lab))
-        cand.setdefault(int(order[first]), float(dist[first]))
+        for pos in np.flatnonzero(labels == lab)[:per_label]:
+            cand.setdefault(int(order[pos]), float(dist[pos]))
     Rs = _ray_to_z(cs)
     sub = voxel_down_sample(pts, 2 * db.settings.voxel_size)
     items = list(cand.items())
