@@ -183,16 +183,6 @@ class ObjectDatabase:
         ok = np.isfinite(nrm).all(axis=1)
         self.models[label] = (vox[ok], nrm[ok])
 
-    def coarse_model(self, label: str) -> tuple[np.ndarray, np.ndarray]:
-        """The surface model of ``label`` at twice the model voxel (cached), for coarse ICP."""
-        cache = self.__dict__.setdefault("_coarse", {})
-        if label not in cache or cache[label][0] is not self.models[label][0]:
-            p, n = self.models[label]
-            sub, inv = voxel_down_sample(p, 2 * self.settings.model_voxel, return_inverse=True)
-            first = np.unique(inv, return_index=True)[1]
-            cache[label] = (p, sub, n[first])
-        return cache[label][1], cache[label][2]
-
     def merge(self, other: ObjectDatabase) -> None:
         """Adds all views and models of ``other`` (same settings required)."""
         if other.settings != self.settings:

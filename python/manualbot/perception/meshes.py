@@ -82,7 +82,7 @@ def _lathe(profile: np.ndarray, segments: int, name: str) -> Mesh:
     the axis (r = 0 at both ends), a closed manifold surface."""
     if segments < 3:
         raise InvalidParameter(f"segments must be >= 3, got {segments}")
-    r, z = profile[:, 0], profile[:, 1]
+    z = profile[:, 1]
     inner = profile[1:-1]
     phi = np.linspace(0.0, 2 * np.pi, segments, endpoint=False)
     ring = np.stack(
@@ -100,7 +100,6 @@ def _lathe(profile: np.ndarray, segments: int, name: str) -> Mesh:
         faces += [np.stack([a, b, d], axis=1), np.stack([a, d, c], axis=1)]
     last = 1 + (k - 1) * segments
     faces.append(np.stack([last + j, last + jn, np.full(segments, len(verts) - 1)], axis=1))
-    del r
     return Mesh(verts, np.concatenate(faces), name)
 
 

@@ -3,7 +3,8 @@
 For each cluster of :func:`~manualbot.perception.segment_objects`:
 
 1. **match**: the ``k`` database views nearest by VFH (chi-squared), plus the
-   ``per_label`` nearest views of every object, so that each label competes on geometry;
+   ``per_label`` nearest views of every object, so that each label competes on geometry
+   (views closer than ``min_view_angle`` to a chosen view of the same object are skipped);
 2. **hypotheses**: per candidate view, the rolls about the view ray at the peaks of the CRH
    cross-correlation; the view is turned onto the cluster's ray, rolled, and its centroid moved
    onto the cluster's centroid, giving ``T_camera_object``;
@@ -27,7 +28,7 @@ from manualbot.errors import InvalidInput
 
 from .cloud import PointCloud
 from .database import ObjectDatabase, describe_view
-from .features import estimate_normals, icp, segment_frame, voxel_down_sample
+from .features import estimate_normals, icp, segment_frame
 
 __all__ = ["Detection", "recognize", "recognize_cluster", "crh_rolls", "model_coverage", "plot_matches", "UNKNOWN"]
 
@@ -164,6 +165,7 @@ def recognize_cluster(
     rolls: int = 4,
     refine: int = 4,
     per_label: int = 3,
+    min_view_angle: float = np.radians(20.0),
     accept: float = 0.97,
     inlier_distance: float = 0.008,
     min_score: float = 0.9,
@@ -177,8 +179,7 @@ def recognize_cluster(
     """Recognises one cluster (``points`` ``(N, 3)`` in the camera frame, sensor at the origin).
 
     Without ``normals`` the cluster is voxelized and its normals estimated as for the database.
-    Every hypothesis gets a coarse ICP (3 × ``inlier_distance``, cluster and model at twice
-    their voxel size); the ``refine`` best by
+    Every hypothesis gets a coarse ICP (3 × ``inlier_distance``); the ``refine`` best by
     coarse fitness and RMSE get the fine ICP and the verification. The VFH-nearest view is
     tried first and accepted alone when its score reaches ``accept`` (1.0: always try all).
     ``plane`` / ``plane_distance``: the support plane removed by the segmentation and its inlier
@@ -200,20 +201,35 @@ def recognize_cluster(
         return Detection(UNKNOWN, np.full((4, 4), np.nan), 0.0, cluster, points=pts)
     cs = pts.mean(axis=0).astype(np.float64)
     order, dist = db.knn(vfh, len(db))
-    cand = {int(i): float(dd) for i, dd in zip(order[:k], dist[:k], strict=True)}
+    # candidates in VFH order, skipping views within `min_view_angle` of a chosen view of the
+    # same object (a dense database would otherwise offer k copies of one viewpoint)
+    axes = db.view_poses[order, :3, 2]
     labels = np.asarray(db.labels)[order]
-    for lab in db.objects:
-        for pos in np.flatnonzero(labels == lab)[:per_label]:
-            cand.setdefault(int(order[pos]), float(dist[pos]))
+    cos_min = np.cos(min_view_angle)
+    cand: dict[int, float] = {}
+    chosen: dict[str, list[int]] = {}
+    per: dict[str, int] = {}
+    total = 0
+    for pos in range(len(order)):
+        lab = str(labels[pos])
+        if total >= k and per.get(lab, 0) >= per_label:
+            if all(per.get(x, 0) >= per_label for x in db.objects):
+                break
+            continue
+        if any(axes[pos] @ axes[q] > cos_min for q in chosen.get(lab, [])):
+            continue
+        chosen.setdefault(lab, []).append(pos)
+        per[lab] = per.get(lab, 0) + 1
+        total += 1
+        cand[int(order[pos])] = float(dist[pos])
     Rs = _ray_to_z(cs)
-    sub = voxel_down_sample(pts, 2 * db.settings.voxel_size)
     items = list(cand.items())
     best: tuple[float, float, np.ndarray, int, float] | None = None
     # the VFH-nearest view first; the other candidates only if it is not accepted
     for group in (items[:1], items[1:]):
         coarse = []
         for j, dj in group:
-            model_pts, model_nrm = db.coarse_model(db.labels[j])
+            model_pts, model_nrm = db.models[db.labels[j]]
             Ri = _ray_to_z(db.centroids[j])
             Tvo = _inv(db.view_poses[j])  # T_view_object
             for theta in crh_rolls(crh, db.crh[j], rolls):
@@ -221,7 +237,7 @@ def recognize_cluster(
                 T_sv[:3, :3] = Rs.T @ _rz(theta) @ Ri
                 T_sv[:3, 3] = cs - T_sv[:3, :3] @ db.centroids[j]
                 init = _inv(T_sv @ Tvo)  # T_object_camera
-                r1 = icp(sub, model_pts, 3 * inlier_distance, target_normals=model_nrm, init=init, max_iterations=20)
+                r1 = icp(pts, model_pts, 3 * inlier_distance, target_normals=model_nrm, init=init, max_iterations=20)
                 coarse.append((-r1.fitness, r1.inlier_rmse, j, dj, r1.transform))
         coarse.sort(key=lambda c: (round(c[0], 2), c[1]))
         for _, _, j, dj, T0 in coarse[:refine]:
