@@ -38,7 +38,8 @@ setup() {
     "$PY" -m pip install -q --upgrade pip
     "$PY" -m pip install -q "maturin>=1.9,<2"
     log "building the Rust extension (release) and installing manualbot with its dependencies"
-    "$PY" -m pip install -q --no-build-isolation -e ".[test]"
+    # The 'distributed' extra (Ray) is optional for users; the tests exercise it.
+    "$PY" -m pip install -q --no-build-isolation -e ".[test,distributed]"
 }
 
 case "${1:-}" in

@@ -107,3 +107,12 @@ def test_cooking_food_plan_runs_as_far_as_the_scene_goes() -> None:
     res = execute.run_task("cooking-food", seed=2, demonstration=False)
     assert not res.success and "nothing called 'food'" in res.failure and "executed 6 of" in res.failure
     assert res.checks["door_opened"].ok
+
+
+def test_eval_on_a_local_ray_cluster() -> None:
+    """`manualbot eval --ray local`: the trial chunks run as Ray tasks on a local cluster that the
+    evaluation starts itself, with the same results as in-process trials."""
+    pytest.importorskip("ray", reason="ray is not installed (pip install 'manualbot[distributed]')")
+    on_ray = execute.evaluate("dispensing-water", trials=2, seed=5, jobs=2, demonstration=False, ray_address="local")
+    local = execute.evaluate("dispensing-water", trials=2, seed=5, jobs=1, demonstration=False)
+    assert on_ray.trials == 2 and on_ray.successes == local.successes == 2

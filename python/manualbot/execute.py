@@ -811,11 +811,17 @@ def _run_on_ray(address: str, task: str, seed: int, chunks: list[list[int]], dem
     except ImportError as err:
         from manualbot.errors import ModelNotFound
 
-        raise ModelNotFound("Ray is not installed: pip install 'manualbot[ray]'") from err
-    if not ray.is_initialized():
+        raise ModelNotFound("Ray is not installed: pip install 'manualbot[distributed]'") from err
+    started_here = not ray.is_initialized()
+    if started_here:
         ray.init(address=None if address == "local" else address, include_dashboard=False, log_to_driver=False)
-    remote = ray.remote(_run_chunk)
-    return list(ray.get([remote.remote(task, seed, c, demonstration) for c in chunks]))
+    try:
+        remote = ray.remote(_run_chunk)
+        return list(ray.get([remote.remote(task, seed, c, demonstration) for c in chunks]))
+    finally:
+        # Leave the process as we found it: a cluster connection we opened is closed again.
+        if started_here:
+            ray.shutdown()
 
 
 def print_progress(msg: str) -> None:

@@ -39,7 +39,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     ev.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
     ev.add_argument("--jobs", type=int, default=None, help="worker processes (default: CPU count)")
     ev.add_argument("--no-demonstration", action="store_true", help="skip the demonstration (minimum-jerk motions)")
-    ev.add_argument("--ray", metavar="ADDRESS", help="run the worker chunks on Ray ('auto' = running cluster, 'local'); needs manualbot[ray]")
+    ev.add_argument("--ray", metavar="ADDRESS", help="run the worker chunks on Ray ('auto' = running cluster, 'local'); needs manualbot[distributed]")
     ev.add_argument("--json", action="store_true", help="print one JSON object (trials, successes, success_rate, failures, timings)")
     ev.add_argument("--per-trial", action="store_true", help="with --json: include every trial's result")
     ev.add_argument("--min-rate", type=float, default=0.95, help="exit code 0 when the success rate reaches this (default 0.95)")
