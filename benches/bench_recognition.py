@@ -51,16 +51,6 @@ def timeit(fn, reps: int) -> tuple[float, object]:
     return statistics.median(ts), out
 
 
-def look_at(pos: np.ndarray, target: np.ndarray) -> np.ndarray:
-    z = target - pos
-    z /= np.linalg.norm(z)
-    x = np.cross(z, [0, 0, 1.0])
-    x /= np.linalg.norm(x)
-    T = np.eye(4)
-    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, np.cross(z, x), z, pos
-    return T
-
-
 def table() -> M.Mesh:
     v = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], float)
     return M.Mesh(v, np.array([[0, 1, 2], [0, 2, 3]]), "table")
@@ -82,7 +72,7 @@ def frames(n: int, seed: int = 7):
             parts.append(objs[label].transformed(T))
             truth.append((str(label), T))
         el, az = rng.uniform(0.55, 0.9), rng.uniform(-np.pi, np.pi)
-        Twc = look_at(1.05 * np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)]), np.zeros(3))
+        Twc = M.look_at(1.05 * np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)]), np.zeros(3))
         pts = M.scan_poses(M.merge(parts), Twc, seed=f)[0].points
         yield pts, [(lab, np.linalg.inv(Twc) @ T) for lab, T in truth]
 

@@ -37,16 +37,6 @@ def _table() -> M.Mesh:
     return M.Mesh(v, np.array([[0, 1, 2], [0, 2, 3]]), "table")
 
 
-def _look_at(pos: np.ndarray, target: np.ndarray) -> np.ndarray:
-    z = target - pos
-    z /= np.linalg.norm(z)
-    x = np.cross(z, [0, 0, 1.0])
-    x /= np.linalg.norm(x)
-    T = np.eye(4)
-    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, np.cross(z, x), z, pos
-    return T
-
-
 def _pose_error(label: str, est: np.ndarray, true: np.ndarray) -> tuple[float, float]:
     """Error of the object's bounding-box centre (m) and rotation error (deg) modulo the
     object's symmetries (a box upside down is the same box)."""
@@ -249,7 +239,7 @@ def test_synthetic_scenes_top1_and_pose(db: ObjectDatabase) -> None:
             parts.append(objects[label].transformed(T))
             truth.append((label, T))
         el, az, dist = rng.uniform(0.5, 0.95), rng.uniform(-np.pi, np.pi), rng.uniform(0.9, 1.2)
-        T_world_cam = _look_at(dist * np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)]), np.zeros(3))
+        T_world_cam = M.look_at(dist * np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)]), np.zeros(3))
         cloud = M.scan_poses(M.merge(parts), T_world_cam, seed=scene)[0].points
         dets = recognize(cloud, db)
         for label, T in truth:
@@ -278,7 +268,7 @@ def test_small_cluster_is_unknown(db: ObjectDatabase) -> None:
 
 
 def test_robot_frame_pose(db: ObjectDatabase) -> None:
-    T = _look_at(np.array([0.0, -0.7, 0.7]), np.zeros(3))
+    T = M.look_at(np.array([0.0, -0.7, 0.7]), np.zeros(3))
     cloud = M.scan_poses(M.merge([_table(), M.cup()]), T, seed=1)[0].points
     T_robot_camera = np.eye(4)
     T_robot_camera[:3, 3] = [0.5, 0.0, 0.2]
@@ -312,7 +302,7 @@ def test_cli_db_build_and_recognize(tmp_path: Path, capsys: pytest.CaptureFixtur
     out = tmp_path / "objects.db"
     assert main(["db", "build", str(mesh_dir), "--views", "20", "--min-elevation", "0", "-o", str(out)]) == 0
     assert len(ObjectDatabase.load(out)) == 80
-    T = _look_at(np.array([0.0, -0.7, 0.7]), np.zeros(3))
+    T = M.look_at(np.array([0.0, -0.7, 0.7]), np.zeros(3))
     cup_at = np.eye(4)
     cup_at[0, 3] = 0.15
     scene = M.merge([_table(), M.cup(), M.box().transformed(cup_at)])
@@ -332,7 +322,7 @@ def test_objects_not_in_the_database_are_unknown(db: ObjectDatabase) -> None:
     prof = np.stack([0.05 * np.cos(t), 0.05 + 0.05 * np.sin(t)], axis=1)
     prof[0, 0] = prof[-1, 0] = 0.0
     ball = M._lathe(prof, 32, "ball")
-    T = _look_at(np.array([0.0, -0.7, 0.7]), np.zeros(3))
+    T = M.look_at(np.array([0.0, -0.7, 0.7]), np.zeros(3))
     for other in (ball, M.box((0.2, 0.03, 0.05)), M.can(radius=0.06, height=0.05)):
         (d,) = recognize(M.scan_poses(M.merge([_table(), other]), T, seed=1)[0].points, db)
         assert d.label == UNKNOWN and d.best_label != UNKNOWN and d.score < 0.9

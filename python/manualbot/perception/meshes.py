@@ -404,6 +404,20 @@ def sphere_viewpoints(
     return _core._scan_viewpoints(int(views), float(radius), c, float(min_elevation), float(max_elevation))
 
 
+def look_at(eye: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """Camera pose ``T_world_camera`` (4x4, metres) at ``eye`` looking at ``target``: optical
+    frame (z forward, x right, y down), image "up" towards world +z. ``eye`` above ``target``
+    but not straight above it (the horizontal direction would be undefined)."""
+    eye = np.asarray(eye, dtype=np.float64)
+    z = np.asarray(target, dtype=np.float64) - eye
+    z /= np.linalg.norm(z)
+    x = np.cross(z, [0.0, 0.0, 1.0])
+    x /= np.linalg.norm(x)
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, np.cross(z, x), z, eye
+    return T
+
+
 def scan_poses(
     mesh: Mesh, poses: np.ndarray, camera: Camera | None = None, noise: bool = True, seed: int = 0,
     sigma_coefficient: float = 2.85e-3, quantize: bool = True,
