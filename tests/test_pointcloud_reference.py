@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from manualbot import perception as P
-from manualbot.errors import InvalidParameter
+from manualbot.errors import InvalidInput, InvalidParameter
 
 DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "pointclouds"
 REF = DATA / "reference"
@@ -172,6 +172,26 @@ def test_icp_recovers_inverse_of_gt(folder: str, source: str, method: str) -> No
     else:
         # PCL's point-to-point stalls here too (3.93 mm, reference pcl_bench.json): a local minimum
         assert rms_mm < 5.0
+
+
+@pytest.mark.skipif(not DATA.is_dir(), reason="no data")
+@pytest.mark.parametrize("method", ["point_to_plane", "point_to_point"])
+def test_prepared_target_gives_the_same_icp(method: str) -> None:
+    """An IcpTarget prepared once (kd-tree, normals) aligns exactly as the plain call, again and
+    again."""
+    folder = REF / "mosd_test45_leaf5mm"
+    target = P.read_pcd(folder / "icp_target.pcd").points
+    src = P.read_pcd(folder / "icp_source_resampled.pcd").points
+    prepared = P.IcpTarget(target, with_normals=method == "point_to_plane")
+    assert len(prepared) == len(target)
+    plain = P.icp(src, target, 0.05, method=method)
+    for _ in range(2):
+        again = P.icp(src, prepared, 0.05, method=method)
+        np.testing.assert_array_equal(again.transform, plain.transform)
+        assert again.fitness == plain.fitness and again.iterations == plain.iterations
+    if method == "point_to_point":
+        with pytest.raises(InvalidInput, match="normals"):
+            P.icp(src, P.IcpTarget(target, with_normals=False), 0.05, method="point_to_plane")
 
 
 def test_icp_rejects_bad_parameters() -> None:

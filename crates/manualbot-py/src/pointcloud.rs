@@ -191,6 +191,10 @@ fn _pc_icp<'py>(
         relative_rmse,
     };
     let r = py.detach(|| icp::icp(s, t, tn, init, &params)).py_err()?;
+    icp_result_dict(py, &r)
+}
+
+fn icp_result_dict<'py>(py: Python<'py>, r: &icp::IcpResult) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     d.set_item("transform", r.transform.to_vec())?;
     d.set_item("fitness", r.fitness)?;
@@ -198,6 +202,59 @@ fn _pc_icp<'py>(
     d.set_item("iterations", r.iterations)?;
     d.set_item("converged", r.converged)?;
     Ok(d)
+}
+
+/// A registration target (points, normals, kd-tree) prepared once for many ICP calls.
+#[pyclass(module = "manualbot._core", name = "IcpTarget", frozen)]
+struct PyIcpTarget {
+    inner: icp::IcpTarget,
+}
+
+#[pymethods]
+impl PyIcpTarget {
+    #[new]
+    #[pyo3(signature = (points, normals=None, with_normals=true))]
+    fn new(py: Python<'_>, points: PyReadonlyArray2<'_, f32>, normals: Option<PyReadonlyArray2<'_, f32>>, with_normals: bool) -> PyResult<Self> {
+        let p = points_of("points", &points)?;
+        let n = match &normals { Some(n) => Some(points_of("normals", n)?), None => None };
+        let inner = py.detach(|| icp::IcpTarget::new(p, n, with_normals)).py_err()?;
+        Ok(Self { inner })
+    }
+
+    fn __len__(&self) -> usize {
+        self.inner.len()
+    }
+
+    #[getter]
+    fn has_normals(&self) -> bool {
+        self.inner.has_normals()
+    }
+}
+
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+fn _pc_icp_prepared<'py>(
+    py: Python<'py>,
+    source: PyReadonlyArray2<'py, f32>,
+    target: PyRef<'py, PyIcpTarget>,
+    init: Option<[[f64; 4]; 4]>,
+    max_correspondence_distance: f64,
+    point_to_plane: bool,
+    max_iterations: usize,
+    transformation_epsilon: f64,
+    relative_rmse: f64,
+) -> PyResult<Bound<'py, PyDict>> {
+    let s = points_of("source", &source)?;
+    let params = icp::IcpParams {
+        max_correspondence_distance,
+        method: if point_to_plane { icp::IcpMethod::PointToPlane } else { icp::IcpMethod::PointToPoint },
+        max_iterations,
+        transformation_epsilon,
+        relative_rmse,
+    };
+    let prepared = &target.inner;
+    let r = py.detach(|| icp::icp_prepared(s, prepared, init, &params)).py_err()?;
+    icp_result_dict(py, &r)
 }
 
 #[pyfunction]
@@ -276,6 +333,8 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(_pc_vfh, m)?)?;
     m.add_function(wrap_pyfunction!(_pc_crh, m)?)?;
     m.add_function(wrap_pyfunction!(_pc_icp, m)?)?;
+    m.add_function(wrap_pyfunction!(_pc_icp_prepared, m)?)?;
+    m.add_class::<PyIcpTarget>()?;
     m.add_function(wrap_pyfunction!(_pc_segment_objects, m)?)?;
     m.add_function(wrap_pyfunction!(_pc_chi_squared, m)?)?;
     Ok(())

@@ -61,18 +61,72 @@ fn apply(t: &Matrix4<f64>, p: &Point) -> Vector3<f64> {
     t.fixed_view::<3, 3>(0, 0) * v + t.fixed_view::<3, 1>(0, 3)
 }
 
+/// A registration target prepared once — its points, normals (for point-to-plane) and kd-tree —
+/// so that many alignments against the same model (recognition tries several hypotheses per
+/// cluster) do not rebuild them each time.
+#[derive(Debug, Clone)]
+pub struct IcpTarget {
+    points: Vec<Point>,
+    normals: Option<Vec<Point>>,
+    tree: KdTree,
+}
+
+impl IcpTarget {
+    /// Prepares `points` (metres). `normals` are used for point-to-plane; with `None` and
+    /// `with_normals`, they are estimated (30 nearest neighbours, as [`icp`] does).
+    pub fn new(points: &[Point], normals: Option<&[Point]>, with_normals: bool) -> Result<Self> {
+        if let Some(n) = normals {
+            if n.len() != points.len() {
+                return Err(Error::InvalidInput(format!("{} target points but {} normals", points.len(), n.len())));
+            }
+        }
+        let normals = match normals {
+            Some(n) => Some(n.to_vec()),
+            None if with_normals => Some(estimate_normals(points, points, Neighbourhood::Knn(30), [0.0; 3], false)?.0),
+            None => None,
+        };
+        Ok(Self { points: points.to_vec(), normals, tree: KdTree::new(points) })
+    }
+
+    /// Number of target points.
+    #[must_use]
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    /// True when there are no target points.
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+
+    /// Whether point-to-plane can run against it.
+    #[must_use]
+    pub fn has_normals(&self) -> bool {
+        self.normals.is_some()
+    }
+}
+
 /// Aligns `source` to `target`, starting from `init` (identity when `None`). Point-to-plane
 /// uses `target_normals` or estimates them (30 nearest neighbours).
 pub fn icp(source: &[Point], target: &[Point], target_normals: Option<&[Point]>, init: Option<[[f64; 4]; 4]>, params: &IcpParams) -> Result<IcpResult> {
+    check_params(params)?;
+    let prepared = IcpTarget::new(target, target_normals, params.method == IcpMethod::PointToPlane)?;
+    icp_prepared(source, &prepared, init, params)
+}
+
+fn check_params(params: &IcpParams) -> Result<()> {
     check_positive("max_correspondence_distance", params.max_correspondence_distance)?;
     if params.max_iterations == 0 {
         return Err(Error::InvalidParameter("max_iterations must be >= 1".into()));
     }
-    if let Some(n) = target_normals {
-        if n.len() != target.len() {
-            return Err(Error::InvalidInput(format!("{} target points but {} normals", target.len(), n.len())));
-        }
-    }
+    Ok(())
+}
+
+/// [`icp`] against a target prepared once with [`IcpTarget::new`].
+pub fn icp_prepared(source: &[Point], prepared: &IcpTarget, init: Option<[[f64; 4]; 4]>, params: &IcpParams) -> Result<IcpResult> {
+    check_params(params)?;
+    let target: &[Point] = &prepared.points;
     let src: Vec<Point> = source.iter().copied().filter(crate::is_finite).collect();
     let mut t = Matrix4::<f64>::identity();
     if let Some(m) = init {
@@ -82,17 +136,15 @@ pub fn icp(source: &[Point], target: &[Point], target_normals: Option<&[Point]>,
             }
         }
     }
-    let est;
-    let normals: Option<&[Point]> = match (params.method, target_normals) {
+    let normals: Option<&[Point]> = match (params.method, &prepared.normals) {
         (IcpMethod::PointToPlane, Some(n)) => Some(n),
         (IcpMethod::PointToPlane, None) => {
-            est = estimate_normals(target, target, Neighbourhood::Knn(30), [0.0; 3], false)?.0;
-            Some(&est)
+            return Err(Error::InvalidInput("point-to-plane ICP needs a target prepared with normals".into()));
         }
         _ => None,
     };
     let md = params.max_correspondence_distance as f32;
-    let tree = KdTree::new(target);
+    let tree = &prepared.tree;
     let md2 = md * md;
     // the previous correspondence of each source point seeds the next exact search
     let hints: std::cell::RefCell<Vec<u32>> = std::cell::RefCell::new(vec![u32::MAX; src.len()]);

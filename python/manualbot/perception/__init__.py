@@ -12,6 +12,7 @@ from .features import (
     Cluster,
     Frame,
     IcpResult,
+    IcpTarget,
     chi_squared,
     crh,
     estimate_normals,
@@ -27,5 +28,5 @@ from .features import (
 __all__ = [
     "PointCloud", "read_pcd", "write_pcd", "read_ply", "write_ply", "from_depth",
     "voxel_down_sample", "segment_plane", "euclidean_clusters", "estimate_normals", "vfh", "crh",
-    "chi_squared", "icp", "IcpResult", "segment_objects", "segment_frame", "Cluster", "Frame",
+    "chi_squared", "icp", "IcpResult", "IcpTarget", "segment_objects", "segment_frame", "Cluster", "Frame",
 ]

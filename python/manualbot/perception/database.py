@@ -22,7 +22,7 @@ import numpy as np
 
 from manualbot.errors import InvalidInput, InvalidParameter, LibraryFormatError
 
-from .features import estimate_normals, voxel_down_sample
+from .features import IcpTarget, estimate_normals, voxel_down_sample
 from .features import crh as _crh
 from .features import vfh as _vfh
 from .meshes import Mesh, read_mesh, virtual_scan
@@ -116,9 +116,21 @@ class ObjectDatabase:
         self.view_poses = np.zeros((0, 4, 4), np.float64)
         self.models: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self._model_parts: dict[str, list[np.ndarray]] = {}
+        # label -> (the model's point array it was built from, its prepared ICP target)
+        self._icp_targets: dict[str, tuple[np.ndarray, IcpTarget]] = {}
 
     def __len__(self) -> int:
         return len(self.labels)
+
+    def icp_target(self, label: str) -> IcpTarget:
+        """The surface model of ``label`` prepared for ICP (kd-tree built once, rebuilt only
+        when the model is replaced)."""
+        points, normals = self.models[label]
+        cached = self._icp_targets.get(label)
+        if cached is None or cached[0] is not points:
+            cached = (points, IcpTarget(points, normals))
+            self._icp_targets[label] = cached
+        return cached[1]
 
     def __repr__(self) -> str:
         return f"ObjectDatabase({len(self)} views of {sorted(set(self.labels))})"

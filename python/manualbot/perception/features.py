@@ -13,7 +13,7 @@ from typing import Literal
 import numpy as np
 
 from manualbot import _core
-from manualbot.errors import InvalidParameter
+from manualbot.errors import InvalidInput, InvalidParameter
 
 from .cloud import PointCloud, as_points
 
@@ -153,9 +153,24 @@ class IcpResult:
     converged: bool
 
 
+class IcpTarget:
+    """An ICP target prepared once — points, normals and kd-tree — for many :func:`icp` calls
+    against the same model (e.g. one per pose hypothesis). ``normals`` are used for
+    point-to-plane; without them they are estimated (30 nearest neighbours) unless
+    ``with_normals=False`` (point-to-point only)."""
+
+    def __init__(self, points: PointCloud | np.ndarray, normals: np.ndarray | None = None, with_normals: bool = True) -> None:
+        if normals is None and isinstance(points, PointCloud) and points.normals is not None:
+            normals = points.normals
+        self._core = _core.IcpTarget(as_points(points, "points"), None if normals is None else as_points(normals, "normals"), bool(with_normals))
+
+    def __len__(self) -> int:
+        return len(self._core)
+
+
 def icp(
     source: PointCloud | np.ndarray,
-    target: PointCloud | np.ndarray,
+    target: PointCloud | np.ndarray | IcpTarget,
     max_correspondence_distance: float,
     method: Literal["point_to_plane", "point_to_point"] = "point_to_plane",
     max_iterations: int = 50,
@@ -164,7 +179,8 @@ def icp(
     transformation_epsilon: float = 1e-8,
     relative_rmse: float = 1e-7,
 ) -> IcpResult:
-    """Iterative Closest Point aligning ``source`` onto ``target``.
+    """Iterative Closest Point aligning ``source`` onto ``target`` (points, or an
+    :class:`IcpTarget` prepared once for many calls).
 
     Point-to-plane uses ``target_normals`` (or the target cloud's normals, or 30-NN normals it
     estimates). Stops when the increment is below ``transformation_epsilon`` (rad and m) or the
@@ -172,15 +188,20 @@ def icp(
     """
     if method not in ("point_to_plane", "point_to_point"):
         raise InvalidParameter(f"method must be 'point_to_plane' or 'point_to_point', got {method!r}")
-    if target_normals is None and isinstance(target, PointCloud) and target.normals is not None:
-        target_normals = target.normals
     init_l = None if init is None else np.asarray(init, dtype=np.float64).reshape(4, 4).tolist()
-    d = _core._pc_icp(
-        as_points(source, "source"), as_points(target, "target"),
-        None if target_normals is None else as_points(target_normals, "target_normals"), init_l,
-        float(max_correspondence_distance), method == "point_to_plane", int(max_iterations),
-        float(transformation_epsilon), float(relative_rmse),
-    )
+    settings = (float(max_correspondence_distance), method == "point_to_plane", int(max_iterations),
+                float(transformation_epsilon), float(relative_rmse))
+    if isinstance(target, IcpTarget):
+        if target_normals is not None:
+            raise InvalidInput("target_normals go into IcpTarget(points, normals), not into icp()")
+        d = _core._pc_icp_prepared(as_points(source, "source"), target._core, init_l, *settings)
+    else:
+        if target_normals is None and isinstance(target, PointCloud) and target.normals is not None:
+            target_normals = target.normals
+        d = _core._pc_icp(
+            as_points(source, "source"), as_points(target, "target"),
+            None if target_normals is None else as_points(target_normals, "target_normals"), init_l, *settings,
+        )
     return IcpResult(np.asarray(d["transform"]), d["fitness"], d["inlier_rmse"], d["iterations"], d["converged"])
 
 

@@ -229,7 +229,7 @@ def recognize_cluster(
     for group in (items[:1], items[1:]):
         coarse = []
         for j, dj in group:
-            model_pts, model_nrm = db.models[db.labels[j]]
+            model = db.icp_target(db.labels[j])
             Ri = _ray_to_z(db.centroids[j])
             Tvo = _inv(db.view_poses[j])  # T_view_object
             for theta in crh_rolls(crh, db.crh[j], rolls):
@@ -237,12 +237,12 @@ def recognize_cluster(
                 T_sv[:3, :3] = Rs.T @ _rz(theta) @ Ri
                 T_sv[:3, 3] = cs - T_sv[:3, :3] @ db.centroids[j]
                 init = _inv(T_sv @ Tvo)  # T_object_camera
-                r1 = icp(pts, model_pts, 3 * inlier_distance, target_normals=model_nrm, init=init, max_iterations=20)
+                r1 = icp(pts, model, 3 * inlier_distance, init=init, max_iterations=20)
                 coarse.append((-r1.fitness, r1.inlier_rmse, j, dj, r1.transform))
         coarse.sort(key=lambda c: (round(c[0], 2), c[1]))
         for _, _, j, dj, T0 in coarse[:refine]:
-            model_pts, model_nrm = db.models[db.labels[j]]
-            r2 = icp(pts, model_pts, inlier_distance, target_normals=model_nrm, init=T0, max_iterations=30)
+            model_pts = db.models[db.labels[j]][0]
+            r2 = icp(pts, db.icp_target(db.labels[j]), inlier_distance, init=T0, max_iterations=30)
             pose = _inv(r2.transform)
             sc = r2.fitness * model_coverage(model_pts, pose, pts, plane=plane, plane_distance=plane_distance)
             if best is None or (sc, -r2.inlier_rmse) > (best[0], -best[1]):
