@@ -183,15 +183,20 @@ fn _pc_icp<'py>(
     let s = points_of("source", &source)?;
     let t = points_of("target", &target)?;
     let tn = match &target_normals { Some(n) => Some(points_of("target_normals", n)?), None => None };
-    let params = icp::IcpParams {
+    let params = icp_params(max_correspondence_distance, point_to_plane, max_iterations, transformation_epsilon, relative_rmse);
+    let r = py.detach(|| icp::icp(s, t, tn, init, &params)).py_err()?;
+    icp_result_dict(py, &r)
+}
+
+/// The ICP settings both entry points take from Python.
+fn icp_params(max_correspondence_distance: f64, point_to_plane: bool, max_iterations: usize, transformation_epsilon: f64, relative_rmse: f64) -> icp::IcpParams {
+    icp::IcpParams {
         max_correspondence_distance,
         method: if point_to_plane { icp::IcpMethod::PointToPlane } else { icp::IcpMethod::PointToPoint },
         max_iterations,
         transformation_epsilon,
         relative_rmse,
-    };
-    let r = py.detach(|| icp::icp(s, t, tn, init, &params)).py_err()?;
-    icp_result_dict(py, &r)
+    }
 }
 
 fn icp_result_dict<'py>(py: Python<'py>, r: &icp::IcpResult) -> PyResult<Bound<'py, PyDict>> {
@@ -245,13 +250,7 @@ fn _pc_icp_prepared<'py>(
     relative_rmse: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
     let s = points_of("source", &source)?;
-    let params = icp::IcpParams {
-        max_correspondence_distance,
-        method: if point_to_plane { icp::IcpMethod::PointToPlane } else { icp::IcpMethod::PointToPoint },
-        max_iterations,
-        transformation_epsilon,
-        relative_rmse,
-    };
+    let params = icp_params(max_correspondence_distance, point_to_plane, max_iterations, transformation_epsilon, relative_rmse);
     let prepared = &target.inner;
     let r = py.detach(|| icp::icp_prepared(s, prepared, init, &params)).py_err()?;
     icp_result_dict(py, &r)
