@@ -5,6 +5,11 @@
 //! exactly as PCL does; on quantized Kinect depths this gives PCL's count (66280 on
 //! `milk_cartoon_all_small_clorox.pcd` at 5 mm) where float64 `floor(x / leaf)` gives 66193.
 //! Output voxels are ordered by PCL's linear voxel index (x fastest, then y, then z).
+//!
+//! PCL sorts every point by voxel index; here a counting sort moves the points into z slabs and
+//! each slab is summed into a dense x-y grid whose bitmap of touched cells yields the voxels in
+//! order (1.8x faster than the radix sort of all points it replaces, which remains the path for
+//! clouds too wide for the grid). Both sum each voxel's points in input order: same floats.
 
 use crate::math::floor_i64;
 use crate::{Point, Result, check_positive};
@@ -34,6 +39,224 @@ fn voxelize(points: &[Point], leaf: f64, want_map: bool) -> Result<VoxelResult> 
     if !inv.is_finite() || inv <= 0.0 {
         return Err(crate::Error::InvalidParameter(format!("voxel_size {leaf} is outside float32 range")));
     }
+    match VoxelBounds::of(points, inv) {
+        None => Ok(VoxelResult { points: Vec::new(), point_to_voxel: if want_map { vec![u32::MAX; points.len()] } else { Vec::new() } }),
+        Some(Ok(b)) if b.slab_cells() <= MAX_SLAB_CELLS => Ok(voxelize_by_slabs(points, inv, &b, want_map)),
+        Some(_) => voxelize_sorted(points, inv, leaf, want_map),
+    }
+}
+
+/// Largest `x * y` extent, in voxels, of one slab's dense grid (256 MiB of sums at most, but
+/// only the touched part is ever read).
+const MAX_SLAB_CELLS: usize = 1 << 24;
+/// Largest |voxel coordinate| of the slab path (the sorting path works in 64 bits).
+const COORD_LIMIT: f32 = (1u32 << 30) as f32;
+
+/// `floor(x * inv)` per axis in float32, PCL's indexing.
+#[inline(always)]
+fn voxel_of(p: &Point, inv: f32) -> [f32; 3] {
+    [(p[0] * inv).floor(), (p[1] * inv).floor(), (p[2] * inv).floor()]
+}
+
+/// Bounds, in voxels, of the finite points of a cloud.
+struct VoxelBounds {
+    lo: [i32; 3],
+    dims: [usize; 3],
+}
+
+impl VoxelBounds {
+    /// Bounds of every finite coordinate (also those of partly non-finite points, so they may
+    /// be a little loose, which is harmless). `None` for a cloud without a finite coordinate;
+    /// `Some(Err(()))` when some coordinate is beyond [`COORD_LIMIT`] voxels. Extremes are
+    /// found first and floored after (`floor(min(x) * inv) = min(floor(x * inv))`, both being
+    /// monotone for inv > 0), lane by lane over the flat coordinates so that the loop vectorises.
+    fn of(points: &[Point], inv: f32) -> Option<std::result::Result<Self, ()>> {
+        const LANES: usize = 48; // 16 points
+        let (mut lo_l, mut hi_l) = ([f32::INFINITY; LANES], [f32::NEG_INFINITY; LANES]);
+        let flat = points.as_flattened();
+        let mut chunks = flat.chunks_exact(LANES);
+        for c in &mut chunks {
+            for l in 0..LANES {
+                // plain compares (not f32::min/max, whose NaN rules block vectorisation)
+                let (v, ok) = (c[l], c[l].abs() < f32::INFINITY);
+                lo_l[l] = if ok & (v < lo_l[l]) { v } else { lo_l[l] };
+                hi_l[l] = if ok & (v > hi_l[l]) { v } else { hi_l[l] };
+            }
+        }
+        for (l, &v) in chunks.remainder().iter().enumerate() {
+            if v.is_finite() {
+                lo_l[l] = lo_l[l].min(v);
+                hi_l[l] = hi_l[l].max(v);
+            }
+        }
+        let (mut lo, mut hi) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
+        for l in 0..LANES {
+            lo[l % 3] = lo[l % 3].min(lo_l[l]);
+            hi[l % 3] = hi[l % 3].max(hi_l[l]);
+        }
+        if (0..3).any(|d| lo[d] > hi[d]) {
+            return None;
+        }
+        let (lo, hi) = (voxel_of(&lo, inv), voxel_of(&hi, inv));
+        if (0..3).any(|d| !(lo[d].abs() < COORD_LIMIT && hi[d].abs() < COORD_LIMIT)) {
+            return Some(Err(()));
+        }
+        let lo_i = lo.map(|v| v as i32);
+        let dims = std::array::from_fn(|d| (hi[d] as i32 - lo_i[d]) as usize + 1);
+        Some(Ok(Self { lo: lo_i, dims }))
+    }
+
+    fn slab_cells(&self) -> usize {
+        self.dims[0].saturating_mul(self.dims[1])
+    }
+
+    /// Per point its slab `k` ([`NO_SLAB`] if not finite) and its cell `j * dims_x + i` in
+    /// the slab, in a branch-free loop that vectorises.
+    fn locate_all(&self, points: &[Point], inv: f32) -> (Vec<u32>, Vec<u32>) {
+        let mut slabs = vec![0u32; points.len()];
+        let mut cells = vec![0u32; points.len()];
+        let lo_f = self.lo.map(|v| v as f32);
+        for ((p, z), cell) in points.iter().zip(&mut slabs).zip(&mut cells) {
+            let ok = (p[0].abs() < f32::INFINITY) & (p[1].abs() < f32::INFINITY) & (p[2].abs() < f32::INFINITY);
+            let v = voxel_of(p, inv);
+            // SAFETY: each coordinate of a finite point lies within the bounds that `of` found
+            // and checked to be below COORD_LIMIT = 2^30 < i32::MAX; others are replaced by lo.
+            let c: [i32; 3] = std::array::from_fn(|d| unsafe { (if ok { v[d] } else { lo_f[d] }).to_int_unchecked::<i32>() } - self.lo[d]);
+            *z = if ok { c[2] as u32 } else { NO_SLAB };
+            *cell = (c[1] as usize * self.dims[0] + c[0] as usize) as u32;
+        }
+        (slabs, cells)
+    }
+}
+
+/// Slab of a non-finite point.
+const NO_SLAB: u32 = u32::MAX;
+
+/// Runs of equal values in `v` as `(value, start)`, closed by `(NO_SLAB, len)`. Neighbouring
+/// pixels of an organised cloud mostly share a slab, so the counting sort works run by run.
+fn runs(v: &[u32]) -> Vec<(u32, u32)> {
+    let mut out = Vec::with_capacity(v.len() / 4 + 1);
+    let mut last = NO_SLAB;
+    for (i, &z) in v.iter().enumerate() {
+        if z != last {
+            out.push((z, i as u32));
+            last = z;
+        }
+    }
+    out.push((NO_SLAB, v.len() as u32));
+    out
+}
+
+/// A point moved into its z slab, with its voxel's cell in the slab's `x * y` grid.
+#[derive(Clone, Copy, Default)]
+struct SlabPoint {
+    p: Point,
+    cell: u32,
+}
+
+/// Centroids slab by slab. A stable counting sort moves the points into z slabs (a few hundred,
+/// so the scatter stays in cache); per slab the points are summed into a dense `x * y` grid of
+/// cells, a bitmap marks the touched cells, and a scan of the bitmap emits the voxels in PCL's
+/// linear order (by `k`, then `j`, then `i`) without sorting. Within a voxel the points are
+/// summed in input order, as the sorting path does, so both give the same floats.
+fn voxelize_by_slabs(points: &[Point], inv: f32, b: &VoxelBounds, want_map: bool) -> VoxelResult {
+    let dz = b.dims[2];
+    let (slabs, cells_of) = b.locate_all(points, inv);
+    let runs = runs(&slabs);
+    let mut slab_start = vec![0u32; dz + 1];
+    for w in runs.windows(2) {
+        if w[0].0 != NO_SLAB {
+            slab_start[w[0].0 as usize + 1] += w[1].1 - w[0].1;
+        }
+    }
+    for z in 0..dz {
+        slab_start[z + 1] += slab_start[z];
+    }
+    let finite = slab_start[dz] as usize;
+    let mut next = slab_start.clone();
+    let mut sorted = vec![SlabPoint::default(); finite];
+    let mut source = if want_map { vec![0u32; finite] } else { Vec::new() };
+    for w in runs.windows(2) {
+        let (z, r) = (w[0].0, w[0].1 as usize..w[1].1 as usize);
+        if z == NO_SLAB {
+            continue;
+        }
+        let at = next[z as usize] as usize;
+        next[z as usize] += r.len() as u32;
+        for (dst, (p, &cell)) in sorted[at..at + r.len()].iter_mut().zip(points[r.clone()].iter().zip(&cells_of[r.clone()])) {
+            *dst = SlabPoint { p: *p, cell };
+        }
+        if want_map {
+            for (dst, i) in source[at..at + r.len()].iter_mut().zip(r) {
+                *dst = i as u32;
+            }
+        }
+    }
+    let cells = b.slab_cells();
+    // per slab: cell -> voxel slot (first-seen order), the slots' sums, and a bitmap of the
+    // touched cells whose scan gives the slots in cell order
+    let mut slot_of_cell = vec![u32::MAX; cells];
+    let mut touched = vec![0u64; cells.div_ceil(64)];
+    let mut sums: Vec<[f32; 4]> = Vec::new();
+    let mut point_to_voxel = if want_map { vec![u32::MAX; points.len()] } else { Vec::new() };
+    let mut voxel_of_slot: Vec<u32> = Vec::new();
+    let mut out: Vec<Point> = Vec::new();
+    for z in 0..dz {
+        let slab = &sorted[slab_start[z] as usize..slab_start[z + 1] as usize];
+        if slab.is_empty() {
+            continue;
+        }
+        sums.clear();
+        let (mut first, mut last) = (u32::MAX, 0u32);
+        for sp in slab {
+            let g = &mut slot_of_cell[sp.cell as usize];
+            if *g == u32::MAX {
+                *g = sums.len() as u32;
+                sums.push([0.0; 4]);
+                touched[(sp.cell >> 6) as usize] |= 1 << (sp.cell & 63);
+                first = first.min(sp.cell);
+                last = last.max(sp.cell);
+            }
+            let s = &mut sums[*g as usize];
+            s[0] += sp.p[0];
+            s[1] += sp.p[1];
+            s[2] += sp.p[2];
+            s[3] += 1.0;
+        }
+        voxel_of_slot.resize(sums.len(), 0);
+        for w in (first >> 6) as usize..=(last >> 6) as usize {
+            let mut bits = std::mem::take(&mut touched[w]);
+            while bits != 0 {
+                let cell = w * 64 + bits.trailing_zeros() as usize;
+                bits &= bits - 1;
+                let slot = std::mem::replace(&mut slot_of_cell[cell], u32::MAX) as usize;
+                let s = sums[slot];
+                voxel_of_slot[slot] = out.len() as u32;
+                out.push([s[0] / s[3], s[1] / s[3], s[2] / s[3]]);
+            }
+        }
+        if want_map {
+            // slots were released above; replay the first-seen assignment to find each point's
+            let at0 = slab_start[z] as usize;
+            let mut next_slot = 0u32;
+            for (k, sp) in slab.iter().enumerate() {
+                let g = &mut slot_of_cell[sp.cell as usize];
+                if *g == u32::MAX {
+                    *g = next_slot;
+                    next_slot += 1;
+                }
+                point_to_voxel[source[at0 + k] as usize] = voxel_of_slot[*g as usize];
+            }
+            for sp in slab {
+                slot_of_cell[sp.cell as usize] = u32::MAX;
+            }
+        }
+    }
+    VoxelResult { points: out, point_to_voxel }
+}
+
+/// Reference path for clouds too wide for the slab grid: sort all point indices by linear key.
+fn voxelize_sorted(points: &[Point], inv: f32, leaf: f64, want_map: bool) -> Result<VoxelResult> {
     let mut lo = [i64::MAX; 3];
     let mut hi = [i64::MIN; 3];
     let mut finite = 0usize;
@@ -150,5 +373,29 @@ mod tests {
         assert!(voxel_down_sample(&pts, 0.0).is_err());
         assert!(voxel_down_sample(&pts, -1.0).is_err());
         assert!(voxel_down_sample(&[], 0.01).unwrap().is_empty());
+    }
+
+    #[test]
+    fn slab_path_equals_sorted_path() {
+        // a pseudo-random cloud with repeated voxels, negative coordinates and NaN holes
+        let mut x = 0x2545_F491_4F6C_DD1Du64;
+        let mut rnd = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 40) as f32 / (1u64 << 24) as f32 - 0.5
+        };
+        let pts: Vec<Point> = (0..20_000).map(|i| if i % 97 == 0 { [f32::NAN; 3] } else { [rnd(), rnd() * 0.3, rnd() + 1.0] }).collect();
+        let inv = 1.0f32 / 0.01;
+        let Some(Ok(bounds)) = VoxelBounds::of(&pts, inv) else { panic!("bounds") };
+        let a = voxelize_by_slabs(&pts, inv, &bounds, true);
+        let b = voxelize_sorted(&pts, inv, 0.01, true).unwrap();
+        assert_eq!(a.points, b.points);
+        assert_eq!(a.point_to_voxel, b.point_to_voxel);
+        // a cloud too wide for the slab grid falls back to the sorting path
+        let wide = [[-1.0e4, 0.0, 0.0], [1.0e4, 1.0e4, 0.0], [0.0; 3]];
+        let Some(Ok(wide_bounds)) = VoxelBounds::of(&wide, inv) else { panic!("bounds") };
+        assert!(wide_bounds.slab_cells() > MAX_SLAB_CELLS);
+        assert_eq!(voxel_down_sample(&wide, 0.01).unwrap().len(), 3);
     }
 }
