@@ -123,10 +123,21 @@ fn check_params(params: &IcpParams) -> Result<()> {
     Ok(())
 }
 
+/// Source points in the coarse phase of [`icp_prepared`].
+const COARSE_POINTS: usize = 512;
+/// The coarse phase ends when an increment turns less than this (radians) and moves less than
+/// a tenth of it in metres (0.1 mm), or the RMSE changes by less than 1 %.
+const COARSE_EPSILON: f64 = 1e-3;
+
 /// [`icp`] against a target prepared once with [`IcpTarget::new`].
+///
+/// Coarse to fine: a source of more than `2 * COARSE_POINTS` points is first aligned by an
+/// evenly strided subset of about [`COARSE_POINTS`] (the early iterations, where the
+/// correspondences are far and their searches dear, cost a fraction), then by all points from
+/// there under the given criteria, so the result is the full-resolution fixed point. Iterations
+/// of both phases count towards `max_iterations`.
 pub fn icp_prepared(source: &[Point], prepared: &IcpTarget, init: Option<[[f64; 4]; 4]>, params: &IcpParams) -> Result<IcpResult> {
     check_params(params)?;
-    let target: &[Point] = &prepared.points;
     let src: Vec<Point> = source.iter().copied().filter(crate::is_finite).collect();
     let mut t = Matrix4::<f64>::identity();
     if let Some(m) = init {
@@ -143,22 +154,129 @@ pub fn icp_prepared(source: &[Point], prepared: &IcpTarget, init: Option<[[f64; 
         }
         _ => None,
     };
-    let md = params.max_correspondence_distance as f32;
-    let tree = &prepared.tree;
-    let md2 = md * md;
-    // the previous correspondence of each source point seeds the next exact search
-    let hints: std::cell::RefCell<Vec<u32>> = std::cell::RefCell::new(vec![u32::MAX; src.len()]);
-    let correspond = |t: &Matrix4<f64>| -> Vec<(usize, u32, Vector3<f64>, f64)> {
-        let mut hints = hints.borrow_mut();
+    let aligner = Aligner { prepared, normals, md2: (params.max_correspondence_distance as f32).powi(2) };
+    // the previous correspondence of each source point seeds its next exact search
+    let mut hints = vec![u32::MAX; src.len()];
+    let mut iterations = 0;
+    if src.len() > 2 * COARSE_POINTS {
+        let stride = src.len() / COARSE_POINTS;
+        let coarse: Vec<Point> = src.iter().step_by(stride).copied().collect();
+        let mut coarse_hints = vec![u32::MAX; coarse.len()];
+        let criteria = Criteria { max_iterations: params.max_iterations, rotation: COARSE_EPSILON, translation: 0.1 * COARSE_EPSILON, relative_rmse: params.relative_rmse.max(1e-2) };
+        let run = aligner.iterate(&coarse, &mut coarse_hints, t, criteria);
+        (t, iterations) = (run.transform, run.iterations);
+        // each point starts from the correspondence of the coarse point it follows
+        for (i, h) in hints.iter_mut().enumerate() {
+            *h = coarse_hints[(i / stride).min(coarse_hints.len() - 1)];
+        }
+    }
+    let criteria = Criteria {
+        max_iterations: params.max_iterations.saturating_sub(iterations).max(1),
+        rotation: params.transformation_epsilon,
+        translation: params.transformation_epsilon,
+        relative_rmse: params.relative_rmse,
+    };
+    let run = aligner.iterate(&src, &mut hints, t, criteria);
+    let mut transform = [[0.0; 4]; 4];
+    for r in 0..4 {
+        for c in 0..4 {
+            transform[r][c] = run.transform[(r, c)];
+        }
+    }
+    Ok(IcpResult { transform, fitness: run.fitness, inlier_rmse: run.inlier_rmse, iterations: iterations + run.iterations, converged: run.converged })
+}
+
+/// Point-to-point increment (Kabsch/Umeyama on the matched pairs); `None` if degenerate.
+fn point_to_point_step(usable: &[&Correspondence], tv: impl Fn(u32) -> Vector3<f64>) -> Option<Matrix4<f64>> {
+    let n = usable.len() as f64;
+    let ms = usable.iter().fold(Vector3::zeros(), |a, e| a + e.2) / n;
+    let mt = usable.iter().fold(Vector3::zeros(), |a, e| a + tv(e.1)) / n;
+    let mut h = Matrix3::<f64>::zeros();
+    for e in usable {
+        h += (e.2 - ms) * (tv(e.1) - mt).transpose();
+    }
+    let svd = h.svd(true, true);
+    let (u, vt) = (svd.u?, svd.v_t?);
+    let mut d = Matrix3::identity();
+    if (vt.transpose() * u.transpose()).determinant() < 0.0 {
+        d[(2, 2)] = -1.0;
+    }
+    let r = vt.transpose() * d * u.transpose();
+    let tr = mt - r * ms;
+    let mut m = Matrix4::identity();
+    m.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
+    m.fixed_view_mut::<3, 1>(0, 3).copy_from(&tr);
+    Some(m)
+}
+
+/// Point-to-plane increment (linearised small rotation, least squares over the matched pairs'
+/// plane distances); `None` if degenerate.
+fn point_to_plane_step(usable: &[&Correspondence], tv: impl Fn(u32) -> Vector3<f64>, nrm: &[Point]) -> Option<Matrix4<f64>> {
+    let mut a = Matrix6::<f64>::zeros();
+    let mut b = Vector6::<f64>::zeros();
+    for e in usable {
+        let nn = nrm[e.1 as usize];
+        let n = Vector3::new(f64::from(nn[0]), f64::from(nn[1]), f64::from(nn[2]));
+        let s = e.2;
+        let r = (s - tv(e.1)).dot(&n);
+        let c = s.cross(&n);
+        let j = Vector6::new(c.x, c.y, c.z, n.x, n.y, n.z);
+        a += j * j.transpose();
+        b -= j * r;
+    }
+    let x = a.cholesky()?.solve(&b);
+    let r = nalgebra::Rotation3::new(Vector3::new(x[0], x[1], x[2])).into_inner();
+    let mut m = Matrix4::identity();
+    m.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
+    m.fixed_view_mut::<3, 1>(0, 3).copy_from(&Vector3::new(x[3], x[4], x[5]));
+    Some(m)
+}
+
+/// One source point's correspondence: source index, target index, transformed source point,
+/// squared distance.
+type Correspondence = (usize, u32, Vector3<f64>, f64);
+
+/// When one ICP phase stops: after `max_iterations`, or when an increment turns less than
+/// `rotation` (radians) and moves less than `translation` (metres), or the RMSE changes by less
+/// than the fraction `relative_rmse`.
+struct Criteria {
+    max_iterations: usize,
+    rotation: f64,
+    translation: f64,
+    relative_rmse: f64,
+}
+
+/// What one ICP phase ended with.
+struct Run {
+    transform: Matrix4<f64>,
+    iterations: usize,
+    converged: bool,
+    fitness: f64,
+    inlier_rmse: f64,
+}
+
+/// The target side of an alignment.
+struct Aligner<'a> {
+    prepared: &'a IcpTarget,
+    /// Target normals for point-to-plane, `None` for point-to-point.
+    normals: Option<&'a [Point]>,
+    /// Squared maximum correspondence distance, m².
+    md2: f32,
+}
+
+impl Aligner<'_> {
+    /// Nearest target point of each source point under `t` (exact; `hints` are updated).
+    fn correspond(&self, src: &[Point], hints: &mut [u32], t: &Matrix4<f64>) -> Vec<Correspondence> {
+        let target = &self.prepared.points;
         src.iter()
+            .zip(hints.iter_mut())
             .enumerate()
-            .filter_map(|(i, p)| {
+            .filter_map(|(i, (p, h))| {
                 let q = apply(t, p);
                 let qf = [q.x as f32, q.y as f32, q.z as f32];
-                let h = hints[i];
-                let hint = (h != u32::MAX).then(|| (h, crate::grid::dist2(&target[h as usize], &qf)));
-                let found = tree.nearest_from(&qf, md2, hint);
-                hints[i] = found.map_or(u32::MAX, |f| f.0);
+                let hint = (*h != u32::MAX).then(|| (*h, crate::grid::dist2(&target[*h as usize], &qf)));
+                let found = self.prepared.tree.nearest_from(&qf, self.md2, hint);
+                *h = found.map_or(u32::MAX, |f| f.0);
                 found.map(|(j, _)| {
                     let tp = target[j as usize];
                     let d2 = (q - Vector3::new(f64::from(tp[0]), f64::from(tp[1]), f64::from(tp[2]))).norm_squared();
@@ -166,89 +284,54 @@ pub fn icp_prepared(source: &[Point], prepared: &IcpTarget, init: Option<[[f64; 
                 })
             })
             .collect()
-    };
-    let stats = |c: &[(usize, u32, Vector3<f64>, f64)]| -> (f64, f64) {
-        if c.is_empty() || src.is_empty() {
-            return (0.0, 0.0);
-        }
-        (c.len() as f64 / src.len() as f64, (c.iter().map(|e| e.3).sum::<f64>() / c.len() as f64).sqrt())
-    };
-    let mut corr = correspond(&t);
-    let (_, mut rmse) = stats(&corr);
-    let mut iterations = 0;
-    let mut converged = false;
-    while iterations < params.max_iterations {
-        let usable: Vec<&(usize, u32, Vector3<f64>, f64)> = match normals {
-            Some(n) => corr.iter().filter(|e| crate::is_finite(&n[e.1 as usize])).collect(),
-            None => corr.iter().collect(),
-        };
-        if usable.len() < 6 {
-            break;
-        }
-        let tv = |j: u32| { let p = target[j as usize]; Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2])) };
-        let inc: Matrix4<f64> = match normals {
-            None => {
-                let n = usable.len() as f64;
-                let ms = usable.iter().fold(Vector3::zeros(), |a, e| a + e.2) / n;
-                let mt = usable.iter().fold(Vector3::zeros(), |a, e| a + tv(e.1)) / n;
-                let mut h = Matrix3::<f64>::zeros();
-                for e in &usable {
-                    h += (e.2 - ms) * (tv(e.1) - mt).transpose();
-                }
-                let svd = h.svd(true, true);
-                let (Some(u), Some(vt)) = (svd.u, svd.v_t) else { break };
-                let mut d = Matrix3::identity();
-                if (vt.transpose() * u.transpose()).determinant() < 0.0 {
-                    d[(2, 2)] = -1.0;
-                }
-                let r = vt.transpose() * d * u.transpose();
-                let tr = mt - r * ms;
-                let mut m = Matrix4::identity();
-                m.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
-                m.fixed_view_mut::<3, 1>(0, 3).copy_from(&tr);
-                m
-            }
-            Some(nrm) => {
-                let mut a = Matrix6::<f64>::zeros();
-                let mut b = Vector6::<f64>::zeros();
-                for e in &usable {
-                    let nn = nrm[e.1 as usize];
-                    let n = Vector3::new(f64::from(nn[0]), f64::from(nn[1]), f64::from(nn[2]));
-                    let s = e.2;
-                    let r = (s - tv(e.1)).dot(&n);
-                    let c = s.cross(&n);
-                    let j = Vector6::new(c.x, c.y, c.z, n.x, n.y, n.z);
-                    a += j * j.transpose();
-                    b -= j * r;
-                }
-                let Some(x) = a.cholesky().map(|ch| ch.solve(&b)) else { break };
-                let w = Vector3::new(x[0], x[1], x[2]);
-                let r = nalgebra::Rotation3::new(w).into_inner();
-                let mut m = Matrix4::identity();
-                m.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
-                m.fixed_view_mut::<3, 1>(0, 3).copy_from(&Vector3::new(x[3], x[4], x[5]));
-                m
-            }
-        };
-        t = inc * t;
-        iterations += 1;
-        let rot_angle = ((inc.fixed_view::<3, 3>(0, 0).trace() - 1.0) / 2.0).clamp(-1.0, 1.0).acos();
-        let trans = inc.fixed_view::<3, 1>(0, 3).norm();
-        corr = correspond(&t);
-        let (_, new_rmse) = stats(&corr);
-        let rel = if rmse > 0.0 { (rmse - new_rmse).abs() / rmse } else { 0.0 };
-        rmse = new_rmse;
-        if (rot_angle < params.transformation_epsilon && trans < params.transformation_epsilon) || rel < params.relative_rmse || new_rmse == 0.0 {
-            converged = true;
-            break;
-        }
     }
-    let (fitness, inlier_rmse) = stats(&corr);
-    let mut transform = [[0.0; 4]; 4];
-    for r in 0..4 {
-        for c in 0..4 {
-            transform[r][c] = t[(r, c)];
+
+    /// ICP iterations from `t` until the `criteria` hold.
+    fn iterate(&self, src: &[Point], hints: &mut [u32], mut t: Matrix4<f64>, criteria: Criteria) -> Run {
+        let target = &self.prepared.points;
+        let stats = |c: &[Correspondence]| -> (f64, f64) {
+            if c.is_empty() || src.is_empty() {
+                return (0.0, 0.0);
+            }
+            (c.len() as f64 / src.len() as f64, (c.iter().map(|e| e.3).sum::<f64>() / c.len() as f64).sqrt())
+        };
+        let mut corr = self.correspond(src, hints, &t);
+        let (_, mut rmse) = stats(&corr);
+        let mut iterations = 0;
+        let mut converged = false;
+        while iterations < criteria.max_iterations {
+            let usable: Vec<&Correspondence> = match self.normals {
+                Some(n) => corr.iter().filter(|e| crate::is_finite(&n[e.1 as usize])).collect(),
+                None => corr.iter().collect(),
+            };
+            if usable.len() < 6 {
+                break;
+            }
+            let tv = |j: u32| {
+                let p = target[j as usize];
+                Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]))
+            };
+            let Some(inc) = (match self.normals {
+                None => point_to_point_step(&usable, tv),
+                Some(nrm) => point_to_plane_step(&usable, tv, nrm),
+            }) else {
+                break;
+            };
+            t = inc * t;
+            iterations += 1;
+            let rot_angle = ((inc.fixed_view::<3, 3>(0, 0).trace() - 1.0) / 2.0).clamp(-1.0, 1.0).acos();
+            let trans = inc.fixed_view::<3, 1>(0, 3).norm();
+            corr = self.correspond(src, hints, &t);
+            let (_, new_rmse) = stats(&corr);
+            let rel = if rmse > 0.0 { (rmse - new_rmse).abs() / rmse } else { 0.0 };
+            rmse = new_rmse;
+            if (rot_angle < criteria.rotation && trans < criteria.translation) || rel < criteria.relative_rmse || new_rmse == 0.0 {
+                converged = true;
+                break;
+            }
         }
+        let (fitness, inlier_rmse) = stats(&corr);
+        Run { transform: t, iterations, converged, fitness, inlier_rmse }
     }
-    Ok(IcpResult { transform, fitness, inlier_rmse, iterations, converged })
 }
+

@@ -1,24 +1,36 @@
-//! A small static kd-tree (leaves of up to 8 points) for nearest-neighbour queries, used by ICP
+//! A small static kd-tree (leaves of up to 16 points) for nearest-neighbour queries, used by ICP
 //! where correspondences are searched many times against one target. (The fixed-radius stages
 //! use the hash grid of [`crate::grid`], which is faster for their dense, bounded queries.)
 
 use crate::Point;
-use crate::grid::dist2;
 
-const LEAF: usize = 8;
+/// Points per leaf: one AVX-512 register of float32 lanes, so a leaf is scanned in one step.
+const LEAF: usize = 16;
+/// Marks a leaf in [`Node::dim`].
+const LEAF_NODE: u8 = u8::MAX;
 
+/// A split (`dim` < 3: children `self + 1` and `right`) or a leaf (`right` = leaf number).
 #[derive(Debug, Clone, Copy)]
-enum Node {
-    Leaf { start: u32, end: u32 },
-    Split { dim: u8, value: f32, right: u32 },
+struct Node {
+    value: f32,
+    right: u32,
+    dim: u8,
 }
 
-/// A kd-tree over the finite points of a slice (indices refer to that slice).
+/// A kd-tree over the finite points of a slice (indices refer to that slice). Leaves hold up to
+/// [`LEAF`] points in structure-of-arrays blocks padded with points at infinity, so that the
+/// distances of a whole leaf are one vectorised computation.
 #[derive(Debug, Clone)]
 pub struct KdTree {
-    pts: Vec<Point>,
-    idx: Vec<u32>,
+    xs: Vec<[f32; LEAF]>,
+    ys: Vec<[f32; LEAF]>,
+    zs: Vec<[f32; LEAF]>,
+    idx: Vec<[u32; LEAF]>,
     nodes: Vec<Node>,
+    /// Per leaf, its kd cell (the region its splits give it: `[lo, hi]`, infinite at the edges).
+    cells: Vec<[[f32; 3]; 2]>,
+    /// Leaf of each input point (`u32::MAX` for non-finite points).
+    leaf_of: Vec<u32>,
 }
 
 impl KdTree {
@@ -26,13 +38,59 @@ impl KdTree {
     #[must_use]
     pub fn new(points: &[Point]) -> Self {
         let mut items: Vec<(Point, u32)> = points.iter().enumerate().filter(|(_, p)| crate::is_finite(p)).map(|(i, p)| (*p, i as u32)).collect();
-        let mut nodes = Vec::with_capacity(2 * items.len() / LEAF + 1);
+        let mut tree = Self {
+            xs: Vec::new(),
+            ys: Vec::new(),
+            zs: Vec::new(),
+            idx: Vec::new(),
+            nodes: Vec::new(),
+            cells: Vec::new(),
+            leaf_of: vec![u32::MAX; points.len()],
+        };
         if !items.is_empty() {
-            let n = items.len();
-            build(&mut items, 0, n, &mut nodes);
+            tree.nodes.reserve(2 * items.len() / (LEAF / 2) + 1);
+            tree.build(&mut items, [[f32::NEG_INFINITY; 3], [f32::INFINITY; 3]]);
         }
-        let (pts, idx) = items.into_iter().unzip();
-        Self { pts, idx, nodes }
+        tree
+    }
+
+    fn build(&mut self, items: &mut [(Point, u32)], cell: [[f32; 3]; 2]) {
+        if items.len() <= LEAF {
+            let leaf = self.cells.len() as u32;
+            self.nodes.push(Node { value: 0.0, right: leaf, dim: LEAF_NODE });
+            self.cells.push(cell);
+            let (mut xs, mut ys, mut zs, mut idx) = ([f32::INFINITY; LEAF], [f32::INFINITY; LEAF], [f32::INFINITY; LEAF], [u32::MAX; LEAF]);
+            for (l, (p, i)) in items.iter().enumerate() {
+                (xs[l], ys[l], zs[l], idx[l]) = (p[0], p[1], p[2], *i);
+                self.leaf_of[*i as usize] = leaf;
+            }
+            self.xs.push(xs);
+            self.ys.push(ys);
+            self.zs.push(zs);
+            self.idx.push(idx);
+            return;
+        }
+        let mut lo = [f32::INFINITY; 3];
+        let mut hi = [f32::NEG_INFINITY; 3];
+        for (p, _) in items.iter() {
+            for d in 0..3 {
+                lo[d] = lo[d].min(p[d]);
+                hi[d] = hi[d].max(p[d]);
+            }
+        }
+        let dim = (0..3).max_by(|&i, &j| (hi[i] - lo[i]).total_cmp(&(hi[j] - lo[j]))).unwrap_or(0);
+        let mid = items.len() / 2;
+        items.select_nth_unstable_by(mid, |x, y| x.0[dim].total_cmp(&y.0[dim]));
+        let value = items[mid].0[dim];
+        let me = self.nodes.len();
+        self.nodes.push(Node { value, right: 0, dim: dim as u8 });
+        let (left, right) = items.split_at_mut(mid);
+        let (mut left_cell, mut right_cell) = (cell, cell);
+        left_cell[1][dim] = value;
+        right_cell[0][dim] = value;
+        self.build(left, left_cell);
+        self.nodes[me].right = self.nodes.len() as u32;
+        self.build(right, right_cell);
     }
 
     /// Nearest point with squared distance `< max_d2`: `(index, squared distance)`.
@@ -53,6 +111,17 @@ impl KdTree {
             Some((i, d)) if d < max_d2 => (i, d),
             _ => (u32::MAX, max_d2),
         };
+        // a ball around the query (radius: the hint's distance) inside the hint's kd cell can
+        // only hold points of that leaf: scan it alone (margin for float32 rounding)
+        if let Some(&leaf) = self.leaf_of.get(best.0 as usize) {
+            let [lo, hi] = self.cells[leaf as usize];
+            let r2 = best.1 * (1.0 + 1e-4);
+            let inside = (0..3).all(|d| q[d] > lo[d] && q[d] < hi[d] && (q[d] - lo[d]).powi(2) > r2 && (hi[d] - q[d]).powi(2) > r2);
+            if inside {
+                self.scan_leaf(leaf as usize, q, &mut best);
+                return Some(best);
+            }
+        }
         self.search(0, q, &mut best, [0.0; 3], 0.0);
         (best.0 != u32::MAX).then_some(best)
     }
@@ -61,60 +130,51 @@ impl KdTree {
     /// squared distance to the region (incremental bound, as nanoflann): a subtree is visited
     /// only if its region is closer than the best point so far.
     fn search(&self, node: usize, q: &Point, best: &mut (u32, f32), mut off: [f32; 3], rd: f32) {
-        match self.nodes[node] {
-            Node::Leaf { start, end } => {
-                for s in start as usize..end as usize {
-                    let d = dist2(&self.pts[s], q);
-                    if d < best.1 {
-                        *best = (self.idx[s], d);
-                    }
-                }
-            }
-            Node::Split { dim, value, right } => {
-                let d = dim as usize;
-                let diff = q[d] - value;
-                let (near, far) = if diff < 0.0 { (node + 1, right as usize) } else { (right as usize, node + 1) };
-                self.search(near, q, best, off, rd);
-                let far_rd = rd - off[d] * off[d] + diff * diff;
-                if far_rd < best.1 {
-                    off[d] = diff;
-                    self.search(far, q, best, off, far_rd);
-                }
-            }
+        let n = self.nodes[node];
+        if n.dim == LEAF_NODE {
+            self.scan_leaf(n.right as usize, q, best);
+            return;
+        }
+        let d = n.dim as usize;
+        let diff = q[d] - n.value;
+        let (near, far) = if diff < 0.0 { (node + 1, n.right as usize) } else { (n.right as usize, node + 1) };
+        self.search(near, q, best, off, rd);
+        let far_rd = rd - off[d] * off[d] + diff * diff;
+        if far_rd < best.1 {
+            off[d] = diff;
+            self.search(far, q, best, off, far_rd);
         }
     }
-}
 
-fn build(items: &mut [(Point, u32)], a: usize, b: usize, nodes: &mut Vec<Node>) {
-    if b - a <= LEAF {
-        nodes.push(Node::Leaf { start: a as u32, end: b as u32 });
-        return;
-    }
-    let mut lo = [f32::INFINITY; 3];
-    let mut hi = [f32::NEG_INFINITY; 3];
-    for (p, _) in &items[a..b] {
-        for d in 0..3 {
-            lo[d] = lo[d].min(p[d]);
-            hi[d] = hi[d].max(p[d]);
+    /// Updates `best` with the closest point of leaf `leaf` (FLANN's `(dx² + dy²) + dz²`).
+    #[inline(always)]
+    fn scan_leaf(&self, leaf: usize, q: &Point, best: &mut (u32, f32)) {
+        let (xs, ys, zs) = (&self.xs[leaf], &self.ys[leaf], &self.zs[leaf]);
+        let d: [f32; LEAF] = std::array::from_fn(|l| {
+            let (dx, dy, dz) = (xs[l] - q[0], ys[l] - q[1], zs[l] - q[2]);
+            dx * dx + dy * dy + dz * dz
+        });
+        // pairwise minimum (vectorises), then the lane, only when the leaf has a closer point
+        let mut m = d;
+        let mut w = LEAF / 2;
+        while w > 0 {
+            for l in 0..w {
+                m[l] = if m[l + w] < m[l] { m[l + w] } else { m[l] };
+            }
+            w /= 2;
+        }
+        if m[0] < best.1 {
+            let at = d.iter().position(|&v| v == m[0]).unwrap_or(0);
+            best.1 = m[0];
+            best.0 = self.idx[leaf][at];
         }
     }
-    let dim = (0..3).max_by(|&i, &j| (hi[i] - lo[i]).total_cmp(&(hi[j] - lo[j]))).unwrap_or(0);
-    let mid = (a + b) / 2;
-    items[a..b].select_nth_unstable_by(mid - a, |x, y| x.0[dim].total_cmp(&y.0[dim]));
-    let value = items[mid].0[dim];
-    let me = nodes.len();
-    nodes.push(Node::Split { dim: dim as u8, value, right: 0 });
-    build(items, a, mid, nodes);
-    let right = nodes.len() as u32;
-    if let Node::Split { right: r, .. } = &mut nodes[me] {
-        *r = right;
-    }
-    build(items, mid, b, nodes);
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::grid::dist2;
 
     #[test]
     fn nearest_matches_brute_force() {
@@ -129,6 +189,12 @@ mod tests {
             assert_eq!(d, want);
             assert_eq!(dist2(&pts[i as usize], &q), d);
             assert!(t.nearest(&q, want * 0.5).is_none() || want == 0.0);
+            // from a hint (a near point, as in ICP): still the exact nearest
+            let h = (i + 1) % pts.len() as u32;
+            let near = [pts[h as usize][0] + 1e-3, pts[h as usize][1], pts[h as usize][2]];
+            let hd = dist2(&pts[h as usize], &near);
+            let (_, d2) = t.nearest_from(&near, f32::MAX, Some((h, hd))).unwrap();
+            assert_eq!(d2, pts.iter().map(|p| dist2(p, &near)).fold(f32::MAX, f32::min));
         }
         assert!(KdTree::new(&[]).nearest(&[0.0; 3], 1.0).is_none());
     }
