@@ -73,6 +73,30 @@ pub fn sym_eigenvalues(a: &[[f64; 3]; 3]) -> [f64; 3] {
     [ev[0] * scale, ev[1] * scale, ev[2] * scale]
 }
 
+/// Smallest eigenvalue of a symmetric positive semi-definite 3x3 matrix (the trigonometric
+/// solution of [`sym_eigenvalues`], evaluating only the smallest root: one `cos` instead of two).
+#[must_use]
+pub fn sym_smallest_eigenvalue(a: &[[f64; 3]; 3]) -> f64 {
+    let scale = a.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
+    if scale <= f64::MIN_POSITIVE {
+        return 0.0;
+    }
+    let m: [[f64; 3]; 3] = std::array::from_fn(|i| std::array::from_fn(|j| a[i][j] / scale));
+    let p1 = m[0][1] * m[0][1] + m[0][2] * m[0][2] + m[1][2] * m[1][2];
+    if p1 <= 1e-300 {
+        return m[0][0].min(m[1][1]).min(m[2][2]) * scale;
+    }
+    let q = (m[0][0] + m[1][1] + m[2][2]) / 3.0;
+    let p2 = (m[0][0] - q).powi(2) + (m[1][1] - q).powi(2) + (m[2][2] - q).powi(2) + 2.0 * p1;
+    let p = (p2 / 6.0).sqrt();
+    let b: [[f64; 3]; 3] = std::array::from_fn(|i| std::array::from_fn(|j| (m[i][j] - if i == j { q } else { 0.0 }) / p));
+    let detb = b[0][0] * (b[1][1] * b[2][2] - b[1][2] * b[2][1]) - b[0][1] * (b[1][0] * b[2][2] - b[1][2] * b[2][0])
+        + b[0][2] * (b[1][0] * b[2][1] - b[1][1] * b[2][0]);
+    let phi = (detb / 2.0).clamp(-1.0, 1.0).acos() / 3.0;
+    // the roots are q + 2p cos(phi + 2πk/3); k = 1 is the smallest for phi in [0, π/3]
+    (q + 2.0 * p * (phi + 2.0 * std::f64::consts::PI / 3.0).cos()) * scale
+}
+
 /// Unit eigenvector of symmetric `a` for eigenvalue `lambda` (largest cross product of the rows
 /// of `a - lambda I`).
 #[must_use]
@@ -126,6 +150,9 @@ mod tests {
         assert!((e[0] - 1.0).abs() < 1e-12 && (e[2] - 3.0).abs() < 1e-12);
         let v = sym_eigenvector(&a, e[0]);
         assert!((v[1].abs() - 1.0).abs() < 1e-12);
+        assert!((sym_smallest_eigenvalue(&a) - 1.0).abs() < 1e-12);
+        let r = [[2.0, 0.5, 0.1], [0.5, 1.0, 0.2], [0.1, 0.2, 0.3]];
+        assert!((sym_smallest_eigenvalue(&r) - sym_eigenvalues(&r)[0]).abs() < 1e-12);
         // plane z = 0.1 x: normal ~ (-0.1, 0, 1)
         let pts: Vec<[f32; 3]> = (0..100).map(|i| { let x = (i % 10) as f32 * 0.01; let y = (i / 10) as f32 * 0.01; [x, y, 0.1 * x] }).collect();
         let (_, c, _) = mean_and_covariance(pts.iter().copied());

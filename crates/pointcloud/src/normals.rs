@@ -8,7 +8,7 @@
 use rayon::prelude::*;
 
 use crate::grid::Grid;
-use crate::math::{mean_and_covariance, sym_eigenvalues, sym_eigenvector};
+use crate::math::{mean_and_covariance, sym_eigenvector, sym_smallest_eigenvalue};
 use crate::{Error, Point, Result, check_positive};
 
 /// Neighbourhood used by [`estimate_normals`].
@@ -94,95 +94,244 @@ pub fn estimate_normals(
     Ok(res.into_iter().unzip())
 }
 
+/// Largest dense grid of [`radius_normals_self`], in cells (64 MiB of `u32` starts).
+const MAX_DENSE_CELLS: usize = 1 << 24;
+
 /// Radius normals of a cloud over itself, cell by cell: the candidates of all points of one
 /// cell (edge r/2, the 5x5x5 cells around it) are gathered once into flat arrays and every
 /// point of the cell scans them with branch-free, lane-parallel float32 sums of the moments
 /// (shifted by the query point, like PCL's float32 covariance).
+///
+/// The cells form a dense grid over the cloud's bounds with the points sorted by cell, x
+/// fastest, so the five cells of a row are one contiguous run: a cell's candidates are 25
+/// copies of runs, without hashing. Clouds too wide for a dense grid use the hash grid.
 fn radius_normals_self(points: &[Point], r: f64, viewpoint: [f32; 3], parallel: bool) -> (Vec<Point>, Vec<f32>) {
+    // a hair over r/2 so that float32 rounding of a cell index never hides a neighbour
+    let h = (r / 2.0 * (1.0 + 1e-5)) as f32;
+    let Some(grid) = DenseGrid::new(points, h) else {
+        return radius_normals_hashed(points, r, viewpoint, parallel);
+    };
+    let r2 = (r * r) as f32;
+    let per_cell = |&(cell, a, b): &(usize, usize, usize)| -> Vec<(u32, Point, f32)> {
+        let mut cand = Candidates::with_capacity(512);
+        grid.for_each_run_near(cell, 2, |s, e| cand.extend(&grid.xs[s..e], &grid.ys[s..e], &grid.zs[s..e]));
+        cand.pad();
+        (a..b)
+            .map(|t| {
+                let p = [grid.xs[t], grid.ys[t], grid.zs[t]];
+                let (n, c) = cand.normal(&p, r2, viewpoint);
+                (grid.order[t], n, c)
+            })
+            .collect()
+    };
+    let cells = grid.occupied();
+    let res: Vec<Vec<(u32, Point, f32)>> = if parallel { cells.par_iter().map(per_cell).collect() } else { cells.iter().map(per_cell).collect() };
+    scatter_normals(points.len(), res)
+}
+
+/// [`radius_normals_self`] on the hash grid (for clouds too wide for a dense one).
+fn radius_normals_hashed(points: &[Point], r: f64, viewpoint: [f32; 3], parallel: bool) -> (Vec<Point>, Vec<f32>) {
     let grid = Grid::new(points, (r / 2.0) as f32);
     let r2 = (r * r) as f32;
     let sorted = grid.sorted_points();
     let order = grid.sorted_index();
     let cells = grid.cells();
     let per_cell = |&(a, b): &(usize, usize)| -> Vec<(u32, Point, f32)> {
-        let mut xs: Vec<f32> = Vec::with_capacity(512);
-        let mut ys: Vec<f32> = Vec::with_capacity(512);
-        let mut zs: Vec<f32> = Vec::with_capacity(512);
+        let mut cand = Candidates::with_capacity(512);
         grid.for_each_cell_near(&sorted[a], 2, |s, e| {
             for q in &sorted[s..e] {
-                xs.push(q[0]);
-                ys.push(q[1]);
-                zs.push(q[2]);
+                cand.push(q);
             }
         });
-        let m = xs.len();
-        let pad = (16 - m % 16) % 16;
-        for _ in 0..pad {
-            xs.push(1e18);
-            ys.push(1e18);
-            zs.push(1e18);
-        }
-        let mut out = Vec::with_capacity(b - a);
-        for t in a..b {
-            let p = sorted[t];
-            // 16 independent lanes over exact chunks: no bounds checks, vectorises to SIMD
-            let mut acc = [[0.0f32; 16]; 10];
-            for ((cx, cy), cz) in xs.chunks_exact(16).zip(ys.chunks_exact(16)).zip(zs.chunks_exact(16)) {
-                for l in 0..16 {
-                    let dx = cx[l] - p[0];
-                    let dy = cy[l] - p[1];
-                    let dz = cz[l] - p[2];
-                    let d2 = dx * dx + dy * dy + dz * dz;
-                    let w = if d2 < r2 { 1.0f32 } else { 0.0 };
-                    let (wx, wy, wz) = (w * dx, w * dy, w * dz);
-                    acc[0][l] += w;
-                    acc[1][l] += wx;
-                    acc[2][l] += wy;
-                    acc[3][l] += wz;
-                    acc[4][l] += wx * dx;
-                    acc[5][l] += wx * dy;
-                    acc[6][l] += wx * dz;
-                    acc[7][l] += wy * dy;
-                    acc[8][l] += wy * dz;
-                    acc[9][l] += wz * dz;
-                }
-            }
-            let sum: [f64; 10] = std::array::from_fn(|j| acc[j].iter().map(|&v| f64::from(v)).sum());
-            let n = sum[0];
-            if n < 3.0 {
-                out.push((order[t], [f32::NAN; 3], f32::NAN));
-                continue;
-            }
-            let mu = [sum[1] / n, sum[2] / n, sum[3] / n];
-            let c00 = sum[4] / n - mu[0] * mu[0];
-            let c01 = sum[5] / n - mu[0] * mu[1];
-            let c02 = sum[6] / n - mu[0] * mu[2];
-            let c11 = sum[7] / n - mu[1] * mu[1];
-            let c12 = sum[8] / n - mu[1] * mu[2];
-            let c22 = sum[9] / n - mu[2] * mu[2];
-            let cov = [[c00, c01, c02], [c01, c11, c12], [c02, c12, c22]];
-            let (nrm, curv) = normal_from_covariance(&cov, &p, viewpoint);
-            out.push((order[t], nrm, curv));
-        }
-        out
+        cand.pad();
+        (a..b)
+            .map(|t| {
+                let (n, c) = cand.normal(&sorted[t], r2, viewpoint);
+                (order[t], n, c)
+            })
+            .collect()
     };
     let res: Vec<Vec<(u32, Point, f32)>> = if parallel { cells.par_iter().map(per_cell).collect() } else { cells.iter().map(per_cell).collect() };
-    let mut normals = vec![[f32::NAN; 3]; points.len()];
-    let mut curvature = vec![f32::NAN; points.len()];
-    for (i, n, c) in res.into_iter().flatten() {
-        normals[i as usize] = n;
+    scatter_normals(points.len(), res)
+}
+
+fn scatter_normals(n: usize, res: Vec<Vec<(u32, Point, f32)>>) -> (Vec<Point>, Vec<f32>) {
+    let mut normals = vec![[f32::NAN; 3]; n];
+    let mut curvature = vec![f32::NAN; n];
+    for (i, nr, c) in res.into_iter().flatten() {
+        normals[i as usize] = nr;
         curvature[i as usize] = c;
     }
     (normals, curvature)
 }
 
+/// Lanes of the moment sums.
+const LANES: usize = 16;
+
+/// Candidate neighbours of one cell's points in structure-of-arrays form, padded to [`LANES`]
+/// with far-away points.
+struct Candidates {
+    xs: Vec<f32>,
+    ys: Vec<f32>,
+    zs: Vec<f32>,
+}
+
+impl Candidates {
+    fn with_capacity(n: usize) -> Self {
+        Self { xs: Vec::with_capacity(n), ys: Vec::with_capacity(n), zs: Vec::with_capacity(n) }
+    }
+
+    fn push(&mut self, p: &Point) {
+        self.xs.push(p[0]);
+        self.ys.push(p[1]);
+        self.zs.push(p[2]);
+    }
+
+    fn extend(&mut self, xs: &[f32], ys: &[f32], zs: &[f32]) {
+        self.xs.extend_from_slice(xs);
+        self.ys.extend_from_slice(ys);
+        self.zs.extend_from_slice(zs);
+    }
+
+    fn pad(&mut self) {
+        while self.xs.len() % LANES != 0 {
+            self.push(&[1e18; 3]);
+        }
+    }
+
+    /// Normal and curvature of `p` from the candidates closer than `sqrt(r2)` (NaN for fewer
+    /// than 3).
+    fn normal(&self, p: &Point, r2: f32, viewpoint: [f32; 3]) -> (Point, f32) {
+        // LANES independent lanes over exact chunks: no bounds checks, vectorises to SIMD
+        let mut acc = [[0.0f32; LANES]; 10];
+        for ((cx, cy), cz) in self.xs.chunks_exact(LANES).zip(self.ys.chunks_exact(LANES)).zip(self.zs.chunks_exact(LANES)) {
+            for l in 0..LANES {
+                let dx = cx[l] - p[0];
+                let dy = cy[l] - p[1];
+                let dz = cz[l] - p[2];
+                let d2 = dx * dx + dy * dy + dz * dz;
+                let w = if d2 < r2 { 1.0f32 } else { 0.0 };
+                let (wx, wy, wz) = (w * dx, w * dy, w * dz);
+                acc[0][l] += w;
+                acc[1][l] += wx;
+                acc[2][l] += wy;
+                acc[3][l] += wz;
+                acc[4][l] += wx * dx;
+                acc[5][l] += wx * dy;
+                acc[6][l] += wx * dz;
+                acc[7][l] += wy * dy;
+                acc[8][l] += wy * dz;
+                acc[9][l] += wz * dz;
+            }
+        }
+        let sum: [f64; 10] = std::array::from_fn(|j| acc[j].iter().map(|&v| f64::from(v)).sum());
+        let n = sum[0];
+        if n < 3.0 {
+            return ([f32::NAN; 3], f32::NAN);
+        }
+        let mu = [sum[1] / n, sum[2] / n, sum[3] / n];
+        let c00 = sum[4] / n - mu[0] * mu[0];
+        let c01 = sum[5] / n - mu[0] * mu[1];
+        let c02 = sum[6] / n - mu[0] * mu[2];
+        let c11 = sum[7] / n - mu[1] * mu[1];
+        let c12 = sum[8] / n - mu[1] * mu[2];
+        let c22 = sum[9] / n - mu[2] * mu[2];
+        normal_from_covariance(&[[c00, c01, c02], [c01, c11, c12], [c02, c12, c22]], p, viewpoint)
+    }
+}
+
+/// The finite points of a cloud sorted into a dense grid of cubic cells (x fastest), in
+/// structure-of-arrays form; `start[c]..start[c + 1]` are the points of cell `c`.
+struct DenseGrid {
+    xs: Vec<f32>,
+    ys: Vec<f32>,
+    zs: Vec<f32>,
+    /// Input index of each sorted point.
+    order: Vec<u32>,
+    start: Vec<u32>,
+    dims: [usize; 3],
+}
+
+impl DenseGrid {
+    /// `None` when the cloud has no finite point or needs more than [`MAX_DENSE_CELLS`].
+    fn new(points: &[Point], cell: f32) -> Option<Self> {
+        let (lo, hi) = bounds(points);
+        if !(0..3).all(|d| lo[d] <= hi[d]) {
+            return None;
+        }
+        let inv = 1.0 / cell;
+        let dims: [usize; 3] = std::array::from_fn(|d| (((hi[d] - lo[d]) * inv).floor() as usize).saturating_add(1));
+        if dims.iter().try_fold(1usize, |a, &d| a.checked_mul(d)).is_none_or(|c| c > MAX_DENSE_CELLS) {
+            return None;
+        }
+        let index = |p: &Point| -> usize {
+            let c: [usize; 3] = std::array::from_fn(|d| (((p[d] - lo[d]) * inv) as usize).min(dims[d] - 1));
+            c[0] + dims[0] * (c[1] + dims[1] * c[2])
+        };
+        let cells = dims[0] * dims[1] * dims[2];
+        let mut start = vec![0u32; cells + 1];
+        let keys: Vec<u32> = points.iter().map(|p| if crate::is_finite(p) { index(p) as u32 } else { u32::MAX }).collect();
+        for &k in &keys {
+            if k != u32::MAX {
+                start[k as usize + 1] += 1;
+            }
+        }
+        for c in 0..cells {
+            start[c + 1] += start[c];
+        }
+        let n = start[cells] as usize;
+        let mut next = start.clone();
+        let (mut xs, mut ys, mut zs, mut order) = (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0u32; n]);
+        for (i, (&k, p)) in keys.iter().zip(points).enumerate() {
+            if k != u32::MAX {
+                let at = next[k as usize] as usize;
+                next[k as usize] += 1;
+                (xs[at], ys[at], zs[at], order[at]) = (p[0], p[1], p[2], i as u32);
+            }
+        }
+        Some(Self { xs, ys, zs, order, start, dims })
+    }
+
+    /// `(cell, first, end)` of every occupied cell.
+    fn occupied(&self) -> Vec<(usize, usize, usize)> {
+        let mut out = Vec::new();
+        let mut t = 0usize;
+        while t < self.xs.len() {
+            // the cell holding sorted point t: the last start <= t
+            let cell = self.start.partition_point(|&s| s as usize <= t) - 1;
+            let end = self.start[cell + 1] as usize;
+            out.push((cell, t, end));
+            t = end;
+        }
+        out
+    }
+
+    /// Calls `f(first, end)` for each row of cells (along x) within `reach` cells (Chebyshev)
+    /// of `cell`, each row one contiguous run of sorted points.
+    fn for_each_run_near(&self, cell: usize, reach: usize, mut f: impl FnMut(usize, usize)) {
+        let [dx, dy, dz] = self.dims;
+        let (i, j, k) = (cell % dx, (cell / dx) % dy, cell / (dx * dy));
+        let (i0, i1) = (i.saturating_sub(reach), (i + reach).min(dx - 1));
+        for kk in k.saturating_sub(reach)..=(k + reach).min(dz - 1) {
+            for jj in j.saturating_sub(reach)..=(j + reach).min(dy - 1) {
+                let row = dx * (jj + dy * kk);
+                let (s, e) = (self.start[row + i0] as usize, self.start[row + i1 + 1] as usize);
+                if s < e {
+                    f(s, e);
+                }
+            }
+        }
+    }
+}
+
 /// Normal (smallest eigenvector, flipped towards `viewpoint`) and curvature of a covariance.
 #[must_use]
 pub fn normal_from_covariance(cov: &[[f64; 3]; 3], p: &Point, viewpoint: [f32; 3]) -> (Point, f32) {
-    let ev = sym_eigenvalues(cov);
-    let n = sym_eigenvector(cov, ev[0]);
-    let sum = ev[0] + ev[1] + ev[2];
-    let curv = if sum != 0.0 { (ev[0] / sum).abs() } else { 0.0 };
+    let l0 = sym_smallest_eigenvalue(cov);
+    let n = sym_eigenvector(cov, l0);
+    // the eigenvalues sum to the trace
+    let sum = cov[0][0] + cov[1][1] + cov[2][2];
+    let curv = if sum != 0.0 { (l0 / sum).abs() } else { 0.0 };
     let v = [f64::from(viewpoint[0] - p[0]), f64::from(viewpoint[1] - p[1]), f64::from(viewpoint[2] - p[2])];
     let s = if v[0] * n[0] + v[1] * n[1] + v[2] * n[2] < 0.0 { -1.0 } else { 1.0 };
     ([(s * n[0]) as f32, (s * n[1]) as f32, (s * n[2]) as f32], curv as f32)
