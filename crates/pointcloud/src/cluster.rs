@@ -101,64 +101,59 @@ fn cell_components(points: &[Point], tolerance: f64) -> Option<Vec<u32>> {
     }
     start.push(keys.len() as u32);
     let nc = cell_key.len();
-    let cap = (nc * 2).next_power_of_two().max(16);
-    let mask = cap - 1;
-    let hash = |k: u64| (k.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 24) as usize & mask;
-    let mut table = vec![u32::MAX; cap];
-    for (c, &k) in cell_key.iter().enumerate() {
-        let mut h = hash(k);
-        while table[h] != u32::MAX {
-            h = (h + 1) & mask;
-        }
-        table[h] = c as u32;
-    }
-    let lookup = |k: u64| -> Option<usize> {
-        let mut h = hash(k);
-        loop {
-            let c = table[h];
-            if c == u32::MAX {
-                return None;
-            }
-            if cell_key[c as usize] == k {
-                return Some(c as usize);
-            }
-            h = (h + 1) & mask;
-        }
-    };
-    // half of the neighbourhood (lexicographically positive offsets) that can hold a point
-    // closer than the tolerance: offsets in -2..=2 except those with three components of size 2
-    let mut offsets: Vec<[i64; 3]> = Vec::new();
+    // The half neighbourhood (lexicographically positive offsets in -2..=2, without those with
+    // three components of size 2, which cannot hold a point closer than the tolerance) as rows
+    // along x: for each (dy, dz), the dx range. Cells are sorted by key (x fastest), so the cells
+    // of one row are a contiguous run of `cell_key`, found by a cursor per row that only moves
+    // forward as the sweep goes through the cells in key order (no hashing).
+    let mut rows: Vec<(i64, i64, i64, i64)> = Vec::new(); // (dy, dz, dx_min, dx_max)
     for dz in -2i64..=2 {
         for dy in -2i64..=2 {
-            for dx in -2i64..=2 {
-                let far = [dx, dy, dz].iter().map(|d| (d.abs() - 1).max(0).pow(2)).sum::<i64>();
-                if far < 3 && (dz, dy, dx) > (0, 0, 0) {
-                    offsets.push([dx, dy, dz]);
-                }
+            let dxs: Vec<i64> = (-2i64..=2)
+                .filter(|&dx| {
+                    let far = [dx, dy, dz].iter().map(|d| (d.abs() - 1).max(0).pow(2)).sum::<i64>();
+                    far < 3 && (dz, dy, dx) > (0, 0, 0)
+                })
+                .collect();
+            if let (Some(&a), Some(&b)) = (dxs.first(), dxs.last()) {
+                rows.push((dy, dz, a, b));
             }
         }
     }
+    let mut cursor = vec![0usize; rows.len()];
     let mut parent: Vec<u32> = (0..nc as u32).collect();
+    let (d0, d1) = (dims[0] as u64, dims[1] as u64);
     for a in 0..nc {
         let k = cell_key[a];
-        let ca = [(k % dims[0] as u64) as i64, ((k / dims[0] as u64) % dims[1] as u64) as i64, (k / (dims[0] * dims[1]) as u64) as i64];
+        let ca = [(k % d0) as i64, ((k / d0) % d1) as i64, (k / (d0 * d1)) as i64];
         let (sa, ea) = (start[a] as usize, start[a + 1] as usize);
-        for o in &offsets {
-            let cb = [ca[0] + o[0], ca[1] + o[1], ca[2] + o[2]];
-            if (0..3).any(|d| cb[d] < 0 || cb[d] >= dims[d]) {
+        for (r, &(dy, dz, dx_min, dx_max)) in rows.iter().enumerate() {
+            let (y, z) = (ca[1] + dy, ca[2] + dz);
+            if y < 0 || y >= dims[1] || z < 0 || z >= dims[2] {
                 continue;
             }
-            let kb = cb[0] as u64 + cb[1] as u64 * dims[0] as u64 + cb[2] as u64 * (dims[0] * dims[1]) as u64;
-            let Some(b) = lookup(kb) else { continue };
-            let (ra, rb) = (find(&mut parent, a as u32), find(&mut parent, b as u32));
-            if ra == rb {
-                continue;
+            let (x0, x1) = ((ca[0] + dx_min).max(0), (ca[0] + dx_max).min(dims[0] - 1));
+            let row = (y as u64 + z as u64 * d1) * d0;
+            let (lo_key, hi_key) = (row + x0 as u64, row + x1 as u64);
+            let c = &mut cursor[r];
+            if *c > 0 && cell_key[*c - 1] >= lo_key {
+                *c = cell_key.partition_point(|&key| key < lo_key);
             }
-            let (sb, eb) = (start[b] as usize, start[b + 1] as usize);
-            let close = sorted[sa..ea].iter().any(|p| sorted[sb..eb].iter().any(|q| crate::grid::dist2(p, q) < r2));
-            if close {
-                let (x, y) = if ra < rb { (ra, rb) } else { (rb, ra) };
-                parent[y as usize] = x;
+            while *c < nc && cell_key[*c] < lo_key {
+                *c += 1;
+            }
+            let mut b = *c;
+            while b < nc && cell_key[b] <= hi_key {
+                let (ra, rb) = (find(&mut parent, a as u32), find(&mut parent, b as u32));
+                if ra != rb {
+                    let (sb, eb) = (start[b] as usize, start[b + 1] as usize);
+                    let close = sorted[sa..ea].iter().any(|p| sorted[sb..eb].iter().any(|q| crate::grid::dist2(p, q) < r2));
+                    if close {
+                        let (x, y) = if ra < rb { (ra, rb) } else { (rb, ra) };
+                        parent[y as usize] = x;
+                    }
+                }
+                b += 1;
             }
         }
     }
@@ -175,18 +170,19 @@ fn cell_components(points: &[Point], tolerance: f64) -> Option<Vec<u32>> {
 /// Groups points by component label: clusters in order of their first point, filtered by size,
 /// stably sorted by size (largest first).
 fn collect(n: usize, comp: &[u32], params: &ClusterParams) -> Vec<Vec<u32>> {
-    let mut slot: std::collections::HashMap<u32, usize> = std::collections::HashMap::new();
+    // labels are cell indices below n
+    let mut slot = vec![u32::MAX; n];
     let mut groups: Vec<Vec<u32>> = Vec::new();
-    for i in 0..n {
-        let c = comp[i];
+    for (i, &c) in comp.iter().enumerate().take(n) {
         if c == u32::MAX {
             continue;
         }
-        let g = *slot.entry(c).or_insert_with(|| {
+        let g = &mut slot[c as usize];
+        if *g == u32::MAX {
+            *g = groups.len() as u32;
             groups.push(Vec::new());
-            groups.len() - 1
-        });
-        groups[g].push(i as u32);
+        }
+        groups[*g as usize].push(i as u32);
     }
     let mut out: Vec<Vec<u32>> = groups.into_iter().filter(|g| g.len() >= params.min_size && g.len() <= params.max_size).collect();
     out.sort_by(|a, b| b.len().cmp(&a.len()));
