@@ -120,6 +120,19 @@ fn cell_components(points: &[Point], tolerance: f64) -> Option<Vec<u32>> {
             }
         }
     }
+    // each cell's bounding box, to settle most cell pairs without comparing their points
+    let boxes: Vec<[Point; 2]> = (0..nc)
+        .map(|c| {
+            let mut bx = [[f32::INFINITY; 3], [f32::NEG_INFINITY; 3]];
+            for p in &sorted[start[c] as usize..start[c + 1] as usize] {
+                for d in 0..3 {
+                    bx[0][d] = bx[0][d].min(p[d]);
+                    bx[1][d] = bx[1][d].max(p[d]);
+                }
+            }
+            bx
+        })
+        .collect();
     let mut cursor = vec![0usize; rows.len()];
     let mut parent: Vec<u32> = (0..nc as u32).collect();
     let (d0, d1) = (dims[0] as u64, dims[1] as u64);
@@ -147,8 +160,7 @@ fn cell_components(points: &[Point], tolerance: f64) -> Option<Vec<u32>> {
                 let (ra, rb) = (find(&mut parent, a as u32), find(&mut parent, b as u32));
                 if ra != rb {
                     let (sb, eb) = (start[b] as usize, start[b + 1] as usize);
-                    let close = sorted[sa..ea].iter().any(|p| sorted[sb..eb].iter().any(|q| crate::grid::dist2(p, q) < r2));
-                    if close {
+                    if cells_touch(&sorted[sa..ea], &sorted[sb..eb], &boxes[a], &boxes[b], r2) {
                         let (x, y) = if ra < rb { (ra, rb) } else { (rb, ra) };
                         parent[y as usize] = x;
                     }
@@ -165,6 +177,38 @@ fn cell_components(points: &[Point], tolerance: f64) -> Option<Vec<u32>> {
         }
     }
     Some(comp)
+}
+
+/// Squared distance from `p` to the box `bx` (0 inside).
+fn box_dist2(p: &Point, bx: &[Point; 2]) -> f32 {
+    let mut d2 = 0.0;
+    for d in 0..3 {
+        let e = (bx[0][d] - p[d]).max(p[d] - bx[1][d]).max(0.0);
+        d2 += e * e;
+    }
+    d2
+}
+
+/// True when some point of `a` is closer than `sqrt(r2)` to some point of `b` (FLANN's strict
+/// float32 test). The cells' boxes decide most pairs: boxes apart by more than the tolerance
+/// never touch, boxes whose farthest corners are within it always do (margins of 1e-5 leave
+/// borderline pairs to the exact test); otherwise only points of `a` near `b`'s box are compared.
+fn cells_touch(a: &[Point], b: &[Point], box_a: &[Point; 2], box_b: &[Point; 2], r2: f32) -> bool {
+    let (mut near, mut far) = (0.0f32, 0.0f32);
+    for d in 0..3 {
+        let gap = (box_b[0][d] - box_a[1][d]).max(box_a[0][d] - box_b[1][d]).max(0.0);
+        let span = (box_b[1][d] - box_a[0][d]).max(box_a[1][d] - box_b[0][d]);
+        near += gap * gap;
+        far += span * span;
+    }
+    if near > r2 * (1.0 + 1e-5) {
+        return false;
+    }
+    if far < r2 * (1.0 - 1e-5) {
+        return true;
+    }
+    let reach = r2 * (1.0 + 1e-5);
+    a.iter().filter(|p| box_dist2(p, box_b) < reach).any(|p| b.iter().any(|q| crate::grid::dist2(p, q) < r2))
 }
 
 /// Groups points by component label: clusters in order of their first point, filtered by size,
