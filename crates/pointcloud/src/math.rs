@@ -73,28 +73,35 @@ pub fn sym_eigenvalues(a: &[[f64; 3]; 3]) -> [f64; 3] {
     [ev[0] * scale, ev[1] * scale, ev[2] * scale]
 }
 
-/// Smallest eigenvalue of a symmetric positive semi-definite 3x3 matrix (the trigonometric
-/// solution of [`sym_eigenvalues`], evaluating only the smallest root: one `cos` instead of two).
+/// Smallest eigenvalue of a symmetric positive semi-definite 3x3 matrix (a covariance).
+///
+/// Newton's method on the characteristic polynomial from 0: for a PSD matrix the polynomial is
+/// increasing and concave left of its smallest root, so the iterates rise monotonically onto it,
+/// in 2-4 steps when the smallest eigenvalue is well separated (surface points). Near-equal
+/// smallest eigenvalues converge slowly; those fall back to the trigonometric solution of
+/// [`sym_eigenvalues`].
 #[must_use]
 pub fn sym_smallest_eigenvalue(a: &[[f64; 3]; 3]) -> f64 {
-    let scale = a.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
-    if scale <= f64::MIN_POSITIVE {
-        return 0.0;
+    let c2 = a[0][0] + a[1][1] + a[2][2];
+    let c1 = a[0][0] * a[1][1] - a[0][1] * a[0][1] + a[0][0] * a[2][2] - a[0][2] * a[0][2] + a[1][1] * a[2][2] - a[1][2] * a[1][2];
+    let c0 = a[0][0] * (a[1][1] * a[2][2] - a[1][2] * a[1][2]) - a[0][1] * (a[0][1] * a[2][2] - a[1][2] * a[0][2])
+        + a[0][2] * (a[0][1] * a[1][2] - a[1][1] * a[0][2]);
+    // p(λ) = λ³ - c2 λ² + c1 λ - c0
+    let tol = 1e-13 * c2.abs();
+    let mut l = 0.0f64;
+    for _ in 0..12 {
+        let p = ((l - c2) * l + c1) * l - c0;
+        let dp = (3.0 * l - 2.0 * c2) * l + c1;
+        if !(dp > 0.0) {
+            break;
+        }
+        let step = p / dp;
+        l -= step;
+        if step.abs() <= tol {
+            return l;
+        }
     }
-    let m: [[f64; 3]; 3] = std::array::from_fn(|i| std::array::from_fn(|j| a[i][j] / scale));
-    let p1 = m[0][1] * m[0][1] + m[0][2] * m[0][2] + m[1][2] * m[1][2];
-    if p1 <= 1e-300 {
-        return m[0][0].min(m[1][1]).min(m[2][2]) * scale;
-    }
-    let q = (m[0][0] + m[1][1] + m[2][2]) / 3.0;
-    let p2 = (m[0][0] - q).powi(2) + (m[1][1] - q).powi(2) + (m[2][2] - q).powi(2) + 2.0 * p1;
-    let p = (p2 / 6.0).sqrt();
-    let b: [[f64; 3]; 3] = std::array::from_fn(|i| std::array::from_fn(|j| (m[i][j] - if i == j { q } else { 0.0 }) / p));
-    let detb = b[0][0] * (b[1][1] * b[2][2] - b[1][2] * b[2][1]) - b[0][1] * (b[1][0] * b[2][2] - b[1][2] * b[2][0])
-        + b[0][2] * (b[1][0] * b[2][1] - b[1][1] * b[2][0]);
-    let phi = (detb / 2.0).clamp(-1.0, 1.0).acos() / 3.0;
-    // the roots are q + 2p cos(phi + 2πk/3); k = 1 is the smallest for phi in [0, π/3]
-    (q + 2.0 * p * (phi + 2.0 * std::f64::consts::PI / 3.0).cos()) * scale
+    sym_eigenvalues(a)[0]
 }
 
 /// Unit eigenvector of symmetric `a` for eigenvalue `lambda` (largest cross product of the rows
@@ -151,8 +158,17 @@ mod tests {
         let v = sym_eigenvector(&a, e[0]);
         assert!((v[1].abs() - 1.0).abs() < 1e-12);
         assert!((sym_smallest_eigenvalue(&a) - 1.0).abs() < 1e-12);
-        let r = [[2.0, 0.5, 0.1], [0.5, 1.0, 0.2], [0.1, 0.2, 0.3]];
-        assert!((sym_smallest_eigenvalue(&r) - sym_eigenvalues(&r)[0]).abs() < 1e-12);
+        // random covariances, flat to isotropic: Newton agrees with the trigonometric roots
+        let mut s = 42u64;
+        let mut rnd = || { s ^= s << 13; s ^= s >> 7; s ^= s << 17; (s % 20001) as f64 / 10000.0 - 1.0 };
+        for flat in [1e-4, 1e-2, 0.3, 1.0] {
+            for _ in 0..200 {
+                let pts: Vec<[f32; 3]> = (0..30).map(|_| [rnd() as f32, rnd() as f32, (flat * rnd()) as f32]).collect();
+                let (_, c, _) = mean_and_covariance(pts.iter().copied());
+                let (fast, exact) = (sym_smallest_eigenvalue(&c), sym_eigenvalues(&c)[0]);
+                assert!((fast - exact).abs() <= 1e-10 * (c[0][0] + c[1][1] + c[2][2]), "{fast} vs {exact}");
+            }
+        }
         // plane z = 0.1 x: normal ~ (-0.1, 0, 1)
         let pts: Vec<[f32; 3]> = (0..100).map(|i| { let x = (i % 10) as f32 * 0.01; let y = (i / 10) as f32 * 0.01; [x, y, 0.1 * x] }).collect();
         let (_, c, _) = mean_and_covariance(pts.iter().copied());
