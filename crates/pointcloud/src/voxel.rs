@@ -200,6 +200,8 @@ fn voxelize_by_slabs(points: &[Point], inv: f32, b: &VoxelBounds, want_map: bool
     let mut sums: Vec<[f32; 4]> = Vec::new();
     let mut point_to_voxel = if want_map { vec![u32::MAX; points.len()] } else { Vec::new() };
     let mut voxel_of_slot: Vec<u32> = Vec::new();
+    // with the map: each slab point's slot, in slab order
+    let mut slot_of_point: Vec<u32> = Vec::new();
     let mut out: Vec<Point> = Vec::new();
     for z in 0..dz {
         let slab = &sorted[slab_start[z] as usize..slab_start[z + 1] as usize];
@@ -207,6 +209,7 @@ fn voxelize_by_slabs(points: &[Point], inv: f32, b: &VoxelBounds, want_map: bool
             continue;
         }
         sums.clear();
+        slot_of_point.clear();
         let (mut first, mut last) = (u32::MAX, 0u32);
         for sp in slab {
             let g = &mut slot_of_cell[sp.cell as usize];
@@ -222,6 +225,9 @@ fn voxelize_by_slabs(points: &[Point], inv: f32, b: &VoxelBounds, want_map: bool
             s[1] += sp.p[1];
             s[2] += sp.p[2];
             s[3] += 1.0;
+            if want_map {
+                slot_of_point.push(*g);
+            }
         }
         voxel_of_slot.resize(sums.len(), 0);
         for w in (first >> 6) as usize..=(last >> 6) as usize {
@@ -236,19 +242,9 @@ fn voxelize_by_slabs(points: &[Point], inv: f32, b: &VoxelBounds, want_map: bool
             }
         }
         if want_map {
-            // slots were released above; replay the first-seen assignment to find each point's
             let at0 = slab_start[z] as usize;
-            let mut next_slot = 0u32;
-            for (k, sp) in slab.iter().enumerate() {
-                let g = &mut slot_of_cell[sp.cell as usize];
-                if *g == u32::MAX {
-                    *g = next_slot;
-                    next_slot += 1;
-                }
-                point_to_voxel[source[at0 + k] as usize] = voxel_of_slot[*g as usize];
-            }
-            for sp in slab {
-                slot_of_cell[sp.cell as usize] = u32::MAX;
+            for (k, &slot) in slot_of_point.iter().enumerate() {
+                point_to_voxel[source[at0 + k] as usize] = voxel_of_slot[slot as usize];
             }
         }
     }
