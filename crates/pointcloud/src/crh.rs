@@ -71,11 +71,13 @@ pub fn crh(points: &[Point], normals: &[Point], centroid: Option<[f64; 3]>) -> R
     let half = nbins / 2;
     let mut fr = vec![0.0f64; half + 1];
     let mut fi = vec![0.0f64; half + 1];
+    // the DFT's angles are multiples of 2π/90: one table of their cosines and sines
+    let twiddle: Vec<(f64, f64)> = (0..nbins).map(|m| (-2.0 * std::f64::consts::PI * m as f64 / nbins as f64).sin_cos()).collect();
     for kk in 0..=half {
         for (t, &v) in x.iter().enumerate() {
-            let a = -2.0 * std::f64::consts::PI * (kk * t) as f64 / nbins as f64;
-            fr[kk] += v * a.cos();
-            fi[kk] += v * a.sin();
+            let (sin, cos) = twiddle[(kk * t) % nbins];
+            fr[kk] += v * cos;
+            fi[kk] += v * sin;
         }
     }
     let dc = fr[0];
