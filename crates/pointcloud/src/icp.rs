@@ -7,6 +7,7 @@
 
 use nalgebra::{Matrix3, Matrix4, Matrix6, Vector3, Vector6};
 
+use crate::dense_grid::DenseGrid;
 use crate::kdtree::KdTree;
 use crate::normals::{Neighbourhood, estimate_normals};
 use crate::{Error, Point, Result, check_positive};
@@ -69,6 +70,9 @@ pub struct IcpTarget {
     points: Vec<Point>,
     normals: Option<Vec<Point>>,
     tree: KdTree,
+    /// Dense grid of cells about two point spacings wide, for the nearest neighbour near the
+    /// previous correspondence (most queries once ICP settles); `None` for a degenerate target.
+    near: Option<DenseGrid>,
 }
 
 impl IcpTarget {
@@ -85,7 +89,10 @@ impl IcpTarget {
             None if with_normals => Some(estimate_normals(points, points, Neighbourhood::Knn(30), [0.0; 3], false)?.0),
             None => None,
         };
-        Ok(Self { points: points.to_vec(), normals, tree: KdTree::new(points) })
+        let tree = KdTree::new(points);
+        let cell = tree.median_leaf_extent() / 2.0;
+        let near = if cell > 0.0 { DenseGrid::new(points, cell) } else { None };
+        Ok(Self { points: points.to_vec(), normals, tree, near })
     }
 
     /// Number of target points.
@@ -275,7 +282,13 @@ impl Aligner<'_> {
                 let q = apply(t, p);
                 let qf = [q.x as f32, q.y as f32, q.z as f32];
                 let hint = (*h != u32::MAX).then(|| (*h, crate::grid::dist2(&target[*h as usize], &qf)));
-                let found = self.prepared.tree.nearest_from(&qf, self.md2, hint);
+                // near the previous correspondence the grid answers exactly from a few cells;
+                // far from it (or without one) the tree searches
+                let near = match (hint, &self.prepared.near) {
+                    (Some(b), Some(g)) if b.1 < self.md2 => g.nearest_within(&qf, b, 3),
+                    _ => None,
+                };
+                let found = near.or_else(|| self.prepared.tree.nearest_from(&qf, self.md2, hint));
                 *h = found.map_or(u32::MAX, |f| f.0);
                 found.map(|(j, _)| {
                     let tp = target[j as usize];

@@ -93,6 +93,29 @@ impl KdTree {
         self.build(right, right_cell);
     }
 
+    /// Median over the leaves of their points' largest extent, metres: about four point
+    /// spacings on a surface (a leaf holds up to 16 points), 0 for an empty tree.
+    #[must_use]
+    pub fn median_leaf_extent(&self) -> f32 {
+        let mut ext: Vec<f32> = (0..self.cells.len())
+            .map(|l| {
+                let n = self.idx[l].iter().take_while(|&&i| i != u32::MAX).count();
+                [&self.xs[l], &self.ys[l], &self.zs[l]]
+                    .iter()
+                    .map(|v| {
+                        let v = &v[..n];
+                        v.iter().fold(f32::NEG_INFINITY, |a, &b| a.max(b)) - v.iter().fold(f32::INFINITY, |a, &b| a.min(b))
+                    })
+                    .fold(0.0f32, f32::max)
+            })
+            .collect();
+        if ext.is_empty() {
+            return 0.0;
+        }
+        let mid = ext.len() / 2;
+        *ext.select_nth_unstable_by(mid, f32::total_cmp).1
+    }
+
     /// Nearest point with squared distance `< max_d2`: `(index, squared distance)`.
     #[must_use]
     pub fn nearest(&self, q: &Point, max_d2: f32) -> Option<(u32, f32)> {
@@ -150,10 +173,11 @@ impl KdTree {
     #[inline(always)]
     fn scan_leaf(&self, leaf: usize, q: &Point, best: &mut (u32, f32)) {
         let (xs, ys, zs) = (&self.xs[leaf], &self.ys[leaf], &self.zs[leaf]);
-        let d: [f32; LEAF] = std::array::from_fn(|l| {
+        let mut d = [0.0f32; LEAF];
+        for l in 0..LEAF {
             let (dx, dy, dz) = (xs[l] - q[0], ys[l] - q[1], zs[l] - q[2]);
-            dx * dx + dy * dy + dz * dz
-        });
+            d[l] = dx * dx + dy * dy + dz * dz;
+        }
         // pairwise minimum (vectorises), then the lane, only when the leaf has a closer point
         let mut m = d;
         let mut w = LEAF / 2;

@@ -9,6 +9,7 @@
 pub mod cloud;
 pub mod cluster;
 pub mod crh;
+pub mod dense_grid;
 pub mod depth;
 pub mod grid;
 pub mod icp;

@@ -7,6 +7,7 @@
 
 use rayon::prelude::*;
 
+use crate::dense_grid::DenseGrid;
 use crate::grid::Grid;
 use crate::math::{mean_and_covariance, sym_eigenvector, sym_smallest_eigenvalue};
 use crate::{Error, Point, Result, check_positive};
@@ -93,9 +94,6 @@ pub fn estimate_normals(
     let res: Vec<(Point, f32)> = if parallel { points.par_iter().with_min_len(256).map(one).collect() } else { points.iter().map(one).collect() };
     Ok(res.into_iter().unzip())
 }
-
-/// Largest dense grid of [`radius_normals_self`], in cells (64 MiB of `u32` starts).
-const MAX_DENSE_CELLS: usize = 1 << 24;
 
 /// Radius normals of a cloud over itself, cell by cell: the candidates of all points of one
 /// cell (edge r/2, the 5x5x5 cells around it) are gathered once into flat arrays and every
@@ -237,90 +235,6 @@ impl Candidates {
         let c12 = sum[8] / n - mu[1] * mu[2];
         let c22 = sum[9] / n - mu[2] * mu[2];
         normal_from_covariance(&[[c00, c01, c02], [c01, c11, c12], [c02, c12, c22]], p, viewpoint)
-    }
-}
-
-/// The finite points of a cloud sorted into a dense grid of cubic cells (x fastest), in
-/// structure-of-arrays form; `start[c]..start[c + 1]` are the points of cell `c`.
-struct DenseGrid {
-    xs: Vec<f32>,
-    ys: Vec<f32>,
-    zs: Vec<f32>,
-    /// Input index of each sorted point.
-    order: Vec<u32>,
-    start: Vec<u32>,
-    dims: [usize; 3],
-}
-
-impl DenseGrid {
-    /// `None` when the cloud has no finite point or needs more than [`MAX_DENSE_CELLS`].
-    fn new(points: &[Point], cell: f32) -> Option<Self> {
-        let (lo, hi) = bounds(points);
-        if !(0..3).all(|d| lo[d] <= hi[d]) {
-            return None;
-        }
-        let inv = 1.0 / cell;
-        let dims: [usize; 3] = std::array::from_fn(|d| (((hi[d] - lo[d]) * inv).floor() as usize).saturating_add(1));
-        if dims.iter().try_fold(1usize, |a, &d| a.checked_mul(d)).is_none_or(|c| c > MAX_DENSE_CELLS) {
-            return None;
-        }
-        let index = |p: &Point| -> usize {
-            let c: [usize; 3] = std::array::from_fn(|d| (((p[d] - lo[d]) * inv) as usize).min(dims[d] - 1));
-            c[0] + dims[0] * (c[1] + dims[1] * c[2])
-        };
-        let cells = dims[0] * dims[1] * dims[2];
-        let mut start = vec![0u32; cells + 1];
-        let keys: Vec<u32> = points.iter().map(|p| if crate::is_finite(p) { index(p) as u32 } else { u32::MAX }).collect();
-        for &k in &keys {
-            if k != u32::MAX {
-                start[k as usize + 1] += 1;
-            }
-        }
-        for c in 0..cells {
-            start[c + 1] += start[c];
-        }
-        let n = start[cells] as usize;
-        let mut next = start.clone();
-        let (mut xs, mut ys, mut zs, mut order) = (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0u32; n]);
-        for (i, (&k, p)) in keys.iter().zip(points).enumerate() {
-            if k != u32::MAX {
-                let at = next[k as usize] as usize;
-                next[k as usize] += 1;
-                (xs[at], ys[at], zs[at], order[at]) = (p[0], p[1], p[2], i as u32);
-            }
-        }
-        Some(Self { xs, ys, zs, order, start, dims })
-    }
-
-    /// `(cell, first, end)` of every occupied cell.
-    fn occupied(&self) -> Vec<(usize, usize, usize)> {
-        let mut out = Vec::new();
-        let mut t = 0usize;
-        while t < self.xs.len() {
-            // the cell holding sorted point t: the last start <= t
-            let cell = self.start.partition_point(|&s| s as usize <= t) - 1;
-            let end = self.start[cell + 1] as usize;
-            out.push((cell, t, end));
-            t = end;
-        }
-        out
-    }
-
-    /// Calls `f(first, end)` for each row of cells (along x) within `reach` cells (Chebyshev)
-    /// of `cell`, each row one contiguous run of sorted points.
-    fn for_each_run_near(&self, cell: usize, reach: usize, mut f: impl FnMut(usize, usize)) {
-        let [dx, dy, dz] = self.dims;
-        let (i, j, k) = (cell % dx, (cell / dx) % dy, cell / (dx * dy));
-        let (i0, i1) = (i.saturating_sub(reach), (i + reach).min(dx - 1));
-        for kk in k.saturating_sub(reach)..=(k + reach).min(dz - 1) {
-            for jj in j.saturating_sub(reach)..=(j + reach).min(dy - 1) {
-                let row = dx * (jj + dy * kk);
-                let (s, e) = (self.start[row + i0] as usize, self.start[row + i1 + 1] as usize);
-                if s < e {
-                    f(s, e);
-                }
-            }
-        }
     }
 }
 
