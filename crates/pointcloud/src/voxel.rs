@@ -6,10 +6,11 @@
 //! `milk_cartoon_all_small_clorox.pcd` at 5 mm) where float64 `floor(x / leaf)` gives 66193.
 //! Output voxels are ordered by PCL's linear voxel index (x fastest, then y, then z).
 //!
-//! PCL sorts every point by voxel index; here a counting sort moves the points into z slabs and
-//! each slab is summed into a dense x-y grid whose bitmap of touched cells yields the voxels in
-//! order (1.8x faster than the radix sort of all points it replaces, which remains the path for
-//! clouds too wide for the grid). Both sum each voxel's points in input order: same floats.
+//! PCL sorts every point by voxel index. Here the runs of consecutive points in one z slab (long
+//! in an organised frame) are counting-sorted by slab, and each slab is summed into a dense x-y
+//! grid whose bitmap of touched cells yields the voxels in order (2.2x faster than the radix sort
+//! of all points it replaces, which remains the path for clouds too wide for the grid). Both sum
+//! each voxel's points in input order: the same floats.
 
 use crate::math::floor_i64;
 use crate::{Point, Result, check_positive};
@@ -147,51 +148,34 @@ fn runs(v: &[u32]) -> Vec<(u32, u32)> {
     out
 }
 
-/// A point moved into its z slab, with its voxel's cell in the slab's `x * y` grid.
-#[derive(Clone, Copy, Default)]
-struct SlabPoint {
-    p: Point,
-    cell: u32,
-}
-
-/// Centroids slab by slab. A stable counting sort moves the points into z slabs (a few hundred,
-/// so the scatter stays in cache); per slab the points are summed into a dense `x * y` grid of
-/// cells, a bitmap marks the touched cells, and a scan of the bitmap emits the voxels in PCL's
-/// linear order (by `k`, then `j`, then `i`) without sorting. Within a voxel the points are
-/// summed in input order, as the sorting path does, so both give the same floats.
+/// Centroids slab by slab. A stable counting sort orders the runs of consecutive points of one
+/// z slab by slab (the points stay where they are); per slab the points of its runs are summed
+/// into a dense `x * y` grid of cells, a bitmap marks the touched cells, and a scan of the bitmap
+/// emits the voxels in PCL's linear order (by `k`, then `j`, then `i`) without sorting. Within a
+/// voxel the points are summed in input order, as the sorting path does: the same floats.
 fn voxelize_by_slabs(points: &[Point], inv: f32, b: &VoxelBounds, want_map: bool) -> VoxelResult {
     let dz = b.dims[2];
     let (slabs, cells_of) = b.locate_all(points, inv);
     let runs = runs(&slabs);
-    let mut slab_start = vec![0u32; dz + 1];
-    for w in runs.windows(2) {
-        if w[0].0 != NO_SLAB {
-            slab_start[w[0].0 as usize + 1] += w[1].1 - w[0].1;
+    // a stable counting sort of the runs (not the points) by slab
+    let mut run_start = vec![0u32; dz + 1];
+    for &(z, _) in &runs[..runs.len() - 1] {
+        if z != NO_SLAB {
+            run_start[z as usize + 1] += 1;
         }
     }
     for z in 0..dz {
-        slab_start[z + 1] += slab_start[z];
+        run_start[z + 1] += run_start[z];
     }
-    let finite = slab_start[dz] as usize;
-    let mut next = slab_start.clone();
-    let mut sorted = vec![SlabPoint::default(); finite];
-    let mut source = if want_map { vec![0u32; finite] } else { Vec::new() };
-    for w in runs.windows(2) {
-        let (z, r) = (w[0].0, w[0].1 as usize..w[1].1 as usize);
-        if z == NO_SLAB {
-            continue;
-        }
-        let at = next[z as usize] as usize;
-        next[z as usize] += r.len() as u32;
-        for (dst, (p, &cell)) in sorted[at..at + r.len()].iter_mut().zip(points[r.clone()].iter().zip(&cells_of[r.clone()])) {
-            *dst = SlabPoint { p: *p, cell };
-        }
-        if want_map {
-            for (dst, i) in source[at..at + r.len()].iter_mut().zip(r) {
-                *dst = i as u32;
-            }
+    let mut next = run_start.clone();
+    let mut slab_runs = vec![0u32; run_start[dz] as usize];
+    for (r, &(z, _)) in runs[..runs.len() - 1].iter().enumerate() {
+        if z != NO_SLAB {
+            slab_runs[next[z as usize] as usize] = r as u32;
+            next[z as usize] += 1;
         }
     }
+    let run_range = |r: u32| runs[r as usize].1 as usize..runs[r as usize + 1].1 as usize;
     let cells = b.slab_cells();
     // per slab: cell -> voxel slot (first-seen order), the slots' sums, and a bitmap of the
     // touched cells whose scan gives the slots in cell order
@@ -204,29 +188,32 @@ fn voxelize_by_slabs(points: &[Point], inv: f32, b: &VoxelBounds, want_map: bool
     let mut slot_of_point: Vec<u32> = Vec::new();
     let mut out: Vec<Point> = Vec::new();
     for z in 0..dz {
-        let slab = &sorted[slab_start[z] as usize..slab_start[z + 1] as usize];
+        let slab = &slab_runs[run_start[z] as usize..run_start[z + 1] as usize];
         if slab.is_empty() {
             continue;
         }
         sums.clear();
         slot_of_point.clear();
         let (mut first, mut last) = (u32::MAX, 0u32);
-        for sp in slab {
-            let g = &mut slot_of_cell[sp.cell as usize];
-            if *g == u32::MAX {
-                *g = sums.len() as u32;
-                sums.push([0.0; 4]);
-                touched[(sp.cell >> 6) as usize] |= 1 << (sp.cell & 63);
-                first = first.min(sp.cell);
-                last = last.max(sp.cell);
-            }
-            let s = &mut sums[*g as usize];
-            s[0] += sp.p[0];
-            s[1] += sp.p[1];
-            s[2] += sp.p[2];
-            s[3] += 1.0;
-            if want_map {
-                slot_of_point.push(*g);
+        for &r in slab {
+            let rr = run_range(r);
+            for (p, &cell) in points[rr.clone()].iter().zip(&cells_of[rr]) {
+                let g = &mut slot_of_cell[cell as usize];
+                if *g == u32::MAX {
+                    *g = sums.len() as u32;
+                    sums.push([0.0; 4]);
+                    touched[(cell >> 6) as usize] |= 1 << (cell & 63);
+                    first = first.min(cell);
+                    last = last.max(cell);
+                }
+                let s = &mut sums[*g as usize];
+                s[0] += p[0];
+                s[1] += p[1];
+                s[2] += p[2];
+                s[3] += 1.0;
+                if want_map {
+                    slot_of_point.push(*g);
+                }
             }
         }
         voxel_of_slot.resize(sums.len(), 0);
@@ -242,9 +229,11 @@ fn voxelize_by_slabs(points: &[Point], inv: f32, b: &VoxelBounds, want_map: bool
             }
         }
         if want_map {
-            let at0 = slab_start[z] as usize;
-            for (k, &slot) in slot_of_point.iter().enumerate() {
-                point_to_voxel[source[at0 + k] as usize] = voxel_of_slot[slot as usize];
+            let mut slots = slot_of_point.iter();
+            for &r in slab {
+                for (i, &slot) in run_range(r).zip(&mut slots) {
+                    point_to_voxel[i] = voxel_of_slot[slot as usize];
+                }
             }
         }
     }
