@@ -185,6 +185,11 @@ def icp(
     Point-to-plane uses ``target_normals`` (or the target cloud's normals, or 30-NN normals it
     estimates). Stops when the increment is below ``transformation_epsilon`` (rad and m) or the
     inlier RMSE changes by less than ``relative_rmse`` (relative).
+
+    Correspondences are exact nearest neighbours. A source of more than 1024 points is first
+    aligned by an evenly strided subset of ~512 (until the increment is below 1e-3 rad / 0.1 mm
+    or the RMSE changes by < 1 %), then by all points under the criteria above, so the result
+    is the full-resolution fixed point; ``iterations`` counts both phases.
     """
     if method not in ("point_to_plane", "point_to_point"):
         raise InvalidParameter(f"method must be 'point_to_plane' or 'point_to_point', got {method!r}")
