@@ -222,7 +222,17 @@ impl Candidates {
                 acc[9][l] += wz * dz;
             }
         }
-        let sum: [f64; 10] = std::array::from_fn(|j| acc[j].iter().map(|&v| f64::from(v)).sum());
+        // lanes folded pairwise in float32 (vectorised), the total in f64
+        let mut w = LANES / 2;
+        while w > 0 {
+            for a in &mut acc {
+                for l in 0..w {
+                    a[l] += a[l + w];
+                }
+            }
+            w /= 2;
+        }
+        let sum: [f64; 10] = std::array::from_fn(|j| f64::from(acc[j][0]));
         let n = sum[0];
         if n < 3.0 {
             return ([f32::NAN; 3], f32::NAN);
