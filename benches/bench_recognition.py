@@ -6,11 +6,17 @@
    the projected bounding box) against Open3D's ``RaycastingScene`` on the same rays.
 2. **database build**: seconds per view of ``build_database`` (scan + voxel + normals + VFH +
    CRH), the four standard objects.
-3. **recognition + pose per frame** of 4 objects on a table (noisy synthetic Kinect frames):
-   manualbot's ``recognize`` (segmentation, VFH kNN, CRH rolls, ICP, verification) against the
-   Open3D recipe for the same job — per cluster and per object model FPFH + RANSAC feature
-   matching, then point-to-plane ICP, best fitness wins — on the same clusters. Top-1 accuracy
-   and median pose error of both are shown. (Thesis: matching 5 ms + pose 981 ms per frame.)
+3. **matching + pose per frame** of 4 objects on a table (noisy synthetic Kinect frames),
+   on the already segmented clusters: manualbot's ``recognize_frame`` (VFH kNN, CRH rolls,
+   ranking, ICP, verification; one Rust call, clusters in parallel) against the Open3D recipe
+   for the same job — per cluster and per object model FPFH + RANSAC feature matching, then
+   point-to-plane ICP, best fitness wins — on the same clusters. Top-1 accuracy and median pose
+   error of both are shown. (Thesis: matching 5 ms + pose 981 ms per frame; target <= 10 ms.)
+4. **whole frame**: manualbot's ``recognize`` (``segment_frame`` + the above) against Open3D's
+   voxel grid + RANSAC plane + DBSCAN clustering of the same frame plus its recognition above.
+5. **histogram kNN**: exact chi-squared / L1 / L2 / Hellinger kNN of a cluster's VFH in the
+   database (kd-tree over the histograms, ``ObjectDatabase.knn``) against a brute-force scan in
+   Rust and in numpy, at the database's size and at ``--big`` views (held-out views as queries).
 
 Open3D comes with the ``bench`` extra. Prints a table; the last line is one JSON object with
 medians (ms) and ratios.
@@ -29,10 +35,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
+from manualbot import _core  # noqa: E402
 from manualbot.perception import meshes as M  # noqa: E402
-from manualbot.perception import segment_objects  # noqa: E402
+from manualbot.perception import segment_frame  # noqa: E402
 from manualbot.perception.database import build_database  # noqa: E402
-from manualbot.perception.recognition import recognize  # noqa: E402
+from manualbot.perception.recognition import recognize, recognize_frame  # noqa: E402
 
 try:
     import open3d as o3d
@@ -130,14 +137,49 @@ def score(results, truth, pose_error) -> tuple[int, list]:
     return correct, errs
 
 
+def knn_rows(db, big: int, reps: int, res: dict) -> list[tuple[str, str, str]]:
+    """Exact VFH kNN: kd-tree index vs brute force (Rust, numpy), at the database's size and at
+    ``big`` views (the four objects scanned from ``big / 4`` viewpoints each, noise on)."""
+    rows = []
+    queries = build_database(M.standard_objects(), views=8, min_elevation=0.0, seed=99).vfh  # held out
+
+    def numpy_chi2(h: np.ndarray, q: np.ndarray) -> np.ndarray:
+        a, b = q[None].astype(np.float64), h.astype(np.float64)
+        s = a + b
+        return np.where(s > 0, (a - b) ** 2 / np.where(s > 0, s, 1.0), 0.0).sum(axis=1)
+
+    big_db = build_database(M.standard_objects(), views=big // 4, min_elevation=0.0, seed=5)
+    for name, d in (("db", db), ("big", big_db)):
+        for metric in ("chi_squared", "l1", "l2", "hellinger"):
+            index = d.histogram_index(metric)
+            h = np.ascontiguousarray(d.vfh, np.float32)
+            for q in queries[:3]:
+                a = index.knn(q, 5)
+                b = _core._hist_knn_brute(h, q, 5, metric)
+                assert np.array_equal(a[0], b[0]) and np.allclose(a[1], b[1], rtol=0, atol=0), metric
+            t_idx, _ = timeit(lambda: [index.knn(q, 5) for q in queries], reps)
+            t_bf, _ = timeit(lambda: [_core._hist_knn_brute(h, q, 5, metric) for q in queries], reps)
+            n = len(queries)
+            res[f"knn_{name}_{metric}_index_us"] = t_idx / n * 1e6
+            res[f"knn_{name}_{metric}_brute_us"] = t_bf / n * 1e6
+            note = f"brute force in Rust {t_bf / n * 1e6:.0f} us (x{t_bf / t_idx:.1f})"
+            if metric == "chi_squared":
+                t_np, _ = timeit(lambda: [np.argsort(numpy_chi2(h, q))[:5] for q in queries], reps)
+                res[f"knn_{name}_chi_squared_numpy_us"] = t_np / n * 1e6
+                note += f", numpy {t_np / n * 1e6:.0f} us"
+            rows.append((f"kNN k=5 {metric}, {len(d)} views (kd-tree)", f"{t_idx / n * 1e6:.1f} us", note))
+    return rows
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--views", type=int, default=80, help="views per object in the database (default 80)")
     ap.add_argument("--frames", type=int, default=10, help="frames of 4 objects (default 10)")
+    ap.add_argument("--big", type=int, default=20000, help="views of the large kNN database (default 20000)")
     args = ap.parse_args()
     if args.quick:
-        args.views, args.frames = 20, 3
+        args.views, args.frames, args.big = 20, 3, 2000
     from test_recognition import _pose_error
 
     reps = 3 if args.quick else 10
@@ -177,37 +219,66 @@ def main() -> int:
     res["db_build_per_view_ms"] = t_db / len(db) * 1e3
     rows.append((f"database build ({len(db)} views)", f"{t_db:.2f} s", f"{t_db / len(db) * 1e3:.2f} ms/view"))
 
-    ours, theirs, n_obj, c_ours, c_o3d, e_ours, e_o3d = [], [], 0, 0, 0, [], []
+    ours, whole, theirs, theirs_seg, n_obj, c_ours, c_o3d, e_ours, e_o3d = [], [], [], [], 0, 0, 0, [], []
+    icp_runs, hyps = [], []
+    db.recognizer()  # models prepared once (as a long-running process does)
     for pts, truth in frames(args.frames):
         t = time.perf_counter()
-        dets = recognize(pts, db)
+        frame = segment_frame(pts, voxel_size=db.settings.voxel_size, normal_radius=db.settings.normal_radius)
+        t_seg = time.perf_counter() - t
+        t = time.perf_counter()
+        dets = recognize_frame(frame, db)
         ours.append(time.perf_counter() - t)
+        t = time.perf_counter()
+        dets_whole = recognize(pts, db)
+        whole.append(time.perf_counter() - t)
+        assert [d.label for d in dets_whole] == [d.label for d in dets]
+        icp_runs += [d.icp_runs for d in dets]
+        hyps += [d.hypotheses for d in dets]
         n_obj += len(truth)
         c, e = score([(d.label, d.pose, d.points) for d in dets], truth, _pose_error)
         c_ours, e_ours = c_ours + c, e_ours + e
         if o3d is not None:
-            clusters = segment_objects(pts)
             t = time.perf_counter()
-            r = o3d_recognize(clusters, db.models)
+            pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts[np.isfinite(pts).all(axis=1)].astype(np.float64)))
+            pc = pc.voxel_down_sample(0.005)
+            _, inl = pc.segment_plane(0.01, 3, 1000)
+            rest = pc.select_by_index(inl, invert=True)
+            rest.cluster_dbscan(eps=0.02, min_points=5)
+            theirs_seg.append(time.perf_counter() - t)
+            t = time.perf_counter()
+            r = o3d_recognize(frame.clusters, db.models)
             theirs.append(time.perf_counter() - t)
             c, e = score(r, truth, _pose_error)
             c_o3d, e_o3d = c_o3d + c, e_o3d + e
+        del t_seg
     med = statistics.median(ours)
-    res["recognize_frame_ms"] = med * 1e3
+    med_whole = statistics.median(whole)
+    res["match_pose_frame_ms"] = med * 1e3
+    res["recognize_frame_ms"] = med_whole * 1e3
     res["top1_manualbot"] = c_ours / n_obj
     me = np.median(np.array(e_ours), axis=0) if e_ours else (np.nan, np.nan)
     res["median_error_mm_manualbot"], res["median_error_deg_manualbot"] = float(me[0] * 1e3), float(me[1])
-    rows.append((f"recognize + pose, frame of 4 ({args.frames} frames)", f"{med * 1e3:.1f} ms",
-                 f"top-1 {c_ours / n_obj:.2f}, {me[0] * 1e3:.2f} mm / {me[1]:.2f} deg"))
+    res["icp_runs_per_cluster"] = float(np.mean(icp_runs))
+    rows.append((f"matching + pose, frame of 4, segmented ({args.frames} frames)", f"{med * 1e3:.2f} ms",
+                 f"top-1 {c_ours / n_obj:.2f}, {me[0] * 1e3:.2f} mm / {me[1]:.2f} deg; "
+                 f"{np.mean(hyps):.0f} hypotheses, {np.mean(icp_runs):.1f} ICP runs per cluster"))
     if theirs:
         m2 = statistics.median(theirs)
         me2 = np.median(np.array(e_o3d), axis=0) if e_o3d else (np.nan, np.nan)
-        res["open3d_recognize_frame_ms"] = m2 * 1e3
-        res["recognize_ratio_open3d_over_manualbot"] = m2 / med
+        res["open3d_match_pose_frame_ms"] = m2 * 1e3
+        res["match_pose_ratio_open3d_over_manualbot"] = m2 / med
         res["top1_open3d"] = c_o3d / n_obj
         res["median_error_mm_open3d"], res["median_error_deg_open3d"] = float(me2[0] * 1e3), float(me2[1])
         rows.append(("  Open3D FPFH+RANSAC+ICP per model (same clusters)", f"{m2 * 1e3:.1f} ms",
                      f"top-1 {c_o3d / n_obj:.2f}, {me2[0] * 1e3:.2f} mm / {me2[1]:.2f} deg"))
+    rows.append(("whole frame: segment_frame + matching + pose", f"{med_whole * 1e3:.2f} ms", ""))
+    if theirs:
+        m3 = statistics.median([a + b for a, b in zip(theirs, theirs_seg, strict=True)])
+        res["open3d_recognize_frame_ms"] = m3 * 1e3
+        res["recognize_ratio_open3d_over_manualbot"] = m3 / med_whole
+        rows.append(("  Open3D voxel + plane + DBSCAN, then the above", f"{m3 * 1e3:.1f} ms", ""))
+    rows += knn_rows(db, args.big, reps, res)
     w = max(len(r[0]) for r in rows)
     print(f"{'stage':<{w}}  {'median':>10}  notes")
     for a, b, c in rows:

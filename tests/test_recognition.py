@@ -14,7 +14,7 @@ from manualbot.cli import main
 from manualbot.errors import FileFormatError, InvalidInput, InvalidParameter, LibraryFormatError
 from manualbot.perception import read_pcd, write_pcd
 from manualbot.perception import meshes as M
-from manualbot.perception.database import DescriptorSettings, ObjectDatabase, build_database
+from manualbot.perception.database import DescriptorSettings, ObjectDatabase, build_database, describe_view
 from manualbot.perception.recognition import UNKNOWN, crh_rolls, recognize, recognize_cluster
 
 DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "pointclouds"
@@ -172,6 +172,47 @@ def test_database_knn_and_round_trip(db: ObjectDatabase, tmp_path: Path) -> None
     (tmp_path / "junk.db").write_bytes(b"not a database")
     with pytest.raises(LibraryFormatError):
         ObjectDatabase.load(tmp_path / "junk.db")
+
+
+def _brute_distances(h: np.ndarray, q: np.ndarray, metric: str) -> np.ndarray:
+    """The four metrics written out in numpy, from ``q`` to every histogram."""
+    a, b = q[None].astype(np.float64), h.astype(np.float64)
+    if metric == "chi_squared":
+        s = a + b
+        d = np.where(s > 0, (a - b) ** 2 / np.where(s > 0, s, 1.0), 0.0).sum(axis=1)
+    elif metric == "l1":
+        d = np.abs(a - b).sum(axis=1)
+    elif metric == "l2":
+        d = np.sqrt(((a - b) ** 2).sum(axis=1))
+    else:
+        an, bn = a / max(a.sum(), 1e-30), b / np.maximum(b.sum(axis=1, keepdims=True), 1e-30)
+        d = np.sqrt(np.maximum(0.0, 1.0 - np.sqrt(an * bn).sum(axis=1)))
+    return d
+
+
+def test_histogram_kdtree_equals_brute_force(db: ObjectDatabase) -> None:
+    """The kd-tree over VFHs answers every metric exactly as a scan of all views would, on the
+    database and on a larger one (views perturbed), for held-out queries."""
+    rng = np.random.default_rng(4)
+    big = ObjectDatabase()
+    big.vfh = np.vstack([db.vfh * rng.uniform(0.8, 1.2, db.vfh.shape).astype(np.float32) for _ in range(15)])
+    big.labels = ["x"] * len(big.vfh)
+    queries = [db.vfh[3], db.vfh[77] * 1.1, np.abs(db.vfh[5] + rng.normal(0, 2, 308)).astype(np.float32),
+               db.vfh[9] * 0, describe_view(M.virtual_scan(M.can(), views=3, seed=5)[1].points, db.settings)["vfh"]]
+    for d in (db, big):
+        for metric in ("chi_squared", "l1", "l2", "hellinger"):
+            for q in queries:
+                for k in (1, 7, len(d) + 3):
+                    idx, dist = d.knn(q, k=k, metric=metric)
+                    full = _brute_distances(d.vfh, np.asarray(q, np.float32), metric)
+                    want = np.sort(full)[:k]
+                    assert len(idx) == min(k, len(d)) and len(set(idx.tolist())) == len(idx)
+                    # the k smallest distances, each the true distance of the view returned
+                    # (sqrt near 0 amplifies rounding to ~1e-8 for Hellinger)
+                    assert np.allclose(dist, want, rtol=1e-9, atol=1e-7), metric
+                    assert np.allclose(full[idx], dist, rtol=1e-9, atol=1e-7), metric
+    with pytest.raises(InvalidInput, match="bins"):
+        db.knn(np.zeros(10))
 
 
 def test_database_bad_views() -> None:

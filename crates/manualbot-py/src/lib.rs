@@ -9,6 +9,7 @@ mod dmp;
 mod errors;
 mod ik;
 mod pointcloud;
+mod recognize;
 mod scan;
 
 /// The extension module; each file registers its own classes and functions.
@@ -18,6 +19,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     dmp::register(m)?;
     pointcloud::register(m)?;
     scan::register(m)?;
+    recognize::register(m)?;
     ik::register(m)?;
     Ok(())
 }

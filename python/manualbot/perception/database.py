@@ -20,6 +20,7 @@ from typing import Literal
 
 import numpy as np
 
+from manualbot import _core
 from manualbot.errors import InvalidInput, InvalidParameter, LibraryFormatError
 
 from .features import IcpTarget, estimate_normals, voxel_down_sample
@@ -81,22 +82,7 @@ def describe_view(points: np.ndarray, settings: DescriptorSettings, normals: np.
     }
 
 
-def _distances(query: np.ndarray, hist: np.ndarray, metric: Metric) -> np.ndarray:
-    q = query[None, :].astype(np.float64)
-    h = hist.astype(np.float64)
-    if metric == "chi_squared":
-        s = q + h
-        d = np.where(s > 0, (q - h) ** 2 / np.where(s > 0, s, 1.0), 0.0)
-        return d.sum(axis=1)
-    if metric == "l1":
-        return np.abs(q - h).sum(axis=1)
-    if metric == "l2":
-        return np.sqrt(((q - h) ** 2).sum(axis=1))
-    if metric == "hellinger":
-        qn = q / max(q.sum(), 1e-30)
-        hn = h / np.maximum(h.sum(axis=1, keepdims=True), 1e-30)
-        return np.sqrt(np.maximum(0.0, 1.0 - np.sqrt(qn * hn).sum(axis=1)))
-    raise InvalidParameter(f"metric must be chi_squared, l1, l2 or hellinger, got {metric!r}")
+_METRICS = ("chi_squared", "l1", "l2", "hellinger")
 
 
 class ObjectDatabase:
@@ -118,6 +104,9 @@ class ObjectDatabase:
         self._model_parts: dict[str, list[np.ndarray]] = {}
         # label -> (the model's point array it was built from, its prepared ICP target)
         self._icp_targets: dict[str, tuple[np.ndarray, IcpTarget]] = {}
+        # prepared Rust structures, each with the arrays it was built from (rebuilt when replaced)
+        self._recognizer: tuple[tuple, object] | None = None
+        self._indexes: dict[str, tuple[np.ndarray, object]] = {}
 
     def __len__(self) -> int:
         return len(self.labels)
@@ -131,6 +120,30 @@ class ObjectDatabase:
             cached = (points, IcpTarget(points, normals))
             self._icp_targets[label] = cached
         return cached[1]
+
+    def _state(self) -> tuple:
+        """The arrays the prepared structures depend on (every change replaces one of them)."""
+        return (self.vfh, self.crh, self.centroids, self.view_poses, *(a for m in self.models.values() for a in m))
+
+    def recognizer(self) -> _core.Recognizer:
+        """The views and object models prepared for :func:`~manualbot.perception.recognition.recognize`
+        in Rust (each model's kd-tree, normals and distance field built once, rebuilt only when
+        the database changes)."""
+        state = self._state()
+        if self._recognizer is not None and len(self._recognizer[0]) == len(state) and all(a is b for a, b in zip(self._recognizer[0], state, strict=True)):
+            return self._recognizer[1]  # type: ignore[return-value]
+        if len(self) == 0:
+            raise InvalidInput("the object database is empty")
+        names = list(self.models)
+        missing = sorted(set(self.labels) - set(names))
+        if missing:
+            raise InvalidInput(f"views of {missing} but no surface model for them")
+        objects = np.array([names.index(lab) for lab in self.labels], np.int64)
+        models = [(np.ascontiguousarray(p, np.float32), np.ascontiguousarray(n, np.float32)) for p, n in self.models.values()]
+        rec = _core.Recognizer(objects, np.ascontiguousarray(self.vfh, np.float32), np.ascontiguousarray(self.crh, np.float32),
+                               np.ascontiguousarray(self.centroids, np.float64), np.ascontiguousarray(self.view_poses, np.float64), models)
+        self._recognizer = (state, rec)
+        return rec
 
     def __repr__(self) -> str:
         return f"ObjectDatabase({len(self)} views of {sorted(set(self.labels))})"
@@ -213,17 +226,31 @@ class ObjectDatabase:
                 self.models[k] = model
 
     def knn(self, vfh: np.ndarray, k: int = 5, metric: Metric = "chi_squared") -> tuple[np.ndarray, np.ndarray]:
-        """The ``k`` views nearest to a VFH: ``(indices, distances)``, nearest first (exact)."""
+        """The ``k`` views nearest to a VFH: ``(indices, distances)``, nearest first, ties by
+        index (exact).
+
+        ``metric``: ``chi_squared`` ``Σ (a-b)²/(a+b)``, ``l1``, ``l2``, or ``hellinger``
+        ``sqrt(1 - Σ sqrt(â b̂))`` of the sum-normalised histograms. Searched in a kd-tree over
+        the histograms (built once per metric, in Rust) whose per-bin node boxes give an exact
+        lower bound of each metric, so the answer equals a scan of every view.
+        """
+        if metric not in _METRICS:
+            raise InvalidParameter(f"metric must be chi_squared, l1, l2 or hellinger, got {metric!r}")
         if len(self) == 0:
             raise InvalidInput("the database is empty")
-        q = np.asarray(vfh, dtype=np.float32).reshape(-1)
+        q = np.ascontiguousarray(np.asarray(vfh, dtype=np.float32).reshape(-1))
         if q.shape != (self.vfh.shape[1],):
             raise InvalidInput(f"vfh must have {self.vfh.shape[1]} bins, got {q.shape}")
-        d = _distances(q, self.vfh, metric)
-        k = min(int(k), len(d))
-        idx = np.argpartition(d, k - 1)[:k] if k < len(d) else np.arange(len(d))
-        idx = idx[np.argsort(d[idx], kind="stable")]
-        return idx, d[idx]
+        return self.histogram_index(metric).knn(q, int(k))
+
+    def histogram_index(self, metric: Metric = "chi_squared") -> _core.HistogramIndex:
+        """The kd-tree over the views' VFHs for ``metric`` (built on first use, rebuilt when
+        views are added)."""
+        cached = self._indexes.get(metric)
+        if cached is None or cached[0] is not self.vfh:
+            cached = (self.vfh, _core.HistogramIndex(np.ascontiguousarray(self.vfh, np.float32), metric))
+            self._indexes[metric] = cached
+        return cached[1]  # type: ignore[return-value]
 
     # -- files -----------------------------------------------------------------------------
     def save(self, path: str | PathLike[str]) -> None:

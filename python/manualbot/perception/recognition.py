@@ -8,13 +8,19 @@ For each cluster of :func:`~manualbot.perception.segment_objects`:
 2. **hypotheses**: per candidate view, the rolls about the view ray at the peaks of the CRH
    cross-correlation; the view is turned onto the cluster's ray, rolled, and its centroid moved
    onto the cluster's centroid, giving ``T_camera_object``;
-3. **refine**: point-to-plane :func:`~manualbot.perception.icp` of the cluster onto the
-   object's surface model (coarse, then fine);
-4. **verify**: the score is the fraction of cluster points within ``inlier_distance`` of the
+3. **rank**: every hypothesis is scored cheaply on a subsample of the cluster (truncated
+   quadratic kernel of the distance to the object's surface, looked up in a distance field
+   built once per model);
+4. **refine**: point-to-plane ICP of the cluster onto the object's surface model (coarse on a
+   subsample, then fine on a larger one) — the best-ranked hypothesis first, the best-ranked of
+   every object only when that one is not accepted;
+5. **verify**: the score is the fraction of cluster points within ``inlier_distance`` of the
    model after ICP times the fraction of the model's visible points the cluster explains
    (:func:`model_coverage`); the best hypothesis wins, and below ``min_score`` the label is
    ``"unknown"``.
 
+Steps 1-5 run in Rust (``pointcloud::recognize``), one call per frame with the clusters in
+parallel and the GIL released; :meth:`ObjectDatabase.recognizer` prepares the models once.
 Poses are ``T_camera_object`` (4x4, metres); with ``T_robot_camera`` also ``T_robot_object``.
 """
 
@@ -24,13 +30,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from manualbot.errors import InvalidInput
+from manualbot.errors import InvalidInput, InvalidParameter
 
 from .cloud import PointCloud
 from .database import ObjectDatabase, describe_view
-from .features import estimate_normals, icp, segment_frame
+from .features import Frame, estimate_normals, segment_frame
 
-__all__ = ["Detection", "recognize", "recognize_cluster", "crh_rolls", "model_coverage", "plot_matches", "UNKNOWN"]
+__all__ = ["Detection", "recognize", "recognize_frame", "recognize_cluster", "crh_rolls", "model_coverage", "plot_matches",
+           "UNKNOWN"]
 
 #: The label of a cluster that matches no object well enough.
 UNKNOWN = "unknown"
@@ -52,6 +59,10 @@ class Detection:
         distance: its VFH distance.
         pose_robot: ``T_robot_object`` when ``T_robot_camera`` was given.
         points: ``(M, 3)`` the cluster's points (camera frame), for plots.
+        indices: the cluster's input-point indices (pixels ``v * width + u`` of an organised
+            frame) when it came from :func:`recognize`.
+        fitness, coverage: the two factors of ``score``.
+        hypotheses, icp_runs: pose hypotheses ranked and ICP runs made for this cluster.
     """
 
     label: str
@@ -64,6 +75,11 @@ class Detection:
     distance: float = float("nan")
     pose_robot: np.ndarray | None = None
     points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.float32), repr=False)
+    indices: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64), repr=False)
+    fitness: float = float("nan")
+    coverage: float = float("nan")
+    hypotheses: int = 0
+    icp_runs: int = 0
 
     @property
     def position(self) -> np.ndarray:
@@ -157,16 +173,43 @@ def model_coverage(
     return float(np.isfinite(nrm[:, 0]).mean())
 
 
+def _detection(r: dict | None, db: ObjectDatabase, pts: np.ndarray, cluster: int, min_score: float,
+               T_robot_camera: np.ndarray | None, indices: np.ndarray | None = None) -> Detection:
+    if r is None:
+        return Detection(UNKNOWN, np.full((4, 4), np.nan), 0.0, cluster, points=pts,
+                         indices=np.zeros(0, np.int64) if indices is None else indices)
+    lab = list(db.models)[r["object"]]
+    pose = np.asarray(r["pose"], dtype=np.float64)
+    score = float(r["score"])
+    pose_robot = None if T_robot_camera is None else np.asarray(T_robot_camera, dtype=np.float64).reshape(4, 4) @ pose
+    return Detection(lab if score >= min_score else UNKNOWN, pose, score, cluster, float(r["rmse"]), lab, int(r["view"]),
+                     float(r["distance"]), pose_robot, pts, np.zeros(0, np.int64) if indices is None else indices,
+                     float(r["fitness"]), float(r["coverage"]), int(r["hypotheses"]), int(r["icp_runs"]))
+
+
+def _search_params(k: int, rolls: int, refine: int, per_label: int, min_view_angle: float, accept: float,
+                   inlier_distance: float, search: dict) -> dict:
+    unknown = set(search) - {"rank_points", "coarse_points", "fine_points", "per_object", "coarse_iterations", "fine_iterations", "fine_tolerance",
+                             "coverage_radius", "focal", "bin_pixels", "depth_tolerance", "parallel"}
+    if unknown:
+        raise InvalidParameter(f"unknown recognition parameters {sorted(unknown)}")
+    for name, v in (("k", k), ("rolls", rolls), ("refine", refine), ("per_label", per_label)):
+        if int(v) < 0:
+            raise InvalidParameter(f"{name} must be >= 0, got {v}")
+    return {"k": int(k), "rolls": int(rolls), "refine": int(refine), "per_label": int(per_label),
+            "min_view_angle": float(min_view_angle), "accept": float(accept), "inlier_distance": float(inlier_distance), **search}
+
+
 def recognize_cluster(
     points: np.ndarray,
     normals: np.ndarray | None,
     db: ObjectDatabase,
     k: int = 5,
     rolls: int = 4,
-    refine: int = 4,
+    refine: int = 3,
     per_label: int = 3,
     min_view_angle: float = np.radians(20.0),
-    accept: float = 0.97,
+    accept: float = 0.9,
     inlier_distance: float = 0.008,
     min_score: float = 0.9,
     vfh: np.ndarray | None = None,
@@ -175,18 +218,27 @@ def recognize_cluster(
     cluster: int = -1,
     plane: np.ndarray | None = None,
     plane_distance: float = 0.0,
+    **search: object,
 ) -> Detection:
     """Recognises one cluster (``points`` ``(N, 3)`` in the camera frame, sensor at the origin).
 
     Without ``normals`` the cluster is voxelized and its normals estimated as for the database.
-    Every hypothesis gets a coarse ICP (3 × ``inlier_distance``); the ``refine`` best by
-    coarse fitness and RMSE get the fine ICP and the verification. The VFH-nearest view is
-    tried first and accepted alone when its score reaches ``accept`` (1.0: always try all).
+    Runs in Rust (``pointcloud::recognize``, GIL released): every hypothesis (``rolls`` CRH rolls
+    of each candidate view) is ranked on a subsample of the cluster against the object's
+    distance field; the best-ranked one gets a coarse ICP (``coarse_points``, 3 ×
+    ``inlier_distance``), the fine ICP (``fine_points``) and the verification, and is accepted alone when its score reaches
+    ``accept`` (1.0: always go on). Otherwise the best-ranked hypotheses of every object
+    (``per_object`` each) get a coarse ICP and the ``refine`` best the fine ICP and verification.
     ``plane`` / ``plane_distance``: the support plane removed by the segmentation and its inlier
-    distance, so that the model's base is not expected in the cluster. A cluster too small for normals gives an ``"unknown"`` detection with score 0.
+    distance, so that the model's base is not expected in the cluster. Further keywords
+    (``rank_points``, ``coarse_points``, ``fine_points``, ``per_object``, ``coarse_iterations``,
+    ``fine_iterations``, ``fine_tolerance``, ``coverage_radius``, ``focal``, ``bin_pixels``, ``depth_tolerance``,
+    ``parallel``) tune the search. A cluster too small for normals gives an ``"unknown"``
+    detection with score 0.
     """
     if len(db) == 0:
         raise InvalidInput("the object database is empty")
+    params = _search_params(k, rolls, refine, per_label, min_view_angle, accept, inlier_distance, search)
     pts = np.asarray(points, dtype=np.float32).reshape(-1, 3)
     try:
         if vfh is None or crh is None or normals is None:
@@ -199,62 +251,13 @@ def recognize_cluster(
                 raise InvalidInput("cluster too small")
     except InvalidInput:
         return Detection(UNKNOWN, np.full((4, 4), np.nan), 0.0, cluster, points=pts)
-    cs = pts.mean(axis=0).astype(np.float64)
-    order, dist = db.knn(vfh, len(db))
-    # candidates in VFH order, skipping views within `min_view_angle` of a chosen view of the
-    # same object (a dense database would otherwise offer k copies of one viewpoint)
-    axes = db.view_poses[order, :3, 2]
-    labels = np.asarray(db.labels)[order]
-    cos_min = np.cos(min_view_angle)
-    cand: dict[int, float] = {}
-    chosen: dict[str, list[int]] = {}
-    per: dict[str, int] = {}
-    total = 0
-    for pos in range(len(order)):
-        lab = str(labels[pos])
-        if total >= k and per.get(lab, 0) >= per_label:
-            if all(per.get(x, 0) >= per_label for x in db.objects):
-                break
-            continue
-        if any(axes[pos] @ axes[q] > cos_min for q in chosen.get(lab, [])):
-            continue
-        chosen.setdefault(lab, []).append(pos)
-        per[lab] = per.get(lab, 0) + 1
-        total += 1
-        cand[int(order[pos])] = float(dist[pos])
-    Rs = _ray_to_z(cs)
-    items = list(cand.items())
-    best: tuple[float, float, np.ndarray, int, float] | None = None
-    # the VFH-nearest view first; the other candidates only if it is not accepted
-    for group in (items[:1], items[1:]):
-        coarse = []
-        for j, dj in group:
-            model = db.icp_target(db.labels[j])
-            Ri = _ray_to_z(db.centroids[j])
-            Tvo = _inv(db.view_poses[j])  # T_view_object
-            for theta in crh_rolls(crh, db.crh[j], rolls):
-                T_sv = np.eye(4)
-                T_sv[:3, :3] = Rs.T @ _rz(theta) @ Ri
-                T_sv[:3, 3] = cs - T_sv[:3, :3] @ db.centroids[j]
-                init = _inv(T_sv @ Tvo)  # T_object_camera
-                r1 = icp(pts, model, 3 * inlier_distance, init=init, max_iterations=20)
-                coarse.append((-r1.fitness, r1.inlier_rmse, j, dj, r1.transform))
-        coarse.sort(key=lambda c: (round(c[0], 2), c[1]))
-        for _, _, j, dj, T0 in coarse[:refine]:
-            model_pts = db.models[db.labels[j]][0]
-            r2 = icp(pts, db.icp_target(db.labels[j]), inlier_distance, init=T0, max_iterations=30)
-            pose = _inv(r2.transform)
-            sc = r2.fitness * model_coverage(model_pts, pose, pts, plane=plane, plane_distance=plane_distance)
-            if best is None or (sc, -r2.inlier_rmse) > (best[0], -best[1]):
-                best = (sc, r2.inlier_rmse, pose, j, dj)
-        if best is not None and best[0] >= accept:
-            break
-    assert best is not None
-    score, rmse, pose, j, dj = best
-    lab = db.labels[j]
-    pose_robot = None if T_robot_camera is None else np.asarray(T_robot_camera, dtype=np.float64).reshape(4, 4) @ pose
-    return Detection(lab if score >= min_score else UNKNOWN, pose, float(score), cluster, float(rmse), lab, j, dj,
-                     pose_robot, pts)
+    pl = None if plane is None or not np.isfinite(plane).all() else [float(v) for v in np.asarray(plane).reshape(4)]
+    (r,) = db.recognizer().recognize([(np.ascontiguousarray(pts), _f32(vfh), _f32(crh))], pl, float(plane_distance), **params)
+    return _detection(r, db, pts, cluster, min_score, T_robot_camera)
+
+
+def _f32(a: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(np.asarray(a, dtype=np.float32).reshape(-1))
 
 
 def recognize(
@@ -263,23 +266,55 @@ def recognize(
     k: int = 5,
     T_robot_camera: np.ndarray | None = None,
     min_score: float = 0.9,
+    search: dict | None = None,
     **segment_kwargs: object,
 ) -> list[Detection]:
     """Segments a frame (camera frame, sensor at the origin) and recognises every cluster.
 
     Clusters come from :func:`~manualbot.perception.segment_frame` with the database's voxel size and normal
-    radius (other keywords are passed on). Returns one :class:`Detection` per cluster, in
-    cluster order (largest first).
+    radius (other keywords are passed on); all clusters are then recognised in one Rust call,
+    in parallel (see :func:`recognize_cluster`; ``search`` holds its tuning keywords). Returns
+    one :class:`Detection` per cluster, in cluster order (largest first).
     """
     s = db.settings
     threshold = float(segment_kwargs.pop("plane_threshold", 0.01))  # type: ignore[arg-type]
     frame = segment_frame(cloud, voxel_size=s.voxel_size, normal_radius=s.normal_radius, plane_threshold=threshold,
                           vfh_size_component=s.vfh_size_component, **segment_kwargs)  # type: ignore[arg-type]
-    return [
-        recognize_cluster(c.points, c.normals, db, k=k, vfh=c.vfh, crh=c.crh, T_robot_camera=T_robot_camera,
-                          cluster=i, min_score=min_score, plane=frame.plane, plane_distance=1.5 * threshold)
-        for i, c in enumerate(frame.clusters)
-    ]
+    return recognize_frame(frame, db, k=k, T_robot_camera=T_robot_camera, min_score=min_score, plane_distance=1.5 * threshold,
+                           **(search or {}))
+
+
+def recognize_frame(
+    frame: Frame,
+    db: ObjectDatabase,
+    k: int = 5,
+    T_robot_camera: np.ndarray | None = None,
+    min_score: float = 0.9,
+    plane_distance: float = 0.015,
+    rolls: int = 4,
+    refine: int = 3,
+    per_label: int = 3,
+    min_view_angle: float = np.radians(20.0),
+    accept: float = 0.9,
+    inlier_distance: float = 0.008,
+    **search: object,
+) -> list[Detection]:
+    """Recognises the clusters of an already segmented :class:`~manualbot.perception.Frame` (one
+    Rust call for all of them; ``plane_distance``: how far from the frame's support plane model
+    points are not expected in a cluster, metres). See :func:`recognize_cluster`."""
+    if len(db) == 0:
+        raise InvalidInput("the object database is empty")
+    params = _search_params(k, rolls, refine, per_label, min_view_angle, accept, inlier_distance, search)
+    kept, queries = [], []
+    for c in frame.clusters:
+        ok = np.isfinite(c.normals).all(axis=1) & np.isfinite(c.points).all(axis=1)
+        pts = np.ascontiguousarray(c.points[ok], np.float32)
+        kept.append(pts)
+        queries.append((pts, _f32(c.vfh), _f32(c.crh)))
+    pl = None if not np.isfinite(frame.plane).all() else [float(v) for v in frame.plane]
+    out = db.recognizer().recognize(queries, pl, float(plane_distance), **params) if queries else []
+    return [_detection(r if len(kept[i]) >= 10 else None, db, kept[i], i, min_score, T_robot_camera, np.asarray(c.indices))
+            for i, (r, c) in enumerate(zip(out, frame.clusters, strict=True))]
 
 
 def plot_matches(detections: list[Detection], db: ObjectDatabase, path: str | None = None):  # noqa: ANN201
