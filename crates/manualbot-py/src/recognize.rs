@@ -136,10 +136,9 @@ impl PyRecognizer {
     }
 
     /// Recognises clusters `[(points (M,3) f32, vfh (308,) f32, crh (90,) f32), ...]`; one dict
-    /// (or None for a cluster too small) per cluster.
-    #[pyo3(signature = (clusters, plane=None, plane_distance=0.0, k=5, rolls=4, per_label=3, min_view_angle=0.3490658503988659,
-        inlier_distance=0.008, rank_points=160, coarse_points=200, fine_points=500, per_object=4, refine=3, coarse_iterations=20,
-        fine_iterations=15, fine_tolerance=1e-4, accept=0.9, coverage_radius=0.012, focal=525.0, bin_pixels=4.0, depth_tolerance=0.01, parallel=true))]
+    /// (or None for a cluster too small or too large) per cluster. Parameters left out take
+    /// `RecognitionParams::default()`.
+    #[pyo3(signature = (clusters, plane=None, plane_distance=0.0, k=None, rolls=None, per_label=None, min_view_angle=None, inlier_distance=None, rank_points=None, coarse_points=None, fine_points=None, per_object=None, refine=None, coarse_iterations=None, fine_iterations=None, fine_tolerance=None, accept=None, coverage_radius=None, focal=None, bin_pixels=None, depth_tolerance=None, parallel=None))]
     #[allow(clippy::too_many_arguments)]
     fn recognize<'py>(
         &self,
@@ -147,29 +146,47 @@ impl PyRecognizer {
         clusters: Vec<(PyReadonlyArray2<'py, f32>, PyReadonlyArray1<'py, f32>, PyReadonlyArray1<'py, f32>)>,
         plane: Option<[f64; 4]>,
         plane_distance: f64,
-        k: usize,
-        rolls: usize,
-        per_label: usize,
-        min_view_angle: f64,
-        inlier_distance: f64,
-        rank_points: usize,
-        coarse_points: usize,
-        fine_points: usize,
-        per_object: usize,
-        refine: usize,
-        coarse_iterations: usize,
-        fine_iterations: usize,
-        fine_tolerance: f64,
-        accept: f64,
-        coverage_radius: f64,
-        focal: f64,
-        bin_pixels: f64,
-        depth_tolerance: f64,
-        parallel: bool,
+        k: Option<usize>,
+        rolls: Option<usize>,
+        per_label: Option<usize>,
+        min_view_angle: Option<f64>,
+        inlier_distance: Option<f64>,
+        rank_points: Option<usize>,
+        coarse_points: Option<usize>,
+        fine_points: Option<usize>,
+        per_object: Option<usize>,
+        refine: Option<usize>,
+        coarse_iterations: Option<usize>,
+        fine_iterations: Option<usize>,
+        fine_tolerance: Option<f64>,
+        accept: Option<f64>,
+        coverage_radius: Option<f64>,
+        focal: Option<f64>,
+        bin_pixels: Option<f64>,
+        depth_tolerance: Option<f64>,
+        parallel: Option<bool>,
     ) -> PyResult<Bound<'py, PyList>> {
+        let d = RecognitionParams::default();
         let p = RecognitionParams {
-            k, rolls, per_label, min_view_angle, inlier_distance, rank_points, coarse_points, fine_points, per_object, refine, coarse_iterations,
-            fine_iterations, fine_tolerance, accept, coverage_radius, focal, bin_pixels, depth_tolerance, parallel,
+            k: k.unwrap_or(d.k),
+            rolls: rolls.unwrap_or(d.rolls),
+            per_label: per_label.unwrap_or(d.per_label),
+            min_view_angle: min_view_angle.unwrap_or(d.min_view_angle),
+            inlier_distance: inlier_distance.unwrap_or(d.inlier_distance),
+            rank_points: rank_points.unwrap_or(d.rank_points),
+            coarse_points: coarse_points.unwrap_or(d.coarse_points),
+            fine_points: fine_points.unwrap_or(d.fine_points),
+            per_object: per_object.unwrap_or(d.per_object),
+            refine: refine.unwrap_or(d.refine),
+            coarse_iterations: coarse_iterations.unwrap_or(d.coarse_iterations),
+            fine_iterations: fine_iterations.unwrap_or(d.fine_iterations),
+            fine_tolerance: fine_tolerance.unwrap_or(d.fine_tolerance),
+            accept: accept.unwrap_or(d.accept),
+            coverage_radius: coverage_radius.unwrap_or(d.coverage_radius),
+            focal: focal.unwrap_or(d.focal),
+            bin_pixels: bin_pixels.unwrap_or(d.bin_pixels),
+            depth_tolerance: depth_tolerance.unwrap_or(d.depth_tolerance),
+            parallel: parallel.unwrap_or(d.parallel),
         };
         let mut queries = Vec::with_capacity(clusters.len());
         for (i, (pts, h, c)) in clusters.iter().enumerate() {

@@ -117,6 +117,11 @@ impl DistanceField {
     }
 }
 
+fn diagonal(points: &[Point]) -> f64 {
+    let (lo, hi) = bounds(points);
+    (0..3).map(|d| f64::from(hi[d] - lo[d]).powi(2)).sum::<f64>().sqrt()
+}
+
 fn bounds(points: &[Point]) -> ([f32; 3], [f32; 3]) {
     let mut lo = [f32::INFINITY; 3];
     let mut hi = [f32::NEG_INFINITY; 3];
@@ -190,6 +195,8 @@ pub struct Database {
     views: Vec<View>,
     models: Vec<ObjectModel>,
     twiddles: Vec<(f64, f64)>,
+    /// The largest bounding-box diagonal of the models, metres.
+    max_diagonal: f64,
 }
 
 impl Database {
@@ -206,7 +213,8 @@ impl Database {
                 return Err(Error::InvalidInput(format!("view {i} has non-finite values")));
             }
         }
-        Ok(Self { views, models, twiddles: twiddles() })
+        let max_diagonal = models.iter().map(|m| diagonal(&m.points)).fold(0.0, f64::max);
+        Ok(Self { views, models, twiddles: twiddles(), max_diagonal })
     }
 
     /// Number of views.
@@ -275,13 +283,13 @@ impl Default for RecognitionParams {
             min_view_angle: 20f64.to_radians(),
             inlier_distance: 0.008,
             rank_points: 160,
-            coarse_points: 200,
+            coarse_points: 300,
             fine_points: 500,
             per_object: 4,
             refine: 3,
-            coarse_iterations: 20,
+            coarse_iterations: 30,
             fine_iterations: 15,
-            fine_tolerance: 1e-4,
+            fine_tolerance: 1e-5,
             accept: 0.9,
             coverage_radius: 0.012,
             focal: 525.0,
@@ -587,11 +595,12 @@ fn candidates(db: &Database, vfh: &[f32; VFH_BINS], p: &RecognitionParams) -> Ve
 }
 
 /// Recognises one cluster (see the module doc). `None` when the cluster has fewer than 10
-/// finite points.
+/// finite points, or is larger than any object could look (its bounding-box diagonal more than
+/// 1.5 × the largest model's plus 2 cm: the table's surroundings, an appliance).
 pub fn recognize_cluster(db: &Database, cluster: &ClusterQuery<'_>, plane: Option<&SupportPlane>, p: &RecognitionParams) -> Result<Option<Recognition>> {
     p.check()?;
     let pts: Vec<Point> = cluster.points.iter().copied().filter(crate::is_finite).collect();
-    if pts.len() < 10 || !cluster.vfh.iter().chain(cluster.crh).all(|v| v.is_finite()) {
+    if pts.len() < 10 || !cluster.vfh.iter().chain(cluster.crh).all(|v| v.is_finite()) || diagonal(&pts) > 1.5 * db.max_diagonal + 0.02 {
         return Ok(None);
     }
     let cs = {

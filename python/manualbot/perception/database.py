@@ -121,6 +121,13 @@ class ObjectDatabase:
             self._icp_targets[label] = cached
         return cached[1]
 
+    def __getstate__(self) -> dict:
+        """Pickles (e.g. to Ray workers) without the prepared Rust structures; they are rebuilt
+        on first use."""
+        d = dict(self.__dict__)
+        d["_icp_targets"], d["_recognizer"], d["_indexes"] = {}, None, {}
+        return d
+
     def _state(self) -> tuple:
         """The arrays the prepared structures depend on (every change replaces one of them)."""
         return (self.vfh, self.crh, self.centroids, self.view_poses, *(a for m in self.models.values() for a in m))
