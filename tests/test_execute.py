@@ -59,7 +59,7 @@ def test_execute_once_checks_the_result(knowledge_no_demo) -> None:
 
 
 def test_bad_inputs_stop_with_a_reason(knowledge_no_demo) -> None:
-    from manualbot.sim.perceive import CupModel
+    import dataclasses
 
     # a manual without any usable action
     res = execute.run_task("dispensing-water", manual="The pot keeps water hot for hours.", demonstration=False)
@@ -68,7 +68,8 @@ def test_bad_inputs_stop_with_a_reason(knowledge_no_demo) -> None:
     res, _ = execute.execute_once(knowledge_no_demo, (1.15, -0.55, 0.0), seed=1)
     assert not res.success and "not visible" in res.failure
     # a cup of another colour is not taken for the cup
-    k = execute.Knowledge(**{**knowledge_no_demo.__dict__, "cup_model": CupModel(None, np.array([255.0, 0.0, 255.0]))})
+    other = dataclasses.replace(knowledge_no_demo.cup_model, rgb=np.array([255.0, 0.0, 255.0]))
+    k = execute.Knowledge(**{**knowledge_no_demo.__dict__, "cup_model": other})
     res, _ = execute.execute_once(k, execute.trial_cup_pose(1), seed=1)
     assert not res.success and "not visible" in res.failure
     # a cup too close to the arm's base to be grasped
@@ -116,3 +117,29 @@ def test_eval_on_a_local_ray_cluster() -> None:
     on_ray = execute.evaluate("dispensing-water", trials=2, seed=5, jobs=2, demonstration=False, ray_address="local")
     local = execute.evaluate("dispensing-water", trials=2, seed=5, jobs=1, demonstration=False)
     assert on_ray.trials == 2 and on_ray.successes == local.successes == 2
+
+
+def test_perception_recognises_the_cup_and_its_pose(knowledge_no_demo) -> None:
+    """The executor's perception is `recognize()` against the run's object database: the cup's
+    full pose (T_world_cup) comes from recognition, look-alike cups of other colours are left."""
+    from manualbot.sim.perceive import CUP, locate_cup
+    from manualbot.sim.runtime import SimWorld
+    from manualbot.sim.scene import CUP_HEIGHT, build_world
+    from manualbot.tracking.synth import NoiseModel
+
+    model = knowledge_no_demo.cup_model
+    assert len(model.db) > 10 and model.db.objects == [CUP]
+    for seed in (2, 4):
+        w = build_world("dispensing-water", cup_pose=execute.trial_cup_pose(seed), with_arm=True, clutter=True, seed=seed)
+        with SimWorld(w) as s:
+            s.step(50)
+            rgb, depth = s.render()
+            truth = s.cup_pose()
+        rgb, depth = NoiseModel().apply(rgb, depth, np.random.default_rng(seed))
+        det = locate_cup(rgb, depth, w.camera, model, depth_scale=0.001)
+        R = det.pose[:3, :3]
+        assert np.allclose(R @ R.T, np.eye(3), atol=1e-6)
+        assert np.linalg.norm(det.position - truth[:3, 3]) < 0.006
+        assert np.degrees(np.arccos(min(1.0, R[2, 2]))) < 8.0  # standing upright
+        assert abs(det.top_z - CUP_HEIGHT) < 0.006
+        assert det.candidates >= 2  # the look-alike cups were recognised as cups too, and left for their colour

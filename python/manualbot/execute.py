@@ -169,6 +169,7 @@ class RunResult:
     skills: list[Any] = field(default_factory=list)
     cup_pose: tuple[float, float, float] | None = None
     cup_detected: list[float] | None = None
+    cup_detected_pose: list[list[float]] | None = None
     appliance: dict[str, Any] = field(default_factory=dict)
     sources: dict[str, str] = field(default_factory=dict)
 
@@ -187,6 +188,7 @@ class RunResult:
             "sources": self.sources,
             "cup_pose_true": None if self.cup_pose is None else list(self.cup_pose),
             "cup_detected_m": self.cup_detected,
+            "cup_detected_pose": self.cup_detected_pose,
             "appliance": self.appliance,
             "skills": [s.to_dict() for s in self.skills],
         }
@@ -346,7 +348,8 @@ def learn(task: str = "dispensing-water", seed: int = 0, progress: Progress | No
             return k
     with _Stage("object-model", st, progress) as rec:
         k.cup_model = _cup_reference()
-        rec.source = "cup VFH + colour from the nominal scene"
+        rec.source = (f"object database of {len(k.cup_model.db)} virtual scans of the procedural cup mesh; "
+                      "cup colour from the nominal scene")
     if st[-1].status != "ok":
         k.failure = st[-1].message
     return k
@@ -399,6 +402,7 @@ def _learn_from_demonstration(k: Knowledge, progress: Progress | None) -> None:
 
 
 def _cup_reference() -> Any:
+    """The cup's object database (built once per run) and its colour, from the nominal scene."""
     from manualbot.sim.perceive import reference_model
     from manualbot.sim.runtime import SimWorld
     from manualbot.sim.scene import build_world
@@ -561,7 +565,7 @@ def execute_once(knowledge: Knowledge, cup_pose: tuple[float, float, float], see
         "ik": ik.name,
         "motion": "DMP library (learned from the demonstration)" if knowledge.primitives else "minimum jerk (no DMP library)",
         "plan": "manualbot.plan",
-        "perception": "manualbot.perception (VFH + colour recognition, top-surface centroid)",
+        "perception": "manualbot.perception.recognition (VFH matching, CRH + ICP pose, verification; colour among look-alikes)",
     }
     ctx = sk.SkillContext(robot, ik, motion)
     st = res.stages
@@ -583,8 +587,10 @@ def execute_once(knowledge: Knowledge, cup_pose: tuple[float, float, float], see
                     rec.source = "noise-free frame"
                 det = locate_cup(rgb, depth, cam, knowledge.cup_model, depth_scale=scale)
                 res.cup_detected = det.position.tolist()
+                res.cup_detected_pose = np.round(det.pose, 6).tolist()
                 err = float(np.linalg.norm(det.position[:2] - sim.cup_pose()[:2, 3]))
-                rec.source += f", cup found {err * 1000:.1f} mm from the truth among {det.clusters} objects"
+                rec.source += (f", cup recognised (score {det.score:.2f}) {err * 1000:.1f} mm from the truth among "
+                               f"{det.clusters} objects ({det.candidates} cup-shaped)")
                 if record:
                     art["perception"] = (rgb, depth, scale, det, cam)
             if st[-1].status != "ok":

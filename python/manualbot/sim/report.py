@@ -183,7 +183,7 @@ def _fig_perception(path: Path, rgb: np.ndarray, depth: np.ndarray, scale: float
     pc = np.linalg.inv(cam.T_world_camera) @ p
     uc, vc = cam.fx * pc[0] / pc[2] + cam.cx, cam.fy * pc[1] / pc[2] + cam.cy
     ax[0].plot(uc, vc, "r+", ms=14, mew=2)
-    ax[0].set_title(f"recognised cup: VFH chi2 {det.vfh_distance:.0f}, {det.candidates} cup-sized of {det.clusters} objects")
+    ax[0].set_title(f"recognised cup: score {det.score:.2f}, {det.candidates} cup-shaped of {det.clusters} objects")
     im = ax[1].imshow(np.asarray(depth, float) * scale, cmap="viridis")
     fig.colorbar(im, ax=ax[1], label="depth [m]")
     ax[1].set_title("Kinect depth (with sensor noise)")
