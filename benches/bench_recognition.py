@@ -220,7 +220,7 @@ def main() -> int:
     rows.append((f"database build ({len(db)} views)", f"{t_db:.2f} s", f"{t_db / len(db) * 1e3:.2f} ms/view"))
 
     ours, whole, theirs, theirs_seg, n_obj, c_ours, c_o3d, e_ours, e_o3d = [], [], [], [], 0, 0, 0, [], []
-    icp_runs, hyps = [], []
+    icp_runs, hyps, cpu = [], [], []
     db.recognizer()  # models prepared once (as a long-running process does)
     for pts, truth in frames(args.frames):
         t = time.perf_counter()
@@ -229,6 +229,11 @@ def main() -> int:
         t = time.perf_counter()
         dets = recognize_frame(frame, db)
         ours.append(time.perf_counter() - t)
+        # CPU time of the same work on one thread: what the frame costs on an idle machine,
+        # whatever else shares the cores while the bench runs
+        c0 = time.process_time()
+        recognize_frame(frame, db, parallel=False)
+        cpu.append(time.process_time() - c0)
         t = time.perf_counter()
         dets_whole = recognize(pts, db)
         whole.append(time.perf_counter() - t)
@@ -255,6 +260,7 @@ def main() -> int:
     med = statistics.median(ours)
     med_whole = statistics.median(whole)
     res["match_pose_frame_ms"] = med * 1e3
+    res["match_pose_frame_cpu_one_thread_ms"] = statistics.median(cpu) * 1e3
     res["recognize_frame_ms"] = med_whole * 1e3
     res["top1_manualbot"] = c_ours / n_obj
     me = np.median(np.array(e_ours), axis=0) if e_ours else (np.nan, np.nan)
@@ -263,6 +269,7 @@ def main() -> int:
     rows.append((f"matching + pose, frame of 4, segmented ({args.frames} frames)", f"{med * 1e3:.2f} ms",
                  f"top-1 {c_ours / n_obj:.2f}, {me[0] * 1e3:.2f} mm / {me[1]:.2f} deg; "
                  f"{np.mean(hyps):.0f} hypotheses, {np.mean(icp_runs):.1f} ICP runs per cluster"))
+    rows.append(("  the same on one thread, CPU time", f"{statistics.median(cpu) * 1e3:.2f} ms", "load-independent"))
     if theirs:
         m2 = statistics.median(theirs)
         me2 = np.median(np.array(e_o3d), axis=0) if e_o3d else (np.nan, np.nan)

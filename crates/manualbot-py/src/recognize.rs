@@ -29,7 +29,10 @@ fn rows_of<'a, T: numpy::Element>(name: &str, a: &'a PyReadonlyArray2<'_, T>, co
     a.as_slice().map_err(|_| invalid_input(format!("{name} must be C-contiguous")))
 }
 
-fn results<'py>(py: Python<'py>, r: Vec<(usize, f64)>) -> (Bound<'py, PyArray1<i64>>, Bound<'py, PyArray1<f64>>) {
+/// `(indices, distances)` as numpy arrays.
+type Neighbours<'py> = (Bound<'py, PyArray1<i64>>, Bound<'py, PyArray1<f64>>);
+
+fn results<'py>(py: Python<'py>, r: Vec<(usize, f64)>) -> Neighbours<'py> {
     let (i, d): (Vec<i64>, Vec<f64>) = r.into_iter().map(|(i, d)| (i as i64, d)).unzip();
     (PyArray1::from_vec(py, i), PyArray1::from_vec(py, d))
 }
@@ -56,7 +59,7 @@ impl PyHistogramIndex {
     }
 
     /// `(indices int64, distances float64)` of the `k` nearest, nearest first.
-    fn knn<'py>(&self, py: Python<'py>, query: PyReadonlyArray1<'py, f32>, k: usize) -> PyResult<(Bound<'py, PyArray1<i64>>, Bound<'py, PyArray1<f64>>)> {
+    fn knn<'py>(&self, py: Python<'py>, query: PyReadonlyArray1<'py, f32>, k: usize) -> PyResult<Neighbours<'py>> {
         let q = query.as_slice().map_err(|_| invalid_input("query must be contiguous"))?;
         let r = py.detach(|| self.inner.knn(q, k)).py_err()?;
         Ok(results(py, r))
@@ -65,7 +68,7 @@ impl PyHistogramIndex {
 
 /// Brute-force kNN over the rows of `data` (the reference the index is tested against).
 #[pyfunction]
-fn _hist_knn_brute<'py>(py: Python<'py>, data: PyReadonlyArray2<'py, f32>, query: PyReadonlyArray1<'py, f32>, k: usize, metric: &str) -> PyResult<(Bound<'py, PyArray1<i64>>, Bound<'py, PyArray1<f64>>)> {
+fn _hist_knn_brute<'py>(py: Python<'py>, data: PyReadonlyArray2<'py, f32>, query: PyReadonlyArray1<'py, f32>, k: usize, metric: &str) -> PyResult<Neighbours<'py>> {
     let m = HistogramMetric::parse(metric).py_err()?;
     let dim = data.shape()[1];
     let d = rows_of("data", &data, dim)?;

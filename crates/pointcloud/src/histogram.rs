@@ -73,7 +73,7 @@ pub fn distance(metric: HistogramMetric, a: &[f32], b: &[f32]) -> f64 {
 }
 
 fn check(data: &[f32], dim: usize, query: &[f32]) -> Result<usize> {
-    if dim == 0 || data.len() % dim != 0 {
+    if dim == 0 || !data.len().is_multiple_of(dim) {
         return Err(Error::InvalidInput(format!("{} values are not rows of {dim} bins", data.len())));
     }
     if query.len() != dim {
@@ -131,7 +131,7 @@ pub struct HistogramIndex {
 impl HistogramIndex {
     /// Builds the index over `data` (rows of `dim` bins, finite). O(n log n · dim).
     pub fn new(metric: HistogramMetric, data: &[f32], dim: usize) -> Result<Self> {
-        if dim == 0 || data.len() % dim != 0 {
+        if dim == 0 || !data.len().is_multiple_of(dim) {
             return Err(Error::InvalidInput(format!("{} values are not rows of {dim} bins", data.len())));
         }
         if data.iter().any(|v| !v.is_finite()) {

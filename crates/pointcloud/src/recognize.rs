@@ -306,7 +306,8 @@ impl RecognitionParams {
         check_positive("coverage_radius", self.coverage_radius)?;
         check_positive("focal", self.focal)?;
         check_positive("bin_pixels", self.bin_pixels)?;
-        if !(self.fine_tolerance.is_finite() && self.fine_tolerance >= 0.0) || !(self.depth_tolerance.is_finite() && self.depth_tolerance >= 0.0) || !self.min_view_angle.is_finite() || !self.accept.is_finite() {
+        let tolerance_ok = |v: f64| v.is_finite() && v >= 0.0;
+        if !tolerance_ok(self.fine_tolerance) || !tolerance_ok(self.depth_tolerance) || !self.min_view_angle.is_finite() || !self.accept.is_finite() {
             return Err(Error::InvalidParameter("fine_tolerance, depth_tolerance, min_view_angle and accept must be finite (tolerances >= 0)".into()));
         }
         if self.rolls == 0 || self.refine == 0 || self.rank_points == 0 || self.coarse_points < 6 || self.fine_points < 6 || self.coarse_iterations == 0 || self.fine_iterations == 0 {
