@@ -375,3 +375,9 @@ def test_bare_cluster_without_normals(db: ObjectDatabase) -> None:
     v = M.virtual_scan(M.can(), views=6, min_elevation=0.4)[3]
     d = recognize_cluster(v.points, None, db)
     assert d.label == "can" and d.cluster == -1
+    assert 0 < d.fitness <= 1 and 0 < d.coverage <= 1 and d.score == pytest.approx(d.fitness * d.coverage)
+    assert d.hypotheses >= 4 and d.icp_runs >= 2
+    with pytest.raises(InvalidParameter, match="inlier_distance"):
+        recognize_cluster(v.points, None, db, inlier_distance=-1.0)
+    with pytest.raises(InvalidParameter, match="unknown recognition parameters"):
+        recognize_cluster(v.points, None, db, fine_pionts=100)

@@ -66,6 +66,9 @@ impl DistanceField {
     /// from every point hold infinity.
     fn new(points: &[Point], cell: f32, reach: f32) -> Self {
         let (lo, hi) = bounds(points);
+        // large models get coarser cells: at most MAX_FIELD_CELLS (8 MB)
+        let extent: [f32; 3] = std::array::from_fn(|d| hi[d] - lo[d] + 2.0 * (reach + cell));
+        let cell = cell.max((extent[0] * extent[1] * extent[2] / MAX_FIELD_CELLS as f32).cbrt());
         let origin = [lo[0] - reach - cell, lo[1] - reach - cell, lo[2] - reach - cell];
         let dims: [usize; 3] = std::array::from_fn(|d| (((hi[d] - lo[d] + 2.0 * (reach + cell)) / cell).ceil() as usize).max(1));
         let mut d = vec![f32::INFINITY; dims[0] * dims[1] * dims[2]];
@@ -151,6 +154,8 @@ const COVERAGE_POINTS: usize = 1500;
 const FIELD_CELL: f32 = 0.004;
 /// How far the distance fields reach from the surface, metres.
 const FIELD_REACH: f32 = 0.03;
+/// Largest number of cells of a distance field.
+const MAX_FIELD_CELLS: usize = 8_000_000;
 
 impl ObjectModel {
     /// `points` and `normals` of the object's surface in its own frame, metres (finite).
@@ -776,6 +781,19 @@ mod tests {
         };
         let r = crh_rolls(&spec(10), &spec(0), 2);
         assert!((r[0] - 40f64.to_radians()).abs() < 1e-9, "{r:?}");
+    }
+
+    #[test]
+    fn distance_field_of_a_large_model_stays_bounded() {
+        let (p, n) = box_model(4.0, 3.0, 2.0, 0.05);
+        let m = ObjectModel::new(&p, &n).unwrap();
+        assert!(m.field.d.len() as f64 <= 1.05 * MAX_FIELD_CELLS as f64, "{}", m.field.d.len());
+        // a point on the surface is within a cell diagonal of it
+        let q = Vector3::new(f64::from(p[0][0]), f64::from(p[0][1]), f64::from(p[0][2]));
+        assert!(m.field.at(&q) < 1.0 / m.field.inv * 0.9);
+        let f = DistanceField::new(&[[0.0, 0.0, 0.0]], 0.004, 0.03);
+        assert_eq!(f.at(&Vector3::new(0.5, 0.0, 0.0)), f32::INFINITY);
+        assert!((f.at(&Vector3::new(0.0101, 0.0, 0.0)) - 0.0117).abs() < 0.004);
     }
 
     #[test]
