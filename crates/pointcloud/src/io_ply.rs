@@ -174,6 +174,13 @@ pub fn parse_ply(bytes: &[u8], name: &str) -> Result<PointCloud> {
     let mut values: Vec<f64> = Vec::new();
     let vprops = elements[vi].props.clone();
     let nv = elements[vi].count;
+    // checked before the body so that a huge count of property-less rows is not looped over
+    let scalar_props: Vec<&Property> = vprops.iter().filter(|p| p.list_count.is_none()).collect();
+    let stride = scalar_props.len();
+    let col = |k: &str| scalar_props.iter().position(|p| p.name == k);
+    let (Some(ix), Some(iy), Some(iz)) = (col("x"), col("y"), col("z")) else {
+        return Err(fmt_err(name, "header (element vertex)", "properties x, y and z are required"));
+    };
     match format {
         PlyFormat::Ascii => {
             let text = std::str::from_utf8(body).map_err(|e| fmt_err(name, format!("byte offset {}", pos + e.valid_up_to()), "ASCII data is not valid text"))?;
@@ -260,12 +267,6 @@ pub fn parse_ply(bytes: &[u8], name: &str) -> Result<PointCloud> {
             }
         }
     }
-    let scalar_props: Vec<&Property> = vprops.iter().filter(|p| p.list_count.is_none()).collect();
-    let stride = scalar_props.len();
-    let col = |k: &str| scalar_props.iter().position(|p| p.name == k);
-    let (Some(ix), Some(iy), Some(iz)) = (col("x"), col("y"), col("z")) else {
-        return Err(fmt_err(name, "header (element vertex)", "properties x, y and z are required"));
-    };
     let row = |r: usize| &values[r * stride..(r + 1) * stride];
     let points = (0..nv).map(|r| { let v = row(r); [v[ix] as f32, v[iy] as f32, v[iz] as f32] }).collect();
     let normals = match (col("nx"), col("ny"), col("nz")) {
@@ -386,5 +387,8 @@ mod tests {
         assert_eq!(r.points.len(), 3);
         let e = parse_ply(b"ply\nformat ascii 1.0\nelement vertex 2\nproperty flaot x\nend_header\n", "bad.ply").unwrap_err().to_string();
         assert!(e.contains("bad.ply") && e.contains("flaot"), "{e}");
+        // found by cargo-fuzz: a huge count of property-less binary rows fails at the header
+        let e = parse_ply(b"ply\nformat binary_little_endian 1.0\nelement vertex 100000000000\nend_header\n", "h.ply").unwrap_err().to_string();
+        assert!(e.contains("x, y and z"), "{e}");
     }
 }
