@@ -25,7 +25,8 @@ pub struct DenseGrid {
 }
 
 impl DenseGrid {
-    /// `None` when the cloud has no finite point or needs more than [`MAX_DENSE_CELLS`].
+    /// `None` when the cloud has no finite point or needs more than [`MAX_DENSE_CELLS`] cells or
+    /// 64 per point.
     #[must_use]
     pub fn new(points: &[Point], cell: f32) -> Option<Self> {
         let (lo, hi) = crate::normals::bounds(points);
@@ -34,7 +35,9 @@ impl DenseGrid {
         }
         let inv = 1.0 / cell;
         let dims: [usize; 3] = std::array::from_fn(|d| (((hi[d] - lo[d]) * inv).floor() as usize).saturating_add(1));
-        if dims.iter().try_fold(1usize, |a, &d| a.checked_mul(d)).is_none_or(|c| c > MAX_DENSE_CELLS) {
+        // bounded absolutely and by the cloud's size (a few far points must not size the grid)
+        let budget = MAX_DENSE_CELLS.min(points.len().saturating_mul(64).max(1 << 16));
+        if dims.iter().try_fold(1usize, |a, &d| a.checked_mul(d)).is_none_or(|c| c > budget) {
             return None;
         }
         let index = |p: &Point| -> usize {

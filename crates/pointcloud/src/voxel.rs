@@ -42,14 +42,16 @@ fn voxelize(points: &[Point], leaf: f64, want_map: bool) -> Result<VoxelResult> 
     }
     match VoxelBounds::of(points, inv) {
         None => Ok(VoxelResult { points: Vec::new(), point_to_voxel: if want_map { vec![u32::MAX; points.len()] } else { Vec::new() } }),
-        Some(Ok(b)) if b.slab_cells() <= MAX_SLAB_CELLS => Ok(voxelize_by_slabs(points, inv, &b, want_map)),
+        Some(Ok(b)) if b.slab_cells() <= MAX_SLAB_CELLS && b.dims[2] <= MAX_SLABS => Ok(voxelize_by_slabs(points, inv, &b, want_map)),
         Some(_) => voxelize_sorted(points, inv, leaf, want_map),
     }
 }
 
-/// Largest `x * y` extent, in voxels, of one slab's dense grid (256 MiB of sums at most, but
-/// only the touched part is ever read).
+/// Largest `x * y` extent, in voxels, of one slab's dense grid (64 MiB of slots at most; only the
+/// touched part is ever read).
 const MAX_SLAB_CELLS: usize = 1 << 24;
+/// Most z slabs of the slab path (a far outlier would otherwise size its slab tables).
+const MAX_SLABS: usize = 1 << 22;
 /// Largest |voxel coordinate| of the slab path (the sorting path works in 64 bits).
 const COORD_LIMIT: f32 = (1u32 << 30) as f32;
 
@@ -382,5 +384,8 @@ mod tests {
         let Some(Ok(wide_bounds)) = VoxelBounds::of(&wide, inv) else { panic!("bounds") };
         assert!(wide_bounds.slab_cells() > MAX_SLAB_CELLS);
         assert_eq!(voxel_down_sample(&wide, 0.01).unwrap().len(), 3);
+        // so does one that is too deep
+        let deep = [[0.0, 0.0, 0.0], [0.0, 0.0, 1.0e5]];
+        assert_eq!(voxel_down_sample(&deep, 0.01).unwrap(), deep.to_vec());
     }
 }
