@@ -92,7 +92,7 @@ pub fn sym_smallest_eigenvalue(a: &[[f64; 3]; 3]) -> f64 {
     for _ in 0..12 {
         let p = ((l - c2) * l + c1) * l - c0;
         let dp = (3.0 * l - 2.0 * c2) * l + c1;
-        if !(dp > 0.0) {
+        if dp.is_nan() || dp <= 0.0 {
             break;
         }
         let step = p / dp;

@@ -192,7 +192,7 @@ impl Candidates {
     }
 
     fn pad(&mut self) {
-        while self.xs.len() % LANES != 0 {
+        while !self.xs.len().is_multiple_of(LANES) {
             self.push(&[1e18; 3]);
         }
     }
