@@ -178,7 +178,8 @@ pub fn icp_prepared(source: &[Point], prepared: &IcpTarget, init: Option<[[f64; 
         }
     }
     let criteria = Criteria {
-        max_iterations: params.max_iterations.saturating_sub(iterations).max(1),
+        // what the coarse phase left of the budget (none: the full set is only evaluated)
+        max_iterations: params.max_iterations.saturating_sub(iterations),
         rotation: params.transformation_epsilon,
         translation: params.transformation_epsilon,
         relative_rmse: params.relative_rmse,
@@ -348,3 +349,33 @@ impl Aligner<'_> {
     }
 }
 
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A bumpy 60 x 60 surface (3600 points: the coarse phase runs) moved by 2 cm.
+    fn surface() -> (Vec<Point>, Vec<Point>) {
+        let t: Vec<Point> = (0..3600).map(|i| {
+            let (x, y) = ((i % 60) as f32 * 0.004, (i / 60) as f32 * 0.004);
+            [x, y, 0.01 * (x * 40.0).sin() * (y * 30.0).cos()]
+        }).collect();
+        let s = t.iter().map(|p| [p[0] + 0.02, p[1] - 0.01, p[2] + 0.005]).collect();
+        (s, t)
+    }
+
+    #[test]
+    fn coarse_to_fine_converges_and_keeps_the_iteration_budget() {
+        let (s, t) = surface();
+        // point-to-plane recovers the shift (point-to-point slides slowly on such a surface)
+        let r = icp(&s, &t, None, None, &IcpParams::default()).unwrap();
+        assert!(r.inlier_rmse < 1e-4, "rmse {}", r.inlier_rmse);
+        assert!((r.transform[0][3] + 0.02).abs() < 1e-4 && (r.transform[1][3] - 0.01).abs() < 1e-4, "{:?}", r.transform);
+        for method in [IcpMethod::PointToPlane, IcpMethod::PointToPoint] {
+            for budget in [1, 2, 5] {
+                let r = icp(&s, &t, None, None, &IcpParams { method, max_iterations: budget, ..Default::default() }).unwrap();
+                assert!(r.iterations <= budget, "{method:?}: {} iterations for a budget of {budget}", r.iterations);
+            }
+        }
+    }
+}
