@@ -183,7 +183,9 @@ fn voxelize_by_slabs(points: &[Point], inv: f32, b: &VoxelBounds, want_map: bool
     // touched cells whose scan gives the slots in cell order
     let mut slot_of_cell = vec![u32::MAX; cells];
     let mut touched = vec![0u64; cells.div_ceil(64)];
-    let mut sums: Vec<[f32; 4]> = Vec::new();
+    let mut sums: Vec<[f32; 3]> = Vec::new();
+    // integer counts: a float count would stop at 2^24 points in one voxel
+    let mut counts: Vec<u32> = Vec::new();
     let mut point_to_voxel = if want_map { vec![u32::MAX; points.len()] } else { Vec::new() };
     let mut voxel_of_slot: Vec<u32> = Vec::new();
     // with the map: each slab point's slot, in slab order
@@ -195,6 +197,7 @@ fn voxelize_by_slabs(points: &[Point], inv: f32, b: &VoxelBounds, want_map: bool
             continue;
         }
         sums.clear();
+        counts.clear();
         slot_of_point.clear();
         let (mut first, mut last) = (u32::MAX, 0u32);
         for &r in slab {
@@ -203,7 +206,8 @@ fn voxelize_by_slabs(points: &[Point], inv: f32, b: &VoxelBounds, want_map: bool
                 let g = &mut slot_of_cell[cell as usize];
                 if *g == u32::MAX {
                     *g = sums.len() as u32;
-                    sums.push([0.0; 4]);
+                    sums.push([0.0; 3]);
+                    counts.push(0);
                     touched[(cell >> 6) as usize] |= 1 << (cell & 63);
                     first = first.min(cell);
                     last = last.max(cell);
@@ -212,7 +216,7 @@ fn voxelize_by_slabs(points: &[Point], inv: f32, b: &VoxelBounds, want_map: bool
                 s[0] += p[0];
                 s[1] += p[1];
                 s[2] += p[2];
-                s[3] += 1.0;
+                counts[*g as usize] += 1;
                 if want_map {
                     slot_of_point.push(*g);
                 }
@@ -225,9 +229,9 @@ fn voxelize_by_slabs(points: &[Point], inv: f32, b: &VoxelBounds, want_map: bool
                 let cell = w * 64 + bits.trailing_zeros() as usize;
                 bits &= bits - 1;
                 let slot = std::mem::replace(&mut slot_of_cell[cell], u32::MAX) as usize;
-                let s = sums[slot];
+                let (s, n) = (sums[slot], counts[slot] as f32);
                 voxel_of_slot[slot] = out.len() as u32;
-                out.push([s[0] / s[3], s[1] / s[3], s[2] / s[3]]);
+                out.push([s[0] / n, s[1] / n, s[2] / n]);
             }
         }
         if want_map {
