@@ -33,15 +33,22 @@ pub fn mean_and_covariance<I: IntoIterator<Item = [f32; 3]>>(points: I) -> ([f64
         ss[5] += d[2] * d[2];
         n += 1;
     }
-    let nf = n as f64;
-    let m = [s[0] / nf, s[1] / nf, s[2] / nf];
-    let c00 = ss[0] / nf - m[0] * m[0];
-    let c01 = ss[1] / nf - m[0] * m[1];
-    let c02 = ss[2] / nf - m[0] * m[2];
-    let c11 = ss[3] / nf - m[1] * m[1];
-    let c12 = ss[4] / nf - m[1] * m[2];
-    let c22 = ss[5] / nf - m[2] * m[2];
-    ([m[0] + k[0], m[1] + k[1], m[2] + k[2]], [[c00, c01, c02], [c01, c11, c12], [c02, c12, c22]], n)
+    let (m, cov) = covariance_from_moments(n as f64, s, ss);
+    ([m[0] + k[0], m[1] + k[1], m[2] + k[2]], cov, n)
+}
+
+/// Mean and covariance (divided by `n`) from the count, the sums `s` of x, y, z and the sums
+/// `ss` of xx, xy, xz, yy, yz, zz (coordinates shifted by any fixed point, for accuracy).
+#[must_use]
+pub fn covariance_from_moments(n: f64, s: [f64; 3], ss: [f64; 6]) -> ([f64; 3], [[f64; 3]; 3]) {
+    let m = [s[0] / n, s[1] / n, s[2] / n];
+    let c00 = ss[0] / n - m[0] * m[0];
+    let c01 = ss[1] / n - m[0] * m[1];
+    let c02 = ss[2] / n - m[0] * m[2];
+    let c11 = ss[3] / n - m[1] * m[1];
+    let c12 = ss[4] / n - m[1] * m[2];
+    let c22 = ss[5] / n - m[2] * m[2];
+    (m, [[c00, c01, c02], [c01, c11, c12], [c02, c12, c22]])
 }
 
 /// Eigenvalues of a symmetric 3x3 matrix, ascending.

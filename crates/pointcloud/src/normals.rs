@@ -9,7 +9,7 @@ use rayon::prelude::*;
 
 use crate::dense_grid::DenseGrid;
 use crate::grid::Grid;
-use crate::math::{mean_and_covariance, sym_eigenvector, sym_smallest_eigenvalue};
+use crate::math::{covariance_from_moments, mean_and_covariance, sym_eigenvector, sym_smallest_eigenvalue};
 use crate::{Error, Point, Result, check_positive};
 
 /// Neighbourhood used by [`estimate_normals`].
@@ -237,14 +237,8 @@ impl Candidates {
         if n < 3.0 {
             return ([f32::NAN; 3], f32::NAN);
         }
-        let mu = [sum[1] / n, sum[2] / n, sum[3] / n];
-        let c00 = sum[4] / n - mu[0] * mu[0];
-        let c01 = sum[5] / n - mu[0] * mu[1];
-        let c02 = sum[6] / n - mu[0] * mu[2];
-        let c11 = sum[7] / n - mu[1] * mu[1];
-        let c12 = sum[8] / n - mu[1] * mu[2];
-        let c22 = sum[9] / n - mu[2] * mu[2];
-        normal_from_covariance(&[[c00, c01, c02], [c01, c11, c12], [c02, c12, c22]], p, viewpoint)
+        let (_, cov) = covariance_from_moments(n, [sum[1], sum[2], sum[3]], [sum[4], sum[5], sum[6], sum[7], sum[8], sum[9]]);
+        normal_from_covariance(&cov, p, viewpoint)
     }
 }
 
