@@ -2,7 +2,7 @@
 //! `cargo run --release -p pointcloud --example stage_times -- FRAME.pcd`
 use std::time::Instant;
 
-use pointcloud::{cluster, icp, io_pcd, normals, ransac, vfh, voxel};
+use pointcloud::{cluster, icp, io_pcd, normals, pipeline, ransac, vfh, voxel};
 
 /// Time this thread spent on a CPU (Linux schedstat), falling back to wall time: stable on a busy
 /// machine where wall time counts the waits for a core.
@@ -40,6 +40,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut ns = Vec::new();
     println!("normals {:.3} ms", med(|| ns = pts.iter().map(|p| normals::estimate_normals(p, p, normals::Neighbourhood::Radius(0.03), [0.0; 3], false).map(|r| r.0).unwrap_or_default()).collect(), reps));
     println!("vfh     {:.3} ms", med(|| { for (p, n) in pts.iter().zip(&ns) { let _ = vfh::vfh(p, n, &vfh::VfhParams::default()); } }, reps));
+    let sp = pipeline::SegmentParams { parallel: false, ..pipeline::SegmentParams::default() };
+    let mut tm = [0.0; 4];
+    let frame_ms = med(|| tm = pipeline::segment_objects(&c.points, &sp).map(|f| f.timings).unwrap_or_default(), reps);
+    println!("frame   {frame_ms:.3} ms (last: voxel+map {:.3}, plane {:.3}, cluster {:.3}, features {:.3})", tm[0] * 1e3, tm[1] * 1e3, tm[2] * 1e3, tm[3] * 1e3);
     let finite: Vec<[f32; 3]> = c.points.iter().copied().filter(|p| p[0].is_finite()).collect();
     println!("cluster full {:.3} ms", med(|| { let _ = cluster::euclidean_clusters(&finite, &cluster::ClusterParams::default()); }, 3));
     let t = &pts[0];

@@ -138,23 +138,38 @@ const NO_SLAB: u32 = u32::MAX;
 /// Runs of equal values in `v` as `(value, start)`, closed by `(NO_SLAB, len)`. Neighbouring
 /// pixels of an organised cloud mostly share a slab, so the counting sort works run by run.
 fn runs(v: &[u32]) -> Vec<(u32, u32)> {
-    let mut out = Vec::with_capacity(v.len() / 4 + 1);
-    let mut last = NO_SLAB;
+    // branch-free (run lengths are irregular): every element is written to the next free
+    // entry, which only a change of value keeps
+    let mut out: Vec<(u32, u32)> = Vec::with_capacity(v.len() + 1);
+    let spare = out.spare_capacity_mut();
+    let (mut n, mut last) = (0usize, NO_SLAB);
     for (i, &z) in v.iter().enumerate() {
-        if z != last {
-            out.push((z, i as u32));
-            last = z;
-        }
+        spare[n].write((z, i as u32));
+        n += usize::from(z != last);
+        last = z;
     }
+    // SAFETY: entries 0..n were written above (n <= v.len() < capacity)
+    unsafe { out.set_len(n) };
     out.push((NO_SLAB, v.len() as u32));
     out
 }
 
+/// Running sum of one voxel's points; the count is an integer (a float count would stop at
+/// 2^24 points).
+#[derive(Debug, Clone, Copy, Default)]
+#[repr(C, align(16))]
+struct Acc {
+    sum: [f32; 3],
+    n: u32,
+}
+
 /// Centroids slab by slab. A stable counting sort orders the runs of consecutive points of one
 /// z slab by slab (the points stay where they are); per slab the points of its runs are summed
-/// into a dense `x * y` grid of cells, a bitmap marks the touched cells, and a scan of the bitmap
-/// emits the voxels in PCL's linear order (by `k`, then `j`, then `i`) without sorting. Within a
-/// voxel the points are summed in input order, as the sorting path does: the same floats.
+/// straight into a dense `x * y` grid of cells (no slot lookup, no branch: consecutive points
+/// mostly share a voxel, which makes a branch on "new voxel" unpredictable), a bitmap marks
+/// the touched cells, and a scan of the bitmap emits the voxels in PCL's linear order (by `k`,
+/// then `j`, then `i`) without sorting and clears their cells. Within a voxel the points are
+/// summed in input order, as the sorting path does: the same floats.
 fn voxelize_by_slabs(points: &[Point], inv: f32, b: &VoxelBounds, want_map: bool) -> VoxelResult {
     let dz = b.dims[2];
     let (slabs, cells_of) = b.locate_all(points, inv);
@@ -179,70 +194,59 @@ fn voxelize_by_slabs(points: &[Point], inv: f32, b: &VoxelBounds, want_map: bool
     }
     let run_range = |r: u32| runs[r as usize].1 as usize..runs[r as usize + 1].1 as usize;
     let cells = b.slab_cells();
-    // per slab: cell -> voxel slot (first-seen order), the slots' sums, and a bitmap of the
-    // touched cells whose scan gives the slots in cell order
-    let mut slot_of_cell = vec![u32::MAX; cells];
+    let mut grid = vec![Acc::default(); cells];
     let mut touched = vec![0u64; cells.div_ceil(64)];
-    let mut sums: Vec<[f32; 3]> = Vec::new();
-    // integer counts: a float count would stop at 2^24 points in one voxel
-    let mut counts: Vec<u32> = Vec::new();
+    // with the map: the voxel of each touched cell of the current slab
+    let mut voxel_of_cell = if want_map { vec![0u32; cells] } else { Vec::new() };
     let mut point_to_voxel = if want_map { vec![u32::MAX; points.len()] } else { Vec::new() };
-    let mut voxel_of_slot: Vec<u32> = Vec::new();
-    // with the map: each slab point's slot, in slab order
-    let mut slot_of_point: Vec<u32> = Vec::new();
-    let mut out: Vec<Point> = Vec::new();
+    let mut voxels: Vec<Acc> = Vec::new();
     for z in 0..dz {
         let slab = &slab_runs[run_start[z] as usize..run_start[z + 1] as usize];
         if slab.is_empty() {
             continue;
         }
-        sums.clear();
-        counts.clear();
-        slot_of_point.clear();
         let (mut first, mut last) = (u32::MAX, 0u32);
         for &r in slab {
             let rr = run_range(r);
             for (p, &cell) in points[rr.clone()].iter().zip(&cells_of[rr]) {
-                let g = &mut slot_of_cell[cell as usize];
-                if *g == u32::MAX {
-                    *g = sums.len() as u32;
-                    sums.push([0.0; 3]);
-                    counts.push(0);
-                    touched[(cell >> 6) as usize] |= 1 << (cell & 63);
-                    first = first.min(cell);
-                    last = last.max(cell);
-                }
-                let s = &mut sums[*g as usize];
-                s[0] += p[0];
-                s[1] += p[1];
-                s[2] += p[2];
-                counts[*g as usize] += 1;
-                if want_map {
-                    slot_of_point.push(*g);
-                }
+                let a = &mut grid[cell as usize];
+                a.sum[0] += p[0];
+                a.sum[1] += p[1];
+                a.sum[2] += p[2];
+                a.n += 1;
+                touched[(cell >> 6) as usize] |= 1 << (cell & 63);
+                first = first.min(cell);
+                last = last.max(cell);
             }
         }
-        voxel_of_slot.resize(sums.len(), 0);
         for w in (first >> 6) as usize..=(last >> 6) as usize {
             let mut bits = std::mem::take(&mut touched[w]);
             while bits != 0 {
                 let cell = w * 64 + bits.trailing_zeros() as usize;
                 bits &= bits - 1;
-                let slot = std::mem::replace(&mut slot_of_cell[cell], u32::MAX) as usize;
-                let (s, n) = (sums[slot], counts[slot] as f32);
-                voxel_of_slot[slot] = out.len() as u32;
-                out.push([s[0] / n, s[1] / n, s[2] / n]);
+                if want_map {
+                    voxel_of_cell[cell] = voxels.len() as u32;
+                }
+                voxels.push(std::mem::take(&mut grid[cell]));
             }
         }
         if want_map {
-            let mut slots = slot_of_point.iter();
             for &r in slab {
-                for (i, &slot) in run_range(r).zip(&mut slots) {
-                    point_to_voxel[i] = voxel_of_slot[slot as usize];
+                let rr = run_range(r);
+                for (v, &cell) in point_to_voxel[rr.clone()].iter_mut().zip(&cells_of[rr]) {
+                    *v = voxel_of_cell[cell as usize];
                 }
             }
         }
     }
+    // the divisions in one pass over the voxels (vectorises)
+    let out = voxels
+        .iter()
+        .map(|a| {
+            let n = a.n as f32;
+            [a.sum[0] / n, a.sum[1] / n, a.sum[2] / n]
+        })
+        .collect();
     VoxelResult { points: out, point_to_voxel }
 }
 
