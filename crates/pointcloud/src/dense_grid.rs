@@ -101,12 +101,17 @@ impl DenseGrid {
     }
 
     /// The nearest point to `q` strictly closer than `best` (`(index, squared distance)`, e.g.
-    /// a known near point), exact; `None` when the ball of that radius spans more than
-    /// `max_cells` cells along some axis (then a tree search is the better tool).
+    /// a known near point), exact, and a lower bound on the squared distance from `q` of every
+    /// other point (the second nearest among the scanned cells, or the edge of the scanned
+    /// block); `None` when the ball of that radius spans more than `max_cells` cells along some
+    /// axis (then a tree search is the better tool).
     #[must_use]
-    pub fn nearest_within(&self, q: &Point, best: (u32, f32), max_cells: usize) -> Option<(u32, f32)> {
+    pub fn nearest_within(&self, q: &Point, best: (u32, f32), max_cells: usize) -> Option<((u32, f32), f32)> {
         let r = best.1.sqrt() * (1.0 + 1e-5);
         let mut range = [(0usize, 0usize); 3];
+        // distance from q to the nearest face of the scanned block that has points beyond it
+        let mut margin = f32::INFINITY;
+        let h = 1.0 / self.inv;
         for d in 0..3 {
             let a = ((q[d] - r - self.lo[d]) * self.inv).floor().max(0.0);
             let b = ((q[d] + r - self.lo[d]) * self.inv).floor();
@@ -115,14 +120,21 @@ impl DenseGrid {
             }
             let (a, b) = (a as usize, (b.max(0.0) as usize).min(self.dims[d] - 1));
             if a > b {
-                return Some(best); // the ball misses the grid: no point is closer
+                return Some((best, 0.0)); // the ball misses the grid: no point is closer
             }
             if b - a + 1 > max_cells {
                 return None;
             }
+            if a > 0 {
+                margin = margin.min(q[d] - (self.lo[d] + a as f32 * h));
+            }
+            if b + 1 < self.dims[d] {
+                margin = margin.min(self.lo[d] + (b + 1) as f32 * h - q[d]);
+            }
             range[d] = (a, b);
         }
         let mut best = best;
+        let mut second = f32::INFINITY;
         let [dx, dy, _] = self.dims;
         for k in range[2].0..=range[2].1 {
             for j in range[1].0..=range[1].1 {
@@ -131,12 +143,17 @@ impl DenseGrid {
                     let (ex, ey, ez) = (self.xs[t] - q[0], self.ys[t] - q[1], self.zs[t] - q[2]);
                     let d2 = ex * ex + ey * ey + ez * ez;
                     if d2 < best.1 {
+                        second = second.min(best.1);
                         best = (self.order[t], d2);
+                    } else if self.order[t] != best.0 {
+                        second = second.min(d2);
                     }
                 }
             }
         }
-        Some(best)
+        // a point may sit an ulp outside its cell: the block's edge counts a micrometre closer
+        let edge = (margin - 1e-6).max(0.0);
+        Some((best, second.min(edge * edge)))
     }
 }
 
@@ -151,23 +168,29 @@ mod tests {
         let mut rnd = || { s ^= s << 13; s ^= s >> 7; s ^= s << 17; (s % 10000) as f32 / 10000.0 };
         let pts: Vec<Point> = (0..3000).map(|_| [rnd() * 0.3, rnd() * 0.2, rnd() * 0.02]).collect();
         let g = DenseGrid::new(&pts, 0.01).unwrap();
-        let mut answered = 0;
+        let (mut answered, mut informative) = (0, 0);
         for i in 0..300 {
             let q = [rnd() * 0.32 - 0.01, rnd() * 0.22 - 0.01, rnd() * 0.04 - 0.01];
             let want = pts.iter().map(|p| dist2(p, &q)).fold(f32::MAX, f32::min);
             // start from some point: the answer is the nearest, or None when the ball is wide
             let h = (i * 7) % pts.len();
-            if let Some((j, d)) = g.nearest_within(&q, (h as u32, dist2(&pts[h], &q)), 3) {
+            if let Some(((j, d), other)) = g.nearest_within(&q, (h as u32, dist2(&pts[h], &q)), 3) {
                 assert_eq!(d, want);
                 assert_eq!(dist2(&pts[j as usize], &q), d);
+                // the bound holds for every other point
+                let second = (0..pts.len()).filter(|&k| k != j as usize).map(|k| dist2(&pts[k], &q)).fold(f32::MAX, f32::min);
+                assert!(other <= second, "bound {other} > second {second}");
+                informative += usize::from(other > d);
                 answered += 1;
             }
             // from the nearest point itself (slightly inflated), always answerable nearby
             let near = (0..pts.len()).find(|&k| dist2(&pts[k], &q) == want).unwrap();
-            let (_, d) = g.nearest_within(&q, (near as u32, want * 1.0001 + 1e-9), 3).unwrap_or((0, want));
+            let ((_, d), _) = g.nearest_within(&q, (near as u32, want * 1.0001 + 1e-9), 3).unwrap_or(((0, want), 0.0));
             assert_eq!(d, want);
         }
         assert!(answered > 0);
+        // the bound usually leaves the nearest point some room (what ICP's reuse needs)
+        assert!(informative * 2 > answered, "{informative} of {answered}");
         assert!(DenseGrid::new(&[], 0.01).is_none());
     }
 }

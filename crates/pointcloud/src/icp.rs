@@ -131,10 +131,13 @@ fn check_params(params: &IcpParams) -> Result<()> {
 }
 
 /// Source points in the coarse phase of [`icp_prepared`].
-const COARSE_POINTS: usize = 512;
+const COARSE_POINTS: usize = 256;
 /// The coarse phase ends when an increment turns less than this (radians) and moves less than
-/// a tenth of it in metres (0.1 mm), or the RMSE changes by less than 1 %.
+/// a tenth of it in metres (0.1 mm), or the RMSE changes by less than [`COARSE_RELATIVE_RMSE`].
 const COARSE_EPSILON: f64 = 1e-3;
+/// Relative RMSE change that ends the coarse phase (a looser one, 1 %, can stop it after a
+/// first step that slides along the surface).
+const COARSE_RELATIVE_RMSE: f64 = 1e-3;
 
 /// [`icp`] against a target prepared once with [`IcpTarget::new`].
 ///
@@ -162,19 +165,20 @@ pub fn icp_prepared(source: &[Point], prepared: &IcpTarget, init: Option<[[f64; 
         _ => None,
     };
     let aligner = Aligner { prepared, normals, md2: (params.max_correspondence_distance as f32).powi(2) };
-    // the previous correspondence of each source point seeds its next exact search
-    let mut hints = vec![u32::MAX; src.len()];
+    // the previous correspondence of each source point seeds (or spares) its next search
+    let mut tracks = vec![Track::NONE; src.len()];
     let mut iterations = 0;
     if src.len() > 2 * COARSE_POINTS {
         let stride = src.len() / COARSE_POINTS;
         let coarse: Vec<Point> = src.iter().step_by(stride).copied().collect();
-        let mut coarse_hints = vec![u32::MAX; coarse.len()];
-        let criteria = Criteria { max_iterations: params.max_iterations, rotation: COARSE_EPSILON, translation: 0.1 * COARSE_EPSILON, relative_rmse: params.relative_rmse.max(1e-2) };
-        let run = aligner.iterate(&coarse, &mut coarse_hints, t, criteria);
+        let mut coarse_tracks = vec![Track::NONE; coarse.len()];
+        // at most half the budget, so that the full set always gets the rest
+        let criteria = Criteria { max_iterations: params.max_iterations / 2, rotation: COARSE_EPSILON, translation: 0.1 * COARSE_EPSILON, relative_rmse: params.relative_rmse.max(COARSE_RELATIVE_RMSE) };
+        let run = aligner.iterate(&coarse, &mut coarse_tracks, t, criteria);
         (t, iterations) = (run.transform, run.iterations);
-        // each point starts from the correspondence of the coarse point it follows
-        for (i, h) in hints.iter_mut().enumerate() {
-            *h = coarse_hints[(i / stride).min(coarse_hints.len() - 1)];
+        // each point starts its search from the correspondence of the coarse point it follows
+        for (i, tr) in tracks.iter_mut().enumerate() {
+            tr.nearest = coarse_tracks[(i / stride).min(coarse_tracks.len() - 1)].nearest;
         }
     }
     let criteria = Criteria {
@@ -184,7 +188,7 @@ pub fn icp_prepared(source: &[Point], prepared: &IcpTarget, init: Option<[[f64; 
         translation: params.transformation_epsilon,
         relative_rmse: params.relative_rmse,
     };
-    let run = aligner.iterate(&src, &mut hints, t, criteria);
+    let run = aligner.iterate(&src, &mut tracks, t, criteria);
     let mut transform = [[0.0; 4]; 4];
     for r in 0..4 {
         for c in 0..4 {
@@ -220,19 +224,35 @@ fn point_to_point_step(usable: &[&Correspondence], tv: impl Fn(u32) -> Vector3<f
 /// Point-to-plane increment (linearised small rotation, least squares over the matched pairs'
 /// plane distances); `None` if degenerate.
 fn point_to_plane_step(usable: &[&Correspondence], tv: impl Fn(u32) -> Vector3<f64>, nrm: &[Point]) -> Option<Matrix4<f64>> {
-    let mut a = Matrix6::<f64>::zeros();
-    let mut b = Vector6::<f64>::zeros();
+    // the normal equations' upper triangle (21 of 36 products) and right-hand side
+    let mut ata = [0.0f64; 21];
+    let mut atb = [0.0f64; 6];
     for e in usable {
         let nn = nrm[e.1 as usize];
         let n = Vector3::new(f64::from(nn[0]), f64::from(nn[1]), f64::from(nn[2]));
         let s = e.2;
         let r = (s - tv(e.1)).dot(&n);
         let c = s.cross(&n);
-        let j = Vector6::new(c.x, c.y, c.z, n.x, n.y, n.z);
-        a += j * j.transpose();
-        b -= j * r;
+        let j = [c.x, c.y, c.z, n.x, n.y, n.z];
+        let mut k = 0;
+        for a in 0..6 {
+            for b in a..6 {
+                ata[k] += j[a] * j[b];
+                k += 1;
+            }
+            atb[a] -= j[a] * r;
+        }
     }
-    let x = a.cholesky()?.solve(&b);
+    let mut a = Matrix6::<f64>::zeros();
+    let mut k = 0;
+    for i in 0..6 {
+        for l in i..6 {
+            a[(i, l)] = ata[k];
+            a[(l, i)] = ata[k];
+            k += 1;
+        }
+    }
+    let x = a.cholesky()?.solve(&Vector6::from_column_slice(&atb));
     let r = nalgebra::Rotation3::new(Vector3::new(x[0], x[1], x[2])).into_inner();
     let mut m = Matrix4::identity();
     m.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
@@ -243,6 +263,21 @@ fn point_to_plane_step(usable: &[&Correspondence], tv: impl Fn(u32) -> Vector3<f
 /// One source point's correspondence: source index, target index, transformed source point,
 /// squared distance.
 type Correspondence = (usize, u32, Vector3<f64>, f64);
+
+/// What the last exact search for one source point found: the nearest target point, where the
+/// query stood, and how far (metres) the query may move with that point staying the nearest
+/// (half the gap to every other point). Once ICP settles the source moves by micrometres per
+/// iteration, so most queries reuse their answer without a search.
+#[derive(Debug, Clone, Copy)]
+struct Track {
+    nearest: u32,
+    at: [f32; 3],
+    slack: f32,
+}
+
+impl Track {
+    const NONE: Self = Self { nearest: u32::MAX, at: [0.0; 3], slack: -1.0 };
+}
 
 /// When one ICP phase stops: after `max_iterations`, or when an increment turns less than
 /// `rotation` (radians) and moves less than `translation` (metres), or the RMSE changes by less
@@ -273,35 +308,50 @@ struct Aligner<'a> {
 }
 
 impl Aligner<'_> {
-    /// Nearest target point of each source point under `t` (exact; `hints` are updated).
-    fn correspond(&self, src: &[Point], hints: &mut [u32], t: &Matrix4<f64>) -> Vec<Correspondence> {
+    /// Nearest target point of each source point under `t` (exact; `tracks` are updated),
+    /// into `out`.
+    fn correspond(&self, src: &[Point], tracks: &mut [Track], t: &Matrix4<f64>, out: &mut Vec<Correspondence>) {
         let target = &self.prepared.points;
-        src.iter()
-            .zip(hints.iter_mut())
-            .enumerate()
-            .filter_map(|(i, (p, h))| {
-                let q = apply(t, p);
-                let qf = [q.x as f32, q.y as f32, q.z as f32];
-                let hint = (*h != u32::MAX).then(|| (*h, crate::grid::dist2(&target[*h as usize], &qf)));
-                // near the previous correspondence the grid answers exactly from a few cells;
-                // far from it (or without one) the tree searches
+        out.clear();
+        let mut prev = u32::MAX;
+        for (i, (p, tr)) in src.iter().zip(tracks.iter_mut()).enumerate() {
+            let q = apply(t, p);
+            let qf = [q.x as f32, q.y as f32, q.z as f32];
+            let found = if tr.slack >= 0.0 && crate::grid::dist2(&qf, &tr.at) <= tr.slack * tr.slack {
+                // still the nearest: every other point was more than 2 * slack farther
+                let d2 = crate::grid::dist2(&target[tr.nearest as usize], &qf);
+                (d2 < self.md2).then_some(tr.nearest)
+            } else {
+                // the closer of its own last answer and the previous source point's (a neighbour
+                // in the cloud, so usually near: the first searches start close too)
+                let d2_of = |j: u32| (j, crate::grid::dist2(&target[j as usize], &qf));
+                let hint = [tr.nearest, prev].into_iter().filter(|&j| j != u32::MAX).map(d2_of).min_by(|a, b| a.1.total_cmp(&b.1));
+                // near the previous correspondence the grid answers exactly from a few cells
+                // (with room to move); far from it (or without one) the tree searches
                 let near = match (hint, &self.prepared.near) {
                     (Some(b), Some(g)) if b.1 < self.md2 => g.nearest_within(&qf, b, 3),
                     _ => None,
                 };
-                let found = near.or_else(|| self.prepared.tree.nearest_from(&qf, self.md2, hint));
-                *h = found.map_or(u32::MAX, |f| f.0);
-                found.map(|(j, _)| {
-                    let tp = target[j as usize];
-                    let d2 = (q - Vector3::new(f64::from(tp[0]), f64::from(tp[1]), f64::from(tp[2]))).norm_squared();
-                    (i, j, q, d2)
-                })
-            })
-            .collect()
+                *tr = match near {
+                    Some(((j, d2), other)) => Track { nearest: j, at: qf, slack: 0.49 * (other.sqrt() - d2.sqrt()) - 1e-6 },
+                    None => match self.prepared.tree.nearest_from(&qf, self.md2, hint) {
+                        Some((j, _)) => Track { nearest: j, at: qf, slack: -1.0 },
+                        None => Track::NONE,
+                    },
+                };
+                (tr.nearest != u32::MAX).then_some(tr.nearest)
+            };
+            if let Some(j) = found {
+                prev = j;
+                let tp = target[j as usize];
+                let d2 = (q - Vector3::new(f64::from(tp[0]), f64::from(tp[1]), f64::from(tp[2]))).norm_squared();
+                out.push((i, j, q, d2));
+            }
+        }
     }
 
     /// ICP iterations from `t` until the `criteria` hold.
-    fn iterate(&self, src: &[Point], hints: &mut [u32], mut t: Matrix4<f64>, criteria: Criteria) -> Run {
+    fn iterate(&self, src: &[Point], tracks: &mut [Track], mut t: Matrix4<f64>, criteria: Criteria) -> Run {
         let target = &self.prepared.points;
         let stats = |c: &[Correspondence]| -> (f64, f64) {
             if c.is_empty() || src.is_empty() {
@@ -309,7 +359,8 @@ impl Aligner<'_> {
             }
             (c.len() as f64 / src.len() as f64, (c.iter().map(|e| e.3).sum::<f64>() / c.len() as f64).sqrt())
         };
-        let mut corr = self.correspond(src, hints, &t);
+        let mut corr = Vec::with_capacity(src.len());
+        self.correspond(src, tracks, &t, &mut corr);
         let (_, mut rmse) = stats(&corr);
         let mut iterations = 0;
         let mut converged = false;
@@ -335,7 +386,7 @@ impl Aligner<'_> {
             iterations += 1;
             let rot_angle = ((inc.fixed_view::<3, 3>(0, 0).trace() - 1.0) / 2.0).clamp(-1.0, 1.0).acos();
             let trans = inc.fixed_view::<3, 1>(0, 3).norm();
-            corr = self.correspond(src, hints, &t);
+            self.correspond(src, tracks, &t, &mut corr);
             let (_, new_rmse) = stats(&corr);
             let rel = if rmse > 0.0 { (rmse - new_rmse).abs() / rmse } else { 0.0 };
             rmse = new_rmse;
