@@ -111,6 +111,70 @@ pub fn sym_smallest_eigenvalue(a: &[[f64; 3]; 3]) -> f64 {
     sym_eigenvalues(a)[0]
 }
 
+/// Lanes of [`smallest_eigenpairs`].
+pub const EIGEN_LANES: usize = 8;
+/// Newton steps every lane of [`smallest_eigenpairs`] takes (surface covariances settle in 2-4).
+const BATCH_NEWTON_STEPS: usize = 6;
+
+/// The smallest eigenvalue and its unit eigenvector of each of [`EIGEN_LANES`] symmetric 3x3
+/// matrices `[xx, xy, xz, yy, yz, zz]`, lane-parallel so that it vectorises: a fixed number of
+/// the Newton steps of [`sym_smallest_eigenvalue`], then the cross-product eigenvector of
+/// [`sym_eigenvector`]. A lane whose last step is not below that function's tolerance, or whose
+/// rows are degenerate, is redone by the scalar functions, so the answers are theirs.
+#[must_use]
+pub fn smallest_eigenpairs(m: &[[f64; 6]; EIGEN_LANES]) -> [(f64, [f64; 3]); EIGEN_LANES] {
+    const L: usize = EIGEN_LANES;
+    let col = |k: usize| -> [f64; L] { std::array::from_fn(|l| m[l][k]) };
+    let (a00, a01, a02, a11, a12, a22) = (col(0), col(1), col(2), col(3), col(4), col(5));
+    let (mut c2, mut c1, mut c0) = ([0.0f64; L], [0.0f64; L], [0.0f64; L]);
+    for l in 0..L {
+        c2[l] = a00[l] + a11[l] + a22[l];
+        c1[l] = a00[l] * a11[l] - a01[l] * a01[l] + a00[l] * a22[l] - a02[l] * a02[l] + a11[l] * a22[l] - a12[l] * a12[l];
+        c0[l] = a00[l] * (a11[l] * a22[l] - a12[l] * a12[l]) - a01[l] * (a01[l] * a22[l] - a12[l] * a02[l])
+            + a02[l] * (a01[l] * a12[l] - a11[l] * a02[l]);
+    }
+    let mut lam = [0.0f64; L];
+    let mut settled = [true; L];
+    let mut last = [0.0f64; L];
+    for _ in 0..BATCH_NEWTON_STEPS {
+        for l in 0..L {
+            let x = lam[l];
+            let p = ((x - c2[l]) * x + c1[l]) * x - c0[l];
+            let dp = (3.0 * x - 2.0 * c2[l]) * x + c1[l];
+            // dp <= 0 (or NaN) leaves Newton's monotone regime: that lane is redone
+            let good = dp > 0.0;
+            let step = p / dp;
+            let step = if good { step } else { 0.0 };
+            settled[l] &= good;
+            lam[l] -= step;
+            last[l] = step;
+        }
+    }
+    let mut vec = [[0.0f64; 3]; L];
+    for l in 0..L {
+        let x = lam[l];
+        let r0 = [a00[l] - x, a01[l], a02[l]];
+        let r1 = [a01[l], a11[l] - x, a12[l]];
+        let r2 = [a02[l], a12[l], a22[l] - x];
+        let (v0, v1, v2) = (cross(r0, r1), cross(r0, r2), cross(r1, r2));
+        let (n0, n1, n2) = (dot(v0, v0), dot(v1, v1), dot(v2, v2));
+        // the largest cross product, by selects
+        let (v, n) = if n0 >= n1 && n0 >= n2 { (v0, n0) } else if n1 >= n2 { (v1, n1) } else { (v2, n2) };
+        let s = n.sqrt();
+        vec[l] = [v[0] / s, v[1] / s, v[2] / s];
+        settled[l] &= n > 0.0 && last[l].abs() <= 1e-13 * c2[l].abs();
+    }
+    std::array::from_fn(|l| {
+        if settled[l] {
+            (lam[l], vec[l])
+        } else {
+            let a = [[a00[l], a01[l], a02[l]], [a01[l], a11[l], a12[l]], [a02[l], a12[l], a22[l]]];
+            let x = sym_smallest_eigenvalue(&a);
+            (x, sym_eigenvector(&a, x))
+        }
+    })
+}
+
 /// Unit eigenvector of symmetric `a` for eigenvalue `lambda` (largest cross product of the rows
 /// of `a - lambda I`).
 #[must_use]
@@ -175,6 +239,21 @@ mod tests {
                 let (fast, exact) = (sym_smallest_eigenvalue(&c), sym_eigenvalues(&c)[0]);
                 assert!((fast - exact).abs() <= 1e-10 * (c[0][0] + c[1][1] + c[2][2]), "{fast} vs {exact}");
             }
+        }
+        // the lane-parallel batch gives the scalar answers (flat to isotropic, and degenerate)
+        let mut batch = [[0.0f64; 6]; EIGEN_LANES];
+        for (k, flat) in [1e-4, 1e-2, 0.3, 1.0, 1e-4, 1e-2, 0.0, 1.0].into_iter().enumerate() {
+            let pts: Vec<[f32; 3]> = (0..30).map(|_| [rnd() as f32, rnd() as f32, (flat * rnd()) as f32]).collect();
+            let (_, c, _) = mean_and_covariance(pts.iter().copied());
+            batch[k] = [c[0][0], c[0][1], c[0][2], c[1][1], c[1][2], c[2][2]];
+        }
+        batch[5] = [0.0; 6];
+        for (k, (l, v)) in smallest_eigenpairs(&batch).into_iter().enumerate() {
+            let b = batch[k];
+            let a = [[b[0], b[1], b[2]], [b[1], b[3], b[4]], [b[2], b[4], b[5]]];
+            let (want, wv) = (sym_smallest_eigenvalue(&a), sym_eigenvector(&a, sym_smallest_eigenvalue(&a)));
+            assert!((l - want).abs() <= 1e-12 * (b[0] + b[3] + b[5]).max(1e-300), "lane {k}: {l} vs {want}");
+            assert!(dot(v, wv).abs() > 1.0 - 1e-9, "lane {k}: {v:?} vs {wv:?}");
         }
         // plane z = 0.1 x: normal ~ (-0.1, 0, 1)
         let pts: Vec<[f32; 3]> = (0..100).map(|i| { let x = (i % 10) as f32 * 0.01; let y = (i / 10) as f32 * 0.01; [x, y, 0.1 * x] }).collect();
