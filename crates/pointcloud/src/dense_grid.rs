@@ -19,6 +19,8 @@ pub struct DenseGrid {
     /// Input index of each sorted point.
     pub order: Vec<u32>,
     start: Vec<u32>,
+    /// The occupied cells, ascending.
+    filled: Vec<u32>,
     dims: [usize; 3],
     lo: [f32; 3],
     inv: f32,
@@ -52,7 +54,11 @@ impl DenseGrid {
                 start[k as usize + 1] += 1;
             }
         }
+        let mut filled = Vec::new();
         for c in 0..cells {
+            if start[c + 1] > 0 {
+                filled.push(c as u32);
+            }
             start[c + 1] += start[c];
         }
         let n = start[cells] as usize;
@@ -65,22 +71,13 @@ impl DenseGrid {
                 (xs[at], ys[at], zs[at], order[at]) = (p[0], p[1], p[2], i as u32);
             }
         }
-        Some(Self { xs, ys, zs, order, start, dims, lo, inv })
+        Some(Self { xs, ys, zs, order, start, filled, dims, lo, inv })
     }
 
-    /// `(cell, first, end)` of every occupied cell.
+    /// `(cell, first, end)` of every occupied cell, in cell order.
     #[must_use]
     pub fn occupied(&self) -> Vec<(usize, usize, usize)> {
-        let mut out = Vec::new();
-        let mut t = 0usize;
-        while t < self.xs.len() {
-            // the cell holding sorted point t: the last start <= t
-            let cell = self.start.partition_point(|&s| s as usize <= t) - 1;
-            let end = self.start[cell + 1] as usize;
-            out.push((cell, t, end));
-            t = end;
-        }
-        out
+        self.filled.iter().map(|&c| (c as usize, self.start[c as usize] as usize, self.start[c as usize + 1] as usize)).collect()
     }
 
     /// Calls `f(first, end)` for each row of cells (along x) within `reach` cells (Chebyshev)

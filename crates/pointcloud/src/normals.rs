@@ -214,6 +214,11 @@ impl Candidates {
     /// `sqrt(r2)` to `p`, shifted by `p`.
     fn moments(&self, p: &Point, r2: f32) -> [f64; 10] {
         #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU has AVX-512F (checked above)
+            return unsafe { self.moments_avx512(p, r2) };
+        }
+        #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
             // SAFETY: the CPU has AVX2 and FMA (checked above)
             return unsafe { self.moments_avx2(p, r2) };
@@ -283,6 +288,38 @@ impl Candidates {
             unsafe { _mm256_storeu_ps(out.as_mut_ptr(), *v) };
         }
         fold_lanes(&mut acc)
+    }
+}
+
+impl Candidates {
+    /// [`Candidates::moments`] with AVX-512: 16 candidates per step, the ball test as a mask
+    /// that gates the adds and fused products (no masking arithmetic), the squared distance
+    /// rounded as FLANN's `(dx² + dy²) + dz²`.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn moments_avx512(&self, p: &Point, r2: f32) -> [f64; 10] {
+        use std::arch::x86_64::{__m512, _CMP_LT_OQ, _mm512_add_ps, _mm512_cmp_ps_mask, _mm512_loadu_ps, _mm512_mask_add_ps, _mm512_mask3_fmadd_ps, _mm512_mul_ps, _mm512_reduce_add_ps, _mm512_set1_ps, _mm512_setzero_ps, _mm512_sub_ps};
+        let (px, py, pz) = (_mm512_set1_ps(p[0]), _mm512_set1_ps(p[1]), _mm512_set1_ps(p[2]));
+        let (r2v, one) = (_mm512_set1_ps(r2), _mm512_set1_ps(1.0));
+        let mut a: [__m512; 10] = [_mm512_setzero_ps(); 10];
+        for ((cx, cy), cz) in self.xs.chunks_exact(LANES).zip(self.ys.chunks_exact(LANES)).zip(self.zs.chunks_exact(LANES)) {
+            // SAFETY: each chunk holds exactly LANES = 16 floats
+            let (dx, dy, dz) = unsafe { (_mm512_sub_ps(_mm512_loadu_ps(cx.as_ptr()), px), _mm512_sub_ps(_mm512_loadu_ps(cy.as_ptr()), py), _mm512_sub_ps(_mm512_loadu_ps(cz.as_ptr()), pz)) };
+            let d2 = _mm512_add_ps(_mm512_add_ps(_mm512_mul_ps(dx, dx), _mm512_mul_ps(dy, dy)), _mm512_mul_ps(dz, dz));
+            let k = _mm512_cmp_ps_mask::<_CMP_LT_OQ>(d2, r2v);
+            a[0] = _mm512_mask_add_ps(a[0], k, a[0], one);
+            a[1] = _mm512_mask_add_ps(a[1], k, a[1], dx);
+            a[2] = _mm512_mask_add_ps(a[2], k, a[2], dy);
+            a[3] = _mm512_mask_add_ps(a[3], k, a[3], dz);
+            a[4] = _mm512_mask3_fmadd_ps(dx, dx, a[4], k);
+            a[5] = _mm512_mask3_fmadd_ps(dx, dy, a[5], k);
+            a[6] = _mm512_mask3_fmadd_ps(dx, dz, a[6], k);
+            a[7] = _mm512_mask3_fmadd_ps(dy, dy, a[7], k);
+            a[8] = _mm512_mask3_fmadd_ps(dy, dz, a[8], k);
+            a[9] = _mm512_mask3_fmadd_ps(dz, dz, a[9], k);
+        }
+        // reduced in registers (a store and narrower reloads would stall store forwarding)
+        a.map(|v| f64::from(_mm512_reduce_add_ps(v)))
     }
 }
 
