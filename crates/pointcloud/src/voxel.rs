@@ -116,17 +116,23 @@ impl VoxelBounds {
     /// Per point its slab `k` ([`NO_SLAB`] if not finite) and its cell `j * dims_x + i` in
     /// the slab, in a branch-free loop that vectorises.
     fn locate_all(&self, points: &[Point], inv: f32) -> (Vec<u32>, Vec<u32>) {
-        let mut slabs = vec![0u32; points.len()];
-        let mut cells = vec![0u32; points.len()];
+        // written in full below: no zero-filling first (2 x 4 bytes per point)
+        let mut slabs: Vec<u32> = Vec::with_capacity(points.len());
+        let mut cells: Vec<u32> = Vec::with_capacity(points.len());
         let lo_f = self.lo.map(|v| v as f32);
-        for ((p, z), cell) in points.iter().zip(&mut slabs).zip(&mut cells) {
+        for ((p, z), cell) in points.iter().zip(&mut slabs.spare_capacity_mut()[..points.len()]).zip(&mut cells.spare_capacity_mut()[..points.len()]) {
             let ok = (p[0].abs() < f32::INFINITY) & (p[1].abs() < f32::INFINITY) & (p[2].abs() < f32::INFINITY);
             let v = voxel_of(p, inv);
             // SAFETY: each coordinate of a finite point lies within the bounds that `of` found
             // and checked to be below COORD_LIMIT = 2^30 < i32::MAX; others are replaced by lo.
             let c: [i32; 3] = std::array::from_fn(|d| unsafe { (if ok { v[d] } else { lo_f[d] }).to_int_unchecked::<i32>() } - self.lo[d]);
-            *z = if ok { c[2] as u32 } else { NO_SLAB };
-            *cell = (c[1] as usize * self.dims[0] + c[0] as usize) as u32;
+            z.write(if ok { c[2] as u32 } else { NO_SLAB });
+            cell.write((c[1] as usize * self.dims[0] + c[0] as usize) as u32);
+        }
+        // SAFETY: the loop wrote all points.len() entries of both
+        unsafe {
+            slabs.set_len(points.len());
+            cells.set_len(points.len());
         }
         (slabs, cells)
     }
@@ -185,29 +191,31 @@ fn voxelize_by_slabs(points: &[Point], inv: f32, b: &VoxelBounds, want_map: bool
         run_start[z + 1] += run_start[z];
     }
     let mut next = run_start.clone();
-    let mut slab_runs = vec![0u32; run_start[dz] as usize];
-    for (r, &(z, _)) in runs[..runs.len() - 1].iter().enumerate() {
+    // each run's point range, grouped by slab
+    let mut slab_runs = vec![(0u32, 0u32); run_start[dz] as usize];
+    for w in runs.windows(2) {
+        let (z, start) = w[0];
         if z != NO_SLAB {
-            slab_runs[next[z as usize] as usize] = r as u32;
+            slab_runs[next[z as usize] as usize] = (start, w[1].1);
             next[z as usize] += 1;
         }
     }
-    let run_range = |r: u32| runs[r as usize].1 as usize..runs[r as usize + 1].1 as usize;
     let cells = b.slab_cells();
     let mut grid = vec![Acc::default(); cells];
     let mut touched = vec![0u64; cells.div_ceil(64)];
     // with the map: the voxel of each touched cell of the current slab
     let mut voxel_of_cell = if want_map { vec![0u32; cells] } else { Vec::new() };
     let mut point_to_voxel = if want_map { vec![u32::MAX; points.len()] } else { Vec::new() };
-    let mut voxels: Vec<Acc> = Vec::new();
+    // a few points per voxel in a camera frame: usually no regrowth
+    let mut voxels: Vec<Acc> = Vec::with_capacity(points.len() / 4);
     for z in 0..dz {
         let slab = &slab_runs[run_start[z] as usize..run_start[z + 1] as usize];
         if slab.is_empty() {
             continue;
         }
         let (mut first, mut last) = (u32::MAX, 0u32);
-        for &r in slab {
-            let rr = run_range(r);
+        for &(start, end) in slab {
+            let rr = start as usize..end as usize;
             for (p, &cell) in points[rr.clone()].iter().zip(&cells_of[rr]) {
                 let a = &mut grid[cell as usize];
                 a.sum[0] += p[0];
@@ -231,8 +239,8 @@ fn voxelize_by_slabs(points: &[Point], inv: f32, b: &VoxelBounds, want_map: bool
             }
         }
         if want_map {
-            for &r in slab {
-                let rr = run_range(r);
+            for &(start, end) in slab {
+                let rr = start as usize..end as usize;
                 for (v, &cell) in point_to_voxel[rr.clone()].iter_mut().zip(&cells_of[rr]) {
                     *v = voxel_of_cell[cell as usize];
                 }
