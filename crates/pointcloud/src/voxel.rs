@@ -144,6 +144,16 @@ const NO_SLAB: u32 = u32::MAX;
 /// Runs of equal values in `v` as `(value, start)`, closed by `(NO_SLAB, len)`. Neighbouring
 /// pixels of an organised cloud mostly share a slab, so the counting sort works run by run.
 fn runs(v: &[u32]) -> Vec<(u32, u32)> {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx512f") {
+        // SAFETY: the CPU has AVX-512F (checked above)
+        return unsafe { runs_avx512(v) };
+    }
+    runs_scalar(v)
+}
+
+/// [`runs`] in plain code.
+fn runs_scalar(v: &[u32]) -> Vec<(u32, u32)> {
     // branch-free (run lengths are irregular): every element is written to the next free
     // entry, which only a change of value keeps
     let mut out: Vec<(u32, u32)> = Vec::with_capacity(v.len() + 1);
@@ -157,6 +167,56 @@ fn runs(v: &[u32]) -> Vec<(u32, u32)> {
     // SAFETY: entries 0..n were written above (n <= v.len() < capacity)
     unsafe { out.set_len(n) };
     out.push((NO_SLAB, v.len() as u32));
+    out
+}
+
+/// [`runs`] with AVX-512: 16 values compared with their predecessors at once, the starts and
+/// values of the runs beginning among them compress-stored.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn runs_avx512(v: &[u32]) -> Vec<(u32, u32)> {
+    use std::arch::x86_64::{_mm512_add_epi32, _mm512_cmpneq_epu32_mask, _mm512_loadu_si512, _mm512_mask_compressstoreu_epi32, _mm512_set1_epi32, _mm512_setr_epi32};
+    let n = v.len();
+    let mut starts: Vec<u32> = Vec::with_capacity(n + 16);
+    let mut values: Vec<u32> = Vec::with_capacity(n + 16);
+    let mut k = 0usize;
+    if n > 0 {
+        // the first element always starts a run (its predecessor counts as NO_SLAB)
+        starts.spare_capacity_mut()[0].write(0);
+        values.spare_capacity_mut()[0].write(v[0]);
+        k = usize::from(v[0] != NO_SLAB);
+    }
+    let lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+    let mut i = 1usize;
+    while i + 16 <= n {
+        // SAFETY: v[i - 1 .. i + 16] is in bounds; each store writes at most 16 entries at k,
+        // and k + 16 <= i + 16 <= n + 16 = capacity
+        unsafe {
+            let cur = _mm512_loadu_si512(v.as_ptr().add(i).cast());
+            let prev = _mm512_loadu_si512(v.as_ptr().add(i - 1).cast());
+            let m = _mm512_cmpneq_epu32_mask(cur, prev);
+            let idx = _mm512_add_epi32(lane, _mm512_set1_epi32(i as i32));
+            _mm512_mask_compressstoreu_epi32(starts.as_mut_ptr().add(k).cast(), m, idx);
+            _mm512_mask_compressstoreu_epi32(values.as_mut_ptr().add(k).cast(), m, cur);
+            k += m.count_ones() as usize;
+        }
+        i += 16;
+    }
+    while i < n {
+        if v[i] != v[i - 1] {
+            starts.spare_capacity_mut()[k].write(i as u32);
+            values.spare_capacity_mut()[k].write(v[i]);
+            k += 1;
+        }
+        i += 1;
+    }
+    // SAFETY: entries 0..k of both were written above
+    unsafe {
+        starts.set_len(k);
+        values.set_len(k);
+    }
+    let mut out: Vec<(u32, u32)> = values.into_iter().zip(starts).collect();
+    out.push((NO_SLAB, n as u32));
     out
 }
 
@@ -376,6 +436,27 @@ mod tests {
         assert!(voxel_down_sample(&pts, 0.0).is_err());
         assert!(voxel_down_sample(&pts, -1.0).is_err());
         assert!(voxel_down_sample(&[], 0.01).unwrap().is_empty());
+    }
+
+    #[test]
+    fn runs_are_the_same_on_every_path() {
+        let mut x = 7u64;
+        let mut rnd = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        for len in [0usize, 1, 2, 15, 16, 17, 33, 1000] {
+            // runs of random lengths, some of them non-finite (NO_SLAB), one leading
+            let mut v = Vec::new();
+            while v.len() < len {
+                let z = if v.is_empty() || rnd() % 5 == 0 { NO_SLAB } else { (rnd() % 4) as u32 };
+                v.extend(std::iter::repeat_n(z, 1 + (rnd() % 7) as usize));
+            }
+            v.truncate(len);
+            assert_eq!(runs(&v), runs_scalar(&v), "len {len}");
+        }
     }
 
     #[test]
