@@ -416,6 +416,34 @@ mod tests {
     }
 
     #[test]
+    fn reused_correspondences_are_the_exact_nearest() {
+        // the source creeps over the target in small steps (as ICP does once it settles): every
+        // correspondence, reused or searched, is at the brute-force nearest distance
+        let (s, t) = surface();
+        let prepared = IcpTarget::new(&t, None, false).unwrap();
+        let aligner = Aligner { prepared: &prepared, normals: None, md2: 0.05f32 * 0.05 };
+        let mut tracks = vec![Track::NONE; s.len()];
+        let mut out = Vec::new();
+        let mut reused = 0;
+        for step in 0..12 {
+            let mut m = Matrix4::identity();
+            let a = 1e-3 * f64::from(step);
+            m.fixed_view_mut::<3, 3>(0, 0).copy_from(nalgebra::Rotation3::new(Vector3::new(0.0, 0.0, a)).matrix());
+            m[(0, 3)] = -0.02 + 2e-4 * f64::from(step);
+            let before: Vec<f32> = tracks.iter().map(|tr| tr.slack).collect();
+            aligner.correspond(&s, &mut tracks, &m, &mut out);
+            assert_eq!(out.len(), s.len());
+            for &(i, j, q, _) in &out {
+                let qf = [q.x as f32, q.y as f32, q.z as f32];
+                let want = t.iter().map(|p| crate::grid::dist2(p, &qf)).fold(f32::MAX, f32::min);
+                assert_eq!(crate::grid::dist2(&t[j as usize], &qf), want, "step {step}, point {i}");
+                reused += usize::from(before[i] >= 0.0 && tracks[i].at != qf);
+            }
+        }
+        assert!(reused > s.len(), "only {reused} correspondences reused");
+    }
+
+    #[test]
     fn coarse_to_fine_converges_and_keeps_the_iteration_budget() {
         let (s, t) = surface();
         // point-to-plane recovers the shift (point-to-point slides slowly on such a surface)
