@@ -6,8 +6,9 @@ Same real frame (../shared/data/pointclouds), same parameters as the PCL referen
 1 cm plane, 2 cm clusters, 3 cm normals), in one process: voxel grid, RANSAC plane, Euclidean
 clustering (Open3D: DBSCAN with min_points=1, which gives the same clusters), normals per
 cluster, VFH per cluster (Open3D has none; its FPFH is shown for scale), the whole frame to
-clusters with VFH, clustering at full resolution, and point-to-plane ICP on the reference
-cluster. When ``benches/build_pcl_bench.sh`` has built ``benches/pcl_stage_timing`` (needs
+clusters with VFH, clustering at full resolution, point-to-plane ICP on the reference
+cluster, and generalized ICP on it from the bare clouds (covariances estimated in the call;
+small_gicp too when installed, under the same 1e-8 convergence criteria). When ``benches/build_pcl_bench.sh`` has built ``benches/pcl_stage_timing`` (needs
 Debian's libpcl-dev) it is run on the same frame and its medians are added. Default: one core.
 Open3D comes with the ``bench`` extra (``pip install -e .[bench]``; its import needs the Debian
 package libusb-1.0-0).
@@ -97,6 +98,8 @@ def main() -> int:
     src = P.read_pcd(ref / "icp_source_resampled.pcd").points
     tn = P.estimate_normals(tgt, radius=0.03)[0]
     t_icp, icp = timeit(lambda: P.icp(src, tgt, 0.05, "point_to_plane", 50, target_normals=tn), reps)
+    # generalized ICP from the bare clouds (both estimate the surface covariances in the call)
+    t_gicp, gicp = timeit(lambda: P.icp(src, tgt, 0.05, "generalized", 50), reps)
 
     o = {}
     if o3d is not None:
@@ -138,6 +141,14 @@ def main() -> int:
         est = o3d.pipelines.registration.TransformationEstimationPointToPlane()
         crit = o3d.pipelines.registration.ICPConvergenceCriteria(max_iteration=50)
         o["icp"], _ = timeit(lambda: o3d.pipelines.registration.registration_icp(osrc, ot, 0.05, np.eye(4), est, crit), reps)
+
+        def o3_gicp() -> None:
+            s3 = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(src.astype(np.float64)))
+            t3 = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(tgt.astype(np.float64)))
+            o3d.pipelines.registration.registration_generalized_icp(
+                s3, t3, 0.05, np.eye(4), o3d.pipelines.registration.TransformationEstimationForGeneralizedICP(), crit)
+
+        o["gicp"], _ = timeit(o3_gicp, reps)
         sizes = np.bincount(lab[lab >= 0])
         same_clusters = sorted(sizes[sizes >= 100].tolist(), reverse=True) == [len(c) for c in clusters]
     else:
@@ -151,6 +162,21 @@ def main() -> int:
     row("frame to clusters + VFH", t_frame, o.get("frame"), "Open3D chain without a descriptor")
     row("clustering, full resolution", t_full, o.get("cluster_full"))
     row("ICP point-to-plane (ref cluster)", t_icp, o.get("icp"))
+    row("GICP (ref cluster, bare clouds)", t_gicp, o.get("gicp"))
+
+    # small_gicp (bench extra), the fast GICP peer, under the same strict criteria
+    try:
+        import small_gicp  # noqa: PLC0415
+    except ImportError:
+        small_gicp = None
+    if small_gicp is not None:
+        t64, s64 = tgt.astype(np.float64), src.astype(np.float64)
+        # downsampling below the 5 mm spacing keeps every point; no threads
+        t_sg, _ = timeit(lambda: small_gicp.align(t64, s64, registration_type="GICP", downsampling_resolution=0.001,
+                                                  max_correspondence_distance=0.05, num_threads=1, max_iterations=50,
+                                                  rotation_epsilon=1e-8, translation_epsilon=1e-8), reps)
+        rows["GICP (ref cluster, bare clouds)"]["small_gicp_ms"] = round(t_sg, 4)
+        rows["GICP (ref cluster, bare clouds)"]["ratio_small_gicp"] = round(t_sg / t_gicp, 2)
 
     pcl: dict[str, float] = {}
     exe = ROOT / "benches" / "pcl_stage_timing"
@@ -164,10 +190,11 @@ def main() -> int:
     pcl_keys = {"voxel 5 mm (raw frame)": "voxel", "RANSAC plane": "plane", "Euclidean clusters": "cluster",
                 "normals r=3 cm (all clusters)": "normals", "VFH (all clusters)": "vfh",
                 "frame to clusters + VFH": "frame", "clustering, full resolution": "cluster_full",
-                "ICP point-to-plane (ref cluster)": "icp"}
+                "ICP point-to-plane (ref cluster)": "icp", "GICP (ref cluster, bare clouds)": "gicp"}
     print(f"scene {ARGS.scene}: {len(raw)} points, {len(finite)} finite; threads {ARGS.threads}; reps {reps}")
     print(f"manualbot: {len(vox)} voxels, {len(inl)} plane inliers, {len(clusters)} clusters {[len(c) for c in clusters]}, "
-          f"full-res clusters {len(full)}; ICP {icp.iterations} it, rmse {icp.inlier_rmse * 1e3:.3f} mm")
+          f"full-res clusters {len(full)}; ICP {icp.iterations} it, rmse {icp.inlier_rmse * 1e3:.3f} mm; "
+          f"GICP {gicp.iterations} it, rmse {gicp.inlier_rmse * 1e3:.3f} mm")
     if same_clusters is not None:
         print(f"Open3D DBSCAN gives the same cluster sizes: {same_clusters}")
     print(f"{'stage':<34} {'manualbot ms':>12} {'Open3D ms':>10} {'x faster':>9} {'PCL ms':>9} {'x faster':>9}")
@@ -181,6 +208,9 @@ def main() -> int:
         fmt = lambda v: "-" if v is None else f"{v:.3f}"  # noqa: E731
         print(f"{name:<34} {r['manualbot_ms']:>12.3f} {fmt(r['open3d_ms']):>10} {fmt(r.get('ratio_open3d')):>9} "
               f"{fmt(r.get('pcl_ms')):>9} {fmt(r.get('ratio_pcl')):>9}")
+    g = rows["GICP (ref cluster, bare clouds)"]
+    if "small_gicp_ms" in g:
+        print(f"GICP: small_gicp {g['small_gicp_ms']:.3f} ms ({g['ratio_small_gicp']:.2f}x manualbot's time)")
     summary = {
         "bench": "pointcloud", "scene": ARGS.scene, "threads": ARGS.threads, "reps": reps,
         "open3d": None if o3d is None else o3d.__version__, "pcl": bool(pcl),

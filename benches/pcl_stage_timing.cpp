@@ -7,7 +7,8 @@
 // plane (1 cm, 1000 iterations, optimized coefficients), ExtractIndices, Euclidean clusters
 // (2 cm, min 100) on a KdTree, NormalEstimation r = 3 cm per cluster, VFH per cluster, the
 // whole frame, clustering of all finite points, point-to-plane ICP (IterativeClosestPointWithNormals,
-// max correspondence 5 cm, 50 iterations). Prints one line per stage and, last, a JSON object
+// max correspondence 5 cm, 50 iterations) and GeneralizedIterativeClosestPoint from the bare
+// clouds (same settings). Prints one line per stage and, last, a JSON object
 // with the median milliseconds.
 #include <pcl/common/centroid.h>
 #include <pcl/features/normal_3d.h>
@@ -17,6 +18,7 @@
 #include <pcl/filters/voxel_grid.h>
 #include <pcl/io/pcd_io.h>
 #include <pcl/point_types.h>
+#include <pcl/registration/gicp.h>
 #include <pcl/registration/icp.h>
 #include <pcl/sample_consensus/method_types.h>
 #include <pcl/sample_consensus/model_types.h>
@@ -175,6 +177,17 @@ int main(int argc, char** argv) {
         icp.setTransformationEpsilon(1e-8);
         pcl::PointCloud<pcl::PointNormal> aligned;
         icp.align(aligned);
+      });
+      // generalized ICP from the bare clouds (it estimates both clouds' covariances)
+      ms["gicp"] = median_ms(reps, [&] {
+        pcl::GeneralizedIterativeClosestPoint<pcl::PointXYZ, pcl::PointXYZ> gicp;
+        gicp.setInputSource(src);
+        gicp.setInputTarget(tgt);
+        gicp.setMaxCorrespondenceDistance(0.05);
+        gicp.setMaximumIterations(50);
+        gicp.setTransformationEpsilon(1e-8);
+        Cloud aligned;
+        gicp.align(aligned);
       });
     }
   }

@@ -157,7 +157,7 @@ def test_milk_model_matches_cluster_0() -> None:
 
 @pytest.mark.parametrize("folder", sorted(SCENES))
 @pytest.mark.parametrize("source", ["icp_source_exact.pcd", "icp_source_resampled.pcd"])
-@pytest.mark.parametrize("method", ["point_to_plane", "point_to_point"])
+@pytest.mark.parametrize("method", ["point_to_plane", "point_to_point", "generalized"])
 def test_icp_recovers_inverse_of_gt(folder: str, source: str, method: str) -> None:
     target = P.read_pcd(REF / folder / "icp_target.pcd").points
     src = P.read_pcd(REF / folder / source).points
@@ -167,7 +167,7 @@ def test_icp_recovers_inverse_of_gt(folder: str, source: str, method: str) -> No
     e = r.transform @ t_gt
     homo = np.c_[target, np.ones(len(target))]
     rms_mm = 1000 * np.sqrt(np.mean(np.sum((homo @ e.T - homo)[:, :3] ** 2, axis=1)))
-    if method == "point_to_plane" or folder == "milk_cartoon_leaf5mm":
+    if method != "point_to_point" or folder == "milk_cartoon_leaf5mm":
         assert rms_mm < 0.5 and rot_angle_deg(e[:3, :3]) < 0.1
     else:
         # PCL's point-to-point stalls here too (3.93 mm, reference pcl_bench.json): a local minimum
@@ -175,14 +175,14 @@ def test_icp_recovers_inverse_of_gt(folder: str, source: str, method: str) -> No
 
 
 @pytest.mark.skipif(not DATA.is_dir(), reason="no data")
-@pytest.mark.parametrize("method", ["point_to_plane", "point_to_point"])
+@pytest.mark.parametrize("method", ["point_to_plane", "point_to_point", "generalized"])
 def test_prepared_target_gives_the_same_icp(method: str) -> None:
     """An IcpTarget prepared once (kd-tree, normals) aligns exactly as the plain call, again and
     again."""
     folder = REF / "mosd_test45_leaf5mm"
     target = P.read_pcd(folder / "icp_target.pcd").points
     src = P.read_pcd(folder / "icp_source_resampled.pcd").points
-    prepared = P.IcpTarget(target, with_normals=method == "point_to_plane")
+    prepared = P.IcpTarget(target, with_normals=method != "point_to_point")
     assert len(prepared) == len(target)
     plain = P.icp(src, target, 0.05, method=method)
     for _ in range(2):
@@ -190,8 +190,9 @@ def test_prepared_target_gives_the_same_icp(method: str) -> None:
         np.testing.assert_array_equal(again.transform, plain.transform)
         assert again.fitness == plain.fitness and again.iterations == plain.iterations
     if method == "point_to_point":
-        with pytest.raises(InvalidInput, match="normals"):
-            P.icp(src, P.IcpTarget(target, with_normals=False), 0.05, method="point_to_plane")
+        for needs_normals in ("point_to_plane", "generalized"):
+            with pytest.raises(InvalidInput, match="normals"):
+                P.icp(src, P.IcpTarget(target, with_normals=False), 0.05, method=needs_normals)
 
 
 def test_icp_rejects_bad_parameters() -> None:
@@ -200,6 +201,8 @@ def test_icp_rejects_bad_parameters() -> None:
         P.icp(pts, pts, max_correspondence_distance=0.0)
     with pytest.raises(InvalidParameter):
         P.icp(pts, pts, 0.05, method="gicp")  # type: ignore[arg-type]
+    with pytest.raises(InvalidInput, match="3 finite source points"):
+        P.icp(pts[:2], pts, 0.05, method="generalized")
 
 
 MOSD = ["mosd_test36.pcd", "mosd_test45.pcd", "mosd_test50.pcd"]

@@ -166,7 +166,7 @@ fn _pc_crh<'py>(py: Python<'py>, points: PyReadonlyArray2<'py, f32>, normals: Py
 }
 
 #[pyfunction]
-#[pyo3(signature = (source, target, target_normals, init, max_correspondence_distance, point_to_plane, max_iterations, transformation_epsilon, relative_rmse))]
+#[pyo3(signature = (source, target, target_normals, init, max_correspondence_distance, method, max_iterations, transformation_epsilon, relative_rmse))]
 #[allow(clippy::too_many_arguments)]
 fn _pc_icp<'py>(
     py: Python<'py>,
@@ -175,7 +175,7 @@ fn _pc_icp<'py>(
     target_normals: Option<PyReadonlyArray2<'py, f32>>,
     init: Option<[[f64; 4]; 4]>,
     max_correspondence_distance: f64,
-    point_to_plane: bool,
+    method: &str,
     max_iterations: usize,
     transformation_epsilon: f64,
     relative_rmse: f64,
@@ -183,20 +183,22 @@ fn _pc_icp<'py>(
     let s = points_of("source", &source)?;
     let t = points_of("target", &target)?;
     let tn = match &target_normals { Some(n) => Some(points_of("target_normals", n)?), None => None };
-    let params = icp_params(max_correspondence_distance, point_to_plane, max_iterations, transformation_epsilon, relative_rmse);
+    let params = icp_params(max_correspondence_distance, method, max_iterations, transformation_epsilon, relative_rmse)?;
     let r = py.detach(|| icp::icp(s, t, tn, init, &params)).py_err()?;
     icp_result_dict(py, &r)
 }
 
 /// The ICP settings both entry points take from Python.
-fn icp_params(max_correspondence_distance: f64, point_to_plane: bool, max_iterations: usize, transformation_epsilon: f64, relative_rmse: f64) -> icp::IcpParams {
-    icp::IcpParams {
-        max_correspondence_distance,
-        method: if point_to_plane { icp::IcpMethod::PointToPlane } else { icp::IcpMethod::PointToPoint },
-        max_iterations,
-        transformation_epsilon,
-        relative_rmse,
-    }
+fn icp_params(max_correspondence_distance: f64, method: &str, max_iterations: usize, transformation_epsilon: f64, relative_rmse: f64) -> PyResult<icp::IcpParams> {
+    let method = match method {
+        "point_to_plane" => icp::IcpMethod::PointToPlane,
+        "point_to_point" => icp::IcpMethod::PointToPoint,
+        "generalized" => icp::IcpMethod::Generalized,
+        other => {
+            return Err(pointcloud::Error::InvalidParameter(format!("method must be 'point_to_plane', 'point_to_point' or 'generalized', got {other:?}"))).py_err();
+        }
+    };
+    Ok(icp::IcpParams { max_correspondence_distance, method, max_iterations, transformation_epsilon, relative_rmse })
 }
 
 fn icp_result_dict<'py>(py: Python<'py>, r: &icp::IcpResult) -> PyResult<Bound<'py, PyDict>> {
@@ -244,13 +246,13 @@ fn _pc_icp_prepared<'py>(
     target: PyRef<'py, PyIcpTarget>,
     init: Option<[[f64; 4]; 4]>,
     max_correspondence_distance: f64,
-    point_to_plane: bool,
+    method: &str,
     max_iterations: usize,
     transformation_epsilon: f64,
     relative_rmse: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
     let s = points_of("source", &source)?;
-    let params = icp_params(max_correspondence_distance, point_to_plane, max_iterations, transformation_epsilon, relative_rmse);
+    let params = icp_params(max_correspondence_distance, method, max_iterations, transformation_epsilon, relative_rmse)?;
     let prepared = &target.inner;
     let r = py.detach(|| icp::icp_prepared(s, prepared, init, &params)).py_err()?;
     icp_result_dict(py, &r)

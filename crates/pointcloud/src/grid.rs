@@ -203,46 +203,6 @@ impl Grid {
         best
     }
 
-    /// The `k` nearest neighbours of `q` (closest first), searching outwards cell shell by shell.
-    #[must_use]
-    pub fn knn(&self, q: &Point, k: usize) -> Vec<(u32, f32)> {
-        let mut best: Vec<(u32, f32)> = Vec::with_capacity(k + 1);
-        if k == 0 || self.order.is_empty() {
-            return best;
-        }
-        let c = Self::coord(self.inv, q);
-        let max_shell = 1 << 12;
-        for s in 0i32..max_shell {
-            for di in -s..=s {
-                for dj in -s..=s {
-                    let on_face = di.abs() == s || dj.abs() == s;
-                    let dks: Vec<i32> = if on_face { (-s..=s).collect() } else if s == 0 { vec![0] } else { vec![-s, s] };
-                    for dk in dks {
-                        if let Some((a, b)) = self.cell_range(pack(c[0] + di, c[1] + dj, c[2] + dk)) {
-                            for t in a..b {
-                                let d = dist2(&self.sorted[t], q);
-                                if best.len() < k || d < best[best.len() - 1].1 {
-                                    let pos = best.partition_point(|e| e.1 <= d);
-                                    best.insert(pos, (self.order[t], d));
-                                    best.truncate(k);
-                                }
-                            }
-                        }
-                    }
-                }
-            }
-            let reach = s as f32 * self.cell;
-            if best.len() == k && best[k - 1].1 <= reach * reach {
-                break;
-            }
-            let covered = (0..3).all(|d| c[d] - s <= self.lo[d] && c[d] + s >= self.hi[d]);
-            if covered {
-                break;
-            }
-        }
-        best
-    }
-
     /// The occupied cells: `(first, end)` ranges into [`Grid::sorted_points`] / [`Grid::sorted_index`].
     #[must_use]
     pub fn cells(&self) -> Vec<(usize, usize)> {
@@ -294,7 +254,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn radius_and_knn_match_brute_force() {
+    fn radius_and_nearest_match_brute_force() {
         let mut s = 12345u64;
         let mut rnd = || { s ^= s << 13; s ^= s >> 7; s ^= s << 17; (s % 10000) as f32 / 10000.0 };
         let pts: Vec<Point> = (0..2000).map(|_| [rnd() * 0.3, rnd() * 0.3, rnd() * 0.3]).collect();
@@ -305,18 +265,10 @@ mod tests {
             got.sort_unstable();
             let want: Vec<u32> = (0..pts.len() as u32).filter(|&i| dist2(&pts[i as usize], q) < 0.03 * 0.03).collect();
             assert_eq!(got, want);
-            let nn = g.knn(q, 7);
-            let mut d: Vec<f32> = pts.iter().map(|p| dist2(p, q)).collect();
-            d.sort_by(f32::total_cmp);
-            assert_eq!(nn.len(), 7);
             let fine = Grid::new(&pts, 0.004);
             let (_, d1) = fine.nearest_bounded(&[q[0] + 0.001, q[1], q[2]], 0.01).unwrap();
             let want = pts.iter().map(|p| dist2(p, &[q[0] + 0.001, q[1], q[2]])).fold(f32::MAX, f32::min);
             assert_eq!(d1, want);
-            for (a, b) in nn.iter().zip(&d) {
-                assert_eq!(a.1, *b);
-            }
         }
-        assert_eq!(g.knn(&pts[0], 5000).len(), 2000);
     }
 }

@@ -1,5 +1,6 @@
-//! Iterative Closest Point: point-to-point (Umeyama/Kabsch) and point-to-plane (linearized
-//! least squares), correspondences = nearest target point closer than the maximum distance.
+//! Iterative Closest Point: point-to-point (Umeyama/Kabsch), point-to-plane (linearized least
+//! squares) and generalized ICP (plane-to-plane, Segal et al. 2009), correspondences = nearest
+//! target point closer than the maximum distance.
 //!
 //! Convergence as in PCL/Open3D: stop when the increment is below `transformation_epsilon`
 //! (rotation angle in radians and translation in metres) or the relative change of the inlier
@@ -19,7 +20,25 @@ pub enum IcpMethod {
     PointToPoint,
     /// Minimise distances along the target normals.
     PointToPlane,
+    /// Generalized ICP: each pair's offset weighted by the inverse of the sum of the two
+    /// points' surface covariances (flat along their normals), source normals estimated from
+    /// its 20 nearest neighbours.
+    Generalized,
 }
+
+impl IcpMethod {
+    /// Whether the target needs normals.
+    #[must_use]
+    pub fn needs_target_normals(self) -> bool {
+        matches!(self, Self::PointToPlane | Self::Generalized)
+    }
+}
+
+/// Thickness of generalized ICP's surface covariances relative to their extent in the plane
+/// (the usual 1e-3).
+const GICP_EPSILON: f64 = 1e-3;
+/// Neighbours of a source point for its generalized-ICP normal.
+const GICP_NEIGHBOURS: usize = 20;
 
 /// Parameters of [`icp`].
 #[derive(Debug, Clone, Copy)]
@@ -118,7 +137,7 @@ impl IcpTarget {
 /// uses `target_normals` or estimates them (30 nearest neighbours).
 pub fn icp(source: &[Point], target: &[Point], target_normals: Option<&[Point]>, init: Option<[[f64; 4]; 4]>, params: &IcpParams) -> Result<IcpResult> {
     check_params(params)?;
-    let prepared = IcpTarget::new(target, target_normals, params.method == IcpMethod::PointToPlane)?;
+    let prepared = IcpTarget::new(target, target_normals, params.method.needs_target_normals())?;
     icp_prepared(source, &prepared, init, params)
 }
 
@@ -157,24 +176,35 @@ pub fn icp_prepared(source: &[Point], prepared: &IcpTarget, init: Option<[[f64; 
             }
         }
     }
-    let normals: Option<&[Point]> = match (params.method, &prepared.normals) {
-        (IcpMethod::PointToPlane, Some(n)) => Some(n),
-        (IcpMethod::PointToPlane, None) => {
-            return Err(Error::InvalidInput("point-to-plane ICP needs a target prepared with normals".into()));
+    let normals: Option<&[Point]> = match (params.method.needs_target_normals(), &prepared.normals) {
+        (true, Some(n)) => Some(n),
+        (true, None) => {
+            return Err(Error::InvalidInput(format!("{:?} ICP needs a target prepared with normals", params.method)));
         }
-        _ => None,
+        (false, _) => None,
     };
-    let aligner = Aligner { prepared, normals, md2: (params.max_correspondence_distance as f32).powi(2) };
+    // generalized ICP: the source's own surface normals
+    let src_normals: Option<Vec<Point>> = if params.method == IcpMethod::Generalized {
+        let k = GICP_NEIGHBOURS.min(src.len());
+        if k < 3 {
+            return Err(Error::InvalidInput(format!("generalized ICP needs at least 3 finite source points, got {}", src.len())));
+        }
+        Some(estimate_normals(&src, &src, Neighbourhood::Knn(k), [0.0; 3], false)?.0)
+    } else {
+        None
+    };
+    let aligner = Aligner { prepared, normals, generalized: params.method == IcpMethod::Generalized, md2: (params.max_correspondence_distance as f32).powi(2) };
     // the previous correspondence of each source point seeds (or spares) its next search
     let mut tracks = vec![Track::NONE; src.len()];
     let mut iterations = 0;
     if src.len() > 2 * COARSE_POINTS {
         let stride = src.len() / COARSE_POINTS;
         let coarse: Vec<Point> = src.iter().step_by(stride).copied().collect();
+        let coarse_normals: Option<Vec<Point>> = src_normals.as_ref().map(|n| n.iter().step_by(stride).copied().collect());
         let mut coarse_tracks = vec![Track::NONE; coarse.len()];
         // at most half the budget, so that the full set always gets the rest
         let criteria = Criteria { max_iterations: params.max_iterations / 2, rotation: COARSE_EPSILON, translation: 0.1 * COARSE_EPSILON, relative_rmse: params.relative_rmse.max(COARSE_RELATIVE_RMSE) };
-        let run = aligner.iterate(&coarse, &mut coarse_tracks, t, criteria);
+        let run = aligner.iterate(&coarse, coarse_normals.as_deref(), &mut coarse_tracks, t, criteria);
         (t, iterations) = (run.transform, run.iterations);
         // each point starts its search from the correspondence of the coarse point it follows
         for (i, tr) in tracks.iter_mut().enumerate() {
@@ -188,7 +218,7 @@ pub fn icp_prepared(source: &[Point], prepared: &IcpTarget, init: Option<[[f64; 
         translation: params.transformation_epsilon,
         relative_rmse: params.relative_rmse,
     };
-    let run = aligner.iterate(&src, &mut tracks, t, criteria);
+    let run = aligner.iterate(&src, src_normals.as_deref(), &mut tracks, t, criteria);
     let mut transform = [[0.0; 4]; 4];
     for r in 0..4 {
         for c in 0..4 {
@@ -260,6 +290,38 @@ fn point_to_plane_step(usable: &[&Correspondence], tv: impl Fn(u32) -> Vector3<f
     Some(m)
 }
 
+/// Generalized-ICP increment (Segal et al. 2009): each pair's offset `d` weighted by the
+/// inverse of `C_t + R C_s Rᵀ`, where a point's covariance is flat along its normal,
+/// `C = I − (1 − ε) n nᵀ` (ε = [`GICP_EPSILON`]) and `R` is the current rotation; Gauss–Newton
+/// on a small rotation `ω` and translation `v` (`d ≈ d + ω × q + v` for the moved source point
+/// `q`). `None` if degenerate.
+fn generalized_step(usable: &[&Correspondence], tv: impl Fn(u32) -> Vector3<f64>, target_normals: &[Point], source_normals: &[Point], t: &Matrix4<f64>) -> Option<Matrix4<f64>> {
+    let rot = t.fixed_view::<3, 3>(0, 0).into_owned();
+    let vec3 = |p: &Point| Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
+    let mut h = Matrix6::<f64>::zeros();
+    let mut g = Vector6::<f64>::zeros();
+    for e in usable {
+        let q = e.2;
+        let d = q - tv(e.1);
+        let (nt, ns) = (vec3(&target_normals[e.1 as usize]), rot * vec3(&source_normals[e.0]));
+        let c = Matrix3::identity() * 2.0 - (nt * nt.transpose() + ns * ns.transpose()) * (1.0 - GICP_EPSILON);
+        let m = c.try_inverse()?;
+        // J = [-[q]x | I]: the offset's derivative by (ω, v)
+        let mut j = nalgebra::Matrix3x6::<f64>::zeros();
+        j.fixed_view_mut::<3, 3>(0, 0).copy_from(&(-q.cross_matrix()));
+        j.fixed_view_mut::<3, 3>(0, 3).copy_from(&Matrix3::identity());
+        let mj = m * j;
+        h += j.transpose() * mj;
+        g += mj.transpose() * d;
+    }
+    let x = h.cholesky()?.solve(&(-g));
+    let r = nalgebra::Rotation3::new(Vector3::new(x[0], x[1], x[2])).into_inner();
+    let mut inc = Matrix4::identity();
+    inc.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
+    inc.fixed_view_mut::<3, 1>(0, 3).copy_from(&Vector3::new(x[3], x[4], x[5]));
+    Some(inc)
+}
+
 /// One source point's correspondence: source index, target index, transformed source point,
 /// squared distance.
 type Correspondence = (usize, u32, Vector3<f64>, f64);
@@ -289,6 +351,18 @@ struct Criteria {
     relative_rmse: f64,
 }
 
+impl Criteria {
+    /// Whether an increment turns and moves less than the thresholds.
+    fn holds(&self, inc: &Matrix4<f64>) -> bool {
+        // the angle from the skew part and the trace (acos of the trace alone is too coarse
+        // near zero: 1e-16 off identity reads as 1.5e-8 rad)
+        let r = inc.fixed_view::<3, 3>(0, 0);
+        let w = Vector3::new(r[(2, 1)] - r[(1, 2)], r[(0, 2)] - r[(2, 0)], r[(1, 0)] - r[(0, 1)]) / 2.0;
+        let rot_angle = w.norm().atan2((r.trace() - 1.0) / 2.0);
+        rot_angle < self.rotation && inc.fixed_view::<3, 1>(0, 3).norm() < self.translation
+    }
+}
+
 /// What one ICP phase ended with.
 struct Run {
     transform: Matrix4<f64>,
@@ -301,8 +375,10 @@ struct Run {
 /// The target side of an alignment.
 struct Aligner<'a> {
     prepared: &'a IcpTarget,
-    /// Target normals for point-to-plane, `None` for point-to-point.
+    /// Target normals for point-to-plane and generalized ICP, `None` for point-to-point.
     normals: Option<&'a [Point]>,
+    /// Generalized ICP (the source normals come with each phase's points).
+    generalized: bool,
     /// Squared maximum correspondence distance, m².
     md2: f32,
 }
@@ -351,7 +427,7 @@ impl Aligner<'_> {
     }
 
     /// ICP iterations from `t` until the `criteria` hold.
-    fn iterate(&self, src: &[Point], tracks: &mut [Track], mut t: Matrix4<f64>, criteria: Criteria) -> Run {
+    fn iterate(&self, src: &[Point], src_normals: Option<&[Point]>, tracks: &mut [Track], mut t: Matrix4<f64>, criteria: Criteria) -> Run {
         let target = &self.prepared.points;
         let stats = |c: &[Correspondence]| -> (f64, f64) {
             if c.is_empty() || src.is_empty() {
@@ -364,10 +440,12 @@ impl Aligner<'_> {
         let (_, mut rmse) = stats(&corr);
         let mut iterations = 0;
         let mut converged = false;
+        let mut prev_inc: Option<Matrix4<f64>> = None;
         while iterations < criteria.max_iterations {
-            let usable: Vec<&Correspondence> = match self.normals {
-                Some(n) => corr.iter().filter(|e| crate::is_finite(&n[e.1 as usize])).collect(),
-                None => corr.iter().collect(),
+            let usable: Vec<&Correspondence> = match (self.normals, src_normals) {
+                (Some(n), Some(sn)) => corr.iter().filter(|e| crate::is_finite(&n[e.1 as usize]) && crate::is_finite(&sn[e.0])).collect(),
+                (Some(n), None) => corr.iter().filter(|e| crate::is_finite(&n[e.1 as usize])).collect(),
+                _ => corr.iter().collect(),
             };
             if usable.len() < 6 {
                 break;
@@ -376,21 +454,29 @@ impl Aligner<'_> {
                 let p = target[j as usize];
                 Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]))
             };
-            let Some(inc) = (match self.normals {
-                None => point_to_point_step(&usable, tv),
-                Some(nrm) => point_to_plane_step(&usable, tv, nrm),
+            let Some(inc) = (match (self.normals, src_normals) {
+                (Some(nrm), Some(sn)) if self.generalized => generalized_step(&usable, tv, nrm, sn, &t),
+                (None, _) => point_to_point_step(&usable, tv),
+                (Some(nrm), _) => point_to_plane_step(&usable, tv, nrm),
             }) else {
                 break;
             };
+            // a correspondence flipping back and forth makes a two-step cycle that more
+            // iterations cannot leave: the increment undoes the previous one, so stop here
+            if let Some(p) = prev_inc
+                && criteria.holds(&(inc * p))
+            {
+                converged = true;
+                break;
+            }
+            prev_inc = Some(inc);
             t = inc * t;
             iterations += 1;
-            let rot_angle = ((inc.fixed_view::<3, 3>(0, 0).trace() - 1.0) / 2.0).clamp(-1.0, 1.0).acos();
-            let trans = inc.fixed_view::<3, 1>(0, 3).norm();
             self.correspond(src, tracks, &t, &mut corr);
             let (_, new_rmse) = stats(&corr);
             let rel = if rmse > 0.0 { (rmse - new_rmse).abs() / rmse } else { 0.0 };
             rmse = new_rmse;
-            if (rot_angle < criteria.rotation && trans < criteria.translation) || rel < criteria.relative_rmse || new_rmse == 0.0 {
+            if criteria.holds(&inc) || rel < criteria.relative_rmse || new_rmse == 0.0 {
                 converged = true;
                 break;
             }
@@ -421,7 +507,7 @@ mod tests {
         // correspondence, reused or searched, is at the brute-force nearest distance
         let (s, t) = surface();
         let prepared = IcpTarget::new(&t, None, false).unwrap();
-        let aligner = Aligner { prepared: &prepared, normals: None, md2: 0.05f32 * 0.05 };
+        let aligner = Aligner { prepared: &prepared, normals: None, generalized: false, md2: 0.05f32 * 0.05 };
         let mut tracks = vec![Track::NONE; s.len()];
         let mut out = Vec::new();
         let mut reused = 0;
@@ -450,7 +536,11 @@ mod tests {
         let r = icp(&s, &t, None, None, &IcpParams::default()).unwrap();
         assert!(r.inlier_rmse < 1e-4, "rmse {}", r.inlier_rmse);
         assert!((r.transform[0][3] + 0.02).abs() < 1e-4 && (r.transform[1][3] - 0.01).abs() < 1e-4, "{:?}", r.transform);
-        for method in [IcpMethod::PointToPlane, IcpMethod::PointToPoint] {
+        // generalized ICP recovers it too
+        let g = icp(&s, &t, None, None, &IcpParams { method: IcpMethod::Generalized, ..Default::default() }).unwrap();
+        assert!(g.inlier_rmse < 1e-4, "gicp rmse {}", g.inlier_rmse);
+        assert!((g.transform[0][3] + 0.02).abs() < 1e-4 && (g.transform[1][3] - 0.01).abs() < 1e-4, "{:?}", g.transform);
+        for method in [IcpMethod::PointToPlane, IcpMethod::PointToPoint, IcpMethod::Generalized] {
             for budget in [1, 2, 5] {
                 let r = icp(&s, &t, None, None, &IcpParams { method, max_iterations: budget, ..Default::default() }).unwrap();
                 assert!(r.iterations <= budget, "{method:?}: {} iterations for a budget of {budget}", r.iterations);

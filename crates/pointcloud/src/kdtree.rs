@@ -1,5 +1,5 @@
-//! A small static kd-tree (leaves of up to 16 points) for nearest-neighbour queries, used by ICP
-//! where correspondences are searched many times against one target. (The fixed-radius stages
+//! A small static kd-tree (leaves of up to 16 points) for nearest and k-nearest neighbour
+//! queries: ICP's correspondences (searched many times against one target) and k-NN normals. (The fixed-radius stages
 //! use the hash grid of [`crate::grid`], which is faster for their dense, bounded queries.)
 
 use crate::Point;
@@ -169,6 +169,45 @@ impl KdTree {
         }
     }
 
+    /// The `k` nearest points (closest first): `(index, squared distance)`.
+    #[must_use]
+    pub fn knn(&self, q: &Point, k: usize) -> Vec<(u32, f32)> {
+        let mut best = Knn { items: Vec::with_capacity(k + 1), k };
+        if k > 0 && !self.nodes.is_empty() {
+            self.search_k(0, q, &mut best, [0.0; 3], 0.0);
+        }
+        best.items
+    }
+
+    /// [`KdTree::search`] keeping the `k` best (a subtree is visited while closer than the k-th).
+    fn search_k(&self, node: usize, q: &Point, best: &mut Knn, mut off: [f32; 3], rd: f32) {
+        let n = self.nodes[node];
+        if n.dim == LEAF_NODE {
+            let leaf = n.right as usize;
+            let (xs, ys, zs) = (&self.xs[leaf], &self.ys[leaf], &self.zs[leaf]);
+            let mut d = [0.0f32; LEAF];
+            for l in 0..LEAF {
+                let (dx, dy, dz) = (xs[l] - q[0], ys[l] - q[1], zs[l] - q[2]);
+                d[l] = dx * dx + dy * dy + dz * dz;
+            }
+            for (l, &dl) in d.iter().enumerate() {
+                if dl < best.worst() {
+                    best.insert(self.idx[leaf][l], dl);
+                }
+            }
+            return;
+        }
+        let d = n.dim as usize;
+        let diff = q[d] - n.value;
+        let (near, far) = if diff < 0.0 { (node + 1, n.right as usize) } else { (n.right as usize, node + 1) };
+        self.search_k(near, q, best, off, rd);
+        let far_rd = rd - off[d] * off[d] + diff * diff;
+        if far_rd < best.worst() {
+            off[d] = diff;
+            self.search_k(far, q, best, off, far_rd);
+        }
+    }
+
     /// Updates `best` with the closest point of leaf `leaf` (FLANN's `(dx² + dy²) + dz²`).
     #[inline(always)]
     fn scan_leaf(&self, leaf: usize, q: &Point, best: &mut (u32, f32)) {
@@ -192,6 +231,37 @@ impl KdTree {
             best.1 = m[0];
             best.0 = self.idx[leaf][at];
         }
+    }
+}
+
+/// The k best candidates so far, ascending by squared distance.
+struct Knn {
+    items: Vec<(u32, f32)>,
+    k: usize,
+}
+
+impl Knn {
+    /// Squared distance a candidate must beat (infinite until there are k).
+    fn worst(&self) -> f32 {
+        if self.items.len() < self.k { f32::INFINITY } else { self.items[self.k - 1].1 }
+    }
+
+    fn insert(&mut self, i: u32, d: f32) {
+        // padding lanes are at infinity and never enter
+        if i == u32::MAX {
+            return;
+        }
+        // the new entry replaces the k-th (or is appended): larger entries move up one by one
+        // and it lands after equal distances (k is small; entry-sized moves, no memmove)
+        if self.items.len() < self.k {
+            self.items.push((i, d));
+        }
+        let mut j = self.items.len() - 1;
+        while j > 0 && self.items[j - 1].1 > d {
+            self.items[j] = self.items[j - 1];
+            j -= 1;
+        }
+        self.items[j] = (i, d);
     }
 }
 
@@ -221,5 +291,17 @@ mod tests {
             assert_eq!(d2, pts.iter().map(|p| dist2(p, &near)).fold(f32::MAX, f32::min));
         }
         assert!(KdTree::new(&[]).nearest(&[0.0; 3], 1.0).is_none());
+        // k nearest: the brute-force distances, ascending
+        for _ in 0..100 {
+            let q = [rnd(), rnd() * 0.5, rnd() * 0.1];
+            let mut want: Vec<f32> = pts.iter().map(|p| dist2(p, &q)).collect();
+            want.sort_by(f32::total_cmp);
+            for k in [1, 7, 20] {
+                let got: Vec<f32> = t.knn(&q, k).iter().map(|e| e.1).collect();
+                assert_eq!(got, want[..k]);
+            }
+        }
+        assert_eq!(t.knn(&[0.0; 3], 5000).len(), pts.len());
+        assert!(KdTree::new(&[]).knn(&[0.0; 3], 3).is_empty());
     }
 }

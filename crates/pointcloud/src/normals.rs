@@ -9,6 +9,7 @@ use rayon::prelude::*;
 
 use crate::dense_grid::DenseGrid;
 use crate::grid::Grid;
+use crate::kdtree::KdTree;
 use crate::math::{EIGEN_LANES, covariance_from_moments, mean_and_covariance, smallest_eigenpairs, sym_eigenvector, sym_smallest_eigenvalue};
 use crate::{Error, Point, Result, check_positive};
 
@@ -51,48 +52,56 @@ pub fn estimate_normals(
             (Some(r), Some(k))
         }
     };
-    let cell = match (radius, k) {
-        (Some(r), _) => r as f32,
-        (None, _) => {
-            // a cell size from the data density: about k points per 27 cells
-            let n = surface.len().max(1) as f32;
-            let (lo, hi) = bounds(surface);
-            let vol = ((hi[0] - lo[0]).max(1e-3) * (hi[1] - lo[1]).max(1e-3) * (hi[2] - lo[2]).max(1e-3)).max(1e-9);
-            (vol * k.unwrap_or(10) as f32 / n).cbrt().clamp(1e-4, 10.0)
-        }
-    };
-    if let (Some(r), None) = (radius, k) {
-        if std::ptr::eq(points, surface) {
-            return Ok(radius_normals_self(points, r, viewpoint, parallel));
-        }
+    if let (Some(r), None) = (radius, k)
+        && std::ptr::eq(points, surface)
+    {
+        return Ok(radius_normals_self(points, r, viewpoint, parallel));
     }
-    let grid = Grid::new(surface, cell);
-    let r2 = radius.map(|r| (r * r) as f32);
+    // radius neighbourhoods from a hash grid of cells one radius wide; the k nearest from a
+    // kd-tree (a grid would look up many cells around each point)
+    let search = match radius {
+        Some(r) => Search::Radius(Grid::new(surface, r as f32), (r * r) as f32, k),
+        None => Search::Knn(KdTree::new(surface), k.unwrap_or(3)),
+    };
     let one = |p: &Point| -> (Point, f32) {
         if !crate::is_finite(p) {
             return ([f32::NAN; 3], f32::NAN);
         }
-        let mut nb: Vec<(u32, f32)> = Vec::new();
-        match (r2, k) {
-            (Some(r2), None) => grid.for_each_within(p, r2, |i, d| nb.push((i, d))),
-            (None, Some(k)) => nb = grid.knn(p, k),
-            (Some(r2), Some(k)) => {
-                grid.for_each_within(p, r2, |i, d| nb.push((i, d)));
-                if nb.len() > k {
+        let nb = match &search {
+            Search::Knn(tree, k) => tree.knn(p, *k),
+            Search::Radius(grid, r2, k) => {
+                let mut nb: Vec<(u32, f32)> = Vec::new();
+                grid.for_each_within(p, *r2, |i, d| nb.push((i, d)));
+                if let Some(k) = *k
+                    && nb.len() > k
+                {
                     nb.select_nth_unstable_by(k - 1, |a, b| a.1.total_cmp(&b.1));
                     nb.truncate(k);
                 }
+                nb
             }
-            (None, None) => {}
-        }
-        if nb.len() < 3 {
-            return ([f32::NAN; 3], f32::NAN);
-        }
-        let (_, cov, _) = mean_and_covariance(nb.iter().map(|&(i, _)| surface[i as usize]));
-        normal_from_covariance(&cov, p, viewpoint)
+        };
+        from_neighbours(&nb, surface, p, viewpoint)
     };
     let res: Vec<(Point, f32)> = if parallel { points.par_iter().with_min_len(256).map(one).collect() } else { points.iter().map(one).collect() };
     Ok(res.into_iter().unzip())
+}
+
+/// The normal of `p` from its neighbours (indices into `surface`); NaN for fewer than 3.
+fn from_neighbours(nb: &[(u32, f32)], surface: &[Point], p: &Point, viewpoint: [f32; 3]) -> (Point, f32) {
+    if nb.len() < 3 {
+        return ([f32::NAN; 3], f32::NAN);
+    }
+    let (_, cov, _) = mean_and_covariance(nb.iter().map(|&(i, _)| surface[i as usize]));
+    normal_from_covariance(&cov, p, viewpoint)
+}
+
+/// How [`estimate_normals`] finds a neighbourhood.
+enum Search {
+    /// Within the radius (squared, m²), the k nearest of them when given.
+    Radius(Grid, f32, Option<usize>),
+    /// The k nearest.
+    Knn(KdTree, usize),
 }
 
 /// Radius normals of a cloud over itself, cell by cell: the candidates of all points of one

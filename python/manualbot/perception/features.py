@@ -156,8 +156,8 @@ class IcpResult:
 class IcpTarget:
     """An ICP target prepared once — points, normals and kd-tree — for many :func:`icp` calls
     against the same model (e.g. one per pose hypothesis). ``normals`` are used for
-    point-to-plane; without them they are estimated (30 nearest neighbours) unless
-    ``with_normals=False`` (point-to-point only)."""
+    point-to-plane and generalized ICP; without them they are estimated (30 nearest neighbours)
+    unless ``with_normals=False`` (point-to-point only)."""
 
     def __init__(self, points: PointCloud | np.ndarray, normals: np.ndarray | None = None, with_normals: bool = True) -> None:
         if normals is None and isinstance(points, PointCloud) and points.normals is not None:
@@ -172,7 +172,7 @@ def icp(
     source: PointCloud | np.ndarray,
     target: PointCloud | np.ndarray | IcpTarget,
     max_correspondence_distance: float,
-    method: Literal["point_to_plane", "point_to_point"] = "point_to_plane",
+    method: Literal["point_to_plane", "point_to_point", "generalized"] = "point_to_plane",
     max_iterations: int = 50,
     init: np.ndarray | None = None,
     target_normals: np.ndarray | None = None,
@@ -182,19 +182,23 @@ def icp(
     """Iterative Closest Point aligning ``source`` onto ``target`` (points, or an
     :class:`IcpTarget` prepared once for many calls).
 
-    Point-to-plane uses ``target_normals`` (or the target cloud's normals, or 30-NN normals it
-    estimates). Stops when the increment is below ``transformation_epsilon`` (rad and m) or the
-    inlier RMSE changes by less than ``relative_rmse`` (relative).
+    Point-to-plane and ``"generalized"`` (GICP, Segal et al. 2009: each pair weighted by the
+    inverse of the sum of the two points' surface covariances, flat along their normals; the
+    source's normals come from its 20 nearest neighbours) use ``target_normals`` (or the target
+    cloud's normals, or 30-NN normals it estimates). Stops when the increment is below
+    ``transformation_epsilon`` (rad and m) or the inlier RMSE changes by less than
+    ``relative_rmse`` (relative).
 
-    Correspondences are exact nearest neighbours. A source of more than 1024 points is first
-    aligned by an evenly strided subset of ~512 (until the increment is below 1e-3 rad / 0.1 mm
-    or the RMSE changes by < 1 %), then by all points under the criteria above, so the result
-    is the full-resolution fixed point; ``iterations`` counts both phases.
+    Correspondences are exact nearest neighbours (reused while a point moves by less than half
+    the gap to the next candidate). A source of more than 512 points is first aligned by an
+    evenly strided subset of ~256 (at most half the iterations, until the increment is below
+    1e-3 rad / 0.1 mm or the RMSE changes by < 0.1 %), then by all points under the criteria
+    above, so the result is the full-resolution fixed point; ``iterations`` counts both phases.
     """
-    if method not in ("point_to_plane", "point_to_point"):
-        raise InvalidParameter(f"method must be 'point_to_plane' or 'point_to_point', got {method!r}")
+    if method not in ("point_to_plane", "point_to_point", "generalized"):
+        raise InvalidParameter(f"method must be 'point_to_plane', 'point_to_point' or 'generalized', got {method!r}")
     init_l = None if init is None else np.asarray(init, dtype=np.float64).reshape(4, 4).tolist()
-    settings = (float(max_correspondence_distance), method == "point_to_plane", int(max_iterations),
+    settings = (float(max_correspondence_distance), method, int(max_iterations),
                 float(transformation_epsilon), float(relative_rmse))
     if isinstance(target, IcpTarget):
         if target_normals is not None:
