@@ -444,11 +444,19 @@ mod tests {
         c.pad();
         for _ in 0..50 {
             let p = [0.5 + 0.06 * rnd(), 0.2 + 0.06 * rnd(), 1.0 + 0.01 * rnd()];
-            let (fast, plain) = (c.moments(&p, 0.03 * 0.03), c.moments_lanes(&p, 0.03 * 0.03));
-            // the same neighbours; sums equal up to float32 rounding
-            assert_eq!(fast[0], plain[0]);
-            for j in 1..10 {
-                assert!((fast[j] - plain[j]).abs() <= 1e-5 * plain[j].abs().max(1e-4), "{j}: {} vs {}", fast[j], plain[j]);
+            let plain = c.moments_lanes(&p, 0.03 * 0.03);
+            let mut paths = vec![c.moments(&p, 0.03 * 0.03)];
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+                // SAFETY: the CPU has AVX2 and FMA (checked above)
+                paths.push(unsafe { c.moments_avx2(&p, 0.03 * 0.03) });
+            }
+            for fast in paths {
+                // the same neighbours; sums equal up to float32 rounding
+                assert_eq!(fast[0], plain[0]);
+                for j in 1..10 {
+                    assert!((fast[j] - plain[j]).abs() <= 1e-5 * plain[j].abs().max(1e-4), "{j}: {} vs {}", fast[j], plain[j]);
+                }
             }
         }
     }
