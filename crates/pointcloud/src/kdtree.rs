@@ -190,9 +190,17 @@ impl KdTree {
                 let (dx, dy, dz) = (xs[l] - q[0], ys[l] - q[1], zs[l] - q[2]);
                 d[l] = dx * dx + dy * dy + dz * dz;
             }
+            // the lanes that beat the current k-th, as a bit mask (vectorises); usually few
+            let w = best.worst();
+            let mut mask = 0u32;
             for (l, &dl) in d.iter().enumerate() {
-                if dl < best.worst() {
-                    best.insert(self.idx[leaf][l], dl);
+                mask |= u32::from(dl < w) << l;
+            }
+            while mask != 0 {
+                let l = mask.trailing_zeros() as usize;
+                mask &= mask - 1;
+                if d[l] < best.worst() {
+                    best.insert(self.idx[leaf][l], d[l]);
                 }
             }
             return;
