@@ -141,7 +141,7 @@ impl KdTree {
             let r2 = best.1 * (1.0 + 1e-4);
             let inside = (0..3).all(|d| q[d] > lo[d] && q[d] < hi[d] && (q[d] - lo[d]).powi(2) > r2 && (hi[d] - q[d]).powi(2) > r2);
             if inside {
-                self.scan_leaf(leaf as usize, q, &mut best);
+                best.scan(self, leaf as usize, q);
                 return Some(best);
             }
         }
@@ -149,13 +149,14 @@ impl KdTree {
         (best.0 != u32::MAX).then_some(best)
     }
 
+    /// Visits the leaves that may hold a point beating `best`'s bound, nearer side first.
     /// `off[d]` is the query's offset from the current region along `d` (0 inside), `rd` the
     /// squared distance to the region (incremental bound, as nanoflann): a subtree is visited
-    /// only if its region is closer than the best point so far.
-    fn search(&self, node: usize, q: &Point, best: &mut (u32, f32), mut off: [f32; 3], rd: f32) {
+    /// only if its region is closer than the bound.
+    fn search(&self, node: usize, q: &Point, best: &mut impl Best, mut off: [f32; 3], rd: f32) {
         let n = self.nodes[node];
         if n.dim == LEAF_NODE {
-            self.scan_leaf(n.right as usize, q, best);
+            best.scan(self, n.right as usize, q);
             return;
         }
         let d = n.dim as usize;
@@ -163,7 +164,7 @@ impl KdTree {
         let (near, far) = if diff < 0.0 { (node + 1, n.right as usize) } else { (n.right as usize, node + 1) };
         self.search(near, q, best, off, rd);
         let far_rd = rd - off[d] * off[d] + diff * diff;
-        if far_rd < best.1 {
+        if far_rd < best.bound() {
             off[d] = diff;
             self.search(far, q, best, off, far_rd);
         }
@@ -174,58 +175,42 @@ impl KdTree {
     pub fn knn(&self, q: &Point, k: usize) -> Vec<(u32, f32)> {
         let mut best = Knn { items: Vec::with_capacity(k + 1), k };
         if k > 0 && !self.nodes.is_empty() {
-            self.search_k(0, q, &mut best, [0.0; 3], 0.0);
+            self.search(0, q, &mut best, [0.0; 3], 0.0);
         }
         best.items
     }
 
-    /// [`KdTree::search`] keeping the `k` best (a subtree is visited while closer than the k-th).
-    fn search_k(&self, node: usize, q: &Point, best: &mut Knn, mut off: [f32; 3], rd: f32) {
-        let n = self.nodes[node];
-        if n.dim == LEAF_NODE {
-            let leaf = n.right as usize;
-            let (xs, ys, zs) = (&self.xs[leaf], &self.ys[leaf], &self.zs[leaf]);
-            let mut d = [0.0f32; LEAF];
-            for l in 0..LEAF {
-                let (dx, dy, dz) = (xs[l] - q[0], ys[l] - q[1], zs[l] - q[2]);
-                d[l] = dx * dx + dy * dy + dz * dz;
-            }
-            // the lanes that beat the current k-th, as a bit mask (vectorises); usually few
-            let w = best.worst();
-            let mut mask = 0u32;
-            for (l, &dl) in d.iter().enumerate() {
-                mask |= u32::from(dl < w) << l;
-            }
-            while mask != 0 {
-                let l = mask.trailing_zeros() as usize;
-                mask &= mask - 1;
-                if d[l] < best.worst() {
-                    best.insert(self.idx[leaf][l], d[l]);
-                }
-            }
-            return;
-        }
-        let d = n.dim as usize;
-        let diff = q[d] - n.value;
-        let (near, far) = if diff < 0.0 { (node + 1, n.right as usize) } else { (n.right as usize, node + 1) };
-        self.search_k(near, q, best, off, rd);
-        let far_rd = rd - off[d] * off[d] + diff * diff;
-        if far_rd < best.worst() {
-            off[d] = diff;
-            self.search_k(far, q, best, off, far_rd);
-        }
-    }
-
-    /// Updates `best` with the closest point of leaf `leaf` (FLANN's `(dx² + dy²) + dz²`).
+    /// Squared distances of the query to the points of a leaf (padding lanes at infinity).
     #[inline(always)]
-    fn scan_leaf(&self, leaf: usize, q: &Point, best: &mut (u32, f32)) {
+    fn leaf_distances(&self, leaf: usize, q: &Point) -> [f32; LEAF] {
         let (xs, ys, zs) = (&self.xs[leaf], &self.ys[leaf], &self.zs[leaf]);
         let mut d = [0.0f32; LEAF];
         for l in 0..LEAF {
             let (dx, dy, dz) = (xs[l] - q[0], ys[l] - q[1], zs[l] - q[2]);
             d[l] = dx * dx + dy * dy + dz * dz;
         }
-        // pairwise minimum (vectorises), then the lane, only when the leaf has a closer point
+        d
+    }
+}
+
+/// What a search keeps: the best so far, the bound a subtree must beat to be visited, and how
+/// a leaf updates it.
+trait Best {
+    fn bound(&self) -> f32;
+    fn scan(&mut self, tree: &KdTree, leaf: usize, q: &Point);
+}
+
+/// The nearest point: `(index, squared distance)`.
+impl Best for (u32, f32) {
+    fn bound(&self) -> f32 {
+        self.1
+    }
+
+    /// FLANN's `(dx² + dy²) + dz²`; a pairwise minimum over the lanes (vectorises), then the
+    /// lane, only when the leaf has a closer point.
+    #[inline(always)]
+    fn scan(&mut self, tree: &KdTree, leaf: usize, q: &Point) {
+        let d = tree.leaf_distances(leaf, q);
         let mut m = d;
         let mut w = LEAF / 2;
         while w > 0 {
@@ -234,10 +219,32 @@ impl KdTree {
             }
             w /= 2;
         }
-        if m[0] < best.1 {
+        if m[0] < self.1 {
             let at = d.iter().position(|&v| v == m[0]).unwrap_or(0);
-            best.1 = m[0];
-            best.0 = self.idx[leaf][at];
+            *self = (tree.idx[leaf][at], m[0]);
+        }
+    }
+}
+
+impl Best for Knn {
+    fn bound(&self) -> f32 {
+        self.worst()
+    }
+
+    fn scan(&mut self, tree: &KdTree, leaf: usize, q: &Point) {
+        let d = tree.leaf_distances(leaf, q);
+        // the lanes that beat the current k-th, as a bit mask (vectorises); usually few
+        let w = self.worst();
+        let mut mask = 0u32;
+        for (l, &dl) in d.iter().enumerate() {
+            mask |= u32::from(dl < w) << l;
+        }
+        while mask != 0 {
+            let l = mask.trailing_zeros() as usize;
+            mask &= mask - 1;
+            if d[l] < self.worst() {
+                self.insert(tree.idx[leaf][l], d[l]);
+            }
         }
     }
 }
