@@ -33,6 +33,11 @@ class LibraryFormatError(FileFormatError):
     """A primitive-library file is malformed, truncated, or of another version."""
 
 
+class TaskFormatError(FileFormatError):
+    """A task folder (task.json, its manual or models) is malformed; the message names the file
+    and the field."""
+
+
 class NotFitted(ManualbotError, RuntimeError):
     """A primitive was used before it was fitted to a demonstration."""
 
@@ -60,6 +65,7 @@ __all__ = [
     "InvalidDemonstration",
     "FileFormatError",
     "LibraryFormatError",
+    "TaskFormatError",
     "NotFitted",
     "Unreachable",
     "ModelNotFound",
