@@ -1,21 +1,21 @@
-"""A running simulation: physics stepping plus the appliances' logic and RGB-D rendering.
+"""A running simulation: physics stepping, the task's declared appliance behaviour, RGB-D rendering.
 
-:class:`SimWorld` wraps a :class:`~manualbot.sim.scene.World` with its ``mujoco.MjData`` and
-adds what MJCF cannot express:
+:class:`SimWorld` wraps a :class:`~manualbot.sim.scene.World` with its ``mujoco.MjData`` and runs
+what the task folder's ``behaviour`` declares (:class:`manualbot.task_folder.Behaviour`) —
+interpreted here, never code from the folder:
 
-- **spring keys** (Lock/Unlock, Push, the microwave button): pressed while the key's slide joint
-  is beyond ``KEY_PRESSED_FRACTION`` of its travel; each new press is counted.
-- **lock latch**: the thermos pot starts locked; every press of the Lock/Unlock key toggles it.
-- **water**: flows from the spout at ``flow_rate`` (m^3/s) only while the pot is unlocked and
-  the Push key is held down. The falling stream is the vertical line below the outlet; the volume
-  goes into the cup when that line passes through the cup's opening (cup upright within 20 deg,
-  rim below the outlet), otherwise it counts as spilled. ``water_in_cup`` is measured in m^3
-  (``* 1e6`` for millilitres) and drawn as the water level inside the cup.
-- **microwave latch**: the door is held shut by an equality constraint until the door-release
-  button is pressed; then it pops ajar and can be pulled open by its handle.
+- **presses**: a key or button part counts as pressed while its joint is beyond
+  ``KEY_PRESSED_FRACTION`` of its travel (the joint's range); each new press is counted and fires
+  the part's ``on_press`` events (toggle or set a state).
+- **latches**: an MJCF equality holds a part (a door) while its state is true; when the state
+  turns false the equality is switched off and the part's joint is given ``pop_velocity``.
+- **flows**: liquid leaves a spout part at its rate while the flow's condition holds (states and
+  held keys). The falling stream is the vertical line below the spout's site; the volume goes
+  into the container object whose opening that line passes through (upright within 20 deg, rim
+  below the spout), otherwise it is spilled. Volumes are kept in millilitres.
 
-Rendering: :meth:`SimWorld.render` returns an RGB uint8 image and a planar depth image in metres
-from the scene's Kinect-like camera (or any named camera).
+This is the world side: it may read everything. The robot side sees it only through
+:class:`~manualbot.sim.backend.SimBackend` (camera frames, joints, gripper).
 """
 
 from __future__ import annotations
@@ -28,24 +28,15 @@ import numpy as np
 
 import manualbot.sim  # noqa: F401  (GL back-end selection)
 from manualbot.errors import InvalidInput, ModelNotFound
-from manualbot.sim.scene import (
-    CUP_HEIGHT,
-    CUP_RADIUS,
-    CUP_WALL,
-    KEY_PRESSED_FRACTION,
-    KEY_TRAVEL,
-    SPOUT_HEIGHT,
-    World,
-)
+from manualbot.sim.scene import CONTAINER_WALL, KEY_PRESSED_FRACTION, World
+from manualbot.task_folder import PRESSABLE, Condition
 
 import mujoco
-
-CUP_CAPACITY = math.pi * (CUP_RADIUS - CUP_WALL) ** 2 * (CUP_HEIGHT - CUP_WALL)  # m^3
 
 
 @dataclass
 class KeyState:
-    """A spring key's state: currently down, and how many separate presses were seen."""
+    """A key's state: currently down, and how many separate presses were seen."""
 
     pressed: bool = False
     presses: int = 0
@@ -56,55 +47,52 @@ class KeyState:
 class ApplianceState:
     """The appliances' logical state (everything not in ``MjData``)."""
 
-    locked: bool = True
+    states: dict[str, bool] = field(default_factory=dict)
     keys: dict[str, KeyState] = field(default_factory=dict)
-    water_in_cup: float = 0.0  # m^3
-    water_spilled: float = 0.0  # m^3
+    liquid_ml: dict[str, float] = field(default_factory=dict)  # per container object
+    spilled_ml: float = 0.0
     flowing: bool = False
-    flow_time: float = 0.0  # s water ran
-    door_latched: bool = True
+    flow_time: float = 0.0  # s liquid ran
 
     def to_dict(self) -> dict[str, Any]:
         return {
-            "locked": self.locked,
+            "states": dict(self.states),
             "keys": {k: {"pressed": v.pressed, "presses": v.presses, "max_depth_m": v.max_depth} for k, v in self.keys.items()},
-            "water_in_cup_ml": self.water_in_cup * 1e6,
-            "water_spilled_ml": self.water_spilled * 1e6,
+            "liquid_ml": dict(self.liquid_ml),
+            "spilled_ml": self.spilled_ml,
             "flow_time_s": self.flow_time,
-            "door_latched": self.door_latched,
         }
 
 
+@dataclass(frozen=True)
+class _Key:
+    qadr: int
+    travel: float
+
+
 class SimWorld:
-    """A world being simulated.
+    """A world being simulated (see module doc)."""
 
-    Args:
-        world: the compiled scene.
-        flow_rate: water flow while dispensing (m^3/s; default 30 ml/s, a thermos pot's pump).
-    """
-
-    def __init__(self, world: World, flow_rate: float = 30e-6) -> None:
+    def __init__(self, world: World) -> None:
         self.world = world
         self.model = world.model
         self.data = mujoco.MjData(self.model)
-        self.flow_rate = float(flow_rate)
-        m = self.model
-        self._key_qadr: dict[str, int] = {}
-        for role in ("lock_key", "push_key", "microwave_button"):
-            if role not in world.appliance_joints:  # a layout without the thermos pot
-                continue
-            jid = world.joint_id(world.appliance_joints[role])
-            self._key_qadr[role] = int(m.jnt_qposadr[jid])
-        self._door_qadr = int(m.jnt_qposadr[world.joint_id(world.appliance_joints["door"])])
-        self._door_dofadr = int(m.jnt_dofadr[world.joint_id(world.appliance_joints["door"])])
-        self._cup_qadr = int(m.jnt_qposadr[world.joint_id(world.appliance_joints["cup"])])
-        self._latch_eq = int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_EQUALITY, "door_latch"))
-        self._spout_site = world.site_id("spout") if "spout" in world.sites else -1
-        self._rim_site = world.site_id("cup_rim")
-        self._stream_geom = int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "water_stream"))
-        self._water_geom = int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "cup_water"))
-        self._water_size0 = m.geom_size[self._water_geom].copy()
-        self._water_pos0 = m.geom_pos[self._water_geom].copy()
+        m, spec = self.model, world.task
+        self._keys: dict[str, _Key] = {}
+        for name, part in spec.parts.items():
+            if part.kind in PRESSABLE and part.joint is not None:
+                jid = world.joint_id(world.part_joint(name))
+                self._keys[name] = _Key(int(m.jnt_qposadr[jid]), float(m.jnt_range[jid, 1]))
+        self._latches = []
+        for latch in spec.behaviour.latches:
+            eq = int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_EQUALITY, f"{spec.parts[latch.part].appliance}/{latch.equality}"))
+            jid = world.joint_id(world.part_joint(latch.part))
+            self._latches.append((latch, eq, int(m.jnt_dofadr[jid])))
+        self._flows = [(f, world.site_id(world.part_site(f.source))) for f in spec.behaviour.flows]
+        self._containers = {n: o for n, o in spec.objects.items() if o.capacity_ml is not None}
+        self._rims = {n: world.site_id(f"{n}/rim") for n in self._containers}
+        self._liquid_geoms = {n: int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{n}/liquid")) for n in self._containers}
+        self._liquid_pos0 = {n: m.geom_pos[g].copy() for n, g in self._liquid_geoms.items()}
         self._renderers: dict[tuple[int, int], Any] = {}
         if world.has_arm:
             self.arm_qadr = np.array([m.jnt_qposadr[world.joint_id(j)] for j in world.arm_joints])
@@ -118,15 +106,18 @@ class SimWorld:
 
     # ---- state ----------------------------------------------------------------------------
     def reset(self) -> None:
-        """Back to the initial state: arm at home, gripper open, pot locked, door latched."""
+        """Back to the initial state: arm at home, gripper open, the declared initial states."""
         mujoco.mj_resetData(self.model, self.data)
         if self.world.has_arm:
             self.data.qpos[self.arm_qadr] = self.world.arm_home
             self.data.ctrl[self.arm_act] = self.world.arm_home
             self.data.qpos[self.grip_qadr] = self.model.actuator_ctrlrange[self.grip_act, 1]
             self.data.ctrl[self.grip_act] = self.model.actuator_ctrlrange[self.grip_act, 1]
-        self.data.eq_active[self._latch_eq] = 1
-        self.state = ApplianceState(keys={k: KeyState() for k in self._key_qadr})
+        b = self.world.task.behaviour
+        self.state = ApplianceState(states=dict(b.states), keys={k: KeyState() for k in self._keys},
+                                    liquid_ml=dict.fromkeys(self._containers, 0.0))
+        for latch, eq, _ in self._latches:
+            self.data.eq_active[eq] = 1 if self.state.states[latch.state] else 0
         mujoco.mj_forward(self.model, self.data)
         self._update_visuals()
 
@@ -139,94 +130,101 @@ class SimWorld:
     def dt(self) -> float:
         return float(self.model.opt.timestep)
 
-    def site_pose(self, role: str) -> np.ndarray:
-        """4x4 world pose of the site playing ``role``."""
-        sid = self.world.site_id(role)
+    def site_pose(self, name: str) -> np.ndarray:
+        """4x4 world pose of the site ``name`` (a compiled name)."""
+        sid = self.world.site_id(name)
         T = np.eye(4)
         T[:3, :3] = self.data.site_xmat[sid].reshape(3, 3)
         T[:3, 3] = self.data.site_xpos[sid]
         return T
 
-    def cup_pose(self) -> np.ndarray:
-        """4x4 world pose of the cup's centre."""
-        return self.site_pose("cup")
+    def part_pose(self, part: str) -> np.ndarray:
+        """4x4 world pose of a task part's site (the truth; world side only)."""
+        return self.site_pose(self.world.part_site(part))
 
-    def door_angle(self) -> float:
-        """Microwave door opening angle (rad, 0 = shut)."""
-        return float(self.data.qpos[self._door_qadr])
+    def object_pose(self, name: str) -> np.ndarray:
+        """4x4 world pose of a loose object's centre (the truth; world side only)."""
+        if name not in self.world.task.objects:
+            raise InvalidInput(f"unknown object {name!r}; the task has: {sorted(self.world.task.objects)}")
+        return self.site_pose(name)
 
-    def key_depth(self, role: str) -> float:
-        """How far a key is pushed in (m)."""
-        if role not in self._key_qadr:
-            raise InvalidInput(f"unknown key {role!r}; known: {sorted(self._key_qadr)}")
-        return float(self.data.qpos[self._key_qadr[role]])
+    def joint_position(self, part: str) -> float:
+        """A part's joint position (rad or m)."""
+        jid = self.world.joint_id(self.world.part_joint(part))
+        return float(self.data.qpos[self.model.jnt_qposadr[jid]])
 
     # ---- stepping ---------------------------------------------------------------------------
     def step(self, n: int = 1) -> None:
-        """Advance the physics by ``n`` steps, updating the appliances after each."""
+        """Advance the physics by ``n`` steps, running the appliances' behaviour after each."""
         for _ in range(int(n)):
             mujoco.mj_step(self.model, self.data)
-            self._appliances()
+            self._behave()
         self._update_visuals()
 
-    def _appliances(self) -> None:
+    def _holds(self, c: Condition) -> bool:
         st = self.state
-        threshold = KEY_PRESSED_FRACTION * KEY_TRAVEL
-        for role, adr in self._key_qadr.items():
-            depth = float(self.data.qpos[adr])
-            ks = st.keys[role]
+        return all(st.states[k] == v for k, v in c.states.items()) and all(st.keys[h].pressed for h in c.held)
+
+    def _behave(self) -> None:
+        st, b = self.state, self.world.task.behaviour
+        for name, key in self._keys.items():
+            depth = float(self.data.qpos[key.qadr])
+            ks = st.keys[name]
             ks.max_depth = max(ks.max_depth, depth)
+            threshold = KEY_PRESSED_FRACTION * key.travel
             down = depth > threshold
             if down and not ks.pressed:
                 ks.presses += 1
-                if role == "lock_key":
-                    st.locked = not st.locked
-                elif role == "microwave_button" and st.door_latched:
-                    st.door_latched = False
-                    self.data.eq_active[self._latch_eq] = 0
-                    self.data.qvel[self._door_dofadr] = 1.2  # the door pops ajar
-            # hysteresis: released once back above half the threshold
-            ks.pressed = down or (ks.pressed and depth > 0.5 * threshold)
-        st.flowing = "push_key" in st.keys and (not st.locked) and st.keys["push_key"].pressed
-        if st.flowing:
-            dv = self.flow_rate * self.dt
+                for ev in b.on_press:
+                    if ev.part == name:
+                        if ev.toggle is not None:
+                            st.states[ev.toggle] = not st.states[ev.toggle]
+                        st.states.update(ev.set)
+            ks.pressed = down or (ks.pressed and depth > 0.5 * threshold)  # hysteresis
+        for latch, eq, dof in self._latches:
+            engaged = st.states[latch.state]
+            if bool(self.data.eq_active[eq]) != engaged:
+                self.data.eq_active[eq] = 1 if engaged else 0
+                if not engaged:
+                    self.data.qvel[dof] = latch.pop_velocity
+        st.flowing = False
+        for flow, site in self._flows:
+            if not self._holds(flow.when):
+                continue
+            st.flowing = True
             st.flow_time += self.dt
-            if self._stream_hits_cup():
-                st.water_in_cup = min(st.water_in_cup + dv, CUP_CAPACITY)
-                if st.water_in_cup >= CUP_CAPACITY:
-                    st.water_spilled += dv
-            else:
-                st.water_spilled += dv
+            dv = flow.rate_ml_s * self.dt
+            target = self._container_under(site)
+            if target is None:
+                st.spilled_ml += dv
+                continue
+            cap = float(self._containers[target].capacity_ml or 0.0)
+            room = cap - st.liquid_ml[target]
+            st.liquid_ml[target] = min(cap, st.liquid_ml[target] + dv)
+            st.spilled_ml += max(0.0, dv - max(room, 0.0))
 
-    def _stream_hits_cup(self) -> bool:
-        spout = self.data.site_xpos[self._spout_site]
-        rim = self.data.site_xpos[self._rim_site]
-        R = self.data.site_xmat[self._rim_site].reshape(3, 3)
-        upright = R[2, 2] > math.cos(math.radians(20.0))
-        below = rim[2] < spout[2] - 0.002
-        horiz = math.hypot(spout[0] - rim[0], spout[1] - rim[1])
-        return bool(upright and below and horiz < CUP_RADIUS - CUP_WALL - 0.004)
+    def _container_under(self, spout_site: int) -> str | None:
+        spout = self.data.site_xpos[spout_site]
+        for name, obj in self._containers.items():
+            sid = self._rims[name]
+            rim = self.data.site_xpos[sid]
+            R = self.data.site_xmat[sid].reshape(3, 3)
+            upright = R[2, 2] > math.cos(math.radians(20.0))
+            below = rim[2] < spout[2] - 0.002
+            horiz = math.hypot(spout[0] - rim[0], spout[1] - rim[1])
+            if upright and below and horiz < obj.radius - CONTAINER_WALL - 0.004:
+                return name
+        return None
 
     def _update_visuals(self) -> None:
-        if self._stream_geom < 0:
-            return
         m = self.model
-        m.geom_rgba[self._stream_geom, 3] = 0.6 if self.state.flowing else 0.0
-        if self.state.flowing:
-            # stream from the outlet down to the cup's water surface / the table
-            top = SPOUT_HEIGHT
-            bottom = 0.0
-            if self._stream_hits_cup():
-                bottom = float(self.data.site_xpos[self._rim_site][2]) - CUP_HEIGHT + self._level()
-            half = max((top - bottom) / 2, 1e-3)
-            m.geom_size[self._stream_geom, 1] = half
-            m.geom_pos[self._stream_geom, 2] = top - half
-        level = self._level()
-        m.geom_size[self._water_geom, 1] = max(level / 2, 0.0005)
-        m.geom_pos[self._water_geom, 2] = self._water_pos0[2] + max(level / 2, 0.0005) - 0.0005 + CUP_WALL
-
-    def _level(self) -> float:
-        return self.state.water_in_cup / (math.pi * (CUP_RADIUS - CUP_WALL) ** 2)
+        for name, g in self._liquid_geoms.items():
+            obj = self._containers[name]
+            area = math.pi * (obj.radius - CONTAINER_WALL) ** 2
+            level = self.state.liquid_ml[name] * 1e-6 / area
+            half = max(level / 2, 0.0005)
+            m.geom_size[g, 1] = half
+            m.geom_pos[g, 2] = self._liquid_pos0[name][2] + half - 0.0005 + CONTAINER_WALL
 
     # ---- rendering --------------------------------------------------------------------------
     def renderer(self, width: int, height: int) -> Any:
@@ -277,4 +275,4 @@ class SimWorld:
         self.close()
 
 
-__all__ = ["SimWorld", "ApplianceState", "KeyState", "CUP_CAPACITY"]
+__all__ = ["SimWorld", "ApplianceState", "KeyState"]

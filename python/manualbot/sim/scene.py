@@ -1,9 +1,9 @@
-"""MuJoCo world builder: the thesis's kitchen table, appliances, cup, clutter, Kinect and LWA3 arm.
+"""MuJoCo world builder: the kitchen table, a task folder's appliances and objects, clutter, Kinect and LWA3 arm.
 
 ``build_world(...)`` generates an MJCF document and compiles it into a :class:`World`: the
 ``mujoco.MjModel`` plus every name and transform another stage needs (camera intrinsics,
-``T_world_camera``, ``T_world_base``, the role -> site-name map, actuator and joint names). The
-running physics (spring keys, the lock latch, water flow, the microwave latch, rendering) lives in
+``T_world_camera``, ``T_world_base``, the compiled names of parts, actuators and joints). The
+running physics (the task's declared appliance behaviour, rendering) lives in
 :mod:`manualbot.sim.runtime`.
 
 Frames and units (metres, radians, kilograms):
@@ -11,32 +11,20 @@ Frames and units (metres, radians, kilograms):
 - **world** = the table frame: origin on the table-top plane (z = 0) straight above the arm's
   base, z up, x forward (towards the appliances), y to the left. The arm stands on a pedestal
   beside the table with its base flange 0.20 m below the table top (shoulder 0.10 m above it,
-  so a horizontal side grasp reaches the whole cup region): ``World.T_world_base`` is a
+  so a horizontal side grasp reaches the objects' region): ``World.T_world_base`` is a
   translation by (0, 0, -0.20) unless ``base_pose`` says otherwise. IK works in the base frame.
 - **camera** (``T_world_camera``) uses the OpenCV/Kinect *optical* convention: x right, y down,
   z along the viewing direction, so ``[u, v, 1] ~ K @ p_camera`` with pixel centres at integer
   coordinates (``cx = W/2 - 0.5``). Depth images from :meth:`SimWorld.render` are planar z-depth
   in metres (the Kinect convention), not ray length.
 
-Scene layout (world frame) for ``dispensing-water`` and ``cooking-food``; ``open-microwave-door``
-moves the appliances (see :func:`layout`: the oven straight in front of the robot, its door
-hinged at the right edge with the control panel right of the hinge, the pot and cup aside, the
-camera aimed at the oven):
+What stands on the table comes from a task folder (:mod:`manualbot.task_folder`): each
+appliance's MJCF model placed at its placement (its names prefixed with ``"<appliance>/"``), the
+loose objects built from their declared shapes (a container gets an opening and a liquid level),
+the camera aimed as the task says, and clutter in the task's clutter regions:
 
-- thermos pot: a cylinder at (0.81, 0.36) with a spout on its front face (towards the robot),
-  outlet site ``"spout"`` 0.15 m above the table; a control panel above the spout carries the
-  spring-loaded **Lock/Unlock** key (site ``"lock_key"``) and **Push** key (``"push_key"``),
-  both pressed along +x.
-- cup: a free body (site ``"cup"`` at its centre, ``"cup_rim"`` at the centre of its opening),
-  0.09 m tall, outer radius 0.035 m, nominal pose (0.74, -0.02, yaw 0); parametric via
-  ``cup_pose=(x, y, yaw)``. ``sample_cup_pose`` draws the issue's "displaced up to +-10 cm and
-  rotated at random" poses.
-- microwave oven at (0.82, -0.56): a box with a door hinged on a vertical axis at its right
-  (-y) front edge (site ``"door_hinge"``), latched shut until the spring-loaded door-release
-  button (``"microwave_button"``) is pressed, and a vertical handle bar (site ``"door_handle"``,
-  frame = the door's, x into the oven).
 - clutter (``clutter=True``): look-alike objects in the glove markers' colours (red, blue, yellow)
-  and a second cup, placed at random from ``seed`` outside the cup's sampling region.
+  and cups of other colours, placed at random from ``seed`` clear of the appliances and objects.
 - camera ``"kinect"``: 640x480, fx = fy = 525 px (Kinect v1), 1.25 m above the table looking
   down at the workspace.
 - arm (``with_arm=True``): the LWA3 chain generated from ``manualbot.kinematics.Arm.lwa3().joints``
@@ -62,32 +50,16 @@ import numpy as np
 
 import manualbot.sim  # noqa: F401  (selects the headless GL back end before mujoco loads)
 from manualbot.errors import InvalidInput, InvalidParameter
+from manualbot.task_folder import ApplianceSpec, ObjectSpec, PartSpec, TaskSpec, load_task
 
 import mujoco
 
-TASKS: tuple[str, ...] = ("dispensing-water", "open-microwave-door", "cooking-food")
 
 # ---- geometry constants (metres) -----------------------------------------------------------
 TABLE_HALF = (0.58, 0.95, 0.02)  # half extents of the table top slab
 TABLE_CENTRE = (0.68, 0.0)
-POT_POS = (0.81, 0.36)
-POT_RADIUS = 0.08
-POT_HEIGHT = 0.30
-SPOUT_HEIGHT = 0.15  # outlet height above the table
-SPOUT_LENGTH = 0.07  # how far the outlet sits in front of the pot wall
-PANEL_HEIGHT = 0.235  # centre height of the key panel
-KEY_TRAVEL = 0.010  # spring keys travel (m)
 KEY_PRESSED_FRACTION = 0.6  # a key counts as pressed beyond this fraction of its travel
-CUP_RADIUS = 0.035
-CUP_HEIGHT = 0.09
-CUP_WALL = 0.004
-CUP_MASS = 0.12
-CUP_NOMINAL = (0.74, -0.02, 0.0)
-CUP_MAX_OFFSET = 0.10
-MICRO_POS = (0.82, -0.56)
-MICRO_HALF = (0.17, 0.22, 0.14)
-DOOR_THICK = 0.02
-HANDLE_RADIUS = 0.008  # microwave door handle bar (m)
+CONTAINER_WALL = 0.004  # wall thickness of container objects (m)
 CAMERA_WIDTH = 640
 CAMERA_HEIGHT = 480
 CAMERA_F = 525.0  # Kinect v1 focal length (px)
@@ -113,32 +85,6 @@ ARM_HOME = (0.0, -0.171, 0.0, -1.668, 0.0, 0.269, 0.0)  # rad: TCP at (0.60, 0, 
 _ENV = {"contype": "1", "conaffinity": "1"}
 _ARM = {"contype": "2", "conaffinity": "1"}
 _VISUAL = {"contype": "0", "conaffinity": "0", "group": "1"}
-
-#: Role -> site name, stable across versions (other stages and issue 7 rely on these).
-SITES: dict[str, str] = {
-    "spout": "spout",
-    "lock_key": "lock_key",
-    "push_key": "push_key",
-    "cup": "cup",
-    "cup_rim": "cup_rim",
-    "pot": "pot",
-    "microwave_button": "microwave_button",
-    "door_handle": "door_handle",
-    "door_hinge": "door_hinge_site",
-    "tcp": "tcp",
-    "fingertip": "fingertip",
-    "flange": "flange",
-}
-
-#: Role -> joint name of the appliances' moving parts.
-APPLIANCE_JOINTS: dict[str, str] = {
-    "lock_key": "lock_key_slide",
-    "push_key": "push_key_slide",
-    "microwave_button": "microwave_button_slide",
-    "door": "door_hinge",
-    "cup": "cup_free",
-}
-
 
 class ArmJoint(Protocol):
     """What the builder needs of one joint of ``Arm.joints`` (duck-typed)."""
@@ -250,16 +196,19 @@ class CameraInfo:
 class World:
     """A compiled scene: the MuJoCo model and every handle other stages need.
 
+    Names in the compiled model: an appliance's own names are prefixed with ``"<appliance>/"``
+    (so two appliances may both call a material ``steel``); a loose object is the body
+    ``"<object>"`` with sites ``"<object>"`` (its centre) and ``"<object>/rim"`` (the centre of
+    its top). Use :meth:`part_site` / :meth:`part_joint` to find a task part's site and joint.
+
     Attributes:
         model: compiled ``mujoco.MjModel``.
         xml: the generated MJCF text (``model`` compiles from it).
-        task: task name the world was built for.
+        task: the task folder the world was built from.
         seed: clutter seed.
-        cup_pose: (x, y, yaw) of the cup in the world frame (m, m, rad).
+        placements: name -> (x, y, yaw) of every appliance and loose object (m, m, rad).
         camera: the Kinect-like camera (intrinsics, ``T_world_camera``).
         T_world_base: 4x4 pose of the arm base in the world.
-        sites: role -> site name (see :data:`SITES`); arm sites only when ``has_arm``.
-        appliance_joints: role -> joint name (see :data:`APPLIANCE_JOINTS`).
         arm_joints: names of the arm's joints (empty without the arm).
         arm_actuators: names of the arm's position servos, in joint order.
         gripper_actuators: names of the two finger servos.
@@ -270,13 +219,11 @@ class World:
 
     model: Any
     xml: str
-    task: str
+    task: TaskSpec
     seed: int
-    cup_pose: tuple[float, float, float]
+    placements: dict[str, tuple[float, float, float]]
     camera: CameraInfo
     T_world_base: np.ndarray
-    sites: dict[str, str]
-    appliance_joints: dict[str, str]
     arm_joints: tuple[str, ...] = ()
     arm_actuators: tuple[str, ...] = ()
     gripper_actuators: tuple[str, ...] = ()
@@ -295,11 +242,29 @@ class World:
         T[2, 3] = TCP_OFFSET
         return T
 
-    def site_id(self, role: str) -> int:
-        """MuJoCo id of the site playing ``role`` (a key of ``sites``)."""
-        if role not in self.sites:
-            raise InvalidInput(f"unknown site role {role!r}; known: {sorted(self.sites)}")
-        return int(mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, self.sites[role]))
+    def part_site(self, part: str) -> str:
+        """Compiled name of a task part's site."""
+        p = self._part(part)
+        return f"{p.appliance}/{p.site}"
+
+    def part_joint(self, part: str) -> str:
+        """Compiled name of a task part's joint."""
+        p = self._part(part)
+        if p.joint is None:
+            raise InvalidInput(f"part {part!r} has no joint")
+        return f"{p.appliance}/{p.joint}"
+
+    def _part(self, part: str) -> PartSpec:
+        if part not in self.task.parts:
+            raise InvalidInput(f"unknown part {part!r}; the task has: {sorted(self.task.parts)}")
+        return self.task.parts[part]
+
+    def site_id(self, name: str) -> int:
+        """MuJoCo id of the site ``name`` (a compiled name, e.g. from :meth:`part_site`)."""
+        sid = int(mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, name))
+        if sid < 0:
+            raise InvalidInput(f"no site named {name!r} in the scene")
+        return sid
 
     def joint_id(self, name: str) -> int:
         jid = int(mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, name))
@@ -336,19 +301,6 @@ def look_at(eye: Sequence[float], target: Sequence[float], up: Sequence[float] =
     return T
 
 
-def sample_cup_pose(
-    rng: np.random.Generator, max_offset: float = CUP_MAX_OFFSET, task: str = "dispensing-water"
-) -> tuple[float, float, float]:
-    """Cup pose displaced uniformly by up to ``max_offset`` metres in x and y from the task's
-    nominal pose and rotated uniformly about z (the issue's evaluation distribution)."""
-    if not (0.0 <= max_offset <= 0.15):
-        raise InvalidParameter(f"max_offset must be in [0, 0.15] m, got {max_offset}")
-    nominal = layout(task).cup
-    dx, dy = rng.uniform(-max_offset, max_offset, size=2)
-    yaw = rng.uniform(-math.pi, math.pi)
-    return (nominal[0] + float(dx), nominal[1] + float(dy), float(yaw))
-
-
 # ---- MJCF generation -------------------------------------------------------------------------
 
 
@@ -378,10 +330,7 @@ def _assets(root: ET.Element) -> None:
     _sub(asset, "material", name="floor", texture="grid", texrepeat=(6, 6))
     _sub(asset, "material", name="table", texture="wood", texrepeat=(2, 2))
     colours = {
-        "pot": (0.85, 0.85, 0.82, 1), "pot_dark": (0.2, 0.2, 0.22, 1), "steel": (0.7, 0.72, 0.75, 1),
-        "key_lock": (0.15, 0.55, 0.2, 1), "key_push": (0.95, 0.6, 0.1, 1), "cup": (0.92, 0.92, 0.95, 1),
-        "cup_inner": (0.55, 0.6, 0.65, 1), "water": (0.35, 0.6, 0.95, 0.55), "micro": (0.9, 0.9, 0.9, 1),
-        "glass": (0.15, 0.15, 0.18, 1), "button": (0.1, 0.1, 0.1, 1), "arm_blue": (0.1, 0.2, 0.6, 1),
+        "arm_blue": (0.1, 0.2, 0.6, 1),
         "arm_dark": (0.2, 0.2, 0.2, 1), "finger": (0.35, 0.35, 0.38, 1),
         "red": (0.85, 0.1, 0.1, 1), "blue": (0.1, 0.2, 0.85, 1), "yellow": (0.95, 0.85, 0.1, 1),
     }
@@ -399,123 +348,6 @@ def _table(wb: ET.Element) -> None:
                   pos=(TABLE_CENTRE[0] + sx * (hx - 0.05), TABLE_CENTRE[1] + sy * (hy - 0.05), -0.04 - 0.365))
 
 
-def _spring_key(parent: ET.Element, name: str, pos: Sequence[float], half: Sequence[float], material: str, axis: Sequence[float] = (1, 0, 0)) -> None:
-    """A spring-loaded key: a box on a slide joint pressed along ``axis`` (pos = key centre)."""
-    key = _sub(parent, "body", name=f"{name}_body", pos=pos)
-    _sub(key, "joint", name=f"{name}_slide", type="slide", axis=axis, range=(0, KEY_TRAVEL), limited="true",
-         stiffness=250, springref=0, damping=4, armature=0.01)
-    _geom(key, _ENV, name=f"{name}_geom", type="box", size=half, material=material, mass=0.01, friction=(1.0, 0.02, 0.001))
-    # Site on the key's outer face centre (what a finger presses).
-    ax = np.asarray(axis, float)
-    face = -ax * float(np.dot(np.abs(ax), np.asarray(half, float)))
-    _sub(key, "site", name=name, pos=face, size=(0.004,), rgba=(1, 0, 1, 0))
-
-
-def _thermos(wb: ET.Element, pos: tuple[float, float] = POT_POS) -> None:
-    px, py = pos
-    pot = _sub(wb, "body", name="thermos_pot", pos=(px, py, 0))
-    _geom(pot, _ENV, name="pot_body", type="cylinder", size=(POT_RADIUS, POT_HEIGHT / 2), pos=(0, 0, POT_HEIGHT / 2), material="pot")
-    _geom(pot, _ENV, name="pot_base", type="cylinder", size=(POT_RADIUS + 0.008, 0.01), pos=(0, 0, 0.01), material="pot_dark")
-    _geom(pot, _ENV, name="pot_lid", type="cylinder", size=(POT_RADIUS + 0.004, 0.015), pos=(0, 0, POT_HEIGHT + 0.015), material="pot_dark")
-    _sub(pot, "site", name="pot", pos=(0, 0, POT_HEIGHT / 2), size=(0.01,), rgba=(0, 0, 0, 0))
-    # Spout: a horizontal arm from the wall to the outlet, then a short downward nozzle.
-    wall = -POT_RADIUS
-    out_x = wall - SPOUT_LENGTH
-    _geom(pot, _ENV, name="spout_arm", type="box", size=(SPOUT_LENGTH / 2 + 0.01, 0.015, 0.012), pos=(wall - SPOUT_LENGTH / 2 + 0.01, 0, SPOUT_HEIGHT + 0.02), material="pot_dark")
-    _geom(pot, _ENV, name="spout_nozzle", type="cylinder", size=(0.011, 0.012), pos=(out_x, 0, SPOUT_HEIGHT + 0.012), material="steel")
-    _sub(pot, "site", name="spout", pos=(out_x, 0, SPOUT_HEIGHT), size=(0.005,), rgba=(0, 0, 1, 0))
-    # Water stream (visual only; its alpha is switched on while water flows).
-    _geom(pot, _VISUAL, name="water_stream", type="cylinder", size=(0.005, SPOUT_HEIGHT / 2), pos=(out_x, 0, SPOUT_HEIGHT / 2), rgba=(0.35, 0.6, 0.95, 0.0))
-    # Control panel above the spout with the two keys, pressed along +x (into the pot).
-    panel_x = wall - 0.02
-    _geom(pot, _ENV, name="key_panel", type="box", size=(0.02, 0.05, 0.03), pos=(panel_x, 0, PANEL_HEIGHT), material="pot_dark")
-    key_half = (0.006, 0.012, 0.012)
-    key_x = panel_x - 0.02 - key_half[0] + 0.001
-    _spring_key(pot, "lock_key", (key_x, -0.028, PANEL_HEIGHT), key_half, "key_lock")
-    _spring_key(pot, "push_key", (key_x, 0.028, PANEL_HEIGHT), key_half, "key_push")
-
-
-def _cup(wb: ET.Element, pose: tuple[float, float, float]) -> None:
-    x, y, yaw = pose
-    quat = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
-    cup = _sub(wb, "body", name="cup", pos=(x, y, CUP_HEIGHT / 2 + 0.0005), quat=quat)
-    _sub(cup, "freejoint", name="cup_free")
-    # Collision: a solid cylinder (grasp contacts); visuals: the rim, the inside and a handle-less
-    # marker stripe that makes the cup's yaw visible.
-    _geom(cup, _ENV, name="cup_geom", type="cylinder", size=(CUP_RADIUS, CUP_HEIGHT / 2), material="cup", mass=CUP_MASS,
-          friction=(1.0, 0.02, 0.002), condim="4")
-    _geom(cup, _VISUAL, name="cup_inner", type="cylinder", size=(CUP_RADIUS - CUP_WALL, 0.0005), pos=(0, 0, CUP_HEIGHT / 2 - 0.0004), material="cup_inner")
-    _geom(cup, _VISUAL, name="cup_stripe", type="box", size=(0.004, 0.012, CUP_HEIGHT / 2 - 0.01), pos=(CUP_RADIUS - 0.002, 0, 0), rgba=(0.2, 0.45, 0.8, 1))
-    # Water inside (visual; its height follows the measured volume).
-    _geom(cup, _VISUAL, name="cup_water", type="cylinder", size=(CUP_RADIUS - CUP_WALL - 0.0005, 0.0005), pos=(0, 0, -CUP_HEIGHT / 2 + 0.0005), material="water")
-    _sub(cup, "site", name="cup", pos=(0, 0, 0), size=(0.005,), rgba=(0, 1, 0, 0))
-    _sub(cup, "site", name="cup_rim", pos=(0, 0, CUP_HEIGHT / 2), size=(0.005,), rgba=(0, 1, 0, 0))
-
-
-@dataclass(frozen=True)
-class Layout:
-    """Where the appliances stand for a task (world frame, metres).
-
-    ``dispensing-water`` (and ``cooking-food``) use the thesis's kitchen-table layout. For
-    ``open-microwave-door`` the oven stands straight in front of the robot with its control panel
-    right of the hinge, so that the LWA3 can follow the handle's arc to 85 degrees; the thermos
-    pot and the cup stand aside (``pot=None`` would leave the pot out).
-    """
-
-    pot: tuple[float, float] | None
-    microwave: tuple[float, float]
-    panel_right: bool  # control panel right (-y) of the door's hinge
-    cup: tuple[float, float, float]
-    clutter_regions: tuple[tuple[tuple[float, float], tuple[float, float]], ...]
-    camera_eye: tuple[float, float, float] = CAMERA_POS
-    camera_target: tuple[float, float, float] = CAMERA_TARGET
-
-
-def layout(task: str) -> Layout:
-    """The appliance layout of ``task`` (see :class:`Layout`)."""
-    if task in ("open-microwave-door", "cooking-food"):
-        return Layout((1.06, -0.45), (0.98, 0.12), True, (0.62, -0.30, 0.0),
-                      (((0.30, 0.62), (-0.85, -0.52)), ((1.02, 1.20), (0.45, 0.85))),
-                      camera_eye=(0.42, 0.14, 1.25), camera_target=(0.76, 0.14, 0.0))
-    return Layout(POT_POS, MICRO_POS, False, CUP_NOMINAL, _CLUTTER_REGIONS)
-
-
-def _microwave(wb: ET.Element, pos: tuple[float, float] = MICRO_POS, panel_right: bool = False) -> None:
-    mx, my = pos
-    hx, hy, hz = MICRO_HALF
-    mw = _sub(wb, "body", name="microwave", pos=(mx, my, 0))
-    wall = 0.01
-    # Shell: back, top, bottom, two sides (an open-fronted box) and the control panel strip.
-    _geom(mw, _ENV, name="mw_back", type="box", size=(wall, hy, hz), pos=(hx - wall, 0, hz), material="micro")
-    _geom(mw, _ENV, name="mw_top", type="box", size=(hx, hy, wall), pos=(0, 0, 2 * hz - wall), material="micro")
-    _geom(mw, _ENV, name="mw_bottom", type="box", size=(hx, hy, wall), pos=(0, 0, wall), material="micro")
-    _geom(mw, _ENV, name="mw_left", type="box", size=(hx, wall, hz), pos=(0, hy - wall, hz), material="micro")
-    _geom(mw, _ENV, name="mw_right", type="box", size=(hx, wall, hz), pos=(0, -hy + wall, hz), material="micro")
-    panel_w = 0.05
-    panel_y = -hy + panel_w if panel_right else hy - panel_w
-    _geom(mw, _ENV, name="mw_panel", type="box", size=(0.01, panel_w, hz), pos=(-hx + 0.01, panel_y, hz), material="micro")
-    _geom(mw, _VISUAL, name="mw_turntable", type="cylinder", size=(0.1, 0.003), pos=(0, -0.03, 2 * wall + 0.003), material="glass")
-    # Door-release button on the panel (pressed along +x).
-    _spring_key(mw, "microwave_button", (-hx - 0.006 + 0.001, panel_y, hz - 0.03), (0.006, 0.015, 0.01), "button")
-    # Door: hinged on a vertical axis at its right (-y) edge, opens towards the robot.
-    door_w = 2 * hy - 2 * panel_w
-    hinge_y = -hy + (2 * panel_w if panel_right else 0.0)
-    door = _sub(mw, "body", name="microwave_door", pos=(-hx - DOOR_THICK / 2, hinge_y, 0))
-    _sub(door, "joint", name="door_hinge", type="hinge", axis=(0, 0, 1), range=(0, math.radians(110)), limited="true", damping=0.15, armature=0.005, frictionloss=0.02)
-    _geom(door, _ENV, name="door_panel", type="box", size=(DOOR_THICK / 2, door_w / 2, hz - 0.005), pos=(0, door_w / 2, hz), material="micro", mass=0.8)
-    _geom(door, _VISUAL, name="door_window", type="box", size=(0.001, door_w / 2 - 0.04, hz - 0.04), pos=(-DOOR_THICK / 2 - 0.001, door_w / 2 - 0.01, hz), material="glass")
-    # Handle: a vertical bar standing off the door near its free (+y) edge.
-    hy_h = door_w - 0.03
-    _geom(door, _ENV, name="door_handle_bar", type="capsule", size=(HANDLE_RADIUS, 0.06), pos=(-DOOR_THICK / 2 - 0.03, hy_h, hz), material="steel", friction=(1.2, 0.02, 0.002))
-    _geom(door, _ENV, name="door_handle_post1", type="box", size=(0.015, 0.005, 0.005), pos=(-DOOR_THICK / 2 - 0.015, hy_h, hz + 0.05), material="steel")
-    _geom(door, _ENV, name="door_handle_post2", type="box", size=(0.015, 0.005, 0.005), pos=(-DOOR_THICK / 2 - 0.015, hy_h, hz - 0.05), material="steel")
-    _sub(door, "site", name="door_handle", pos=(-DOOR_THICK / 2 - 0.03, hy_h, hz), size=(0.005,), rgba=(1, 0, 0, 0))
-    _sub(mw, "site", name="door_hinge_site", pos=(-hx - DOOR_THICK / 2, hinge_y, hz), size=(0.005,), rgba=(1, 0, 0, 0))
-
-
-# Candidate clutter regions (x range, y range) clear of the cup's sampling region, the pot, the
-# microwave and the arm's paths.
-_CLUTTER_REGIONS = (((0.96, 1.20), (-0.30, 0.22)), ((0.28, 0.62), (0.48, 0.85)), ((0.96, 1.20), (0.50, 0.85)))
 _CLUTTER_KINDS = (
     ("red_cup", "cylinder", (0.034, 0.045), "red"),
     ("blue_box", "box", (0.03, 0.045, 0.035), "blue"),
@@ -526,8 +358,10 @@ _CLUTTER_KINDS = (
 )
 
 
-def _clutter(wb: ET.Element, rng: np.random.Generator, regions: tuple[tuple[tuple[float, float], tuple[float, float]], ...] = _CLUTTER_REGIONS,
-             pot: tuple[float, float] | None = POT_POS) -> tuple[str, ...]:
+def _clutter(wb: ET.Element, rng: np.random.Generator, regions: tuple[tuple[tuple[float, float], tuple[float, float]], ...],
+             keep_out: Sequence[tuple[float, float, float]] = ()) -> tuple[str, ...]:
+    """Look-alike objects in the glove markers' colours, placed at random in ``regions`` and
+    clear of the ``keep_out`` circles (x, y, radius)."""
     placed: list[tuple[float, float, float]] = []
     names: list[str] = []
     for name, kind, size, mat in _CLUTTER_KINDS:
@@ -536,7 +370,8 @@ def _clutter(wb: ET.Element, rng: np.random.Generator, regions: tuple[tuple[tupl
         for _ in range(50):
             (x0, x1), (y0, y1) = regions[int(rng.integers(len(regions)))]
             x, y = rng.uniform(x0 + radius, x1 - radius), rng.uniform(y0 + radius, y1 - radius)
-            if all(math.hypot(x - px, y - py) > radius + pr + 0.02 for px, py, pr in placed) and (pot is None or math.hypot(x - pot[0], y - pot[1]) > POT_RADIUS + radius + 0.03):
+            if all(math.hypot(x - px, y - py) > radius + pr + 0.02 for px, py, pr in placed) and all(
+                    math.hypot(x - kx, y - ky) > kr + radius + 0.03 for kx, ky, kr in keep_out):
                 break
         else:
             continue
@@ -653,8 +488,8 @@ def default_chain() -> ArmChain:
 
 
 def build_world(
-    task: str = "dispensing-water",
-    cup_pose: tuple[float, float, float] | None = None,
+    task: TaskSpec | str,
+    placements: Mapping[str, tuple[float, float, float]] | None = None,
     with_arm: bool = True,
     clutter: bool = True,
     seed: int = 0,
@@ -666,14 +501,14 @@ def build_world(
     extra_assets: Sequence[str] = (),
     timestep: float = 0.002,
 ) -> World:
-    """Build and compile the kitchen-table world.
+    """Build and compile the kitchen-table world of a task folder.
 
     Args:
-        task: one of :data:`TASKS` (recorded in the world; the scene is the same for all).
-        cup_pose: (x, y, yaw) of the cup in the world frame (m, m, rad); default nominal
-            (0.74, -0.02, 0). Must lie on the table, clear of the pot and the microwave.
+        task: a loaded task (:func:`manualbot.task_folder.load_task`) or a task name/folder.
+        placements: name -> (x, y, yaw) (m, m, rad) for appliances and loose objects; the rest
+            stand at their nominal placement. Each must lie on the table, clear of the others.
         with_arm: add the LWA3 arm and gripper (False for the human demonstration).
-        clutter: add look-alike objects, placed from ``seed``.
+        clutter: add look-alike objects in the task's clutter regions, placed from ``seed``.
         seed: seed of the clutter placement.
         chain: arm chain (default: ``manualbot.kinematics.Arm.lwa3()``'s).
         base_pose: 4x4 world pose of the arm base (default: (0, 0, -0.20), see module doc).
@@ -682,30 +517,30 @@ def build_world(
         extra_assets: MJCF asset fragments (``<material>``, ``<texture>``, ``<mesh>``).
         timestep: physics step (s).
 
-    Returns:
-        The compiled :class:`World`.
-
     Raises:
-        InvalidInput: unknown task, cup pose off the table or colliding with an appliance,
-            malformed extra MJCF.
+        InvalidInput: unknown placement name, a placement off the table or overlapping another,
+            malformed extra MJCF, a model that does not compile.
         InvalidParameter: bad timestep.
-        ModelNotFound: ``with_arm`` without ``chain`` while ``manualbot.kinematics`` is missing.
     """
-    if task not in TASKS:
-        raise InvalidInput(f"unknown task {task!r}; known tasks: {', '.join(TASKS)}")
+    spec = task if isinstance(task, TaskSpec) else load_task(task)
     if not (1e-4 <= timestep <= 0.01):
         raise InvalidParameter(f"timestep must be in [1e-4, 0.01] s, got {timestep}")
-    pose = tuple(float(v) for v in (cup_pose if cup_pose is not None else layout(task).cup))
-    if len(pose) != 3 or not all(math.isfinite(v) for v in pose):
-        raise InvalidInput(f"cup_pose must be three finite numbers (x, y, yaw), got {cup_pose!r}")
-    _check_cup_pose(pose, layout(task))
+    poses = nominal_placements(spec)
+    for name, pose in (placements or {}).items():
+        if name not in poses:
+            raise InvalidInput(f"unknown placement {name!r}; the task places: {sorted(poses)}")
+        pose = tuple(float(v) for v in pose)
+        if len(pose) != 3 or not all(math.isfinite(v) for v in pose):
+            raise InvalidInput(f"placement of {name!r} must be three finite numbers (x, y, yaw), got {pose!r}")
+        poses[name] = pose  # type: ignore[assignment]
+    _check_placements(spec, poses)
     T_base = default_base_pose() if base_pose is None else np.asarray(base_pose, dtype=float)
     if T_base.shape != (4, 4) or not np.all(np.isfinite(T_base)):
         raise InvalidInput("base_pose must be a finite 4x4 matrix")
     if with_arm and chain is None:
         chain = default_chain()
 
-    root = ET.Element("mujoco", model=f"manualbot-{task}")
+    root = ET.Element("mujoco", model=f"manualbot-{spec.name}")
     _sub(root, "compiler", angle="radian", autolimits="true", inertiafromgeom="true")
     opt = _sub(root, "option", timestep=timestep, cone="elliptic", impratio=10, integrator="implicitfast")
     _sub(opt, "flag", multiccd="enable")
@@ -723,13 +558,14 @@ def build_world(
     _sub(wb, "light", name="ceiling", pos=(0.5, 0, 2.5), dir=(0, 0, -1), diffuse=(0.7, 0.7, 0.7), castshadow="true")
     _sub(wb, "light", name="fill", pos=(-0.5, -1, 2), dir=(0.4, 0.4, -1), diffuse=(0.3, 0.3, 0.3), castshadow="false")
     _table(wb)
-    lay = layout(task)
-    if lay.pot is not None:
-        _thermos(wb, lay.pot)
-    _cup(wb, pose)  # type: ignore[arg-type]
-    _microwave(wb, lay.microwave, lay.panel_right)
-    cam = _camera(wb, lay.camera_eye, lay.camera_target)
-    clutter_names = _clutter(wb, np.random.default_rng(seed), lay.clutter_regions, lay.pot) if clutter else ()
+    for name, app in spec.appliances.items():
+        merge_appliance(root, app, poses[name])
+    for name, obj in spec.objects.items():
+        _loose_object(root, wb, obj, poses[name])
+    cam = _camera(wb, spec.scene.camera_eye, spec.scene.camera_target)
+    keep_out = [(poses[n][0], poses[n][1], appliance_radius(a)) for n, a in spec.appliances.items()]
+    keep_out += [(poses[n][0], poses[n][1], o.radius + 0.03) for n, o in spec.objects.items()]
+    clutter_names = _clutter(wb, np.random.default_rng(seed), spec.scene.clutter_regions, keep_out) if clutter else ()
     arm_joints: tuple[str, ...] = ()
     arm_act: tuple[str, ...] = ()
     grip_act: tuple[str, ...] = ()
@@ -738,48 +574,156 @@ def build_world(
         arm_joints, arm_act, grip_act = _arm(root, wb, chain, T_base)
     for frag in extra_bodies:
         wb.append(_parse_fragment(frag, "extra_bodies"))
-    # Moving appliance parts do not collide with the housings they are mounted in.
-    contact = _sub(root, "contact")
-    pairs = [("microwave", "microwave_button_body"), ("microwave", "microwave_door")]
-    if lay.pot is not None:
-        pairs += [("thermos_pot", "lock_key_body"), ("thermos_pot", "push_key_body")]
-    for b1, b2 in pairs:
-        _sub(contact, "exclude", body1=b1, body2=b2)
-    # Weld-free latch of the microwave door (runtime switches it off when the button is pressed).
-    eq = _sub(root, "equality")
-    _sub(eq, "joint", name="door_latch", joint1="door_hinge", polycoef=(0, 0, 0, 0, 0))
     xml = ET.tostring(root, encoding="unicode")
     try:
         model = mujoco.MjModel.from_xml_string(xml)
     except ValueError as err:
-        raise InvalidInput(f"the scene does not compile (check extra_bodies/extra_assets): {err}") from err
+        raise InvalidInput(f"the scene of task {spec.name!r} does not compile (its models, extra_bodies/extra_assets): {err}") from err
     home = np.asarray(arm_home if arm_home is not None else ARM_HOME[: len(arm_joints)], dtype=float)
     if with_arm and home.shape != (len(arm_joints),):
         raise InvalidInput(f"arm_home must have {len(arm_joints)} angles, got shape {home.shape}")
-    pot_roles = () if layout(task).pot is not None else ("spout", "lock_key", "push_key", "pot")
-    sites = {k: v for k, v in SITES.items() if (with_arm or k not in ("tcp", "fingertip", "flange")) and k not in pot_roles}
-    joints = {k: v for k, v in APPLIANCE_JOINTS.items() if k not in pot_roles}
     return World(
-        model=model, xml=xml, task=task, seed=seed, cup_pose=pose,  # type: ignore[arg-type]
-        camera=cam, T_world_base=T_base, sites=sites, appliance_joints=joints,
+        model=model, xml=xml, task=spec, seed=seed, placements=poses, camera=cam, T_world_base=T_base,
         arm_joints=arm_joints, arm_actuators=arm_act, gripper_actuators=grip_act,
         clutter=clutter_names, arm_home=home if with_arm else np.zeros(0), chain=chain if with_arm else None,
     )
 
 
-def _check_cup_pose(pose: tuple[float, ...], lay: Layout) -> None:
-    x, y, _ = pose
-    hx, hy, _ = TABLE_HALF
-    if not (TABLE_CENTRE[0] - hx + CUP_RADIUS <= x <= TABLE_CENTRE[0] + hx - CUP_RADIUS and abs(y) <= hy - CUP_RADIUS):
-        raise InvalidInput(f"cup_pose ({x:.3f}, {y:.3f}) is off the table")
-    if lay.pot is not None and math.hypot(x - lay.pot[0], y - lay.pot[1]) < POT_RADIUS + SPOUT_LENGTH + CUP_RADIUS - 0.02 and x > lay.pot[0] - POT_RADIUS - SPOUT_LENGTH - CUP_RADIUS:
-        raise InvalidInput(f"cup_pose ({x:.3f}, {y:.3f}) overlaps the thermos pot")
-    mx, my = lay.microwave
-    if abs(x - mx) < MICRO_HALF[0] + CUP_RADIUS + 0.05 and abs(y - my) < MICRO_HALF[1] + CUP_RADIUS:
-        raise InvalidInput(f"cup_pose ({x:.3f}, {y:.3f}) overlaps the microwave oven")
-    if x < TABLE_CENTRE[0] - hx + CUP_RADIUS:
-        raise InvalidInput(f"cup_pose ({x:.3f}, {y:.3f}) overlaps the arm's base")
+# ---- appliances and objects from the task folder -----------------------------------------------
 
+#: MJCF attributes that refer to another element by name (prefixed along with the names).
+_REFERENCES = ("material", "mesh", "texture", "hfield", "joint", "joint1", "joint2", "body1", "body2", "site", "geom1",
+               "geom2", "tendon", "tendon1", "tendon2", "body", "target", "class", "childclass", "objname")
+
+
+def merge_appliance(root: ET.Element, app: ApplianceSpec, pose: tuple[float, float, float]) -> None:
+    """Copy an appliance model into the scene at ``pose`` (x, y, yaw on the table), prefixing
+    every name (and every reference to one) with ``"<appliance>/"``."""
+    model = ET.fromstring(app.model_xml)
+    prefix = f"{app.name}/"
+    defined = {el.get("name") for el in model.iter() if el.get("name")}
+    for el in model.iter():
+        if el.get("name"):
+            el.set("name", prefix + el.get("name", ""))
+        for attr in _REFERENCES:
+            v = el.get(attr)
+            if v is not None and v in defined:
+                el.set(attr, prefix + v)
+        if el.get("file") is not None:  # meshes load from the task folder, never elsewhere
+            el.set("file", str((app.model_path.parent / el.get("file", "")).resolve()))
+    x, y, yaw = pose
+    wb = root.find("worldbody")
+    assert wb is not None
+    frame = _sub(wb, "body", name=prefix.rstrip("/"), pos=(x, y, 0.0), quat=(math.cos(yaw / 2), 0, 0, math.sin(yaw / 2)))
+    for body in model.findall("worldbody/body"):
+        frame.append(body)
+    for section in ("asset", "contact", "equality", "actuator", "sensor", "tendon", "default"):
+        src = model.find(section)
+        if src is None:
+            continue
+        dst = root.find(section)
+        if dst is None:
+            dst = _sub(root, section)
+        for child in list(src):
+            dst.append(child)
+
+
+def appliance_radius(app: ApplianceSpec) -> float:
+    """Radius of a circle about the model origin that covers the appliance's geoms on the table
+    (m): what other things keep clear of."""
+    r = 0.0
+    for body, off in _bodies_with_offsets(ET.fromstring(app.model_xml).find("worldbody")):
+        for g in body.findall("geom"):
+            pos = np.fromstring(g.get("pos", "0 0 0"), sep=" ") + off
+            size = np.fromstring(g.get("size", "0 0 0"), sep=" ")
+            t = g.get("type", "sphere")
+            ext = math.hypot(size[0], size[1]) if t == "box" and len(size) >= 2 else float(size[0]) if len(size) else 0.0
+            r = max(r, math.hypot(pos[0], pos[1]) + ext)
+    return r
+
+
+def _bodies_with_offsets(parent: ET.Element | None, off: np.ndarray | None = None) -> list[tuple[ET.Element, np.ndarray]]:
+    if parent is None:
+        return []
+    off = np.zeros(3) if off is None else off
+    out = []
+    for b in parent.findall("body"):
+        o = off + np.fromstring(b.get("pos", "0 0 0"), sep=" ")
+        out.append((b, o))
+        out += _bodies_with_offsets(b, o)
+    return out
+
+
+def _loose_object(root: ET.Element, wb: ET.Element, obj: ObjectSpec, pose: tuple[float, float, float]) -> None:
+    x, y, yaw = pose
+    h = obj.height
+    asset = root.find("asset")
+    assert asset is not None
+    mat = f"{obj.name}/material"
+    _sub(asset, "material", name=mat, rgba=obj.rgba, specular="0.3")
+    body = _sub(wb, "body", name=obj.name, pos=(x, y, h / 2 + 0.0005), quat=(math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)))
+    _sub(body, "freejoint", name=f"{obj.name}/free")
+    s = obj.shape
+    contact = {"friction": (1.0, 0.02, 0.002), "condim": "4", "mass": obj.mass}
+    if s.type == "cylinder":
+        _geom(body, _ENV, name=f"{obj.name}/geom", type="cylinder", size=(s.radius, h / 2), material=mat, **contact)
+    elif s.type == "box":
+        _geom(body, _ENV, name=f"{obj.name}/geom", type="box", size=tuple(v / 2 for v in s.size), material=mat, **contact)
+    else:
+        assert s.mesh is not None
+        _sub(asset, "mesh", name=f"{obj.name}/mesh", file=str(s.mesh), scale=(s.scale, s.scale, s.scale))
+        _geom(body, _ENV, name=f"{obj.name}/geom", type="mesh", mesh=f"{obj.name}/mesh", pos=(0, 0, -h / 2), material=mat, **contact)
+    if obj.capacity_ml is not None:
+        # a container: its opening (visual disc) and the liquid inside (height follows the volume)
+        inner = obj.radius - CONTAINER_WALL
+        _geom(body, _VISUAL, name=f"{obj.name}/inner", type="cylinder", size=(inner, 0.0005), pos=(0, 0, h / 2 - 0.0004), rgba=(0.55, 0.6, 0.65, 1))
+        _geom(body, _VISUAL, name=f"{obj.name}/liquid", type="cylinder", size=(inner - 0.0005, 0.0005), pos=(0, 0, -h / 2 + 0.0005),
+              rgba=(0.35, 0.6, 0.95, 0.55))
+    _sub(body, "site", name=obj.name, pos=(0, 0, 0), size=(0.005,), rgba=(0, 1, 0, 0))
+    _sub(body, "site", name=f"{obj.name}/rim", pos=(0, 0, h / 2), size=(0.005,), rgba=(0, 1, 0, 0))
+
+
+def nominal_placements(spec: TaskSpec) -> dict[str, tuple[float, float, float]]:
+    """Name -> nominal (x, y, yaw) of every appliance and loose object of the task."""
+    out = {n: (a.placement.xy[0], a.placement.xy[1], a.placement.yaw) for n, a in spec.appliances.items()}
+    out.update({n: (o.placement.xy[0], o.placement.xy[1], o.placement.yaw) for n, o in spec.objects.items()})
+    return out
+
+
+def sample_placements(spec: TaskSpec, rng: np.random.Generator, tries: int = 200) -> dict[str, tuple[float, float, float]]:
+    """Placements drawn uniformly within each thing's randomisation range around its nominal
+    pose (x and y within +-``xy_range``, yaw within +-``yaw_range``), redrawn until nothing
+    overlaps; appliances are drawn first."""
+    out: dict[str, tuple[float, float, float]] = {}
+    items = [(n, a.placement) for n, a in spec.appliances.items()] + [(n, o.placement) for n, o in spec.objects.items()]
+    for _ in range(tries):
+        for name, pl in items:
+            dx, dy = rng.uniform(-pl.xy_range, pl.xy_range, size=2) if pl.xy_range > 0 else (0.0, 0.0)
+            dyaw = rng.uniform(-pl.yaw_range, pl.yaw_range) if pl.yaw_range > 0 else 0.0
+            out[name] = (pl.xy[0] + float(dx), pl.xy[1] + float(dy), pl.yaw + float(dyaw))
+        try:
+            _check_placements(spec, out)
+        except InvalidInput:
+            continue
+        return out
+    raise InvalidInput(f"task {spec.name!r}: no non-overlapping placement found in {tries} draws (ranges too wide?)")
+
+
+def _check_placements(spec: TaskSpec, poses: Mapping[str, tuple[float, float, float]]) -> None:
+    hx, hy, _ = TABLE_HALF
+    things = [(n, appliance_radius(a), True) for n, a in spec.appliances.items()] + [(n, o.radius, False) for n, o in spec.objects.items()]
+    for name, r, is_app in things:
+        x, y, _ = poses[name]
+        margin = 0.0 if is_app else r
+        if not (TABLE_CENTRE[0] - hx + margin <= x <= TABLE_CENTRE[0] + hx - margin and abs(y - TABLE_CENTRE[1]) <= hy - margin):
+            raise InvalidInput(f"{name} at ({x:.3f}, {y:.3f}) is off the table")
+        if not is_app and x < TABLE_CENTRE[0] - hx + 0.1:
+            raise InvalidInput(f"{name} at ({x:.3f}, {y:.3f}) overlaps the arm's base")
+    for i, (a, ra, _) in enumerate(things):
+        for b, rb, _ in things[i + 1:]:
+            d = math.hypot(poses[a][0] - poses[b][0], poses[a][1] - poses[b][1])
+            if d < ra + rb + 0.01:
+                raise InvalidInput(f"{a} at ({poses[a][0]:.3f}, {poses[a][1]:.3f}) overlaps {b} at ({poses[b][0]:.3f}, {poses[b][1]:.3f})")
 
 def _parse_fragment(text: str, what: str) -> ET.Element:
     try:
@@ -789,7 +733,7 @@ def _parse_fragment(text: str, what: str) -> ET.Element:
 
 
 __all__ = [
-    "TASKS", "SITES", "APPLIANCE_JOINTS", "CUP_NOMINAL", "CUP_MAX_OFFSET", "CUP_RADIUS", "CUP_HEIGHT",
-    "TCP_OFFSET", "FINGERTIP_OFFSET", "FINGER_STROKE", "KEY_TRAVEL", "KEY_PRESSED_FRACTION",
-    "ArmChain", "CameraInfo", "World", "build_world", "chain_from_arm", "default_chain", "look_at", "sample_cup_pose",
+    "TCP_OFFSET", "FINGERTIP_OFFSET", "FINGER_STROKE", "KEY_PRESSED_FRACTION", "CONTAINER_WALL",
+    "ArmChain", "CameraInfo", "World", "build_world", "chain_from_arm", "default_chain", "look_at", "merge_appliance",
+    "appliance_radius", "nominal_placements", "sample_placements",
 ]

@@ -3,16 +3,27 @@
 - :mod:`~manualbot.tracking.recording`: :class:`Demonstration` (folder of PNGs + JSON, or NPZ).
 - :mod:`~manualbot.tracking.tracker`: :class:`GloveTracker` (OpenCV) -> :class:`HandTrajectory`.
 - :mod:`~manualbot.tracking.hand`: the thesis's hand frame, axis-angle, finger distance, CSV.
-- :mod:`~manualbot.tracking.synth`: :func:`render_demo`, demonstrations rendered in the
-  simulation's kitchen scene with ground truth.
+
+The synthetic demonstrator is world side, :mod:`manualbot.sim.demonstrator`; ``render_demo`` and
+``demo_truth`` are still importable from here (loaded on first use, so the tracker never imports
+the simulator).
 """
 
 from __future__ import annotations
 
 from manualbot.tracking.hand import HandTrajectory
 from manualbot.tracking.recording import Demonstration, GroundTruth, Intrinsics
-from manualbot.tracking.synth import demo_truth, render_demo
 from manualbot.tracking.tracker import ColorRange, GloveTracker, Markers, TrackerConfig, default_colors
+
+
+
+def __getattr__(name: str) -> object:
+    if name in ("render_demo", "demo_truth"):
+        from manualbot.sim import demonstrator
+
+        return getattr(demonstrator, name)
+    raise AttributeError(f"module 'manualbot.tracking' has no attribute {name!r}")
+
 
 __all__ = [
     "ColorRange", "Demonstration", "GloveTracker", "GroundTruth", "HandTrajectory", "Intrinsics",
