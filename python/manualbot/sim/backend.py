@@ -20,6 +20,7 @@ import numpy as np
 from manualbot.errors import ExecutionError, InvalidInput
 from manualbot.sim.runtime import SimWorld
 from manualbot.sim.scene import CameraInfo, FINGER_STROKE
+from manualbot.sim.sensor import NoiseModel
 from manualbot.sim.trajectory import JointTrajectory
 
 
@@ -33,9 +34,13 @@ class FollowResult:
 
 
 class RobotBackend(ABC):
-    """The robot interface primitive skills are written against."""
+    """The robot interface primitive skills are written against.
+
+    ``joint_names`` are the arm's joints in command order; ``T_world_base`` is the arm base's
+    calibrated pose in the world (table) frame, 4x4, metres."""
 
     joint_names: tuple[str, ...]
+    T_world_base: np.ndarray
 
     @abstractmethod
     def joint_positions(self) -> np.ndarray:
@@ -102,9 +107,12 @@ class SimBackend(RobotBackend):
         sim: the running world (must contain the arm).
         log_every: record the joint log every this many physics steps (0 = never).
         on_step: optional callback ``f(backend)`` called at every logged step (e.g. for video).
+        noise: the camera's noise (default Kinect-like :class:`~manualbot.sim.sensor.NoiseModel`;
+            None for clean frames), drawn from ``seed``.
     """
 
-    def __init__(self, sim: SimWorld, log_every: int = 10, on_step: Callable[[SimBackend], None] | None = None) -> None:
+    def __init__(self, sim: SimWorld, log_every: int = 10, on_step: Callable[[SimBackend], None] | None = None,
+                 noise: NoiseModel | None = NoiseModel(), seed: int = 0) -> None:
         if not sim.world.has_arm:
             raise InvalidInput("SimBackend needs a world built with_arm=True")
         self.sim = sim
@@ -123,6 +131,9 @@ class SimBackend(RobotBackend):
         self._grip_dof = m.jnt_dofadr[[w.joint_id(a.removesuffix("_servo")) for a in w.gripper_actuators]]
         jids = [w.joint_id(j) for j in self.joint_names]
         self._lo, self._hi = m.jnt_range[jids, 0].copy(), m.jnt_range[jids, 1].copy()
+        self.noise = noise
+        self._rng = np.random.default_rng([seed, 0x6B69])
+        self.T_world_base = sim.world.T_world_base.copy()  # the arm's calibration, as a real robot knows it
 
     # ---- measurements -------------------------------------------------------------------------
     def joint_positions(self) -> np.ndarray:
@@ -141,6 +152,9 @@ class SimBackend(RobotBackend):
     def capture(self) -> tuple[np.ndarray, np.ndarray, CameraInfo]:
         rgb, depth = self.sim.render()
         assert depth is not None
+        if self.noise is not None:
+            rgb, depth_mm = self.noise.apply(rgb, depth, self._rng)
+            depth = depth_mm.astype(np.float32) * np.float32(0.001)
         return rgb, depth, self.sim.world.camera
 
     # ---- commands -----------------------------------------------------------------------------

@@ -14,7 +14,7 @@ Files:
 - ``fig_dmp_paths.png`` (Fig. 3.11/3.12 analogue): demonstrated hand path vs the TCP paths the
   executor generated towards the perceived goals;
 - ``fig_perception.png`` (Fig. 3.18/3.19 analogue): the robot's Kinect frame, depth, and the
-  recognised cup;
+  recognised object;
 - ``fig_joints.png``: joint angles commanded vs measured and the TCP path;
 - ``strip.png`` (Fig. 3.20 analogue): the run as an image strip, one frame per plan skill;
 - ``summary.json`` (written by ``run_task``): success, checks, errors, per-stage timings.
@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from manualbot.atomicio import write_text
 from manualbot.sim.trajectory import JointTrajectory
 
 
@@ -46,7 +47,7 @@ def write_report(out: Path, knowledge: Any, result: Any, art: dict[str, Any]) ->
     out.mkdir(parents=True, exist_ok=True)
     _plan(out, knowledge)
     _library(out, knowledge)
-    if knowledge.hand is not None and hasattr(knowledge.hand, "to_csv"):
+    if knowledge.hand is not None:
         knowledge.hand.to_csv(out / "hand_trajectory.csv")
     trajs: list[JointTrajectory] = art.get("trajectories") or []
     if trajs:
@@ -61,20 +62,21 @@ def write_report(out: Path, knowledge: Any, result: Any, art: dict[str, Any]) ->
         _fig_segmentation(out / "fig_demo_segmentation.png", knowledge.segmentation)
     if art.get("cartesian"):
         _fig_paths(out / "fig_dmp_paths.png", knowledge, art["cartesian"])
-    if art.get("perception") is not None:
-        _fig_perception(out / "fig_perception.png", *art["perception"])
+    if art.get("perception_frame") is not None and art.get("detection") is not None:
+        rgb, depth, cam = art["perception_frame"]
+        _fig_perception(out / "fig_perception.png", rgb, depth, 1.0, art["detection"], cam)
     if art.get("snapshots"):
         _strip(out / "strip.png", art["snapshots"])
 
 
 def _plan(out: Path, k: Any) -> None:
-    d: dict[str, Any] = {"task": k.task, "manual": k.manual}
+    d: dict[str, Any] = {"task": k.task.name, "task_folder": str(k.task.folder), "manual": k.manual}
     if k.task_plan is not None:
         d["task_plan"] = k.task_plan.to_dict()
     if k.skill_plan is not None:
         d["skill_plan"] = k.skill_plan.to_dict()
     d["executed_steps"] = [s.to_dict() for s in k.steps]
-    (out / "plan.json").write_text(json.dumps(d, indent=2, default=str))
+    write_text(out / "plan.json", json.dumps(d, indent=2, default=str))
 
 
 def _library(out: Path, k: Any) -> None:
@@ -82,15 +84,9 @@ def _library(out: Path, k: Any) -> None:
     path = out / "library.json"
     if lib is None:
         why = next((s.message for s in k.stages if s.name == "learning"), "no demonstration was learned")
-        path.write_text(json.dumps({"available": False, "reason": why or "no demonstration was learned"}, indent=2))
+        write_text(path, json.dumps({"available": False, "reason": why or "no demonstration was learned"}, indent=2))
         return
-    for attr in ("save", "to_file", "write"):
-        fn = getattr(lib, attr, None)
-        if fn is not None:
-            fn(str(path))
-            return
-    if hasattr(lib, "to_json"):
-        path.write_text(lib.to_json())
+    lib.save(path)
 
 
 def _joint_log_csv(path: Path, log: dict[str, np.ndarray], names: tuple[str, ...]) -> None:
@@ -183,7 +179,7 @@ def _fig_perception(path: Path, rgb: np.ndarray, depth: np.ndarray, scale: float
     pc = np.linalg.inv(cam.T_world_camera) @ p
     uc, vc = cam.fx * pc[0] / pc[2] + cam.cx, cam.fy * pc[1] / pc[2] + cam.cy
     ax[0].plot(uc, vc, "r+", ms=14, mew=2)
-    ax[0].set_title(f"recognised cup: score {det.score:.2f}, {det.candidates} cup-shaped of {det.clusters} objects")
+    ax[0].set_title(f"recognised object: score {det.score:.2f}, {det.candidates} alike of {det.clusters} clusters")
     im = ax[1].imshow(np.asarray(depth, float) * scale, cmap="viridis")
     fig.colorbar(im, ax=ax[1], label="depth [m]")
     ax[1].set_title("Kinect depth (with sensor noise)")

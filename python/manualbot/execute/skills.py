@@ -329,7 +329,7 @@ class GraspingObject:
         if self.R is not None:
             return self.R
         p = np.asarray(self.position, float)
-        base = getattr(getattr(ctx.ik, "world", None), "T_world_base", np.eye(4))[:3, 3]
+        base = ctx.robot.T_world_base[:3, 3]
         radial = math.atan2(p[1] - base[1], p[0] - base[0])
         q = ctx.robot.joint_positions()
         for off in self.yaw_offsets_deg:

@@ -1,0 +1,163 @@
+"""Learning (robot side): manual -> plan; demonstration -> tracking -> segmentation -> DMP library.
+
+Done once per task and shared by every execution: :func:`learn` reads the task folder's manual
+(or a given text), plans it, grounds every plan target in the task's parts and objects, learns
+the motions from the demonstration recording, and builds the recognition databases of the loose
+objects the plan handles. The demonstration is a recording (RGB-D frames, intrinsics, camera
+pose); here it is rendered by the world-side demonstrator, whose script the learner never sees.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from manualbot.dmp import PrimitiveLibrary
+from manualbot.errors import ExecutionError
+from manualbot.execute.grounding import Grounder
+from manualbot.execute.perceive import ObjectModel, object_database
+from manualbot.execute.registry import PlanStep
+from manualbot.execute.stages import Progress, Stage, StageRecord
+from manualbot.instructions import Extractor, TaskPlan
+from manualbot.plan import SkillPlan, plan as make_plan
+from manualbot.segmentation import Segmentation, learn_library, segment_task
+from manualbot.task_folder import TaskSpec, load_task
+from manualbot.tracking.hand import HandTrajectory
+from manualbot.tracking.recording import Demonstration
+from manualbot.tracking.tracker import GloveTracker
+
+
+@dataclass
+class Knowledge:
+    """What the robot learned before acting (shared by every trial of an evaluation)."""
+
+    task: TaskSpec
+    seed: int
+    manual: str = ""
+    task_plan: TaskPlan | None = None
+    skill_plan: SkillPlan | None = None
+    steps: list[PlanStep] = field(default_factory=list)
+    demonstration_frames: int = 0
+    hand: HandTrajectory | None = None
+    segmentation: Segmentation | None = None
+    library: PrimitiveLibrary | None = None
+    primitives: dict[str, Any] = field(default_factory=dict)
+    object_models: dict[str, ObjectModel] = field(default_factory=dict)
+    stages: list[StageRecord] = field(default_factory=list)
+    failure: str = ""
+
+    @property
+    def ok(self) -> bool:
+        return not self.failure
+
+
+def primitives_from_library(lib: PrimitiveLibrary) -> dict[str, Any]:
+    """Motion key (``"reach:pick"``, ``"transport:place"``, ``"reach:press"``, ...) -> DMP, the
+    first segment of each (label, sub-action) in demonstration order."""
+    prims: dict[str, Any] = {}
+    for name in lib.labels():
+        meta = lib.meta(name)
+        label = str(meta.get("label", ""))
+        prims.setdefault(f"{label}:{meta.get('sub_action') or ''}", lib.get(name))
+        prims.setdefault(f"{label}:", lib.get(name))
+    return prims
+
+
+def learn(task: TaskSpec | str, seed: int = 0, progress: Progress | None = None, *, demonstration: bool = True,
+          manual: str | None = None, recording: Demonstration | None = None) -> Knowledge:
+    """Stages 1-6 on a task folder (or a shipped task's name).
+
+    ``manual``: the manual's text (default: the folder's manual). ``recording``: a recorded
+    demonstration to learn from (default: rendered by the world-side demonstrator).
+    ``demonstration=False`` skips learning motions (they are then minimum jerk).
+    """
+    spec = task if isinstance(task, TaskSpec) else load_task(task)
+    k = Knowledge(spec, seed)
+    st = k.stages
+    grounder = Grounder(spec)
+    with Stage("instructions", st, progress) as rec:
+        k.manual = spec.manual if manual is None else manual
+        k.task_plan = Extractor().extract(k.manual)
+        rec.source = f"manualbot.instructions ({'given manual' if manual is not None else 'the task folder manual'}, {len(k.task_plan.actions)} actions)"
+        if not k.task_plan.actions:
+            raise ExecutionError("the manual has no usable action (no imperative step)")
+    if st[-1].status != "ok":
+        k.failure = st[-1].message
+        return k
+    with Stage("plan", st, progress) as rec:
+        k.skill_plan = make_plan(k.task_plan)
+        k.steps = [PlanStep(s.name, s.target, s.destination, bool(s.inserted), s.action) for s in k.skill_plan.skills]
+        rec.source = f"manualbot.plan ({len(k.steps)} skills, {sum(s.inserted for s in k.steps)} inserted)"
+        if not k.steps:
+            raise ExecutionError("the plan has no skill the robot can execute")
+        problems = []
+        for t in sorted({t for s in k.steps for t in (s.target, s.destination) if t}):
+            try:
+                g = grounder.ground(t)
+                rec.source += f"; {t!r} -> {g.kind} {g.name}"
+            except ExecutionError as err:
+                problems.append(str(err))
+        if problems:  # executed as far as the scene allows; the run stops at the first of these
+            rec.source += "; not grounded: " + " | ".join(problems)
+    if st[-1].status != "ok":
+        k.failure = st[-1].message
+        return k
+    if demonstration:
+        _learn_from_demonstration(k, recording, progress)
+        if k.failure:
+            return k
+    with Stage("object-models", st, progress) as rec:
+        wanted = set()
+        for s in k.steps:
+            try:
+                g = grounder.ground(s.target)
+            except ExecutionError:
+                continue
+            if g.kind == "object":
+                wanted.add(g.name)
+        k.object_models = {n: object_database(spec.objects[n]) for n in sorted(wanted)}
+        rec.source = "; ".join(f"{n}: {len(m.db)} virtual scans of its model" for n, m in k.object_models.items()) or "no loose object"
+    if st[-1].status != "ok":
+        k.failure = st[-1].message
+    return k
+
+
+def _learn_from_demonstration(k: Knowledge, recording: Demonstration | None, progress: Progress | None) -> None:
+    st = k.stages
+    demo = recording
+    if demo is None:
+        with Stage("demonstration", st, progress) as rec:
+            from manualbot.sim.demonstrator import render_demo  # the world side renders the person
+
+            demo = render_demo(k.task, seed=k.seed, clutter=True, noise=True)
+            rec.source = f"synthetic gloved-hand demonstration, {len(demo.t)} RGB-D frames"
+        if st[-1].status != "ok":
+            k.failure = st[-1].message
+            return
+    assert demo is not None
+    k.demonstration_frames = int(len(demo.t))
+    with Stage("tracking", st, progress) as rec:
+        k.hand = GloveTracker(demo.intrinsics, demo.T_robot_camera).track(demo)
+        rec.source = f"glove tracker, {float(np.mean(k.hand.valid)) * 100:.1f} % frames valid"
+    if st[-1].status != "ok":
+        k.failure = st[-1].message
+        return
+    with Stage("segmentation", st, progress) as rec:
+        k.segmentation = segment_task(k.hand)
+        rec.source = f"{len(k.segmentation.segments)} segments, sub-actions {[s.label for s in k.segmentation.sub_actions]}"
+        if not k.segmentation.sub_actions:
+            raise ExecutionError("the demonstration does not segment into sub-actions")
+    if st[-1].status != "ok":
+        k.failure = st[-1].message
+        return
+    with Stage("learning", st, progress) as rec:
+        k.library = learn_library(k.hand, k.segmentation)
+        k.primitives = primitives_from_library(k.library)
+        rec.source = f"PrimitiveLibrary with {len(k.library.labels())} DMPs: {k.library.labels()}"
+    if st[-1].status != "ok":
+        k.failure = st[-1].message
+
+
+__all__ = ["Knowledge", "learn", "primitives_from_library"]

@@ -1,0 +1,154 @@
+"""Find a loose object in the robot's RGB-D frame: recognition + 6-DOF pose (thesis ch. 4, robot side).
+
+Pipeline (all point-cloud work in ``manualbot.perception``, the Rust ``pointcloud`` crate):
+
+1. the object database is built once per run (:func:`object_database`) from the object's model
+   in the task folder — a cylinder or a box of its declared size, as the camera sees it —
+   virtually scanned from the hemisphere the Kinect looks from, labelled with the object's name;
+2. the depth image -> organised cloud (camera frame) -> voxel grid, RANSAC table plane,
+   Euclidean clusters, normals, VFH, CRH -> VFH matching, CRH-roll hypotheses, ICP and
+   verification against the database (:func:`manualbot.perception.recognition.recognize`);
+3. among the clusters recognised as the object, the ones whose mean colour is nearest the
+   object's declared colour (the scene may hold look-alikes of other colours), the best-scoring:
+   its ``pose_robot`` is ``T_world_object`` (position and orientation).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from manualbot.errors import ExecutionError, InvalidInput
+from manualbot.sim.scene import CameraInfo
+from manualbot.task_folder import ObjectSpec
+
+#: Views per database object; the Kinect looks down on the table (elevations 0.35..1.45 rad).
+DB_VIEWS = 40
+#: Recognition score a cluster needs to be called the object. Seen from 1.3 m, nearly straight
+#: down, a cup shows its top and a sliver of its side; depth noise and mixed pixels at the rim
+#: leave ~15 % of the posed model's visible points unexplained even at the right pose.
+MIN_SCORE = 0.6
+# 2 cm plane band: at 1.3 m the Kinect's depth noise (2.85e-3 z^2) is ~5 mm
+SEGMENT = {"plane_threshold": 0.02, "cluster_tolerance": 0.015, "min_cluster_size": 30}
+
+
+@dataclass
+class ObjectModel:
+    """What recognition compares against: the object's database, its declared colour (0..255)
+    and size (m)."""
+
+    label: str
+    db: Any
+    rgb: np.ndarray
+    height: float
+
+
+@dataclass
+class Detection:
+    """A recognised object.
+
+    Attributes:
+        pose: ``(4, 4)`` ``T_world_object`` (origin at the centre of its base, z up), m.
+        position: ``(3,)`` world position of the object's centre (half its height up), m.
+        top_z: height of the object's top surface, m.
+        score: recognition score (inlier fraction x model coverage, 0..1).
+        colour_distance: RGB distance of its mean colour to the reference (0..441).
+        candidates: clusters recognised as the object (any colour).
+        clusters: clusters in the frame.
+        n_points: voxels of its cluster.
+        pixel_indices: its cluster's pixels ``v * width + u``.
+        timings: seconds per perception stage.
+    """
+
+    pose: np.ndarray
+    position: np.ndarray
+    top_z: float
+    score: float
+    colour_distance: float
+    candidates: int
+    clusters: int
+    n_points: int
+    pixel_indices: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0, np.int64))
+    timings: dict[str, float] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"pose_world": np.round(self.pose, 6).tolist(), "position_m": self.position.tolist(), "top_z_m": self.top_z,
+                "score": self.score, "colour_distance": self.colour_distance, "candidates": self.candidates,
+                "clusters": self.clusters, "points": self.n_points, "timings_s": self.timings}
+
+
+def object_database(obj: ObjectSpec, views: int = DB_VIEWS) -> ObjectModel:
+    """The object's database (see the module doc), built in a fraction of a second."""
+    from manualbot.perception.database import build_database
+    from manualbot.perception.meshes import box, can, read_mesh
+
+    s = obj.shape
+    if s.type == "cylinder":
+        mesh = can(radius=s.radius, height=s.height)
+    elif s.type == "box":
+        mesh = box(s.size)
+    else:
+        assert s.mesh is not None
+        mesh = read_mesh(s.mesh, scale=s.scale)
+    db = build_database({obj.name: mesh}, views=views, min_elevation=0.35, max_elevation=np.pi / 2, distance=1.3)
+    db.recognizer()  # prepared once for every frame of the run
+    return ObjectModel(obj.name, db, np.asarray(obj.rgba[:3], float) * 255.0, obj.height)
+
+
+def _detections(depth: np.ndarray, camera: CameraInfo, depth_scale: float, db: Any) -> tuple[list[Any], dict[str, float]]:
+    from manualbot.perception import from_depth
+    from manualbot.perception.recognition import recognize
+
+    if depth.shape != (camera.height, camera.width):
+        raise InvalidInput(f"depth is {depth.shape}, the camera makes {(camera.height, camera.width)}")
+    t0 = time.perf_counter()
+    cloud = from_depth(depth, camera.fx, camera.fy, camera.cx, camera.cy, depth_scale=depth_scale)
+    t1 = time.perf_counter()
+    dets = recognize(cloud, db, T_robot_camera=camera.T_world_camera, min_score=MIN_SCORE, **SEGMENT)  # type: ignore[arg-type]
+    return dets, {"cloud": t1 - t0, "recognition": time.perf_counter() - t1}
+
+
+def _mean_colour(rgb: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    flat = rgb.reshape(-1, 3)
+    return flat[idx].astype(float).mean(axis=0) if len(idx) else np.zeros(3)
+
+
+def _centre(pose: np.ndarray, height: float) -> np.ndarray:
+    return (pose @ np.array([0.0, 0.0, height / 2, 1.0]))[:3]
+
+
+def locate_object(rgb: np.ndarray, depth: np.ndarray, camera: CameraInfo, model: ObjectModel, depth_scale: float = 1.0,
+                  max_colour_distance: float = 90.0) -> Detection:
+    """Recognise the object among the frame's clusters and estimate its pose (see module doc).
+
+    Args:
+        rgb: (H, W, 3) uint8 image aligned with ``depth``.
+        depth: (H, W) depth image; metres = raw * ``depth_scale`` (1.0 for float metres, 0.001
+            for uint16 millimetres); 0 = no reading.
+        camera: intrinsics and ``T_world_camera``.
+        model: the object's database and colour (see :func:`object_database`).
+
+    Raises:
+        ExecutionError: the object is not visible (occluded, out of view, none of its colour).
+    """
+    if rgb.shape[:2] != depth.shape:
+        raise InvalidInput(f"rgb {rgb.shape[:2]} and depth {depth.shape} are not aligned")
+    dets, timings = _detections(depth, camera, depth_scale, model.db)
+    cands = [(float(np.linalg.norm(_mean_colour(rgb, d.indices) - model.rgb)), d) for d in dets if d.label == model.label]
+    matching = [c for c in cands if c[0] <= max_colour_distance]
+    if not matching:
+        raise ExecutionError(
+            f"the {model.label} is not visible: {len(dets)} objects in the frame, {len(cands)} recognised as "
+            f"{model.label}, none of its colour"
+        )
+    col, d = max(matching, key=lambda c: c[1].score)
+    pose = np.asarray(d.pose_robot, dtype=float)
+    top = float((pose @ np.array([0.0, 0.0, model.height, 1.0]))[2])
+    return Detection(pose, _centre(pose, model.height), top, float(d.score), col, len(cands), len(dets), int(len(d.points)),
+                     np.asarray(d.indices), timings)
+
+
+__all__ = ["ObjectModel", "Detection", "object_database", "locate_object"]

@@ -1,0 +1,260 @@
+"""The skill registry: plan skill names -> the code that carries a grounded step out (robot side).
+
+Each entry is one class with ``run(step, target, env) -> SkillResult`` and, where a move can lead
+up to it, ``pre_pose(step, target, env)`` (the TCP pose the skill starts from). Nothing here
+branches on a part's name or on a task: what a skill does with its target follows from the
+target's declared capabilities in the task folder — an object has a grasp; a part may have a
+grasp (a handle), a press axis (a key), a hinge (a door or lid) or a place (a spout, an area).
+A new skill is one class added to :data:`SKILLS`.
+
+Where things are comes from :class:`Environment`: the robot's belief (appliances posed by ICP
+from their models, hinged parts' angles, perceived objects), refreshed from a camera frame
+before each step.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from manualbot.errors import ExecutionError
+from manualbot.execute import skills as sk
+from manualbot.execute.grounding import Grounder, Grounding
+from manualbot.execute.perceive import Detection, ObjectModel, locate_object
+from manualbot.execute.world_model import Frame, SceneModel
+from manualbot.task_folder import ObjectSpec, PartSpec, TaskSpec
+
+PLACE_CLEARANCE = 0.004  # m above the table when an object is set down (it drops the rest)
+
+
+@dataclass(frozen=True)
+class PlanStep:
+    """A plan skill as the executor runs it (from :class:`manualbot.plan.Skill`)."""
+
+    skill: str
+    target: str
+    destination: str = ""
+    inserted: bool = False
+    action: str = ""
+
+    def to_dict(self) -> dict[str, object]:
+        return {"skill": self.skill, "target": self.target, "destination": self.destination, "inserted": self.inserted,
+                "action": self.action}
+
+
+@dataclass
+class Environment:
+    """What skills know about the world: the task's models, the robot's belief, the robot."""
+
+    task: TaskSpec
+    ctx: sk.SkillContext
+    scene: SceneModel
+    objects: dict[str, ObjectModel]
+    grounder: Grounder
+    detections: dict[str, Detection] = field(default_factory=dict)
+    grasp_R: dict[str, np.ndarray] = field(default_factory=dict)
+    holding: str | None = None
+    on_snapshot: Callable[[str], None] | None = None
+    perception_log: list[dict[str, object]] = field(default_factory=list)
+
+    def observe(self, grounded: list[Grounding]) -> None:
+        """Re-observe before a step: a fresh frame, the appliances of the parts the step acts on
+        re-located (pose and hinge angles), and the loose objects it acts on that are not in hand."""
+        rgb, depth, cam = self.ctx.robot.capture()
+        frame = Frame(rgb, depth, cam)
+        apps = sorted({self.task.parts[g.name].appliance for g in grounded if g.kind == "part"})
+        if apps:
+            poses = self.scene.locate(frame, apps)
+            for n, a in poses.items():
+                self.perception_log.append({"t": self.ctx.robot.time, "appliance": n, "pose": list(a.pose), "joints": dict(a.joints),
+                                            "fitness": a.fitness})
+        for g in grounded:
+            if g.kind == "object" and g.name != self.holding:
+                d = locate_object(rgb, depth, cam, self.objects[g.name])
+                self.detections[g.name] = d
+                self.perception_log.append({"t": self.ctx.robot.time, "object": g.name, "position": d.position.tolist(),
+                                            "score": d.score})
+
+    def part(self, g: Grounding) -> PartSpec:
+        if g.kind != "part":
+            raise ExecutionError(f"{g.target!r} is the object {g.name}, not a part of an appliance")
+        return self.task.parts[g.name]
+
+    def obj(self, g: Grounding) -> ObjectSpec:
+        if g.kind != "object":
+            raise ExecutionError(f"{g.target!r} is the part {g.name}, not a loose object")
+        return self.task.objects[g.name]
+
+    def grasp_point(self, name: str) -> np.ndarray:
+        """World position of an object's grasp point (on its axis, at its grasp height)."""
+        if name not in self.detections:
+            raise ExecutionError(f"the {name} was not perceived")
+        o = self.task.objects[name]
+        h = o.grasp.height if o.grasp.height is not None else 0.6 * o.height
+        return self.detections[name].position + np.array([0.0, 0.0, h - o.height / 2])
+
+
+class Skill(Protocol):
+    """One registered skill."""
+
+    def run(self, step: PlanStep, target: Grounding, env: Environment) -> sk.SkillResult: ...
+
+
+def _grasp_skill(target: Grounding, env: Environment, reach: bool) -> sk.GraspingObject:
+    if target.kind == "object":
+        o = env.obj(target)
+        return sk.GraspingObject(target.name, env.grasp_point(target.name), o.grasp.radius, R=env.grasp_R.get(target.name),
+                                 reach=reach, from_above=o.grasp.approach == "top")
+    p = env.part(target)
+    if p.grasp is None:
+        raise ExecutionError(f"the {target.name} declares no grasp (task.json parts.{target.name}.grasp)")
+    T = env.scene.part_pose(target.name)
+    a = T[:3, 0]  # "front": along the site's +x, into the face it looks out of
+    R = sk.side_rotation(math.atan2(a[1], a[0]))
+    return sk.GraspingObject(target.name, T[:3, 3], p.grasp.radius, R=R, from_above=False, lift=0.0, pregrasp=0.08, reach=reach)
+
+
+def _press_skill(target: Grounding, env: Environment, reach: bool) -> sk.PressingButton:
+    p = env.part(target)
+    if p.press is None:
+        raise ExecutionError(f"the {target.name} cannot be pressed (it is a {p.kind})")
+    T = env.scene.part_pose(target.name)
+    d = T[:3, :3] @ np.asarray(p.press.axis)
+    held = f"{target.name} (held)"
+    snap = (lambda: env.on_snapshot(held)) if env.on_snapshot is not None and p.press.hold > 1.0 else None  # noqa: E731
+    return sk.PressingButton(target.name, T[:3, 3], d, depth=p.press.depth, hold=p.press.hold, reach=reach, while_held=snap)
+
+
+class Grasping:
+    """GraspingObject: close the fingers on an object (from its grasp) or a part's handle."""
+
+    def pre_pose(self, step: PlanStep, target: Grounding, env: Environment) -> np.ndarray:
+        g = _grasp_skill(target, env, True)
+        R = g.approach_rotation(env.ctx)
+        env.grasp_R[target.name] = R
+        return sk.pose(R, g._pregrasp_position(R))
+
+    def run(self, step: PlanStep, target: Grounding, env: Environment, reach: bool = True) -> sk.SkillResult:
+        r = _grasp_skill(target, env, reach).run(env.ctx)
+        if r.ok:
+            env.holding = target.name
+        return r
+
+
+class Pressing:
+    """PressingButton: press a key or button along its declared axis, hold it as declared."""
+
+    def pre_pose(self, step: PlanStep, target: Grounding, env: Environment) -> np.ndarray:
+        return _press_skill(target, env, True).pre_pose()
+
+    def run(self, step: PlanStep, target: Grounding, env: Environment, reach: bool = True) -> sk.SkillResult:
+        return _press_skill(target, env, reach).run(env.ctx)
+
+
+class Releasing:
+    """ReleasingObject: open the fingers and withdraw."""
+
+    def run(self, step: PlanStep, target: Grounding, env: Environment, reach: bool = True) -> sk.SkillResult:
+        r = sk.ReleasingObject(target.name).run(env.ctx)
+        env.holding = None
+        return r
+
+
+class Turning:
+    """RotatingObject (and FollowingTrajectory on a hinged part): swing the held handle about the
+    perceived hinge to the part's open angle (``close``/``shut`` verbs: to 0), re-observed at the
+    end so the belief follows the part."""
+
+    def run(self, step: PlanStep, target: Grounding, env: Environment, reach: bool = True) -> sk.SkillResult:
+        p = env.part(target)
+        if p.hinge is None:
+            raise ExecutionError(f"the {target.name} has no hinge to turn about")
+        hinge = env.scene.part_pose(target.name, site=p.hinge.site)
+        axis = hinge[:3, :3] @ np.asarray(p.hinge.axis)
+        closing = step.action.split(" ")[0].lower() in ("close", "shut", "lower", "push")
+        goal = 0.0 if closing else p.hinge.open_angle
+        angle = goal - env.scene.joint(target.name)
+        saved = env.ctx.joint_space_fallback
+        env.ctx.joint_space_fallback = False  # the hand must follow the arc, never a joint-space detour
+        try:
+            return sk.RotatingObject(target.name, hinge[:3, 3], axis, angle, duration=4.0).run(env.ctx)
+        finally:
+            env.ctx.joint_space_fallback = saved
+
+
+class Transporting:
+    """FollowingTrajectory: carry the held object to the destination part's place (a learned
+    transport motion), then set it down; on a hinged part, turn it (see :class:`Turning`)."""
+
+    def run(self, step: PlanStep, target: Grounding, env: Environment, reach: bool = True) -> sk.SkillResult:
+        if target.kind == "part" and env.part(target).hinge is not None:
+            return Turning().run(step, target, env)
+        o = env.obj(target)
+        if env.holding != target.name:
+            raise ExecutionError(f"cannot carry the {target.name}: the hand holds {env.holding or 'nothing'}")
+        if not step.destination:
+            raise ExecutionError(f"'{step.action} {step.target}' says where to, but the plan has no destination")
+        dest = env.grounder.ground(step.destination)
+        dp = env.part(dest)
+        if dp.place is None:
+            raise ExecutionError(f"nothing can be placed at the {dest.name} (a {dp.kind})")
+        site = env.scene.part_pose(dest.name)[:3, 3] + np.asarray(dp.place.offset)
+        h = o.grasp.height if o.grasp.height is not None else 0.6 * o.height
+        place = np.array([site[0], site[1], h + PLACE_CLEARANCE])
+        R = sk.side_rotation(0.0)  # carried facing away from the robot (the orientation the evaluations measured)
+        pre = place - 0.08 * R[:, 2] + np.array([0, 0, 0.02])
+        r = sk.FollowingTrajectory("transport:place", sk.pose(R, pre), 2.5, target=f"{step.target} to {step.destination}").run(env.ctx)
+        if r.ok:
+            r2 = sk.MovingToPos(sk.pose(R, place), 1.2, target=f"{step.target} set down").run(env.ctx)
+            r = r if r2.ok else r2
+        return r
+
+
+#: Plan skill name -> its implementation.
+SKILLS: dict[str, Grasping | Pressing | Releasing | Turning | Transporting] = {
+    "GraspingObject": Grasping(),
+    "PressingButton": Pressing(),
+    "ReleasingObject": Releasing(),
+    "RotatingObject": Turning(),
+    "FollowingTrajectory": Transporting(),
+}
+
+#: The learned reach that leads up to a skill (a library motion key).
+REACH_MOTION: dict[str, str] = {"GraspingObject": "reach:pick", "PressingButton": "reach:press"}
+
+
+def run_steps(steps: list[PlanStep], env: Environment) -> list[tuple[PlanStep, sk.SkillResult]]:
+    """Run grounded plan steps in order; stops at the first failure with an ExecutionError."""
+    done: list[tuple[PlanStep, sk.SkillResult]] = []
+    for i, s in enumerate(steps):
+        try:
+            target = env.grounder.ground(s.target)
+        except ExecutionError as err:
+            raise ExecutionError(f"step {i + 1} {s.skill} {s.target!r}: {err}; executed {i} of {len(steps)} plan skills") from err
+        nxt = steps[i + 1] if i + 1 < len(steps) else None
+        prev_move = i > 0 and steps[i - 1].skill == "MovingToPos"
+        env.observe([target])
+        if s.skill == "MovingToPos":
+            # the move that brings the hand to where the next skill starts: a learned reach
+            if nxt is None or nxt.skill not in REACH_MOTION or env.grounder.ground(nxt.target) != target:
+                raise ExecutionError(f"step {i + 1} MovingToPos {s.target!r}: no following skill on it gives the goal")
+            impl = SKILLS[nxt.skill]
+            goal = impl.pre_pose(nxt, target, env)  # type: ignore[union-attr]
+            r = sk.FollowingTrajectory(REACH_MOTION[nxt.skill], goal, 2.5, target=f"{s.target} pre-{nxt.skill}").run(env.ctx)
+        elif s.skill in SKILLS:
+            r = SKILLS[s.skill].run(s, target, env, reach=not prev_move)
+        else:
+            raise ExecutionError(f"step {i + 1}: no skill {s.skill!r} in the registry ({', '.join(sorted(SKILLS))}, MovingToPos)")
+        done.append((s, r))
+        if env.on_snapshot is not None:
+            env.on_snapshot(f"{i + 1}. {s.skill} {s.target}")
+        if not r.ok:
+            raise ExecutionError(f"step {i + 1} {s.skill} {s.target!r} failed: {r.reason}")
+    return done
+
+
+__all__ = ["PlanStep", "Environment", "Skill", "SKILLS", "REACH_MOTION", "run_steps"]

@@ -1,0 +1,254 @@
+"""What the robot believes about the scene, from its camera and the models it was given (robot side).
+
+The robot is given each appliance's model (the task folder's MJCF: the CAD the appliance was
+made from) and the loose objects' models. From an RGB-D frame it
+
+1. **finds each appliance** by ICP: the model is rendered from the robot's camera at a
+   hypothesis (its nominal placement on the table — where the robot was told to look), the
+   rendered surface points are aligned point-to-plane onto the frame's points around it, and the
+   planar pose (x, y, yaw) is read off; two rounds, since what the camera sees of the model
+   depends on the pose;
+2. **reads each hinged part's angle** by rendering the posed model at candidate joint angles and
+   keeping the one whose part surface the frame explains best (a coarse sweep, then a fine one);
+3. **poses every part** by the model's kinematics at the perceived pose and angles;
+4. **finds loose objects** by recognition (:mod:`manualbot.execute.perceive`: VFH, CRH, ICP)
+   among the clusters of the object's declared colour.
+
+Nothing here reads the simulator: the inputs are the frame (colour, depth, intrinsics, camera
+pose) and the task folder's models.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+import manualbot.sim  # noqa: F401  (GL back end for rendering the models)
+from manualbot import perception as P
+from manualbot.errors import ExecutionError
+from manualbot.sim.scene import CameraInfo, merge_appliance
+from manualbot.task_folder import ApplianceSpec, PartSpec, TaskSpec
+
+import mujoco
+
+RENDER_SCALE = 0.5  # models are rendered at half the camera's resolution (enough for ICP)
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One RGB-D frame as a robot gets it: colour (H, W, 3) uint8, depth (H, W) metres (0 = no
+    reading) and the camera (intrinsics, ``T_world_camera``)."""
+
+    rgb: np.ndarray
+    depth: np.ndarray
+    camera: CameraInfo
+
+    def points_world(self, stride: int = 2) -> np.ndarray:
+        """(N, 3) world points of valid depth pixels (every ``stride``-th row and column)."""
+        return _deproject(self.depth[::stride, ::stride], self.camera, stride)
+
+
+def _deproject(depth: np.ndarray, cam: CameraInfo, stride: float) -> np.ndarray:
+    h, w = depth.shape
+    v, u = np.mgrid[0:h, 0:w]
+    z = depth.astype(np.float64)
+    ok = z > 0
+    x = (u[ok] * stride - cam.cx) / cam.fx * z[ok]
+    y = (v[ok] * stride - cam.cy) / cam.fy * z[ok]
+    pc = np.column_stack([x, y, z[ok]])
+    T = cam.T_world_camera
+    return pc @ T[:3, :3].T + T[:3, 3]
+
+
+class ApplianceModel:
+    """An appliance's model compiled on its own, rendered from the robot's camera to be matched
+    against frames (see module doc)."""
+
+    def __init__(self, app: ApplianceSpec, parts: dict[str, PartSpec], camera: CameraInfo) -> None:
+        self.spec = app
+        self.parts = parts
+        root = ET.Element("mujoco", model=f"robot-model-{app.name}")
+        ET.SubElement(root, "asset")
+        ET.SubElement(root, "worldbody")
+        merge_appliance(root, app, (0.0, 0.0, 0.0))
+        cam = ET.SubElement(root.find("worldbody"), "camera", name="robot_camera")  # type: ignore[arg-type]
+        R_mj = camera.T_world_camera[:3, :3] @ np.diag([1.0, -1.0, -1.0])
+        q = np.zeros(4)
+        mujoco.mju_mat2Quat(q, np.ascontiguousarray(R_mj).ravel())
+        cam.set("pos", " ".join(f"{v:.6g}" for v in camera.T_world_camera[:3, 3]))
+        cam.set("quat", " ".join(f"{v:.6g}" for v in q))
+        cam.set("fovy", f"{camera.fovy_deg:.6g}")
+        self.model = mujoco.MjModel.from_xml_string(ET.tostring(root, encoding="unicode"))
+        self.data = mujoco.MjData(self.model)
+        self.root_body = self.model.body(app.name).id
+        self.camera = camera
+        self.w, self.h = int(camera.width * RENDER_SCALE), int(camera.height * RENDER_SCALE)
+        self._renderer: Any = None
+        self._joint_adr = {n: int(self.model.joint(f"{app.name}/{p.joint}").qposadr[0]) for n, p in parts.items() if p.joint}
+        self._part_bodies = {n: int(self.model.site_bodyid[self.model.site(f"{app.name}/{p.site}").id]) for n, p in parts.items()}
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def _pose(self, pose: tuple[float, float, float], joints: dict[str, float]) -> None:
+        x, y, yaw = pose
+        self.model.body_pos[self.root_body] = (x, y, 0.0)
+        self.model.body_quat[self.root_body] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
+        self.data.qpos[:] = self.model.qpos0
+        for n, v in joints.items():
+            self.data.qpos[self._joint_adr[n]] = v
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_camlight(self.model, self.data)  # the camera's pose (mj_kinematics leaves it)
+
+    def render_points(self, pose: tuple[float, float, float], joints: dict[str, float], part: str | None = None) -> np.ndarray:
+        """(N, 3) world points of the model's surface as the camera would see it at ``pose``
+        (only the points of ``part``'s body and its children when given)."""
+        self._pose(pose, joints)
+        if self._renderer is None:
+            self._renderer = mujoco.Renderer(self.model, self.h, self.w)
+        r = self._renderer
+        r.enable_depth_rendering()
+        r.update_scene(self.data, "robot_camera")
+        depth = r.render().astype(np.float64)
+        r.disable_depth_rendering()
+        depth[depth > 10.0] = 0.0
+        if part is not None:
+            r.enable_segmentation_rendering()
+            r.update_scene(self.data, "robot_camera")
+            seg = r.render()
+            r.disable_segmentation_rendering()
+            body = self._part_bodies[part]
+            geom_body = self.model.geom_bodyid
+            ids = seg[:, :, 0]
+            keep = np.zeros_like(depth, dtype=bool)
+            valid = (seg[:, :, 1] == int(mujoco.mjtObj.mjOBJ_GEOM)) & (ids >= 0)
+            sub = self._subtree(body)
+            keep[valid] = np.isin(geom_body[ids[valid]], sub)
+            depth[~keep] = 0.0
+        return _deproject(depth, self.camera, 1.0 / RENDER_SCALE)
+
+    def _subtree(self, body: int) -> np.ndarray:
+        parent = self.model.body_parentid
+        return np.array([b for b in range(self.model.nbody) if _descends(parent, b, body)])
+
+    def site_pose(self, part: str, pose: tuple[float, float, float], joints: dict[str, float], site: str | None = None) -> np.ndarray:
+        """4x4 world pose of a part's site (or another ``site`` of the model) at ``pose``."""
+        self._pose(pose, joints)
+        sid = self.model.site(f"{self.spec.name}/{site or self.parts[part].site}").id
+        T = np.eye(4)
+        T[:3, :3] = self.data.site_xmat[sid].reshape(3, 3)
+        T[:3, 3] = self.data.site_xpos[sid]
+        return T
+
+    def joint_range(self, part: str) -> tuple[float, float]:
+        jid = self.model.joint(f"{self.spec.name}/{self.parts[part].joint}").id
+        lo, hi = self.model.jnt_range[jid]
+        return float(lo), float(hi)
+
+
+def _descends(parent: np.ndarray, b: int, root: int) -> bool:
+    while b > 0:
+        if b == root:
+            return True
+        b = int(parent[b])
+    return b == root
+
+
+@dataclass
+class AppliancePose:
+    """A perceived appliance: planar pose (x, y, yaw; m, m, rad), hinged parts' angles (rad),
+    and the ICP fitness / RMSE of the final alignment."""
+
+    pose: tuple[float, float, float]
+    joints: dict[str, float] = field(default_factory=dict)
+    fitness: float = 0.0
+    rmse: float = 0.0
+
+
+class SceneModel:
+    """The robot's belief about a task's appliances, updated from frames (see module doc)."""
+
+    def __init__(self, task: TaskSpec, camera: CameraInfo) -> None:
+        self.task = task
+        self.models = {n: ApplianceModel(a, {pn: p for pn, p in task.parts.items() if p.appliance == n}, camera)
+                       for n, a in task.appliances.items()}
+        self.appliances: dict[str, AppliancePose] = {
+            n: AppliancePose((a.placement.xy[0], a.placement.xy[1], a.placement.yaw)) for n, a in task.appliances.items()}
+
+    def close(self) -> None:
+        for m in self.models.values():
+            m.close()
+
+    def locate(self, frame: Frame, names: list[str] | None = None) -> dict[str, AppliancePose]:
+        """Update the appliances (all, or ``names``) from a frame; returns the updated poses."""
+        pts = frame.points_world(stride=2)
+        pts = pts[pts[:, 2] > 0.008]  # above the table top
+        for n in names or list(self.models):
+            self.appliances[n] = self._locate_one(n, pts)
+        return {n: self.appliances[n] for n in (names or list(self.models))}
+
+    def _locate_one(self, name: str, pts: np.ndarray) -> AppliancePose:
+        model = self.models[name]
+        from manualbot.sim.scene import appliance_radius
+
+        belief = self.appliances[name]
+        pose, joints = belief.pose, dict(belief.joints)
+        radius = appliance_radius(model.spec) + 0.05
+        fitness = rmse = 0.0
+        for dist in (0.05, 0.02):
+            near = pts[np.hypot(pts[:, 0] - pose[0], pts[:, 1] - pose[1]) < radius]
+            src = model.render_points(pose, joints)
+            if len(near) < 50 or len(src) < 50:
+                raise ExecutionError(f"the camera does not see the {name} near ({pose[0]:.2f}, {pose[1]:.2f}) m "
+                                     f"({len(near)} points there)")
+            src = src[:: max(1, len(src) // 3000)]
+            r = P.icp(src.astype(np.float32), near.astype(np.float32), dist, max_iterations=40)
+            T = np.asarray(r.transform, float)
+            o = T @ np.array([pose[0], pose[1], 0.0, 1.0])
+            pose = (float(o[0]), float(o[1]), pose[2] + math.atan2(T[1, 0], T[0, 0]))
+            fitness, rmse = float(r.fitness), float(r.inlier_rmse)
+        if fitness < 0.5:
+            raise ExecutionError(f"the {name} model does not fit the frame (ICP fitness {fitness:.2f})")
+        for part, spec in model.parts.items():
+            if spec.hinge is not None and spec.joint is not None:
+                joints[part] = self._joint_angle(model, part, pose, joints, pts)
+        return AppliancePose(pose, joints, fitness, rmse)
+
+    def _joint_angle(self, model: ApplianceModel, part: str, pose: tuple[float, float, float], joints: dict[str, float],
+                     pts: np.ndarray) -> float:
+        lo, hi = model.joint_range(part)
+        target = P.IcpTarget(pts.astype(np.float32)) if len(pts) else None
+        if target is None:
+            return joints.get(part, 0.0)
+
+        def score(a: float) -> float:
+            src = model.render_points(pose, {**joints, part: a}, part=part)
+            if len(src) < 20:
+                return 0.0
+            r = P.icp(src[:: max(1, len(src) // 1500)].astype(np.float32), target, 0.01, max_iterations=1)
+            return float(r.fitness)
+
+        coarse = np.linspace(lo, hi, 12)
+        best = float(coarse[int(np.argmax([score(a) for a in coarse]))])
+        step = (hi - lo) / 11
+        fine = np.clip(np.linspace(best - step, best + step, 9), lo, hi)
+        return float(fine[int(np.argmax([score(a) for a in fine]))])
+
+    def part_pose(self, part: str, site: str | None = None) -> np.ndarray:
+        """4x4 world pose of a part's site (or another site of its appliance) as believed now."""
+        app = self.task.parts[part].appliance
+        b = self.appliances[app]
+        return self.models[app].site_pose(part, b.pose, b.joints, site)
+
+    def joint(self, part: str) -> float:
+        """A hinged part's believed angle (rad)."""
+        return self.appliances[self.task.parts[part].appliance].joints.get(part, 0.0)
+
+
+__all__ = ["Frame", "ApplianceModel", "AppliancePose", "SceneModel"]
