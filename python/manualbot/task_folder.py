@@ -6,7 +6,8 @@ A task folder holds everything needed to set a task up and to check it, and noth
 my-task/
   task.json          what is where, what the parts are, what the appliance does, what success is
   manual.txt         the appliance's instruction text (plain text or Markdown)
-  appliance.xml      one MuJoCo MJCF model per appliance (bodies, joints, sites; no <include>)
+  appliance.xml      one MuJoCo MJCF model per appliance (bodies, joints, sites; angles in radians:
+                     <compiler angle="radian"/>; no <include>)
   cup.stl ...        meshes of loose objects (optional; shapes can be declared instead)
 ```
 
@@ -436,6 +437,10 @@ def _model(r: _Reader, folder: Path, rel: str, where: str) -> tuple[Path, str, E
         f = el.get("file")
         if f is not None:
             _safe_file(folder, f, _Reader(path), f"<{el.tag} file=...>", MAX_MODEL_BYTES)
+    comp = root.find("compiler")
+    if comp is None or comp.get("angle") != "radian":
+        raise TaskFormatError(f"{path}: declare <compiler angle=\"radian\"/> (the scene is compiled in radians; "
+                              "MuJoCo's default is degrees)")
     bodies = root.findall("worldbody/body")
     if len(bodies) != 1:
         raise TaskFormatError(f"{path}: <worldbody> must hold exactly one top-level <body> (the appliance), found {len(bodies)}")

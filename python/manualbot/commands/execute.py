@@ -1,4 +1,7 @@
-"""``manualbot run TASK`` (the whole chain, once, with a report) and ``manualbot eval TASK``."""
+"""``manualbot run TASK`` (the whole chain, once, with a report), ``manualbot eval TASK`` and ``manualbot tasks``.
+
+TASK is a task folder (a path) or the name of a shipped task (``manualbot tasks`` lists them).
+"""
 
 from __future__ import annotations
 
@@ -13,17 +16,22 @@ if TYPE_CHECKING:
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     register_demo(subparsers)
-    from manualbot.execute import TASKS
+    tasks = subparsers.add_parser("tasks", help="list the shipped tasks (folders under the package's data/tasks)",
+                                  description="Lists each shipped task with its folder and description; "
+                                  "check a folder of your own with --check PATH.")
+    tasks.add_argument("--check", type=Path, metavar="FOLDER", help="load and validate a task folder, print what it holds")
+    tasks.add_argument("--json", action="store_true", help="print JSON")
+    tasks.set_defaults(run=cmd_tasks)
 
     run = subparsers.add_parser(
         "run",
         help="run a task end to end in the simulation (manual -> plan, demonstration -> DMPs, perception, IK, execution)",
-        description="Read the task's manual, learn from a synthetic demonstration, find the cup in the Kinect frame, "
-        "execute the plan on the simulated LWA3 and verify the result. Exit code 0 when every check passes.",
+        description="Read the task folder's manual, learn from a demonstration, find the appliances and objects in the "
+        "Kinect frame, execute the plan on the simulated LWA3 and verify the task's checks. Exit code 0 when every check passes.",
     )
-    run.add_argument("task", choices=sorted(TASKS), help="task to run")
+    run.add_argument("task", metavar="TASK", help="a task folder, or a shipped task's name (see 'manualbot tasks')")
     run.add_argument("--out", type=Path, help="report folder (plan.json, library.json, trajectory.csv, plots, strip.png, summary.json)")
-    run.add_argument("--seed", type=int, default=0, help="seed of the cup pose, clutter, demonstration and noise (default 0)")
+    run.add_argument("--seed", type=int, default=0, help="seed of the placements, clutter, demonstration and noise (default 0)")
     run.add_argument("--no-demonstration", action="store_true", help="skip the demonstration (minimum-jerk motions instead of DMPs)")
     run.add_argument("--json", action="store_true", help="print summary.json to stdout")
     run.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
@@ -31,19 +39,48 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     ev = subparsers.add_parser(
         "eval",
-        help="success rate of a task over trials with the cup displaced up to +-10 cm and rotated at random",
-        description="Learn once per worker process, then run TRIALS executions with random cup poses.",
+        help="success rate of a task over trials with its appliances and objects placed at random (the folder's ranges)",
+        description="Learn once per worker process, then run TRIALS executions with random placements.",
     )
-    ev.add_argument("task", choices=sorted(TASKS), help="task to evaluate")
-    ev.add_argument("--trials", type=int, default=100, help="number of trials (default 100)")
+    ev.add_argument("task", metavar="TASK", help="a task folder, or a shipped task's name (see 'manualbot tasks')")
+    ev.add_argument("--trials", type=_positive, default=100, help="number of trials (default 100)")
     ev.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
-    ev.add_argument("--jobs", type=int, default=None, help="worker processes (default: CPU count)")
+    ev.add_argument("--jobs", type=_positive, default=None, help="worker processes (default: CPU count)")
     ev.add_argument("--no-demonstration", action="store_true", help="skip the demonstration (minimum-jerk motions)")
     ev.add_argument("--ray", metavar="ADDRESS", help="run the worker chunks on Ray ('auto' = running cluster, 'local'); needs manualbot[distributed]")
     ev.add_argument("--json", action="store_true", help="print one JSON object (trials, successes, success_rate, failures, timings)")
     ev.add_argument("--per-trial", action="store_true", help="with --json: include every trial's result")
     ev.add_argument("--min-rate", type=float, default=0.95, help="exit code 0 when the success rate reaches this (default 0.95)")
     ev.set_defaults(run=cmd_eval)
+
+
+def _positive(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {v}")
+    return v
+
+
+def cmd_tasks(args: argparse.Namespace) -> int:
+    from manualbot.execute import to_json
+    from manualbot.task_folder import load_task, task_names
+
+    specs = [load_task(args.check)] if args.check is not None else [load_task(n) for n in task_names()]
+    rows = [{"name": t.name, "folder": str(t.folder), "description": t.description, "appliances": sorted(t.appliances),
+             "parts": {n: p.kind for n, p in t.parts.items()}, "objects": sorted(t.objects), "checks": sorted(t.checks)}
+            for t in specs]
+    if args.json:
+        print(to_json({"tasks": rows}))
+        return 0
+    for r in rows:
+        print(f"{r['name']}: {r['description']}")
+        print(f"  folder {r['folder']}")
+        print(f"  parts {', '.join(f'{n} ({k})' for n, k in r['parts'].items()) or '-'}; objects {', '.join(r['objects']) or '-'}; "
+              f"checks {', '.join(r['checks'])}")
+    return 0
 
 
 def register_demo(subparsers: argparse._SubParsersAction) -> None:
@@ -55,7 +92,7 @@ def register_demo(subparsers: argparse._SubParsersAction) -> None:
         "Exit code 0 when the task succeeded.",
     )
     demo.add_argument("--out", type=Path, default=Path("manualbot-report"), help="report folder (default manualbot-report/)")
-    demo.add_argument("--seed", type=int, default=0, help="seed of the cup placement and the demonstration (default 0)")
+    demo.add_argument("--seed", type=int, default=0, help="seed of the placements and the demonstration (default 0)")
     demo.set_defaults(run=cmd_demo)
 
 

@@ -26,7 +26,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     s.set_defaults(run=_segment)
 
     d = subparsers.add_parser("synth-demo", help="render a synthetic gloved-hand demonstration with ground truth")
-    d.add_argument("task", choices=("dispensing-water", "open-microwave-door"))
+    d.add_argument("task", metavar="TASK", help="a task folder, or a shipped task's name (its 'demonstration' steps are performed)")
     d.add_argument("-o", "--output", type=Path, required=True, help="output folder (or a .npz file)")
     d.add_argument("--seed", type=int, default=0)
     d.add_argument("--no-clutter", action="store_true", help="leave out the look-alike objects")
@@ -94,7 +94,7 @@ def _segment(args: argparse.Namespace) -> int:
 
 
 def _synth(args: argparse.Namespace) -> int:
-    from manualbot.tracking.synth import render_demo
+    from manualbot.sim.demonstrator import render_demo
 
     t0 = time.perf_counter()
     demo = render_demo(args.task, seed=args.seed, clutter=not args.no_clutter, noise=not args.no_noise,

@@ -72,6 +72,7 @@ class ApplianceModel:
         self.spec = app
         self.parts = parts
         root = ET.Element("mujoco", model=f"robot-model-{app.name}")
+        ET.SubElement(root, "compiler", angle="radian", autolimits="true")
         ET.SubElement(root, "asset")
         ET.SubElement(root, "worldbody")
         merge_appliance(root, app, (0.0, 0.0, 0.0))
@@ -89,7 +90,9 @@ class ApplianceModel:
         self.w, self.h = int(camera.width * RENDER_SCALE), int(camera.height * RENDER_SCALE)
         self._renderer: Any = None
         self._joint_adr = {n: int(self.model.joint(f"{app.name}/{p.joint}").qposadr[0]) for n, p in parts.items() if p.joint}
-        self._part_bodies = {n: int(self.model.site_bodyid[self.model.site(f"{app.name}/{p.site}").id]) for n, p in parts.items()}
+        # the body each hinged part turns (its joint's body): its subtree moves with the part
+        self._moving_bodies = {n: int(self.model.jnt_bodyid[self.model.joint(f"{app.name}/{p.joint}").id])
+                               for n, p in parts.items() if p.hinge is not None and p.joint is not None}
 
     def close(self) -> None:
         if self._renderer is not None:
@@ -106,9 +109,17 @@ class ApplianceModel:
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_camlight(self.model, self.data)  # the camera's pose (mj_kinematics leaves it)
 
-    def render_points(self, pose: tuple[float, float, float], joints: dict[str, float], part: str | None = None) -> np.ndarray:
-        """(N, 3) world points of the model's surface as the camera would see it at ``pose``
-        (only the points of ``part``'s body and its children when given)."""
+    def render_points(self, pose: tuple[float, float, float], joints: dict[str, float], part: str | None = None,
+                      fixed_only: bool = False) -> np.ndarray:
+        """(N, 3) world points of the model's surface as the camera would see it at ``pose``:
+        only the points of hinged ``part``'s moving body (and its children) when given, only
+        the points that never move (no hinged part's) with ``fixed_only``."""
+        return _deproject(self.render_depth(pose, joints, part, fixed_only), self.camera, 1.0 / RENDER_SCALE)
+
+    def render_depth(self, pose: tuple[float, float, float], joints: dict[str, float], part: str | None = None,
+                     fixed_only: bool = False) -> np.ndarray:
+        """The model's depth image (metres, 0 = not the model) at :data:`RENDER_SCALE` of the
+        camera's resolution; ``part`` / ``fixed_only`` as in :meth:`render_points`."""
         self._pose(pose, joints)
         if self._renderer is None:
             self._renderer = mujoco.Renderer(self.model, self.h, self.w)
@@ -118,20 +129,20 @@ class ApplianceModel:
         depth = r.render().astype(np.float64)
         r.disable_depth_rendering()
         depth[depth > 10.0] = 0.0
-        if part is not None:
+        if part is not None or (fixed_only and self._moving_bodies):
             r.enable_segmentation_rendering()
             r.update_scene(self.data, "robot_camera")
             seg = r.render()
             r.disable_segmentation_rendering()
-            body = self._part_bodies[part]
-            geom_body = self.model.geom_bodyid
             ids = seg[:, :, 0]
-            keep = np.zeros_like(depth, dtype=bool)
             valid = (seg[:, :, 1] == int(mujoco.mjtObj.mjOBJ_GEOM)) & (ids >= 0)
-            sub = self._subtree(body)
-            keep[valid] = np.isin(geom_body[ids[valid]], sub)
+            moving = self._subtree(self._moving_bodies[part]) if part is not None else np.concatenate(
+                [self._subtree(b) for b in self._moving_bodies.values()])
+            on_moving = np.zeros_like(depth, dtype=bool)
+            on_moving[valid] = np.isin(self.model.geom_bodyid[ids[valid]], moving)
+            keep = on_moving if part is not None else valid & ~on_moving
             depth[~keep] = 0.0
-        return _deproject(depth, self.camera, 1.0 / RENDER_SCALE)
+        return depth
 
     def _subtree(self, body: int) -> np.ndarray:
         parent = self.model.body_parentid
@@ -190,10 +201,10 @@ class SceneModel:
         pts = frame.points_world(stride=2)
         pts = pts[pts[:, 2] > 0.008]  # above the table top
         for n in names or list(self.models):
-            self.appliances[n] = self._locate_one(n, pts)
+            self.appliances[n] = self._locate_one(n, pts, frame)
         return {n: self.appliances[n] for n in (names or list(self.models))}
 
-    def _locate_one(self, name: str, pts: np.ndarray) -> AppliancePose:
+    def _locate_one(self, name: str, pts: np.ndarray, frame: Frame) -> AppliancePose:
         model = self.models[name]
         from manualbot.sim.scene import appliance_radius
 
@@ -203,7 +214,7 @@ class SceneModel:
         fitness = rmse = 0.0
         for dist in (0.05, 0.02):
             near = pts[np.hypot(pts[:, 0] - pose[0], pts[:, 1] - pose[1]) < radius]
-            src = model.render_points(pose, joints)
+            src = model.render_points(pose, joints, fixed_only=True)  # moving parts would drag the fit
             if len(near) < 50 or len(src) < 50:
                 raise ExecutionError(f"the camera does not see the {name} near ({pose[0]:.2f}, {pose[1]:.2f}) m "
                                      f"({len(near)} points there)")
@@ -217,27 +228,28 @@ class SceneModel:
             raise ExecutionError(f"the {name} model does not fit the frame (ICP fitness {fitness:.2f})")
         for part, spec in model.parts.items():
             if spec.hinge is not None and spec.joint is not None:
-                joints[part] = self._joint_angle(model, part, pose, joints, pts)
+                joints[part] = self._joint_angle(model, part, pose, joints, frame)
         return AppliancePose(pose, joints, fitness, rmse)
 
     def _joint_angle(self, model: ApplianceModel, part: str, pose: tuple[float, float, float], joints: dict[str, float],
-                     pts: np.ndarray) -> float:
+                     frame: Frame) -> float:
+        """The hinge angle whose rendered part surface the frame's depth confirms best: the
+        fraction of the part's rendered pixels within 1 cm of the measured depth (occlusions
+        lower every candidate alike), over a coarse sweep of the joint range, then a fine one."""
         lo, hi = model.joint_range(part)
-        target = P.IcpTarget(pts.astype(np.float32)) if len(pts) else None
-        if target is None:
-            return joints.get(part, 0.0)
+        step = int(round(1.0 / RENDER_SCALE))
+        observed = frame.depth[::step, ::step].astype(np.float64)[: model.h, : model.w]
 
         def score(a: float) -> float:
-            src = model.render_points(pose, {**joints, part: a}, part=part)
-            if len(src) < 20:
-                return 0.0
-            r = P.icp(src[:: max(1, len(src) // 1500)].astype(np.float32), target, 0.01, max_iterations=1)
-            return float(r.fitness)
+            d = model.render_depth(pose, {**joints, part: a}, part=part)
+            on = d > 0
+            n = int(on.sum())
+            return float(np.count_nonzero(np.abs(observed[on] - d[on]) < 0.01)) / n if n >= 20 else 0.0
 
-        coarse = np.linspace(lo, hi, 12)
+        coarse = np.linspace(lo, hi, 23)
         best = float(coarse[int(np.argmax([score(a) for a in coarse]))])
-        step = (hi - lo) / 11
-        fine = np.clip(np.linspace(best - step, best + step, 9), lo, hi)
+        width = (hi - lo) / 22
+        fine = np.clip(np.linspace(best - width, best + width, 11), lo, hi)
         return float(fine[int(np.argmax([score(a) for a in fine]))])
 
     def part_pose(self, part: str, site: str | None = None) -> np.ndarray:

@@ -1,5 +1,6 @@
 <!-- Microwave oven, control panel right of the door's hinge (seen from the front). Model frame: origin on the table under the oven's centre, the door faces -x. The equality 'door_latch' holds the door shut; the task's behaviour releases it. -->
 <mujoco model="microwave_oven">
+  <compiler angle="radian" />
   <asset>
     <material name="steel" rgba="0.7 0.72 0.75 1" specular="0.3" />
     <material name="micro" rgba="0.9 0.9 0.9 1" specular="0.3" />

@@ -1,5 +1,6 @@
 <!-- Electric thermos pot (thesis Text 1). Model frame: origin on the table under the pot's axis, x pointing away from the spout side (the spout and keys face -x). Units: metres. -->
 <mujoco model="thermos_pot">
+  <compiler angle="radian" />
   <asset>
     <material name="pot" rgba="0.85 0.85 0.82 1" specular="0.3" />
     <material name="pot_dark" rgba="0.2 0.2 0.22 1" specular="0.3" />
