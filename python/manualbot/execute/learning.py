@@ -10,11 +10,10 @@ pose); here it is rendered by the world-side demonstrator, whose script the lear
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
-from manualbot.dmp import PrimitiveLibrary
+from manualbot.dmp import DMP, PrimitiveLibrary
 from manualbot.errors import ExecutionError
 from manualbot.execute.grounding import Grounder
 from manualbot.execute.perceive import ObjectModel, object_database
@@ -43,7 +42,7 @@ class Knowledge:
     hand: HandTrajectory | None = None
     segmentation: Segmentation | None = None
     library: PrimitiveLibrary | None = None
-    primitives: dict[str, Any] = field(default_factory=dict)
+    primitives: dict[str, DMP] = field(default_factory=dict)
     object_models: dict[str, ObjectModel] = field(default_factory=dict)
     stages: list[StageRecord] = field(default_factory=list)
     failure: str = ""
@@ -53,15 +52,18 @@ class Knowledge:
         return not self.failure
 
 
-def primitives_from_library(lib: PrimitiveLibrary) -> dict[str, Any]:
+def primitives_from_library(lib: PrimitiveLibrary) -> dict[str, DMP]:
     """Motion key (``"reach:pick"``, ``"transport:place"``, ``"reach:press"``, ...) -> DMP, the
     first segment of each (label, sub-action) in demonstration order."""
-    prims: dict[str, Any] = {}
-    for name in lib.labels():
+    prims: dict[str, DMP] = {}
+    for name in lib.labels:
         meta = lib.meta(name)
+        dmp = lib.get(name)
+        if not isinstance(dmp, DMP):
+            continue
         label = str(meta.get("label", ""))
-        prims.setdefault(f"{label}:{meta.get('sub_action') or ''}", lib.get(name))
-        prims.setdefault(f"{label}:", lib.get(name))
+        prims.setdefault(f"{label}:{meta.get('sub_action') or ''}", dmp)
+        prims.setdefault(f"{label}:", dmp)
     return prims
 
 
@@ -155,7 +157,7 @@ def _learn_from_demonstration(k: Knowledge, recording: Demonstration | None, pro
     with Stage("learning", st, progress) as rec:
         k.library = learn_library(k.hand, k.segmentation)
         k.primitives = primitives_from_library(k.library)
-        rec.source = f"PrimitiveLibrary with {len(k.library.labels())} DMPs: {k.library.labels()}"
+        rec.source = f"PrimitiveLibrary with {len(k.library.labels)} DMPs: {k.library.labels}"
     if st[-1].status != "ok":
         k.failure = st[-1].message
 

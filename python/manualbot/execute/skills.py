@@ -27,6 +27,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from manualbot.dmp import DMP
 from manualbot.errors import ExecutionError, InvalidInput, Unreachable
 from manualbot.sim.backend import RobotBackend
 from manualbot.sim.ik import IKSolver
@@ -64,36 +65,24 @@ class MinJerkMotion:
 
 
 class DmpMotion:
-    """Paths from a ``PrimitiveLibrary`` of learned DMPs, generalised to new start/goal.
+    """Paths from learned DMPs, generalised to a new start and goal.
 
-    ``library`` maps a motion label (``"reaching"``, ``"transporting"``, ``"pressing"`` ...) to a
-    fitted DMP with ``rollout(start=, goal=, tau=, dt=) -> Trajectory`` whose first three
-    dimensions are the hand position (m). Labels without a DMP fall back to minimum jerk.
+    ``primitives`` maps a motion key (``"reach:pick"``, ``"transport:place"``, ``"reach:press"``)
+    to a fitted :class:`~manualbot.dmp.DMP` whose first three dimensions are the hand position
+    (m); the other dimensions start and end as demonstrated. Keys without a DMP fall back to
+    minimum jerk.
     """
 
-    def __init__(self, library: Any, aliases: dict[str, tuple[str, ...]] | None = None) -> None:
-        self.library = library
-        self.aliases = aliases or {}
+    def __init__(self, primitives: dict[str, DMP]) -> None:
+        self.primitives = dict(primitives)
         self.fallback = MinJerkMotion()
 
-    def _lookup(self, label: str) -> tuple[Any, str] | None:
-        for name in (label, *self.aliases.get(label, ())):
-            dmp = _library_get(self.library, name)
-            if dmp is not None:
-                return dmp, name
-        return None
-
     def path(self, label: str, start: np.ndarray, goal: np.ndarray, duration: float, dt: float) -> tuple[np.ndarray, str]:
-        found = self._lookup(label)
-        if found is None:
+        dmp = self.primitives.get(label)
+        if dmp is None:
             return self.fallback.path(label, start, goal, duration, dt)
-        dmp, name = found
-        n_dims = int(getattr(dmp, "n_dims", 3))
-        s = np.zeros(n_dims)
-        g = np.zeros(n_dims)
-        y0 = _dmp_start(dmp, n_dims)
-        yg = _dmp_goal(dmp, n_dims)
-        s[:], g[:] = y0, yg  # keep non-position dims as demonstrated
+        s = np.asarray(dmp.start, float).copy()
+        g = np.asarray(dmp.goal, float).copy()
         s[:3], g[:3] = start, goal
         # a 30 % tail lets the DMP settle on the goal (it converges asymptotically)
         traj = dmp.rollout(start=s, goal=g, tau=float(duration), dt=float(dt), tail=0.3 * float(duration))
@@ -101,39 +90,7 @@ class DmpMotion:
         if len(y) < 2 or not np.all(np.isfinite(y)):
             return self.fallback.path(label, start, goal, duration, dt)
         y[0], y[-1] = start, goal  # exact ends (the rollout converges to the goal)
-        return y, f"dmp:{name}"
-
-
-def _library_get(library: Any, name: str) -> Any:
-    if library is None:
-        return None
-    for attr in ("get", "__getitem__"):
-        fn = getattr(library, attr, None)
-        if fn is None:
-            continue
-        try:
-            v = fn(name)
-        except (KeyError, IndexError, LookupError, ValueError):
-            v = None
-        if v is not None:
-            return v
-    return None
-
-
-def _dmp_start(dmp: Any, n: int) -> np.ndarray:
-    for attr in ("start", "y0", "start_"):
-        v = getattr(dmp, attr, None)
-        if v is not None:
-            return np.asarray(v, float).reshape(-1)[:n]
-    return np.zeros(n)
-
-
-def _dmp_goal(dmp: Any, n: int) -> np.ndarray:
-    for attr in ("goal", "g", "goal_"):
-        v = getattr(dmp, attr, None)
-        if v is not None:
-            return np.asarray(v, float).reshape(-1)[:n]
-    return np.zeros(n)
+        return y, f"dmp:{label}"
 
 
 # ---- pose helpers ---------------------------------------------------------------------------
