@@ -14,6 +14,7 @@ pytest.importorskip("spacy")
 
 from manualbot import execute  # noqa: E402
 from manualbot.cli import main  # noqa: E402
+from manualbot.errors import InvalidInput  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -32,8 +33,9 @@ def test_run_task_end_to_end_with_demonstration_writes_report(tmp_path) -> None:
         assert stages.get(name) == "ok", (name, stages)
     assert any(s.motion.startswith("dmp:reach") for s in res.skills)
     assert any(s.motion.startswith("dmp:transport") for s in res.skills)
-    # the perceived cup is where the simulator put it
-    assert np.linalg.norm(np.array(res.cup_detected[:2]) - np.array(res.cup_pose[:2])) < 0.008
+    # the perceived cup and the located parts are where the simulator put them (measured by the verifier)
+    assert res.located["object:cup"] < 0.008
+    assert max(v for k, v in res.located.items() if k.startswith("part:")) < 0.005
     rep = res.report_dir
     for f in ("plan.json", "library.json", "trajectory.csv", "trajectory.json", "joints_measured.csv", "summary.json",
               "strip.png", "fig_joints.png", "fig_dmp_paths.png", "fig_perception.png", "fig_demo_segmentation.png"):
@@ -51,35 +53,36 @@ def test_run_task_end_to_end_with_demonstration_writes_report(tmp_path) -> None:
 
 
 def test_execute_once_checks_the_result(knowledge_no_demo) -> None:
-    res, _ = execute.execute_once(knowledge_no_demo, execute.trial_cup_pose(11), seed=11)
+    res, _ = execute.execute_once(knowledge_no_demo, execute.trial_placements(knowledge_no_demo.task, 11), seed=11)
     assert res.success, res.failure
     c = res.checks
     assert c["cup_under_spout"].value < 0.01 and c["water_in_cup"].value > 100
-    assert res.appliance["locked"] is False and res.appliance["keys"]["push_key"]["presses"] == 1
+    assert res.appliance["states"]["locked"] is False and res.appliance["keys"]["push_key"]["presses"] == 1
 
 
 def test_bad_inputs_stop_with_a_reason(knowledge_no_demo) -> None:
     import dataclasses
 
+    k0 = knowledge_no_demo
     # a manual without any usable action
     res = execute.run_task("dispensing-water", manual="The pot keeps water hot for hours.", demonstration=False)
     assert not res.success and "no usable action" in res.failure
     # a cup the camera cannot see (behind the microwave, out of view)
-    res, _ = execute.execute_once(knowledge_no_demo, (1.15, -0.55, 0.0), seed=1)
+    res, _ = execute.execute_once(k0, {"cup": (1.15, -0.85, 0.0)}, seed=1)
     assert not res.success and "not visible" in res.failure
     # a cup of another colour is not taken for the cup
-    other = dataclasses.replace(knowledge_no_demo.cup_model, rgb=np.array([255.0, 0.0, 255.0]))
-    k = execute.Knowledge(**{**knowledge_no_demo.__dict__, "cup_model": other})
-    res, _ = execute.execute_once(k, execute.trial_cup_pose(1), seed=1)
+    other = dataclasses.replace(k0.object_models["cup"], rgb=np.array([255.0, 0.0, 255.0]))
+    k = execute.Knowledge(**{**k0.__dict__, "object_models": {"cup": other}})
+    res, _ = execute.execute_once(k, execute.trial_placements(k0.task, 1), seed=1)
     assert not res.success and "not visible" in res.failure
     # a cup too close to the arm's base to be grasped
-    res, _ = execute.execute_once(knowledge_no_demo, (0.40, -0.20, 0.0), seed=1)
+    res, _ = execute.execute_once(k0, {"cup": (0.40, -0.20, 0.0)}, seed=1)
     assert not res.success and "unreachable" in res.failure.lower()
     assert "perception" in {s.name for s in res.stages}
     # a cup pose off the table
-    res, _ = execute.execute_once(knowledge_no_demo, (5.0, 0.0, 0.0), seed=1)
+    res, _ = execute.execute_once(k0, {"cup": (5.0, 0.0, 0.0)}, seed=1)
     assert not res.success and "off the table" in res.failure
-    with pytest.raises(execute.InvalidInput, match="unknown task"):
+    with pytest.raises(InvalidInput, match="neither a task folder nor a shipped task"):
         execute.run_task("make-coffee")
 
 
@@ -104,10 +107,11 @@ def test_microwave_door_opened() -> None:
 
 
 def test_cooking_food_plan_runs_as_far_as_the_scene_goes() -> None:
-    """Text 2's whole plan: the door is opened, then the run stops at the food the scene lacks."""
+    """Text 2's whole plan: the door is opened, then the run stops at the food the scene lacks,
+    naming what the scene has."""
     res = execute.run_task("cooking-food", seed=2, demonstration=False)
-    assert not res.success and "nothing called 'food'" in res.failure and "executed 6 of" in res.failure
-    assert res.checks["door_opened"].ok
+    assert not res.success and "'food' matches no part or object" in res.failure and "executed 6 of" in res.failure
+    assert "part door_button" in res.failure and res.checks["door_opened"].ok
 
 
 def test_eval_on_a_local_ray_cluster() -> None:
@@ -120,26 +124,52 @@ def test_eval_on_a_local_ray_cluster() -> None:
 
 
 def test_perception_recognises_the_cup_and_its_pose(knowledge_no_demo) -> None:
-    """The executor's perception is `recognize()` against the run's object database: the cup's
-    full pose (T_world_cup) comes from recognition, look-alike cups of other colours are left."""
-    from manualbot.sim.perceive import CUP, locate_cup
+    """The robot's object perception is `recognize()` against the run's object database: the
+    cup's full pose (T_world_cup) comes from recognition, look-alike cups of other colours are left."""
+    from manualbot.execute.perceive import locate_object
+    from manualbot.sim.backend import SimBackend
     from manualbot.sim.runtime import SimWorld
-    from manualbot.sim.scene import CUP_HEIGHT, build_world
-    from manualbot.tracking.synth import NoiseModel
+    from manualbot.sim.scene import build_world
 
-    model = knowledge_no_demo.cup_model
-    assert len(model.db) > 10 and model.db.objects == [CUP]
+    model = knowledge_no_demo.object_models["cup"]
+    cup = knowledge_no_demo.task.objects["cup"]
+    assert len(model.db) > 10 and model.db.objects == ["cup"]
     for seed in (2, 4):
-        w = build_world("dispensing-water", cup_pose=execute.trial_cup_pose(seed), with_arm=True, clutter=True, seed=seed)
+        w = build_world(knowledge_no_demo.task, execute.trial_placements(knowledge_no_demo.task, seed), with_arm=True, clutter=True, seed=seed)
         with SimWorld(w) as s:
             s.step(50)
-            rgb, depth = s.render()
-            truth = s.cup_pose()
-        rgb, depth = NoiseModel().apply(rgb, depth, np.random.default_rng(seed))
-        det = locate_cup(rgb, depth, w.camera, model, depth_scale=0.001)
+            rgb, depth, cam = SimBackend(s, seed=seed).capture()  # Kinect-like noise
+            truth = s.object_pose("cup")
+        det = locate_object(rgb, depth, cam, model)
         R = det.pose[:3, :3]
         assert np.allclose(R @ R.T, np.eye(3), atol=1e-6)
         assert np.linalg.norm(det.position - truth[:3, 3]) < 0.006
         assert np.degrees(np.arccos(min(1.0, R[2, 2]))) < 8.0  # standing upright
-        assert abs(det.top_z - CUP_HEIGHT) < 0.006
+        assert abs(det.top_z - cup.height) < 0.006
         assert det.candidates >= 2  # the look-alike cups were recognised as cups too, and left for their colour
+
+
+def test_appliances_are_located_from_their_models_when_moved() -> None:
+    """The robot finds a displaced and turned appliance by ICP of its model, and its parts with
+    it; a door's angle comes from the depth image."""
+    from manualbot.execute.world_model import Frame, SceneModel
+    from manualbot.sim.backend import SimBackend
+    from manualbot.sim.runtime import SimWorld
+    from manualbot.sim.scene import build_world
+    from manualbot.task_folder import load_task
+
+    spec = load_task("open-microwave-door")
+    w = build_world(spec, {"microwave_oven": (1.01, 0.09, 0.12)}, with_arm=True, clutter=True, seed=3)
+    with SimWorld(w) as s:
+        s.state.states["door_latched"] = False  # the latch pops the door ajar
+        s.step(1000)
+        rgb, depth, cam = SimBackend(s, seed=3).capture()
+        scene = SceneModel(spec, cam)
+        try:
+            got = scene.locate(Frame(rgb, depth, cam))["microwave_oven"]
+            assert np.hypot(got.pose[0] - 1.01, got.pose[1] - 0.09) < 0.005 and abs(got.pose[2] - 0.12) < np.radians(1.5)
+            assert abs(got.joints["door"] - s.joint_position("door")) < np.radians(3)
+            for part in spec.parts:
+                assert np.linalg.norm(scene.part_pose(part)[:3, 3] - s.part_pose(part)[:3, 3]) < 0.006, part
+        finally:
+            scene.close()

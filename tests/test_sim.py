@@ -15,13 +15,12 @@ mujoco = pytest.importorskip("mujoco")
 
 from manualbot.errors import InvalidInput  # noqa: E402
 from manualbot.sim.runtime import SimWorld  # noqa: E402
-from manualbot.sim.scene import (  # noqa: E402
-    CUP_HEIGHT,
-    CUP_NOMINAL,
-    ArmChain,
-    build_world,
-    sample_cup_pose,
-)
+from manualbot.sim.scene import ArmChain, build_world, sample_placements  # noqa: E402
+from manualbot.task_folder import load_task  # noqa: E402
+
+WATER = load_task("dispensing-water")
+DOOR = load_task("open-microwave-door")
+CUP = WATER.objects["cup"]
 
 SHARED = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
 
@@ -84,14 +83,16 @@ def dh_flange(q: np.ndarray) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def scene_no_arm():
-    return build_world(with_arm=False, clutter=True, seed=3)
+    return build_world(WATER, with_arm=False, clutter=True, seed=3)
 
 
 def test_world_has_named_handles(scene_no_arm) -> None:
     w = scene_no_arm
-    for role in ("spout", "lock_key", "push_key", "cup", "cup_rim", "microwave_button", "door_handle"):
-        assert w.site_id(role) >= 0, role
-    assert not w.has_arm and "tcp" not in w.sites
+    for part in WATER.parts:
+        assert w.site_id(w.part_site(part)) >= 0, part
+    for site in ("cup", "cup/rim", "microwave_oven/door_handle"):
+        assert w.site_id(site) >= 0, site
+    assert not w.has_arm and mujoco.mj_name2id(w.model, mujoco.mjtObj.mjOBJ_SITE, "tcp") < 0
     assert len(w.clutter) >= 4
     K = w.camera.K
     assert K.shape == (3, 3) and K[0, 0] == pytest.approx(525.0)
@@ -100,8 +101,8 @@ def test_world_has_named_handles(scene_no_arm) -> None:
 
 
 def test_clutter_depends_on_seed() -> None:
-    a = build_world(with_arm=False, seed=1)
-    b = build_world(with_arm=False, seed=2)
+    a = build_world(WATER, with_arm=False, seed=1)
+    b = build_world(WATER, with_arm=False, seed=2)
     ba, bb = mujoco.MjData(a.model), mujoco.MjData(b.model)
     mujoco.mj_forward(a.model, ba)
     mujoco.mj_forward(b.model, bb)
@@ -110,40 +111,55 @@ def test_clutter_depends_on_seed() -> None:
 
 
 def test_bad_inputs_raise() -> None:
-    with pytest.raises(InvalidInput, match="unknown task"):
-        build_world(task="make-coffee", with_arm=False)
+    with pytest.raises(InvalidInput, match="neither a task folder"):
+        build_world("make-coffee", with_arm=False)
     with pytest.raises(InvalidInput, match="off the table"):
-        build_world(cup_pose=(3.0, 0.0, 0.0), with_arm=False)
-    with pytest.raises(InvalidInput, match="thermos pot"):
-        build_world(cup_pose=(0.80, 0.20, 0.0), with_arm=False)
+        build_world(WATER, {"cup": (3.0, 0.0, 0.0)}, with_arm=False)
+    with pytest.raises(InvalidInput, match="overlaps thermos_pot|thermos_pot .* overlaps"):
+        build_world(WATER, {"cup": (0.80, 0.30, 0.0)}, with_arm=False)
     with pytest.raises(InvalidInput, match="finite"):
-        build_world(cup_pose=(float("nan"), 0.0, 0.0), with_arm=False)
+        build_world(WATER, {"cup": (float("nan"), 0.0, 0.0)}, with_arm=False)
+    with pytest.raises(InvalidInput, match="unknown placement"):
+        build_world(WATER, {"mug": (0.7, 0.0, 0.0)}, with_arm=False)
     with pytest.raises(InvalidInput, match="well-formed"):
-        build_world(with_arm=False, extra_bodies=["<body name='x'"])
+        build_world(WATER, with_arm=False, extra_bodies=["<body name='x'"])
 
 
-def test_cup_pose_is_parametric_and_sampled_within_10cm() -> None:
+def test_placements_are_parametric_and_sampled_within_their_ranges() -> None:
     rng = np.random.default_rng(0)
-    poses = np.array([sample_cup_pose(rng) for _ in range(200)])
-    assert np.all(np.abs(poses[:, :2] - np.array(CUP_NOMINAL[:2])) <= 0.10 + 1e-12)
-    assert poses[:, 2].std() > 1.0  # yaw spread over the circle
-    w = build_world(cup_pose=tuple(poses[0]), with_arm=False, clutter=False)
+    draws = [sample_placements(WATER, rng) for _ in range(200)]
+    cups = np.array([d["cup"] for d in draws])
+    assert np.all(np.abs(cups[:, :2] - np.array(CUP.placement.xy)) <= CUP.placement.xy_range + 1e-12)
+    assert cups[:, 2].std() > 1.0  # yaw spread over the circle
+    assert all(d["thermos_pot"] == (0.81, 0.36, 0.0) for d in draws)  # no range declared: it stays
+    w = build_world(WATER, {"cup": tuple(cups[0])}, with_arm=False, clutter=False)
     with SimWorld(w) as s:
         s.step(200)
-        p = s.cup_pose()
-        assert np.allclose(p[:2, 3], poses[0, :2], atol=2e-3)
-        assert p[2, 3] == pytest.approx(CUP_HEIGHT / 2, abs=2e-3)
+        p = s.object_pose("cup")
+        assert np.allclose(p[:2, 3], cups[0, :2], atol=2e-3)
+        assert p[2, 3] == pytest.approx(CUP.height / 2, abs=2e-3)
         assert p[2, 2] > 0.999  # upright, resting on the table
+
+
+def test_appliance_names_are_prefixed_and_placed() -> None:
+    w = build_world(WATER, {"thermos_pot": (0.85, 0.30, 0.3)}, with_arm=False, clutter=False)
+    d = mujoco.MjData(w.model)
+    mujoco.mj_forward(w.model, d)
+    base = d.xpos[mujoco.mj_name2id(w.model, mujoco.mjtObj.mjOBJ_BODY, "thermos_pot")]
+    assert np.allclose(base, [0.85, 0.30, 0.0])
+    # both appliances define a material 'steel': each keeps its own under its prefix
+    for m in ("thermos_pot/steel", "microwave_oven/steel"):
+        assert mujoco.mj_name2id(w.model, mujoco.mjtObj.mjOBJ_MATERIAL, m) >= 0
 
 
 def test_extra_bodies_are_inserted() -> None:
     frag = "<body name='glove' mocap='true' pos='0.3 0 0.3'><geom type='sphere' size='0.02' rgba='1 0 0 1' contype='0' conaffinity='0'/></body>"
-    w = build_world(with_arm=False, extra_bodies=[frag])
+    w = build_world(WATER, with_arm=False, extra_bodies=[frag])
     assert mujoco.mj_name2id(w.model, mujoco.mjtObj.mjOBJ_BODY, "glove") >= 0
 
 
 def test_depth_is_planar_metres_and_matches_intrinsics(scene_no_arm) -> None:
-    w = build_world(with_arm=False, clutter=False)
+    w = build_world(WATER, with_arm=False, clutter=False)
     with SimWorld(w) as s:
         rgb, depth = s.render()
     cam = w.camera
@@ -156,19 +172,19 @@ def test_depth_is_planar_metres_and_matches_intrinsics(scene_no_arm) -> None:
     pc = np.stack([(u - cam.cx) / cam.fx * z, (v - cam.cy) / cam.fy * z, z], axis=-1)
     pw = pc @ cam.T_world_camera[:3, :3].T + cam.T_world_camera[:3, 3]
     # pixel where the cup centre projects
-    cup_top = np.array([CUP_NOMINAL[0], CUP_NOMINAL[1], CUP_HEIGHT])
+    cup_top = np.array([CUP.placement.xy[0], CUP.placement.xy[1], CUP.height])
     pcam = np.linalg.inv(cam.T_world_camera) @ np.append(cup_top, 1.0)
     uc, vc = cam.fx * pcam[0] / pcam[2] + cam.cx, cam.fy * pcam[1] / pcam[2] + cam.cy
     assert 0 <= uc < 640 and 0 <= vc < 480
     p = pw[int(round(vc)), int(round(uc))]
-    assert np.linalg.norm(p[:2] - cup_top[:2]) < 0.01 and abs(p[2] - CUP_HEIGHT) < 0.005
+    assert np.linalg.norm(p[:2] - cup_top[:2]) < 0.01 and abs(p[2] - CUP.height) < 0.005
     # A table pixel far from objects: bottom-centre of the image.
     table = pw[470, 320]
     assert abs(table[2]) < 0.003
 
 
-def _press(s: SimWorld, role: str, force: float = 6.0, seconds: float = 0.3) -> None:
-    body = mujoco.mj_name2id(s.model, mujoco.mjtObj.mjOBJ_BODY, f"{role}_body")
+def _press(s: SimWorld, part: str, force: float = 6.0, seconds: float = 0.3) -> None:
+    body = int(s.model.jnt_bodyid[s.world.joint_id(s.world.part_joint(part))])
     s.data.xfrc_applied[body, :3] = [force, 0.0, 0.0]
     s.step(int(seconds / s.dt))
     s.data.xfrc_applied[body, :3] = 0.0
@@ -176,56 +192,71 @@ def _press(s: SimWorld, role: str, force: float = 6.0, seconds: float = 0.3) -> 
 
 
 def _cup_under_spout(s: SimWorld) -> None:
-    spout = s.site_pose("spout")[:3, 3]
-    adr = s._cup_qadr
-    s.data.qpos[adr : adr + 3] = [spout[0], spout[1], CUP_HEIGHT / 2 + 0.001]
+    spout = s.part_pose("spout")[:3, 3]
+    adr = int(s.model.jnt_qposadr[s.world.joint_id("cup/free")])
+    s.data.qpos[adr : adr + 3] = [spout[0], spout[1], CUP.height / 2 + 0.001]
     s.data.qpos[adr + 3 : adr + 7] = [1, 0, 0, 0]
     mujoco.mj_forward(s.model, s.data)
 
 
 def test_keys_spring_back_and_lock_toggles() -> None:
-    with SimWorld(build_world(with_arm=False, clutter=False)) as s:
-        assert s.state.locked
+    with SimWorld(build_world(WATER, with_arm=False, clutter=False)) as s:
+        assert s.state.states["locked"]
         _press(s, "lock_key")
         assert s.state.keys["lock_key"].presses == 1
-        assert not s.state.locked
-        assert s.key_depth("lock_key") < 0.002  # spring returned it
+        assert not s.state.states["locked"]
+        assert s.joint_position("lock_key") < 0.002  # spring returned it
         _press(s, "lock_key")
-        assert s.state.keys["lock_key"].presses == 2 and s.state.locked
+        assert s.state.keys["lock_key"].presses == 2 and s.state.states["locked"]
         _press(s, "lock_key", force=0.5)  # too weak to push the spring past the threshold
         assert s.state.keys["lock_key"].presses == 2
 
 
 def test_water_flows_only_unlocked_and_pushed_into_cup() -> None:
-    with SimWorld(build_world(with_arm=False, clutter=False)) as s:
+    with SimWorld(build_world(WATER, with_arm=False, clutter=False)) as s:
         _cup_under_spout(s)
         s.step(100)
         _press(s, "push_key", seconds=1.0)  # locked: nothing
-        assert s.state.water_in_cup == 0.0 and s.state.water_spilled == 0.0
+        assert s.state.liquid_ml["cup"] == 0.0 and s.state.spilled_ml == 0.0
         _press(s, "lock_key")
-        assert not s.state.locked
+        assert not s.state.states["locked"]
         _press(s, "push_key", seconds=2.0)
-        ml = s.state.water_in_cup * 1e6
+        ml = s.state.liquid_ml["cup"]
         assert 40.0 < ml < 70.0, ml  # 30 ml/s for ~2 s
-        assert s.state.water_spilled == 0.0
+        assert s.state.spilled_ml == 0.0
         # Cup moved away: the water goes on the table.
-        adr = s._cup_qadr
+        adr = int(s.model.jnt_qposadr[s.world.joint_id("cup/free")])
         s.data.qpos[adr : adr + 2] = [0.65, -0.2]
         mujoco.mj_forward(s.model, s.data)
         _press(s, "push_key", seconds=1.0)
-        assert s.state.water_spilled > 20e-6
-        assert s.state.water_in_cup * 1e6 == pytest.approx(ml)
+        assert s.state.spilled_ml > 20.0
+        assert s.state.liquid_ml["cup"] == pytest.approx(ml)
 
 
 def test_microwave_door_latched_until_button() -> None:
-    with SimWorld(build_world(with_arm=False, clutter=False)) as s:
-        door = mujoco.mj_name2id(s.model, mujoco.mjtObj.mjOBJ_BODY, "microwave_door")
+    with SimWorld(build_world(DOOR, with_arm=False, clutter=False)) as s:
+        door = int(s.model.jnt_bodyid[s.world.joint_id(s.world.part_joint("door"))])
         s.data.xfrc_applied[door, :3] = [-5.0, 0.0, 0.0]  # pull while latched
         s.step(300)
-        assert s.door_angle() < math.radians(2)
+        assert s.joint_position("door") < math.radians(2)
         s.data.xfrc_applied[door, :3] = 0.0
-        _press(s, "microwave_button")
-        assert not s.state.door_latched and s.door_angle() > math.radians(3)
+        _press(s, "door_button")
+        assert not s.state.states["door_latched"] and s.joint_position("door") > math.radians(3)
+
+
+def test_verifier_evaluates_the_declared_checks() -> None:
+    from manualbot.sim.verify import verify
+
+    with SimWorld(build_world(WATER, with_arm=False, clutter=False)) as s:
+        s.step(10)
+        before = verify(s)
+        assert set(before) == set(WATER.checks) and not any(c.ok for k, c in before.items() if k != "cup_upright")
+        _cup_under_spout(s)
+        s.step(100)
+        _press(s, "lock_key")
+        _press(s, "push_key", seconds=2.5)
+        after = verify(s)
+        assert all(c.ok for c in after.values()), {k: c.detail for k, c in after.items()}
 
 
 # ---- the arm -------------------------------------------------------------------------------
@@ -233,7 +264,7 @@ def test_microwave_door_latched_until_button() -> None:
 
 @pytest.fixture(scope="module")
 def arm_world():
-    return build_world(chain=arm_chain(), clutter=False)
+    return build_world(WATER, chain=arm_chain(), clutter=False)
 
 
 def test_arm_kinematics_match_the_dh_model(arm_world) -> None:
@@ -255,7 +286,7 @@ def test_arm_kinematics_match_the_dh_model(arm_world) -> None:
 def test_mujoco_ik_reaches_and_rejects(arm_world) -> None:
     from manualbot.errors import Unreachable
     from manualbot.sim.ik import MujocoIK
-    from manualbot.sim.skills import pose, side_rotation
+    from manualbot.execute.skills import pose, side_rotation
 
     ik = MujocoIK(arm_world)
     T = pose(side_rotation(0.1), np.array([0.72, 0.05, 0.06]))
@@ -291,38 +322,37 @@ def test_grasp_holds_cup_through_transport_moves(arm_world) -> None:
     """Elliptic cones + impratio: a grasped cup does not creep out during transport."""
     from manualbot.sim.backend import SimBackend
     from manualbot.sim.ik import MujocoIK
-    from manualbot.sim.scene import CUP_RADIUS
-    from manualbot.sim.skills import GraspingObject, MovingToPos, SkillContext, pose
+    from manualbot.execute.skills import GraspingObject, MovingToPos, SkillContext, pose
 
     with SimWorld(arm_world) as s:
         robot = SimBackend(s)
         ctx = SkillContext(robot, MujocoIK(arm_world))
-        cup = s.cup_pose()[:3, 3]
-        r = GraspingObject("cup", cup + np.array([0, 0, 0.01]), CUP_RADIUS).run(ctx)
+        cup = s.object_pose("cup")[:3, 3]
+        r = GraspingObject("cup", cup + np.array([0, 0, 0.01]), CUP.radius).run(ctx)
         assert r.ok, r.reason
-        T_tcp_cup = np.linalg.inv(robot.tcp_pose()) @ s.cup_pose()
+        T_tcp_cup = np.linalg.inv(robot.tcp_pose()) @ s.object_pose("cup")
         R = robot.tcp_pose()[:3, :3]
         for p in ([0.70, 0.20, 0.25], [0.80, -0.10, 0.12], [0.66, 0.15, 0.20]):  # ~0.3 m each
             assert MovingToPos(pose(R, np.array(p)), 1.5).run(ctx).ok
-        T_after = np.linalg.inv(robot.tcp_pose()) @ s.cup_pose()
+        T_after = np.linalg.inv(robot.tcp_pose()) @ s.object_pose("cup")
         assert np.linalg.norm(T_after[:3, 3] - T_tcp_cup[:3, 3]) < 0.005  # m (measured ~3 mm creep)
         # A gripper that closes on nothing is reported, not silently accepted.
         robot.set_gripper(robot.gripper_max)
         s.step(500)
-        r = GraspingObject("air", np.array([0.66, 0.12, 0.15]), CUP_RADIUS).run(ctx)
+        r = GraspingObject("air", np.array([0.66, 0.12, 0.15]), CUP.radius).run(ctx)
         assert not r.ok and "missed" in r.reason
 
 
 def test_pressing_skill_unlocks_the_pot(arm_world) -> None:
     from manualbot.sim.backend import SimBackend
     from manualbot.sim.ik import MujocoIK
-    from manualbot.sim.skills import PressingButton, SkillContext
+    from manualbot.execute.skills import PressingButton, SkillContext
 
     with SimWorld(arm_world) as s:
         ctx = SkillContext(SimBackend(s), MujocoIK(arm_world))
-        r = PressingButton("lock_key", s.site_pose("lock_key")[:3, 3], np.array([1.0, 0, 0])).run(ctx)
+        r = PressingButton("lock_key", s.part_pose("lock_key")[:3, 3], np.array([1.0, 0, 0])).run(ctx)
         assert r.ok, r.reason
-        assert s.state.keys["lock_key"].presses == 1 and not s.state.locked
+        assert s.state.keys["lock_key"].presses == 1 and not s.state.states["locked"]
         assert s.state.keys["push_key"].presses == 0  # the neighbouring key was not touched
 
 
@@ -331,7 +361,7 @@ def test_project_ik_agrees_with_simulation(arm_world) -> None:
     kin = pytest.importorskip("manualbot.kinematics")
     from manualbot.sim.ik import KinematicsIK
     from manualbot.sim.scene import TCP_OFFSET
-    from manualbot.sim.skills import pose, side_rotation
+    from manualbot.execute.skills import pose, side_rotation
 
     ik = KinematicsIK(arm_world, kin.Arm.lwa3(tool_length=TCP_OFFSET))
     ep, er = ik.check_agreement(n=50)

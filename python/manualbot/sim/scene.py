@@ -628,18 +628,46 @@ def merge_appliance(root: ET.Element, app: ApplianceSpec, pose: tuple[float, flo
             dst.append(child)
 
 
-def appliance_radius(app: ApplianceSpec) -> float:
-    """Radius of a circle about the model origin that covers the appliance's geoms on the table
-    (m): what other things keep clear of."""
-    r = 0.0
+def appliance_footprint(app: ApplianceSpec) -> tuple[float, float, float, float]:
+    """The appliance's footprint on the table in its model frame, (x0, x1, y0, y1) m: the
+    bounding rectangle of its geoms (boxes by their half sizes, round geoms by their radius)."""
+    x0 = y0 = math.inf
+    x1 = y1 = -math.inf
     for body, off in _bodies_with_offsets(ET.fromstring(app.model_xml).find("worldbody")):
         for g in body.findall("geom"):
             pos = np.fromstring(g.get("pos", "0 0 0"), sep=" ") + off
-            size = np.fromstring(g.get("size", "0 0 0"), sep=" ")
-            t = g.get("type", "sphere")
-            ext = math.hypot(size[0], size[1]) if t == "box" and len(size) >= 2 else float(size[0]) if len(size) else 0.0
-            r = max(r, math.hypot(pos[0], pos[1]) + ext)
-    return r
+            size = np.fromstring(g.get("size", "0"), sep=" ")
+            if g.get("type", "sphere") == "box" and len(size) >= 2:
+                ex, ey = float(size[0]), float(size[1])
+            else:
+                ex = ey = float(size[0]) if len(size) else 0.0
+            x0, x1, y0, y1 = min(x0, pos[0] - ex), max(x1, pos[0] + ex), min(y0, pos[1] - ey), max(y1, pos[1] + ey)
+    return (0.0, 0.0, 0.0, 0.0) if x0 > x1 else (float(x0), float(x1), float(y0), float(y1))
+
+
+def appliance_radius(app: ApplianceSpec) -> float:
+    """Radius of a circle about the model origin that covers the appliance's footprint (m)."""
+    x0, x1, y0, y1 = appliance_footprint(app)
+    return max(math.hypot(x, y) for x in (x0, x1) for y in (y0, y1))
+
+
+def _corners(rect: tuple[float, float, float, float], pose: tuple[float, float, float]) -> np.ndarray:
+    x0, x1, y0, y1 = rect
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    local = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
+    return local @ np.array([[c, s], [-s, c]]) + np.array(pose[:2])
+
+
+def _rectangles_overlap(a: np.ndarray, b: np.ndarray, gap: float) -> bool:
+    """Separating-axis test of two convex quadrilaterals (4, 2), ``gap`` m of clearance."""
+    for poly in (a, b):
+        for i in range(4):
+            e = poly[(i + 1) % 4] - poly[i]
+            n = np.array([-e[1], e[0]]) / max(float(np.hypot(*e)), 1e-12)
+            pa, pb = a @ n, b @ n
+            if pa.max() + gap <= pb.min() or pb.max() + gap <= pa.min():
+                return False
+    return True
 
 
 def _bodies_with_offsets(parent: ET.Element | None, off: np.ndarray | None = None) -> list[tuple[ET.Element, np.ndarray]]:
@@ -711,19 +739,24 @@ def sample_placements(spec: TaskSpec, rng: np.random.Generator, tries: int = 200
 
 def _check_placements(spec: TaskSpec, poses: Mapping[str, tuple[float, float, float]]) -> None:
     hx, hy, _ = TABLE_HALF
-    things = [(n, appliance_radius(a), True) for n, a in spec.appliances.items()] + [(n, o.radius, False) for n, o in spec.objects.items()]
-    for name, r, is_app in things:
-        x, y, _ = poses[name]
-        margin = 0.0 if is_app else r
-        if not (TABLE_CENTRE[0] - hx + margin <= x <= TABLE_CENTRE[0] + hx - margin and abs(y - TABLE_CENTRE[1]) <= hy - margin):
+    rects: list[tuple[str, np.ndarray]] = []
+    for name, app in spec.appliances.items():
+        rects.append((name, _corners(appliance_footprint(app), poses[name])))
+    for name, obj in spec.objects.items():
+        r = obj.radius if obj.shape.type == "cylinder" else 0.5 * max(obj.shape.size[:2])
+        rects.append((name, _corners((-r, r, -r, r), poses[name])))
+        if poses[name][0] < TABLE_CENTRE[0] - hx + 0.1:
+            raise InvalidInput(f"{name} at ({poses[name][0]:.3f}, {poses[name][1]:.3f}) overlaps the arm's base")
+    for name, c in rects:
+        if not (np.all(c[:, 0] >= TABLE_CENTRE[0] - hx) and np.all(c[:, 0] <= TABLE_CENTRE[0] + hx)
+                and np.all(np.abs(c[:, 1] - TABLE_CENTRE[1]) <= hy)):
+            x, y = poses[name][:2]
             raise InvalidInput(f"{name} at ({x:.3f}, {y:.3f}) is off the table")
-        if not is_app and x < TABLE_CENTRE[0] - hx + 0.1:
-            raise InvalidInput(f"{name} at ({x:.3f}, {y:.3f}) overlaps the arm's base")
-    for i, (a, ra, _) in enumerate(things):
-        for b, rb, _ in things[i + 1:]:
-            d = math.hypot(poses[a][0] - poses[b][0], poses[a][1] - poses[b][1])
-            if d < ra + rb + 0.01:
+    for i, (a, ca) in enumerate(rects):
+        for b, cb in rects[i + 1:]:
+            if _rectangles_overlap(ca, cb, 0.01):
                 raise InvalidInput(f"{a} at ({poses[a][0]:.3f}, {poses[a][1]:.3f}) overlaps {b} at ({poses[b][0]:.3f}, {poses[b][1]:.3f})")
+
 
 def _parse_fragment(text: str, what: str) -> ET.Element:
     try:
@@ -735,5 +768,5 @@ def _parse_fragment(text: str, what: str) -> ET.Element:
 __all__ = [
     "TCP_OFFSET", "FINGERTIP_OFFSET", "FINGER_STROKE", "KEY_PRESSED_FRACTION", "CONTAINER_WALL",
     "ArmChain", "CameraInfo", "World", "build_world", "chain_from_arm", "default_chain", "look_at", "merge_appliance",
-    "appliance_radius", "nominal_placements", "sample_placements",
+    "appliance_radius", "appliance_footprint", "nominal_placements", "sample_placements",
 ]
