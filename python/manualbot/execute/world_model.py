@@ -36,6 +36,8 @@ from manualbot.task_folder import ApplianceSpec, PartSpec, TaskSpec
 import mujoco
 
 RENDER_SCALE = 0.5  # models are rendered at half the camera's resolution (enough for ICP)
+_MOVING_GROUP = 5  # geom group of hinged parts in the robot's model copy
+TABLE_BAND = 0.008  # m: points this close to the table plane (z = 0) are the table, not an appliance
 
 
 @dataclass(frozen=True)
@@ -93,6 +95,14 @@ class ApplianceModel:
         # the body each hinged part turns (its joint's body): its subtree moves with the part
         self._moving_bodies = {n: int(self.model.jnt_bodyid[self.model.joint(f"{app.name}/{p.joint}").id])
                                for n, p in parts.items() if p.hinge is not None and p.joint is not None}
+        # geoms of hinged parts go to their own group, so the fixed body can be rendered alone
+        moving = np.concatenate([self._subtree(b) for b in self._moving_bodies.values()]) if self._moving_bodies else np.zeros(0, int)
+        self.model.geom_group[np.isin(self.model.geom_bodyid, moving)] = _MOVING_GROUP
+        self._all = mujoco.MjvOption()
+        self._all.geomgroup[:] = 1
+        self._fixed = mujoco.MjvOption()
+        self._fixed.geomgroup[:] = 1
+        self._fixed.geomgroup[_MOVING_GROUP] = 0
 
     def close(self) -> None:
         if self._renderer is not None:
@@ -124,23 +134,21 @@ class ApplianceModel:
         if self._renderer is None:
             self._renderer = mujoco.Renderer(self.model, self.h, self.w)
         r = self._renderer
+        opt = self._fixed if fixed_only else self._all
         r.enable_depth_rendering()
-        r.update_scene(self.data, "robot_camera")
+        r.update_scene(self.data, "robot_camera", scene_option=opt)
         depth = r.render().astype(np.float64)
         r.disable_depth_rendering()
         depth[depth > 10.0] = 0.0
-        if part is not None or (fixed_only and self._moving_bodies):
+        if part is not None:  # keep the pixels where the part's moving body is in front
             r.enable_segmentation_rendering()
-            r.update_scene(self.data, "robot_camera")
+            r.update_scene(self.data, "robot_camera", scene_option=opt)
             seg = r.render()
             r.disable_segmentation_rendering()
             ids = seg[:, :, 0]
             valid = (seg[:, :, 1] == int(mujoco.mjtObj.mjOBJ_GEOM)) & (ids >= 0)
-            moving = self._subtree(self._moving_bodies[part]) if part is not None else np.concatenate(
-                [self._subtree(b) for b in self._moving_bodies.values()])
-            on_moving = np.zeros_like(depth, dtype=bool)
-            on_moving[valid] = np.isin(self.model.geom_bodyid[ids[valid]], moving)
-            keep = on_moving if part is not None else valid & ~on_moving
+            keep = np.zeros_like(depth, dtype=bool)
+            keep[valid] = np.isin(self.model.geom_bodyid[ids[valid]], self._subtree(self._moving_bodies[part]))
             depth[~keep] = 0.0
         return depth
 
@@ -199,7 +207,7 @@ class SceneModel:
     def locate(self, frame: Frame, names: list[str] | None = None) -> dict[str, AppliancePose]:
         """Update the appliances (all, or ``names``) from a frame; returns the updated poses."""
         pts = frame.points_world(stride=2)
-        pts = pts[pts[:, 2] > 0.008]  # above the table top
+        pts = pts[pts[:, 2] > TABLE_BAND]  # above the table top
         for n in names or list(self.models):
             self.appliances[n] = self._locate_one(n, pts, frame)
         return {n: self.appliances[n] for n in (names or list(self.models))}
@@ -212,9 +220,11 @@ class SceneModel:
         pose, joints = belief.pose, dict(belief.joints)
         radius = appliance_radius(model.spec) + 0.05
         fitness = rmse = 0.0
-        for dist in (0.05, 0.02):
+        # a first look starts from the nominal placement; later looks track the belief closely
+        for dist in ((0.05, 0.02) if belief.fitness == 0.0 else (0.02, 0.01)):
             near = pts[np.hypot(pts[:, 0] - pose[0], pts[:, 1] - pose[1]) < radius]
             src = model.render_points(pose, joints, fixed_only=True)  # moving parts would drag the fit
+            src = src[src[:, 2] > TABLE_BAND]  # as the frame: the table itself is no evidence
             if len(near) < 50 or len(src) < 50:
                 raise ExecutionError(f"the camera does not see the {name} near ({pose[0]:.2f}, {pose[1]:.2f}) m "
                                      f"({len(near)} points there)")
@@ -224,7 +234,11 @@ class SceneModel:
             o = T @ np.array([pose[0], pose[1], 0.0, 1.0])
             pose = (float(o[0]), float(o[1]), pose[2] + math.atan2(T[1, 0], T[0, 0]))
             fitness, rmse = float(r.fitness), float(r.inlier_rmse)
-        if fitness < 0.5:
+        if belief.fitness > 0.0 and fitness < 0.9 * belief.fitness:
+            # worse than the last look (the hand in front of it, a part moved): appliances stand
+            # still, so the earlier pose stays
+            pose, fitness, rmse = belief.pose, belief.fitness, belief.rmse
+        if fitness < 0.3:
             raise ExecutionError(f"the {name} model does not fit the frame (ICP fitness {fitness:.2f})")
         for part, spec in model.parts.items():
             if spec.hinge is not None and spec.joint is not None:
@@ -234,8 +248,9 @@ class SceneModel:
     def _joint_angle(self, model: ApplianceModel, part: str, pose: tuple[float, float, float], joints: dict[str, float],
                      frame: Frame) -> float:
         """The hinge angle whose rendered part surface the frame's depth confirms best: the
-        fraction of the part's rendered pixels within 1 cm of the measured depth (occlusions
-        lower every candidate alike), over a coarse sweep of the joint range, then a fine one."""
+        smallest mean depth difference over the part's rendered pixels (truncated at 3 cm, so an
+        occluding hand costs every candidate alike), over a coarse sweep of the joint range,
+        then a fine one."""
         lo, hi = model.joint_range(part)
         step = int(round(1.0 / RENDER_SCALE))
         observed = frame.depth[::step, ::step].astype(np.float64)[: model.h, : model.w]
@@ -243,8 +258,11 @@ class SceneModel:
         def score(a: float) -> float:
             d = model.render_depth(pose, {**joints, part: a}, part=part)
             on = d > 0
-            n = int(on.sum())
-            return float(np.count_nonzero(np.abs(observed[on] - d[on]) < 0.01)) / n if n >= 20 else 0.0
+            if int(on.sum()) < 20:
+                return -np.inf
+            seen = observed[on]
+            diff = np.where(seen > 0, np.abs(seen - d[on]), 0.03)  # no reading: as bad as far off
+            return -float(np.mean(np.minimum(diff, 0.03)))
 
         coarse = np.linspace(lo, hi, 23)
         best = float(coarse[int(np.argmax([score(a) for a in coarse]))])
