@@ -26,7 +26,7 @@ from manualbot.task_folder import load_task  # noqa: E402
 BIN_MJCF = """<mujoco model="bread_bin">
   <compiler angle="radian"/>
   <asset>
-    <material name="shell" rgba="0.75 0.2 0.15 1"/>
+    <material name="shell" rgba="0.85 0.83 0.75 1"/>
     <material name="dark" rgba="0.15 0.15 0.15 1"/>
     <material name="mat" rgba="0.3 0.6 0.3 1"/>
   </asset>

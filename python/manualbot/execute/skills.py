@@ -281,21 +281,25 @@ class GraspingObject:
 
     def approach_rotation(self, ctx: SkillContext) -> np.ndarray:
         """The side-approach orientation to use: ``R`` if given, else the heading closest to
-        radial (from the robot base towards the object) whose pre-grasp, grasp and lift poses
-        all have IK solutions (the object is rotationally symmetric about z)."""
+        radial (from the robot base towards the object) from which the straight approach
+        (pre-grasp -> grasp -> lift) is one continuous joint path (the object is rotationally
+        symmetric about z; a path that flips the wrist half-way would swing through it)."""
         if self.R is not None:
             return self.R
         p = np.asarray(self.position, float)
         base = ctx.robot.T_world_base[:3, 3]
         radial = math.atan2(p[1] - base[1], p[0] - base[0])
-        q = ctx.robot.joint_positions()
+        q_now = ctx.robot.joint_positions()
+        s = np.linspace(0.0, 1.0, 12)[:, None]
         for off in self.yaw_offsets_deg:
             R = side_rotation(radial + math.radians(off))
+            pre, lift = self._pregrasp_position(R), p + np.array([0.0, 0.0, self.lift])
+            line = np.vstack([pre + s * (p - pre), p + s[1:] * (lift - p)])
+            Ts = np.repeat(pose(R, p)[None], len(line), axis=0)
+            Ts[:, :3, 3] = line
             try:
-                for T in (pose(R, self._pregrasp_position(R)), pose(R, p), pose(R, p + np.array([0, 0, self.lift]))):
-                    q = ctx.ik.solve_pose(T, q)
+                ctx.ik.ik_path(Ts, ctx.ik.solve_pose(Ts[0], q_now))
             except Unreachable:
-                q = ctx.robot.joint_positions()
                 continue
             return R
         raise Unreachable(f"no side approach reaches {self.target} at ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m")
