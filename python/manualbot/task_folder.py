@@ -39,10 +39,9 @@ my-task/
                 "container": {"capacity_ml": 200}, "grasp": {"approach": "top", "height_m": 0.055}}
       },
       "behaviour": {
-        "states": {"locked": true},
-        "on_press": [{"part": "lock_key", "toggle": "locked"}],
-        "latches": [{"part": "door", "equality": "door_latch", "until": {"released": true},
-                     "pop_velocity": 1.2}],
+        "states": {"locked": true, "latched": true},
+        "on_press": [{"part": "lock_key", "toggle": "locked"}, {"part": "release", "set": {"latched": false}}],
+        "latches": [{"part": "door", "equality": "door_latch", "state": "latched", "pop_velocity": 1.2}],
         "flows": [{"from": "spout", "rate_ml_s": 30, "when": {"states": {"locked": false},
                    "held": ["push_key"]}}]
       },

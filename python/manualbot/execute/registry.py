@@ -74,7 +74,14 @@ class Environment:
                                             "fitness": a.fitness})
         for g in grounded:
             if g.kind == "object" and g.name != self.holding:
-                d = locate_object(rgb, depth, cam, self.objects[g.name])
+                try:
+                    d = locate_object(rgb, depth, cam, self.objects[g.name])
+                except ExecutionError as err:
+                    if g.name not in self.detections:
+                        raise
+                    # seen before and hidden now (the hand above it): the last sighting stands
+                    self.perception_log.append({"t": self.ctx.robot.time, "object": g.name, "kept": str(err)})
+                    continue
                 self.detections[g.name] = d
                 self.perception_log.append({"t": self.ctx.robot.time, "object": g.name, "position": d.position.tolist(),
                                             "score": d.score})
