@@ -189,11 +189,15 @@ def test_bad_frames_raise_or_report(water_demo: Demonstration) -> None:
     with pytest.raises(InvalidDemonstration):
         Demonstration(demo.rgb[:3], demo.depth[:3], np.array([0.0, 0.1, 0.1]), demo.intrinsics)
     # black frames and missing depth: kept, marked lost, reported as a gap
-    rgb = demo.rgb[100:130].copy()
-    depth = demo.depth[100:130].copy()
+    # a clip inside the first transport, where the hand moves all the time (a resting hand would
+    # be part of the clip's own background model)
+    seg = next(s for s in demo.truth.segments if s["label"] == "transport")
+    a = seg["start"] + 3
+    rgb = demo.rgb[a:a + 30].copy()
+    depth = demo.depth[a:a + 30].copy()
     rgb[10:20] = 0
     depth[22:24] = 0
-    clip = Demonstration(rgb, depth, demo.t[100:130], demo.intrinsics, demo.T_robot_camera)
+    clip = Demonstration(rgb, depth, demo.t[a:a + 30], demo.intrinsics, demo.T_robot_camera)
     traj = tracker.track(clip)
     assert len(traj) == 30
     assert traj.gaps() == [(10, 19)]
