@@ -1,18 +1,39 @@
 """RGB-D demonstration recordings: camera intrinsics, frames, time stamps and (for synthetic
 demonstrations) ground truth.
 
-Two on-disk formats hold the same :class:`Demonstration`:
+Two on-disk formats hold the same :class:`Demonstration` (ROS bags:
+:mod:`manualbot.tracking.rosbag`; any of them: :func:`manualbot.tracking.formats.load_recording`).
 
-* a folder (the Kinect / Open3D convention)::
+**The folder** (the Kinect / Open3D convention)::
 
-      DEMO_DIR/demo.json          format, version, time stamps [s], intrinsics, T_robot_camera,
-                                  depth unit, meta, ground-truth segments
-      DEMO_DIR/rgb/000000.png     8-bit RGB colour frames
-      DEMO_DIR/depth/000000.png   16-bit depth frames in millimetres (0 = no reading)
-      DEMO_DIR/truth.npz          (synthetic only) ground-truth marker centres B, I, T [m]
+    DEMO_DIR/demo.json          the header below
+    DEMO_DIR/rgb/000000.png     8-bit colour frames (PNG or JPEG) - or one video file, "video"
+    DEMO_DIR/depth/000000.png   16-bit depth PNGs in millimetres, registered to colour (0 = no reading)
+    DEMO_DIR/truth.npz          (synthetic only) ground-truth marker centres B, I, T [m]
 
-* one ``.npz`` file with the arrays ``rgb``, ``depth``, ``t``, ``T_robot_camera`` and a JSON
-  header ``header`` (intrinsics, meta, truth segments) plus ``truth_B/I/T`` when present.
+``demo.json`` keys (required: ``t`` and ``intrinsics``; all missing ones are named in one error)::
+
+    t               [t0, t1, ...]  time stamp of every frame [s], strictly increasing (any origin);
+                    optional with "video": then k / (the video's frame rate)
+    intrinsics      {"fx", "fy", "cx", "cy": pixels, "width", "height": pixels} of the registered
+                    colour/depth camera (cx, cy in array coordinates: the top-left pixel centre is 0, 0)
+    T_robot_camera  4x4 row-major pose of the camera in the robot frame (camera: OpenCV axes,
+                    x right, y down, z forward; metres); default identity (results in camera frame)
+    rgb             colour file names: a pattern with one %d ("rgb/%06d.png", the default) or a
+                    list with one name per time stamp; relative to the folder, never outside it
+    video           instead of "rgb": a video file (any OpenCV/FFmpeg codec) with one frame per stamp
+    depth           depth file names, like "rgb" (default "depth/%06d.png")
+    format          "manualbot-demonstration" (optional; checked when present)
+    version         1 (optional)
+    n_frames        number of frames (optional; must equal len(t))
+    time_unit       "s" (optional);  depth_unit: "mm" (optional)
+    meta            free-form object (task, seed, noise ...) (optional)
+    truth           (synthetic) {"segments": [...], "sub_actions": [...], "markers": "truth.npz"}
+
+**One ``.npz`` file** with the arrays ``rgb`` (N, H, W, 3) uint8, ``depth`` (N, H, W) uint16,
+``t`` (N,) float64, ``T_robot_camera`` (4, 4) float64, a JSON header ``header`` (the keys
+above, without file names) and ``truth_B/I/T`` (N, 3) when the header has ``truth``; only these
+members are read, each after its size was checked.
 
 Depth is stored as ``uint16`` millimetres everywhere (in memory too); positions in the code are
 metres.
@@ -28,10 +49,23 @@ from typing import Any
 import cv2
 import numpy as np
 
+from manualbot.atomicio import atomic_path, write_text
 from manualbot.errors import FileFormatError, InvalidDemonstration, InvalidInput
-
-FORMAT_NAME = "manualbot-demonstration"
-FORMAT_VERSION = 1
+from manualbot.tracking.recording_files import (
+    DEFAULT_DEPTH_PATTERN,
+    DEFAULT_RGB_PATTERN,
+    FORMAT_NAME,
+    FORMAT_VERSION,
+    MAX_RECORDING_BYTES,
+    Header,
+    NpzMembers,
+    check_size,
+    parse_header,
+    parse_json,
+    read_image_frames,
+    read_json_file,
+    read_video,
+)
 
 
 @dataclass(frozen=True)
@@ -177,6 +211,8 @@ class Demonstration:
             "depth_unit": "mm",
             "intrinsics": self.intrinsics.to_dict(),
             "T_robot_camera": self.T_robot_camera.tolist(),
+            "rgb": DEFAULT_RGB_PATTERN,
+            "depth": DEFAULT_DEPTH_PATTERN,
             "meta": self.meta,
         }
         if self.truth is not None:
@@ -185,7 +221,10 @@ class Demonstration:
         return head
 
     def save(self, path: str | Path, png_compression: int = 1) -> Path:
-        """Write the demonstration; a path ending in ``.npz`` gives one NPZ file, else a folder."""
+        """Write the demonstration; a path ending in ``.npz`` gives one NPZ file, else a folder.
+
+        Every file is written atomically; in a folder ``demo.json`` comes last, so a folder with
+        a header is complete."""
         path = Path(path)
         if path.suffix == ".npz":
             arrays: dict[str, np.ndarray] = {
@@ -196,104 +235,73 @@ class Demonstration:
             if self.truth is not None:
                 arrays.update(truth_B=self.truth.B, truth_I=self.truth.I, truth_T=self.truth.T)
             path.parent.mkdir(parents=True, exist_ok=True)
-            np.savez_compressed(path, **arrays)
+            with atomic_path(path, suffix=".npz") as tmp:
+                np.savez_compressed(tmp, **arrays)
             return path
         (path / "rgb").mkdir(parents=True, exist_ok=True)
         (path / "depth").mkdir(parents=True, exist_ok=True)
         params = [cv2.IMWRITE_PNG_COMPRESSION, int(png_compression)]
         for k in range(len(self)):
-            ok_c = cv2.imwrite(str(path / "rgb" / f"{k:06d}.png"),
-                               cv2.cvtColor(self.rgb[k], cv2.COLOR_RGB2BGR), params)
-            ok_d = cv2.imwrite(str(path / "depth" / f"{k:06d}.png"), self.depth[k], params)
-            if not (ok_c and ok_d):
-                raise OSError(f"could not write frame {k} into {path}")
+            for name, image in ((DEFAULT_RGB_PATTERN % k, cv2.cvtColor(self.rgb[k], cv2.COLOR_RGB2BGR)),
+                                (DEFAULT_DEPTH_PATTERN % k, self.depth[k])):
+                with atomic_path(path / name, suffix=".png") as tmp:
+                    if not cv2.imwrite(str(tmp), image, params):
+                        raise OSError(f"could not write frame {k} into {path / name}")
         if self.truth is not None:
-            np.savez(path / "truth.npz", B=self.truth.B, I=self.truth.I, T=self.truth.T)
-        (path / "demo.json").write_text(json.dumps(self._header(), indent=1))
+            with atomic_path(path / "truth.npz", suffix=".npz") as tmp:
+                np.savez(tmp, B=self.truth.B, I=self.truth.I, T=self.truth.T)
+        write_text(path / "demo.json", json.dumps(self._header(), indent=1))
         return path
 
     @classmethod
-    def load(cls, path: str | Path) -> Demonstration:
-        """Read a demonstration folder or ``.npz`` file written by :meth:`save`."""
+    def load(cls, path: str | Path, *, max_bytes: int = MAX_RECORDING_BYTES) -> Demonstration:
+        """Read a demonstration folder (the format in the module docstring) or ``.npz`` file.
+
+        ``max_bytes`` bounds the decoded frames; it is checked before anything is allocated.
+        ROS bags and other recordings: :func:`manualbot.tracking.formats.load_recording`."""
         path = Path(path)
         if not path.exists():
             raise FileNotFoundError(f"no demonstration at {path}")
         if path.is_file():
-            return cls._load_npz(path)
-        head = _read_header(path / "demo.json")
-        n = head["n_frames"]
-        intr = Intrinsics.from_dict(head["intrinsics"])
-        rgb = np.empty((n, intr.height, intr.width, 3), np.uint8)
-        depth = np.empty((n, intr.height, intr.width), np.uint16)
-        for k in range(n):
-            c = cv2.imread(str(path / "rgb" / f"{k:06d}.png"), cv2.IMREAD_COLOR)
-            d = cv2.imread(str(path / "depth" / f"{k:06d}.png"), cv2.IMREAD_UNCHANGED)
-            if c is None:
-                raise FileFormatError(f"{path}: colour frame {k} (rgb/{k:06d}.png) is missing or unreadable")
-            if d is None:
-                raise InvalidDemonstration(
-                    f"{path}: depth frame {k} (depth/{k:06d}.png) is missing: every colour frame "
-                    "needs an aligned depth frame")
-            if c.shape[:2] != (intr.height, intr.width) or d.shape != (intr.height, intr.width):
-                raise InvalidDemonstration(
-                    f"{path}: frame {k} has colour {c.shape[1]}x{c.shape[0]} / depth "
-                    f"{d.shape[1] if d.ndim > 1 else '?'}x{d.shape[0]}, intrinsics say "
-                    f"{intr.width}x{intr.height}")
-            if d.dtype != np.uint16:
-                raise InvalidDemonstration(f"{path}: depth frame {k} is {d.dtype}, expected 16-bit millimetres")
-            rgb[k] = cv2.cvtColor(c, cv2.COLOR_BGR2RGB)
-            depth[k] = d
+            return cls._load_npz(path, max_bytes)
+        json_path = path / "demo.json"
+        if not json_path.exists():
+            raise FileFormatError(f"{path}: no demo.json (not a demonstration folder)")
+        head = parse_header(read_json_file(json_path), str(json_path), path)
+        intr = Intrinsics.from_dict(head.intrinsics)
+        check_size(head.t.shape[0], intr.width, intr.height, max_bytes, str(path))
+        rgb, depth = read_image_frames(path, head, intr.width, intr.height)
+        if head.video is not None:
+            rgb = read_video(path / head.video, head.t.shape[0], intr.width, intr.height)
+        assert rgb is not None
         truth = None
-        if "truth" in head:
-            tfile = path / head["truth"].get("markers", "truth.npz")
-            if not tfile.exists():
-                raise FileFormatError(f"{path}: demo.json names ground truth {tfile.name}, which is missing")
-            with np.load(tfile) as z:
-                truth = GroundTruth(z["B"], z["I"], z["T"], head["truth"].get("segments", []),
-                                    head["truth"].get("sub_actions", []))
-        return cls(rgb, depth, np.asarray(head["t"], float), intr,
-                   np.asarray(head["T_robot_camera"], float), truth, head.get("meta", {}))
+        if head.truth is not None:
+            truth = _load_truth(path / head.truth.get("markers", "truth.npz"), head, max_bytes)
+        return cls(rgb, depth, head.t, intr, head.T_robot_camera, truth, head.meta)
 
     @classmethod
-    def _load_npz(cls, path: Path) -> Demonstration:
-        try:
-            with np.load(path, allow_pickle=False) as z:
-                head = json.loads(str(z["header"]))
-                _check_header(head, path)
-                truth = None
-                if "truth" in head:
-                    truth = GroundTruth(z["truth_B"], z["truth_I"], z["truth_T"],
-                                        head["truth"].get("segments", []),
-                                        head["truth"].get("sub_actions", []))
-                return cls(z["rgb"], z["depth"], z["t"], Intrinsics.from_dict(head["intrinsics"]),
-                           z["T_robot_camera"], truth, head.get("meta", {}))
-        except (KeyError, ValueError, OSError) as err:
-            if isinstance(err, (InvalidDemonstration, FileFormatError)):
-                raise
-            raise FileFormatError(f"{path}: not a manualbot demonstration NPZ ({err})") from err
+    def _load_npz(cls, path: Path, max_bytes: int) -> Demonstration:
+        with NpzMembers(path) as z:
+            head = parse_header(parse_json(z.read_text("header"), f"{path}: header"), f"{path}: header", None)
+            intr = Intrinsics.from_dict(head.intrinsics)
+            n, h, w = head.t.shape[0], intr.height, intr.width
+            check_size(n, w, h, max_bytes, str(path))
+            rgb = z.read("rgb", np.dtype(np.uint8), max_bytes, (n, h, w, 3))
+            depth = z.read("depth", np.dtype(np.uint16), max_bytes, (n, h, w))
+            t = z.read("t", np.dtype(np.float64), 8 * n, (n,))
+            T = z.read("T_robot_camera", np.dtype(np.float64), 128, (4, 4))
+            truth = None
+            if head.truth is not None:
+                B, I, T_ = (z.read(f"truth_{m}", np.dtype(np.float64), 24 * n, (n, 3)) for m in "BIT")  # noqa: E741
+                truth = GroundTruth(B, I, T_, head.truth.get("segments", []), head.truth.get("sub_actions", []))
+        return cls(rgb, depth, t, intr, T, truth, head.meta)
 
 
-def _check_header(head: Any, path: Path) -> None:
-    if not isinstance(head, dict) or head.get("format") != FORMAT_NAME:
-        raise FileFormatError(f"{path}: not a {FORMAT_NAME} file")
-    if head.get("version") != FORMAT_VERSION:
-        raise FileFormatError(f"{path}: version {head.get('version')} unsupported (want {FORMAT_VERSION})")
-    if head.get("depth_unit", "mm") != "mm":
-        raise FileFormatError(f"{path}: depth unit {head.get('depth_unit')!r} unsupported (want 'mm')")
-    for key in ("n_frames", "t", "intrinsics"):
-        if key not in head:
-            raise FileFormatError(f"{path}: header lacks {key!r}")
-    if len(head["t"]) != head["n_frames"]:
-        raise FileFormatError(f"{path}: {len(head['t'])} time stamps for {head['n_frames']} frames")
-
-
-def _read_header(path: Path) -> dict[str, Any]:
+def _load_truth(path: Path, head: Header, max_bytes: int) -> GroundTruth:
+    n = head.t.shape[0]
     if not path.exists():
-        raise FileFormatError(f"{path.parent}: no demo.json (not a demonstration folder)")
-    try:
-        head = json.loads(path.read_text())
-    except json.JSONDecodeError as err:
-        raise FileFormatError(f"{path}: invalid JSON ({err})") from err
-    _check_header(head, path)
-    head.setdefault("T_robot_camera", np.eye(4).tolist())
-    return head
+        raise FileFormatError(f"{path.parent}: demo.json names ground truth {path.name}, which is missing")
+    assert head.truth is not None
+    with NpzMembers(path) as z:
+        B, I, T = (z.read(m, np.dtype(np.float64), min(24 * n, max_bytes), (n, 3)) for m in "BIT")  # noqa: E741
+    return GroundTruth(B, I, T, head.truth.get("segments", []), head.truth.get("sub_actions", []))
