@@ -7,15 +7,23 @@ import json
 import time
 from pathlib import Path
 
+import numpy as np
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("track", help="track the glove in an RGB-D demonstration -> hand CSV")
-    p.add_argument("demo", type=Path, help="demonstration folder (demo.json + rgb/ + depth/) or .npz")
+    p.add_argument("demo", type=Path, help="recording: demonstration folder (demo.json + rgb/ or a video + depth/), "
+                   ".npz, ROS 1 .bag, ROS 2 .db3/.mcap or bag folder")
     p.add_argument("-o", "--output", type=Path, required=True, help="hand trajectory CSV (thesis Table 3.1 columns)")
     p.add_argument("--plot", action="store_true", help="also write <output>_3d.png (thesis Fig. 3.7)")
     p.add_argument("--smoothing", choices=("moving-average", "savgol", "none"), default="moving-average")
     p.add_argument("--window", type=int, default=5, help="smoothing window [frames] (odd)")
     p.add_argument("--no-background", action="store_true", help="no depth foreground mask (colour + geometry only)")
+    p.add_argument("--color-topic", help="bags: colour sensor_msgs/Image topic (default: the only one)")
+    p.add_argument("--depth-topic", help="bags: registered depth image topic (default: the only one)")
+    p.add_argument("--info-topic", help="bags: CameraInfo topic (default: the colour camera's)")
+    p.add_argument("--robot-frame", default="base_link", help="bags: /tf_static frame of the robot (camera pose)")
+    p.add_argument("--camera-pose", type=Path, help="bags: JSON file with the 4x4 T_robot_camera (overrides /tf_static)")
     p.set_defaults(run=_track)
 
     s = subparsers.add_parser("segment", help="segment a hand CSV into reach/grasp/... and sub-actions")
@@ -36,10 +44,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _track(args: argparse.Namespace) -> int:
-    from manualbot.tracking import Demonstration, GloveTracker, HandTrajectory, TrackerConfig
+    from manualbot.tracking import GloveTracker, HandTrajectory, TrackerConfig
+    from manualbot.tracking.formats import load_recording
     from manualbot.tracking.plots import marker_errors, plot_trajectory_3d
+    from manualbot.tracking.recording_files import read_json_file
 
-    demo = Demonstration.load(args.demo)
+    pose = None if args.camera_pose is None else np.asarray(read_json_file(args.camera_pose), dtype=float)
+    demo = load_recording(args.demo, color_topic=args.color_topic, depth_topic=args.depth_topic,
+                          info_topic=args.info_topic, T_robot_camera=pose, robot_frame=args.robot_frame)
+    if "camera_pose" in demo.meta:
+        print(f"camera pose: {demo.meta['camera_pose']}; {demo.meta['dropped_frames']} colour frames without depth dropped")
     cfg = TrackerConfig(smoothing=args.smoothing, smoothing_window=args.window)
     tracker = GloveTracker(demo.intrinsics, demo.T_robot_camera, config=cfg)
     t0 = time.perf_counter()
