@@ -343,7 +343,7 @@ def test_cli_track_segment_synth(water_demo: Demonstration, water_track: HandTra
     assert (tmp_path / "hand_3d.png").stat().st_size > 10_000
     capsys.readouterr()
     water_track.to_csv(tmp_path / "full.csv")
-    assert main(["segment", str(tmp_path / "full.csv"), "--json", "--library", str(tmp_path / "lib.json"),
+    assert main(["segment", str(tmp_path / "full.csv"), "--json", "--save-library", str(tmp_path / "lib.json"),
                  "--plot", str(tmp_path / "seg.png")]) == 0
     out = json.loads(capsys.readouterr().out)
     assert [a["label"] for a in out["sub_actions"]] == ["pick", "place", "press", "pick"]

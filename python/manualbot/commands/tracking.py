@@ -30,7 +30,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     s.add_argument("csv", type=Path, help="hand trajectory CSV from `manualbot track` (or thesis 8-D CSV)")
     s.add_argument("--json", action="store_true", help="print the segments as JSON")
     s.add_argument("--plot", type=Path, help="write the L / MSV figure (thesis Figs. 3.8, 3.9) here")
-    s.add_argument("--library", type=Path, help="fit one DMP per segment and save the PrimitiveLibrary here")
+    s.add_argument("--library", type=Path, help="label every segment by its nearest primitive in this library "
+                   "(movement recognition by DMP weights; 'new' when none is near)")
+    s.add_argument("--threshold", type=float, help="recognition: distance above which a segment is a new movement")
+    s.add_argument("--save-library", type=Path, help="fit one DMP per segment and save the PrimitiveLibrary here")
     s.set_defaults(run=_segment)
 
     d = subparsers.add_parser("synth-demo", help="render a synthetic gloved-hand demonstration with ground truth")
@@ -80,18 +83,33 @@ def _track(args: argparse.Namespace) -> int:
 
 
 def _segment(args: argparse.Namespace) -> int:
+    from manualbot.dmp import PrimitiveLibrary
+    from manualbot.movement_recognition import MovementRecognizer, RecognitionConfig
     from manualbot.segmentation import learn_library, segment_task
     from manualbot.tracking import HandTrajectory
     from manualbot.tracking.plots import plot_segmentation
 
     traj = HandTrajectory.from_csv(args.csv)
     result = segment_task(traj)
+    recognized = None
+    if args.library:
+        cfg = RecognitionConfig() if args.threshold is None else RecognitionConfig(threshold=args.threshold)
+        recognizer = MovementRecognizer.from_library(PrimitiveLibrary.load(args.library), cfg)
+        recognized = recognizer.recognize_segments(traj, result)
     if args.json:
-        print(json.dumps(result.to_dict(), indent=1))
+        out = result.to_dict()
+        if recognized is not None:
+            out["recognized"] = [r.to_dict() for r in recognized]
+        print(json.dumps(out, indent=1))
     else:
-        print(f"{'#':>2} {'segment':<10} {'frames':>11} {'time [s]':>13}  sub-action")
+        head = f"{'#':>2} {'segment':<10} {'frames':>11} {'time [s]':>13}  sub-action"
+        print(head + ("  recognized (nearest primitive, distance)" if recognized else ""))
         for k, s in enumerate(result.segments):
-            print(f"{k:>2} {s.label:<10} {s.start:>5}-{s.end:<5} {traj.t[s.start]:>6.2f}-{traj.t[s.end]:<6.2f}  {s.sub_action or '-'}")
+            line = f"{k:>2} {s.label:<10} {s.start:>5}-{s.end:<5} {traj.t[s.start]:>6.2f}-{traj.t[s.end]:<6.2f}  {s.sub_action or '-':<10}"
+            if recognized is not None:
+                r = recognized[k]
+                line += f"  {r.label or 'NEW':<9} ({r.nearest}, {r.distance:.2f})"
+            print(line.rstrip())
         print("sub-actions: " + ", ".join(f"{a.label} ({'+'.join(x.label for x in a.segments)})" for a in result.sub_actions))
         for a, b in result.gaps:
             print(f"note: frames {a}..{b} had no hand and were interpolated for segmentation")
@@ -99,11 +117,11 @@ def _segment(args: argparse.Namespace) -> int:
         plot_segmentation(result, args.plot)
         if not args.json:
             print(f"wrote {args.plot}")
-    if args.library:
+    if args.save_library:
         lib = learn_library(traj, result)
-        lib.save(args.library)
+        lib.save(args.save_library)
         if not args.json:
-            print(f"wrote {args.library} ({len(result.segments)} DMPs)")
+            print(f"wrote {args.save_library} ({len(result.segments)} DMPs)")
     return 0
 
 
