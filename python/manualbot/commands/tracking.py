@@ -27,13 +27,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(run=_track)
 
     s = subparsers.add_parser("segment", help="segment a hand CSV into reach/grasp/... and sub-actions")
-    s.add_argument("csv", type=Path, help="hand trajectory CSV from `manualbot track` (or thesis 8-D CSV)")
+    s.add_argument("csv", type=Path, nargs="+", help="hand trajectory CSV(s) from `manualbot track` (or thesis 8-D CSV); "
+                   "several demonstrations of one task give one library (DTW-aligned, fit_many, weight spread)")
     s.add_argument("--json", action="store_true", help="print the segments as JSON")
     s.add_argument("--plot", type=Path, help="write the L / MSV figure (thesis Figs. 3.8, 3.9) here")
     s.add_argument("--library", type=Path, help="label every segment by its nearest primitive in this library "
                    "(movement recognition by DMP weights; 'new' when none is near)")
     s.add_argument("--threshold", type=float, help="recognition: distance above which a segment is a new movement")
-    s.add_argument("--save-library", type=Path, help="fit one DMP per segment and save the PrimitiveLibrary here")
+    s.add_argument("--save-library", type=Path, help="fit one DMP per segment (over all CSVs) and save the PrimitiveLibrary here")
     s.set_defaults(run=_segment)
 
     d = subparsers.add_parser("synth-demo", help="render a synthetic gloved-hand demonstration with ground truth")
@@ -84,24 +85,32 @@ def _track(args: argparse.Namespace) -> int:
 
 def _segment(args: argparse.Namespace) -> int:
     from manualbot.dmp import PrimitiveLibrary
+    from manualbot.errors import InvalidInput
     from manualbot.movement_recognition import MovementRecognizer, RecognitionConfig
+    from manualbot.multi_demo import learn_library_many
     from manualbot.segmentation import learn_library, segment_task
     from manualbot.tracking import HandTrajectory
     from manualbot.tracking.plots import plot_segmentation
 
-    traj = HandTrajectory.from_csv(args.csv)
-    result = segment_task(traj)
-    recognized = None
+    if args.plot and len(args.csv) > 1:
+        raise InvalidInput("--plot draws one demonstration: give one CSV")
+    trajs = [HandTrajectory.from_csv(path) for path in args.csv]
+    results = [segment_task(traj) for traj in trajs]
+    recognizer = None
     if args.library:
         cfg = RecognitionConfig() if args.threshold is None else RecognitionConfig(threshold=args.threshold)
         recognizer = MovementRecognizer.from_library(PrimitiveLibrary.load(args.library), cfg)
-        recognized = recognizer.recognize_segments(traj, result)
-    if args.json:
-        out = result.to_dict()
-        if recognized is not None:
-            out["recognized"] = [r.to_dict() for r in recognized]
-        print(json.dumps(out, indent=1))
-    else:
+    outputs = []
+    for path, traj, result in zip(args.csv, trajs, results, strict=True):
+        recognized = None if recognizer is None else recognizer.recognize_segments(traj, result)
+        if args.json:
+            out = result.to_dict()
+            if recognized is not None:
+                out["recognized"] = [r.to_dict() for r in recognized]
+            outputs.append(out)
+            continue
+        if len(args.csv) > 1:
+            print(f"== {path}")
         head = f"{'#':>2} {'segment':<10} {'frames':>11} {'time [s]':>13}  sub-action"
         print(head + ("  recognized (nearest primitive, distance)" if recognized else ""))
         for k, s in enumerate(result.segments):
@@ -113,15 +122,17 @@ def _segment(args: argparse.Namespace) -> int:
         print("sub-actions: " + ", ".join(f"{a.label} ({'+'.join(x.label for x in a.segments)})" for a in result.sub_actions))
         for a, b in result.gaps:
             print(f"note: frames {a}..{b} had no hand and were interpolated for segmentation")
+    if args.json:
+        print(json.dumps(outputs[0] if len(outputs) == 1 else outputs, indent=1))
     if args.plot:
-        plot_segmentation(result, args.plot)
+        plot_segmentation(results[0], args.plot)
         if not args.json:
             print(f"wrote {args.plot}")
     if args.save_library:
-        lib = learn_library(traj, result)
+        lib = learn_library(trajs[0], results[0]) if len(trajs) == 1 else learn_library_many(trajs, results)
         lib.save(args.save_library)
         if not args.json:
-            print(f"wrote {args.save_library} ({len(result.segments)} DMPs)")
+            print(f"wrote {args.save_library} ({len(lib)} DMPs from {len(trajs)} demonstration(s))")
     return 0
 
 

@@ -1,0 +1,170 @@
+"""Several demonstrations of one task -> one library whose primitives keep the spread.
+
+1. every demonstration is segmented on its own (:func:`manualbot.segmentation.segment_task`);
+2. each is aligned to a reference demonstration by dynamic time warping on layout-free frame
+   signals (hand speed / its peak, finger distance scaled to its range, finger rate / its peak),
+   so demonstrations at other speeds, with longer pauses or in another layout line up;
+3. a reference segment's partner in another demonstration is that demonstration's segment of the
+   same label that overlaps the warped frames most, by at least half its length (none: the
+   demonstration lacks it; ``meta["n_demos"]`` says how many had it);
+4. each primitive is fitted with :meth:`DMP.fit_many` on all partners, and every partner is also
+   fitted alone: ``meta["weight_mean"]`` / ``meta["weight_var"]`` (n_basis x n_dims lists) hold
+   the mean and the variance of each basis weight over the demonstrations, ``meta["n_demos"]``
+   how many held the segment and ``meta["demos"]`` their frame ranges.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from manualbot.dmp import DMP, PrimitiveLibrary
+from manualbot.errors import InvalidDemonstration, InvalidInput, InvalidParameter
+from manualbot.segmentation import Segment, Segmentation, segment_data, segment_task
+from manualbot.tracking.hand import HandTrajectory, savgol
+
+MAX_DEMOS = 100
+DTW_SAMPLES = 400  # signals are resampled to at most this many frames before warping
+
+
+@dataclass(frozen=True)
+class Alignment:
+    """``matches[i][d]``: demonstration d's partner of reference segment i (None: it has none)."""
+
+    reference: int
+    segments: list[list[Segment]]  # per demonstration
+    matches: list[list[Segment | None]]
+    costs: list[float]  # DTW cost per demonstration (mean per warped frame pair)
+
+
+def dtw_path(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, float]:
+    """Dynamic time warping of (N, F) and (M, F) signals (Euclidean frame cost).
+
+    Returns the warping path as (K, 2) index pairs from (0, 0) to (N-1, M-1) and the mean cost
+    along it."""
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    if a.ndim != 2 or b.ndim != 2 or a.shape[1] != b.shape[1] or min(len(a), len(b)) < 1:
+        raise InvalidInput(f"dtw needs (N, F) and (M, F) signals, got {a.shape} and {b.shape}")
+    if len(a) * len(b) > (4 * DTW_SAMPLES) ** 2:
+        raise InvalidInput(f"dtw of {len(a)} x {len(b)} frames is too large; resample first")
+    cost = np.linalg.norm(a[:, None, :] - b[None, :, :], axis=2)
+    n, m = cost.shape
+    D = np.full((n + 1, m + 1), np.inf)
+    D[0, 0] = 0.0
+    for i in range(1, n + 1):
+        diag_up = np.minimum(D[i - 1, :-1], D[i - 1, 1:]) + cost[i - 1]
+        row = D[i]
+        for j in range(1, m + 1):  # the left neighbour is sequential
+            row[j] = min(diag_up[j - 1], row[j - 1] + cost[i - 1, j - 1])
+    path = [(n - 1, m - 1)]
+    i, j = n, m
+    while (i, j) != (1, 1):
+        steps = ((i - 1, j - 1), (i - 1, j), (i, j - 1))
+        i, j = min((s for s in steps if s[0] >= 1 and s[1] >= 1), key=lambda s: D[s])
+        path.append((i - 1, j - 1))
+    p = np.array(path[::-1])
+    return p, float(D[n, m] / len(p))
+
+
+def alignment_signals(traj: HandTrajectory, window: int = 9) -> np.ndarray:
+    """(N, 3) layout-free frame signals: speed / peak, L scaled to [0, 1], dL/dt / peak."""
+    B = traj.B.copy()
+    L = traj.finger_distance.copy()
+    ok = np.isfinite(B).all(axis=1) & np.isfinite(L)
+    if ok.sum() < 2:
+        raise InvalidDemonstration("a demonstration to align holds fewer than 2 tracked frames")
+    idx = np.flatnonzero(ok)
+    for c in range(3):
+        B[:, c] = np.interp(traj.t, traj.t[idx], B[idx, c])
+    L = np.interp(traj.t, traj.t[idx], L[idx])
+    dt = float(np.median(np.diff(traj.t)))
+    w = min(window, len(traj) if len(traj) % 2 else len(traj) - 1)
+    if w < 5:
+        raise InvalidDemonstration(f"{len(traj)} frames are too few to align")
+    speed = np.linalg.norm(savgol(B, w, 2, deriv=1, dt=dt), axis=1)
+    rate = savgol(L[:, None], w, 2, deriv=1, dt=dt)[:, 0]
+    level = (L - L.min()) / max(float(np.ptp(L)), 1e-6)
+    return np.column_stack([speed / max(float(speed.max()), 1e-9), level, rate / max(float(np.abs(rate).max()), 1e-9)])
+
+
+def _resample_index(n: int) -> np.ndarray:
+    return np.unique(np.linspace(0, n - 1, min(n, DTW_SAMPLES)).round().astype(int))
+
+
+def align_segments(trajectories: Sequence[HandTrajectory], segmentations: Sequence[Segmentation | Sequence[Segment]] | None = None,
+                   reference: int = 0) -> Alignment:
+    """Match every segment of the reference demonstration with its partner in each other one."""
+    trajs = list(trajectories)
+    if not 1 <= len(trajs) <= MAX_DEMOS:
+        raise InvalidParameter(f"need 1..{MAX_DEMOS} demonstrations, got {len(trajs)}")
+    if not 0 <= reference < len(trajs):
+        raise InvalidParameter(f"reference {reference} is not one of the {len(trajs)} demonstrations")
+    if segmentations is None:
+        segmentations = [segment_task(tr) for tr in trajs]
+    if len(segmentations) != len(trajs):
+        raise InvalidInput(f"{len(segmentations)} segmentations for {len(trajs)} demonstrations")
+    segs = [list(s.segments) if isinstance(s, Segmentation) else list(s) for s in segmentations]
+    ref_idx = _resample_index(len(trajs[reference]))
+    ref_sig = alignment_signals(trajs[reference])[ref_idx]
+    matches: list[list[Segment | None]] = [[None] * len(trajs) for _ in segs[reference]]
+    costs = []
+    for d, tr in enumerate(trajs):
+        if d == reference:
+            for i, s in enumerate(segs[reference]):
+                matches[i][d] = s
+            costs.append(0.0)
+            continue
+        idx = _resample_index(len(tr))
+        path, cost = dtw_path(ref_sig, alignment_signals(tr)[idx])
+        costs.append(cost)
+        ref_frames, demo_frames = ref_idx[path[:, 0]], idx[path[:, 1]]
+        taken: set[int] = set()
+        for i, s in enumerate(segs[reference]):
+            inside = (ref_frames >= s.start) & (ref_frames <= s.end)
+            if not inside.any():
+                continue
+            lo, hi = int(demo_frames[inside].min()), int(demo_frames[inside].max())
+            best, best_overlap = None, 0
+            for k, c in enumerate(segs[d]):
+                overlap = min(hi, c.end) - max(lo, c.start) + 1
+                # at least half the candidate must lie in the warped frames: a segment squeezed
+                # onto a few frames (the demonstration lacks it) claims no neighbour
+                if c.label == s.label and k not in taken and overlap > best_overlap and 2 * overlap >= c.n_frames:
+                    best, best_overlap = k, overlap
+            if best is not None:
+                taken.add(best)
+                matches[i][d] = segs[d][best]
+    return Alignment(reference, segs, matches, costs)
+
+
+def learn_library_many(trajectories: Sequence[HandTrajectory],
+                       segmentations: Sequence[Segmentation | Sequence[Segment]] | None = None,
+                       n_basis: int = 50, formulation: str = "pastor", reference: int = 0) -> PrimitiveLibrary:
+    """One primitive per reference segment, fitted jointly on its partners in every demonstration
+    (see the module docstring); labels ``"<index>-<label>"`` as :func:`learn_library`."""
+    trajs = list(trajectories)
+    al = align_segments(trajs, segmentations, reference)
+    lib = PrimitiveLibrary()
+    for i, (ref_seg, partners) in enumerate(zip(al.segments[reference], al.matches, strict=True)):
+        demos = [(d, s) for d, s in enumerate(partners) if s is not None]
+        data = []
+        for d, s in demos:
+            if not np.all(trajs[d].valid[s.start:s.end + 1]):
+                raise InvalidDemonstration(f"demonstration {d}: segment {s.label} {s.start}-{s.end} spans lost frames")
+            data.append(segment_data(trajs[d], s))
+        joint = DMP(data[0][1].shape[1], n_basis=n_basis, formulation=formulation).fit_many(data)
+        singles = np.stack([DMP(Y.shape[1], n_basis=n_basis, formulation=formulation).fit(t, Y).weights for t, Y in data])
+        lib.add(f"{i:02d}-{ref_seg.label}", joint, meta={
+            "label": ref_seg.label, "sub_action": ref_seg.sub_action, "start": ref_seg.start, "end": ref_seg.end,
+            "t_start": float(trajs[reference].t[ref_seg.start]), "n_demos": len(demos),
+            "demos": [{"demo": d, "start": s.start, "end": s.end} for d, s in demos],
+            "weight_mean": singles.mean(axis=0).tolist(), "weight_var": singles.var(axis=0).tolist(),
+            "state": ["x [m]", "y [m]", "z [m]", "axis_x", "axis_y", "axis_z", "angle [rad]", "finger_distance [m]"],
+        })
+    return lib
+
+
+__all__ = ["Alignment", "align_segments", "alignment_signals", "dtw_path", "learn_library_many"]
