@@ -98,10 +98,12 @@ def test_execution_without_goal_change_matches_rollout(fitted: DMP) -> None:
 
 def test_batch_equals_single_rollouts(fitted: DMP) -> None:
     goals = fitted.goal + np.array([[10.0 * b, -5.0 * b, 2.0 * b, 0, 0, 0, 0, 0] for b in range(6)])
-    batch = fitted.rollout_batch(goals)
+    batch = fitted.rollout_batch(goals, tail=0.0)  # fixed length: exactly tau
     assert batch.shape == (6, 1000, 8)
     for b in (0, 3, 5):
-        np.testing.assert_allclose(batch[b], fitted.rollout(goal=goals[b]).y, atol=1e-9)
+        np.testing.assert_allclose(batch[b], fitted.rollout(goal=goals[b], tail=0.0).y, atol=1e-9)
+    settled = fitted.rollout_batch(goals)  # default: until every rollout is on its goal
+    assert settled.shape[1] > 1000 and np.all(np.linalg.norm(settled[:, -1, :3] - goals[:, :3], axis=1) <= 0.1)
 
 
 def test_batch_releases_the_gil(fitted: DMP) -> None:

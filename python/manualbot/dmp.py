@@ -17,7 +17,7 @@ seconds).
 Example::
 
     dmp = DMP(n_dims=3, n_basis=50).fit(t, Y)
-    traj = dmp.rollout(goal=Y[-1] + [0.08, -0.04, 0.0], tail=dmp.tau)
+    traj = dmp.rollout(goal=Y[-1] + [0.08, -0.04, 0.0])  # ends on the moved goal
     exe = dmp.start_execution()
     for k in range(1000):
         exe.step(0.01, goal=new_goal if k == 500 else None)
@@ -44,6 +44,9 @@ DEFAULT_ALPHA = math.log(100.0)
 """Canonical decay: the phase is 1 % at ``t = tau``."""
 
 DEFAULT_K = 100.0
+DEFAULT_SETTLE = 2e-4
+"""A rollout has reached its goal when every dimension is within this fraction of its extent
+(0.06 mm for a 30 cm reach)."""
 DEFAULT_GOAL_ALPHA = 4.0
 HOFFMANN_GAMMA = 1000.0
 HOFFMANN_BETA = 20.0 / math.pi
@@ -68,6 +71,26 @@ def _matrix(name: str, value: ArrayLike, *, error: type[Exception] = InvalidInpu
     if arr.ndim != 2:
         raise error(f"{name} must be a 2-D array (N, D), got shape {arr.shape}")
     return arr
+
+
+def _tail_or_max(tail: float | None, tau: float | None, dmp: DMP) -> float:
+    """The tail to roll out: as given, or (settling, ``None``) up to one more duration."""
+    if tail is not None:
+        return float(tail)
+    return float(dmp.tau if tau is None else tau)
+
+
+def settled_length(t: FloatArray, y: FloatArray, goal: FloatArray, tau: float, settle: float = DEFAULT_SETTLE) -> int:
+    """Samples up to the first one at or after ``tau`` where every dimension j is within
+    ``settle * max(extent_j, 0.01 * largest extent)`` of ``goal`` (extent: the range of y_j);
+    all samples when none is."""
+    if not (math.isfinite(settle) and settle > 0):
+        raise InvalidInput(f"settle must be a positive fraction, got {settle}")
+    extent = np.ptp(y, axis=0)
+    tol = settle * np.maximum(extent, 0.01 * float(extent.max(initial=0.0)))
+    near = np.all(np.abs(y - goal) <= tol, axis=1) & (t >= tau - 1e-9 * max(tau, 1.0))
+    idx = np.flatnonzero(near)
+    return int(idx[0]) + 1 if idx.size else len(t)
 
 
 @dataclass(frozen=True)
@@ -219,19 +242,34 @@ class DMP:
         goal: ArrayLike | None = None,
         tau: float | None = None,
         dt: float | None = None,
-        tail: float = 0.0,
+        tail: float | None = None,
         obstacles: ArrayLike | None = None,
         gamma: float = HOFFMANN_GAMMA,
         beta: float = HOFFMANN_BETA,
+        settle: float = DEFAULT_SETTLE,
     ) -> Trajectory:
         """Replay from ``start`` to ``goal`` over ``tau`` seconds (defaults: the demonstration's)
-        at step ``dt``; ``tail`` seconds more let the system settle exactly on the goal (the
-        forcing fades out over ``0.2 tau`` after ``tau``). ``obstacles`` (M, 3) adds the
-        Hoffmann et al. (2009) avoidance coupling on the first three dimensions."""
+        at step ``dt``. ``obstacles`` (M, 3) adds the Hoffmann et al. (2009) avoidance coupling
+        on the first three dimensions.
+
+        The movement ends at the goal by default (``tail=None``): with a new start or goal it
+        runs past ``tau`` (at most another ``tau``) until every dimension is within ``settle`` x
+        its extent of the goal (see :func:`settled_length`) - about ``0.6 tau`` more for a goal
+        moved by 3 % of the movement, because the spring-damper lags the moved goal. With the
+        demonstrated start and goal it is the demonstration's ``tau``. ``tail`` seconds instead give a fixed length (``0``: exactly ``tau``,
+        possibly short of a moved goal; the forcing fades out over ``0.2 tau`` after ``tau``)."""
         obs = None if obstacles is None else _matrix("obstacles", obstacles)
-        return Trajectory._from_core(
-            self._core.rollout(_vector("start", start), _vector("goal", goal), tau, dt, float(tail), obs, float(gamma), float(beta))
+        s0, g = _vector("start", start), _vector("goal", goal)
+        settling = tail is None and not self._demonstrated(s0, g)
+        run_tail = _tail_or_max(tail, tau, self) if settling or tail is not None else 0.0
+        traj = Trajectory._from_core(
+            self._core.rollout(s0, g, tau, dt, run_tail, obs, float(gamma), float(beta))
         )
+        if not settling:
+            return traj
+        g = self.goal if g is None else g
+        k = settled_length(traj.t, traj.y, g, float(self.tau if tau is None else tau), settle)
+        return Trajectory(traj.t[:k], traj.y[:k], traj.yd[:k], traj.ydd[:k])
 
     def rollout_batch(
         self,
@@ -239,10 +277,29 @@ class DMP:
         start: ArrayLike | None = None,
         tau: float | None = None,
         dt: float | None = None,
-        tail: float = 0.0,
+        tail: float | None = None,
+        settle: float = DEFAULT_SETTLE,
     ) -> FloatArray:
-        """Positions of one rollout per goal, ``(B, N, D)``, in parallel with the GIL released."""
-        return self._core.rollout_batch(_matrix("goals", goals), _vector("start", start), tau, dt, float(tail))
+        """Positions of one rollout per goal, ``(B, N, D)``, in parallel with the GIL released;
+        ``tail=None`` runs until every rollout has settled on its goal (as :meth:`rollout`)."""
+        G, s0 = _matrix("goals", goals), _vector("start", start)
+        settling = tail is None and not all(self._demonstrated(s0, g) for g in G)
+        run_tail = _tail_or_max(tail, tau, self) if settling or tail is not None else 0.0
+        ys = self._core.rollout_batch(G, s0, tau, dt, run_tail)
+        if not settling or ys.shape[0] == 0:
+            return ys
+        step = float(self.dt if dt is None else dt)
+        t = np.arange(ys.shape[1]) * step
+        k = max(settled_length(t, y, g, float(self.tau if tau is None else tau), settle) for y, g in zip(ys, G, strict=True))
+        return ys[:, :k]
+
+    def _demonstrated(self, start: FloatArray | None, goal: FloatArray | None) -> bool:
+        """True when start and goal are the demonstrated ones: the replay ends on the goal at
+        ``tau`` (nothing lags behind a moved goal), so it needs no settling tail."""
+        if not self.is_fitted:
+            return True  # the core raises NotFitted
+        return all(v is None or (v.shape == ref.shape and np.array_equal(v, ref))
+                   for v, ref in ((start, self.start), (goal, self.goal)))
 
     def start_execution(
         self,
