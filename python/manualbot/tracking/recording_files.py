@@ -13,7 +13,9 @@ from __future__ import annotations
 import json
 import re
 import struct
+import tokenize
 import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -344,7 +346,7 @@ class NpzMembers:
         self.path = path
         try:
             self._zip = zipfile.ZipFile(path)
-        except (zipfile.BadZipFile, OSError, EOFError, ValueError) as err:
+        except (zipfile.BadZipFile, zlib.error, OSError, EOFError, ValueError, NotImplementedError, RuntimeError) as err:
             raise FileFormatError(f"{path}: not a manualbot demonstration NPZ ({err})") from None
         self.names = {i.filename[:-4] for i in self._zip.infolist() if i.filename.endswith(".npy")}
 
@@ -387,7 +389,10 @@ class NpzMembers:
                 raise InvalidInput(f"{self.path}: array {name!r} would take {nbytes} bytes, above the limit of {max_bytes}")
             with self._zip.open(name + ".npy") as fh:
                 return np.lib.format.read_array(fh, allow_pickle=False)
-        except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError, zipfile.LargeZipFile) as err:
+        except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError, KeyError, NotImplementedError,
+                RuntimeError, TypeError, OverflowError, SyntaxError, tokenize.TokenError) as err:
+            # RuntimeError: an encrypted member; NotImplementedError: an unknown compression;
+            # SyntaxError / TokenError / TypeError: a garbled .npy header dictionary
             if isinstance(err, (FileFormatError, InvalidInput)):
                 raise
             raise FileFormatError(f"{self.path}: array {name!r} is damaged ({type(err).__name__}: {err})") from None

@@ -33,12 +33,19 @@ import cv2
 import numpy as np
 
 from manualbot.atomicio import atomic_path
-from manualbot.errors import FileFormatError, InvalidDemonstration, InvalidInput, InvalidParameter, ModelNotFound
+from manualbot.errors import (
+    FileFormatError,
+    InvalidDemonstration,
+    InvalidInput,
+    InvalidParameter,
+    ManualbotError,
+    ModelNotFound,
+)
 from manualbot.tracking.recording import Demonstration, Intrinsics
 from manualbot.tracking.recording_files import MAX_RECORDING_BYTES
 
 try:  # optional at import time: only bag users need it (it is in the `test` extra)
-    from rosbags.highlevel import AnyReader, AnyReaderError
+    from rosbags.highlevel import AnyReader
     from rosbags.rosbag1 import Writer as Writer1
     from rosbags.rosbag2 import StoragePlugin
     from rosbags.rosbag2 import Writer as Writer2
@@ -85,10 +92,28 @@ def _open(path: Path) -> Iterator[Any]:
     try:
         with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
             yield reader
-    except (AnyReaderError, KeyError, ValueError, EOFError, OSError, IndexError, AssertionError) as err:
-        if isinstance(err, (InvalidInput, FileFormatError, FileNotFoundError)):
+    except Exception as err:
+        # whatever the bag parser (rosbags and the storage libraries below it) raises on a
+        # damaged file is a format error; errors of manualbot's own code pass unchanged
+        if isinstance(err, ManualbotError) or not _raised_in_parser(err):
             raise
         raise FileFormatError(f"{path}: not a readable ROS bag ({type(err).__name__}: {err})") from None
+
+
+def _raised_in_parser(err: BaseException) -> bool:
+    """True when ``err`` came from rosbags (or a storage library it called): a rosbags frame is
+    deeper in the traceback than any manualbot frame."""
+    tb = err.__traceback__
+    depth, ours, parser = 0, -1, -1
+    while tb is not None:
+        package = str(tb.tb_frame.f_globals.get("__name__", "")).split(".")[0]
+        if package == "manualbot":
+            ours = depth
+        elif package == "rosbags":
+            parser = depth
+        tb = tb.tb_next
+        depth += 1
+    return parser > ours
 
 
 def _first(reader: Any, conn: Any) -> Any:
@@ -195,6 +220,77 @@ def _tf_chain(reader: Any, robot_frame: str, camera_frame: str) -> np.ndarray | 
     return None  # a loop
 
 
+@dataclass(frozen=True)
+class _Streams:
+    """What a bag holds, before colour and depth are paired."""
+
+    rgb: np.ndarray
+    depth: np.ndarray
+    color_stamps: np.ndarray  # [ns]
+    depth_stamps: np.ndarray
+    intrinsics: Intrinsics
+    T_robot_camera: np.ndarray
+    topics: BagTopics
+    camera_pose: str
+
+
+def _read_streams(reader: Any, path: Path, color_topic: str | None, depth_topic: str | None, info_topic: str | None,
+                  T_robot_camera: np.ndarray | None, robot_frame: str, max_bytes: int) -> _Streams:
+    """Pick the topics, decode every colour and depth message, find the camera pose."""
+    conns = {c.topic: c for c in reader.connections}
+    topics = sorted(conns)
+    images = [c for c in reader.connections if c.msgtype == IMAGE]
+    firsts = {c.topic: _first(reader, c) for c in images}
+    colour_cands = sorted([t for t, m in firsts.items() if m is not None and m.encoding in COLOUR_ENCODINGS]
+                          + [c.topic for c in reader.connections if c.msgtype == COMPRESSED])
+    depth_cands = sorted(t for t, m in firsts.items() if m is not None and m.encoding in DEPTH_ENCODINGS)
+    color = _pick("colour image", color_topic, colour_cands, topics, path)
+    depth = _pick("depth image", depth_topic, depth_cands, topics, path)
+    info_cands = sorted(c.topic for c in reader.connections if c.msgtype == CAMERA_INFO)
+    if info_topic is None and len(info_cands) > 1:
+        near = [t for t in info_cands if t.rsplit("/", 1)[0] == color.rsplit("/", 1)[0]]
+        info_cands = near if len(near) == 1 else info_cands
+    info_name = _pick("CameraInfo", info_topic, info_cands, topics, path)
+    info = _first(reader, conns[info_name])
+    K = np.asarray(info.k if reader.is2 else info.K, float)
+    if K.shape != (9,):
+        raise FileFormatError(f"{path}: {info_name} has a K of {K.size} values, expected 9")
+    intr = Intrinsics(float(K[0]), float(K[4]), float(K[2]), float(K[5]), int(info.width), int(info.height))
+    w, h = intr.width, intr.height
+    n_c, n_d = int(conns[color].msgcount), int(conns[depth].msgcount)
+    need = (3 * n_c + 2 * n_d) * w * h
+    if need > max_bytes:
+        raise InvalidInput(f"{path}: {n_c} colour and {n_d} depth frames of {w}x{h} need {need / 2**30:.2f} GiB, "
+                           f"above the limit of {max_bytes / 2**30:.2f} GiB (pass max_bytes= to allow more)")
+    rgb = np.empty((n_c, h, w, 3), np.uint8)
+    dep = np.empty((n_d, h, w), np.uint16)
+    st_c, st_d = np.empty(n_c, np.int64), np.empty(n_d, np.int64)
+    k_c = k_d = 0
+    camera_frame = ""
+    for c, bag_time, raw in reader.messages(connections=[conns[color], conns[depth]]):
+        msg = reader.deserialize(raw, c.msgtype)
+        stamp = _stamp(msg) or int(bag_time)  # an unstamped header: the recording time
+        if c.topic == color and k_c < n_c:
+            rgb[k_c] = _decode_colour(msg, c.msgtype, w, h, f"{path}: {color} message {k_c}")
+            st_c[k_c] = stamp
+            camera_frame = camera_frame or msg.header.frame_id
+            k_c += 1
+        elif c.topic == depth and k_d < n_d:
+            dep[k_d] = _decode_depth(msg, w, h, f"{path}: {depth} message {k_d}")
+            st_d[k_d] = stamp
+            k_d += 1
+    if k_c == 0 or k_d == 0:
+        raise InvalidDemonstration(f"{path}: {k_c} colour and {k_d} depth messages: a demonstration needs both")
+    pose_note = "given"
+    if T_robot_camera is None:
+        T_found = _tf_chain(reader, robot_frame, camera_frame) if camera_frame else None
+        pose_note = f"/tf_static {robot_frame} -> {camera_frame}" if T_found is not None else \
+            f"identity: no /tf_static chain {robot_frame} -> {camera_frame or '(no frame_id)'}"
+        T_robot_camera = np.eye(4) if T_found is None else T_found
+    return _Streams(rgb[:k_c], dep[:k_d], st_c[:k_c], st_d[:k_d], intr, T_robot_camera,
+                    BagTopics(color, depth, info_name), pose_note)
+
+
 def load_bag(path: str | Path, *, color_topic: str | None = None, depth_topic: str | None = None,
              info_topic: str | None = None, T_robot_camera: np.ndarray | None = None, robot_frame: str = "base_link",
              max_sync: float | None = None, max_bytes: int = MAX_RECORDING_BYTES) -> Demonstration:
@@ -208,57 +304,13 @@ def load_bag(path: str | Path, *, color_topic: str | None = None, depth_topic: s
     if max_sync is not None and not (np.isfinite(max_sync) and max_sync > 0):
         raise InvalidParameter(f"max_sync must be a positive number of seconds, got {max_sync}")
     with _open(path) as reader:
-        conns = {c.topic: c for c in reader.connections}
-        topics = sorted(conns)
-        images = [c for c in reader.connections if c.msgtype == IMAGE]
-        firsts = {c.topic: _first(reader, c) for c in images}
-        colour_cands = sorted([t for t, m in firsts.items() if m is not None and m.encoding in COLOUR_ENCODINGS]
-                              + [c.topic for c in reader.connections if c.msgtype == COMPRESSED])
-        depth_cands = sorted(t for t, m in firsts.items() if m is not None and m.encoding in DEPTH_ENCODINGS)
-        color = _pick("colour image", color_topic, colour_cands, topics, path)
-        depth = _pick("depth image", depth_topic, depth_cands, topics, path)
-        info_cands = sorted(c.topic for c in reader.connections if c.msgtype == CAMERA_INFO)
-        if info_topic is None and len(info_cands) > 1:
-            near = [t for t in info_cands if t.rsplit("/", 1)[0] == color.rsplit("/", 1)[0]]
-            info_cands = near if len(near) == 1 else info_cands
-        info_name = _pick("CameraInfo", info_topic, info_cands, topics, path)
-        info = _first(reader, conns[info_name])
-        K = np.asarray(info.k if reader.is2 else info.K, float)
-        if K.shape != (9,):
-            raise FileFormatError(f"{path}: {info_name} has a K of {K.size} values, expected 9")
-        intr = Intrinsics(float(K[0]), float(K[4]), float(K[2]), float(K[5]), int(info.width), int(info.height))
-        w, h = intr.width, intr.height
-        n_c, n_d = int(conns[color].msgcount), int(conns[depth].msgcount)
-        need = (3 * n_c + 2 * n_d) * w * h
-        if need > max_bytes:
-            raise InvalidInput(f"{path}: {n_c} colour and {n_d} depth frames of {w}x{h} need {need / 2**30:.2f} GiB, "
-                               f"above the limit of {max_bytes / 2**30:.2f} GiB (pass max_bytes= to allow more)")
-        rgb = np.empty((n_c, h, w, 3), np.uint8)
-        dep = np.empty((n_d, h, w), np.uint16)
-        st_c, st_d = np.empty(n_c, np.int64), np.empty(n_d, np.int64)
-        k_c = k_d = 0
-        camera_frame = ""
-        for c, bag_time, raw in reader.messages(connections=[conns[color], conns[depth]]):
-            msg = reader.deserialize(raw, c.msgtype)
-            stamp = _stamp(msg) or int(bag_time)  # an unstamped header: the recording time
-            if c.topic == color and k_c < n_c:
-                rgb[k_c] = _decode_colour(msg, c.msgtype, w, h, f"{path}: {color} message {k_c}")
-                st_c[k_c] = stamp
-                camera_frame = camera_frame or msg.header.frame_id
-                k_c += 1
-            elif c.topic == depth and k_d < n_d:
-                dep[k_d] = _decode_depth(msg, w, h, f"{path}: {depth} message {k_d}")
-                st_d[k_d] = stamp
-                k_d += 1
-        if k_c == 0 or k_d == 0:
-            raise InvalidDemonstration(f"{path}: {k_c} colour and {k_d} depth messages: a demonstration needs both")
-        pose_note = "given"
-        if T_robot_camera is None:
-            T_found = _tf_chain(reader, robot_frame, camera_frame) if camera_frame else None
-            pose_note = f"/tf_static {robot_frame} -> {camera_frame}" if T_found is not None else \
-                f"identity: no /tf_static chain {robot_frame} -> {camera_frame or '(no frame_id)'}"
-            T_robot_camera = np.eye(4) if T_found is None else T_found
-    rgb, dep, st_c, st_d = rgb[:k_c], dep[:k_d], st_c[:k_c], st_d[:k_d]
+        try:
+            streams = _read_streams(reader, path, color_topic, depth_topic, info_topic, T_robot_camera, robot_frame, max_bytes)
+        except (AttributeError, TypeError) as err:
+            # the bag's own message definitions lack or retype a sensor_msgs field we read
+            raise FileFormatError(f"{path}: a message does not match its sensor_msgs / tf2_msgs definition ({err})") from None
+    rgb, dep, st_c, st_d = streams.rgb, streams.depth, streams.color_stamps, streams.depth_stamps
+    k_c, k_d = len(st_c), len(st_d)
     order_c, order_d = np.argsort(st_c, kind="stable"), np.argsort(st_d, kind="stable")
     st_c, st_d = st_c[order_c], st_d[order_d]
     period = float(np.median(np.diff(st_c))) * 1e-9 if k_c > 1 else 0.04
@@ -270,9 +322,11 @@ def load_bag(path: str | Path, *, color_topic: str | None = None, depth_topic: s
     if not keep.any():
         raise InvalidDemonstration(f"{path}: no colour frame has a depth frame within {tol_ns * 1e-9:.3f} s")
     t = (st_c[keep] - st_c[keep][0]) * 1e-9
-    meta = {"source": str(path), "topics": {"color": color, "depth": depth, "camera_info": info_name},
-            "t0_unix": float(st_c[keep][0]) * 1e-9, "dropped_frames": int((~keep).sum()), "camera_pose": pose_note}
-    return Demonstration(rgb[order_c][keep], dep[order_d][j[keep]], t, intr, np.asarray(T_robot_camera, float), None, meta)
+    topics = streams.topics
+    meta = {"source": str(path), "topics": {"color": topics.color, "depth": topics.depth, "camera_info": topics.camera_info},
+            "t0_unix": float(st_c[keep][0]) * 1e-9, "dropped_frames": int((~keep).sum()), "camera_pose": streams.camera_pose}
+    return Demonstration(rgb[order_c][keep], dep[order_d][j[keep]], t, streams.intrinsics,
+                         np.asarray(streams.T_robot_camera, float), None, meta)
 
 
 def write_bag(demo: Demonstration, path: str | Path, *, storage: str | None = None, start_time: float = 1.7e9,
