@@ -306,3 +306,27 @@ def test_npz_save_is_atomic(clip: Demonstration, tmp_path: Path, monkeypatch: py
         Demonstration(clip.rgb[:3], clip.depth[:3], clip.t[:3], clip.intrinsics).save(path)
     assert path.read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["d.npz"]
+
+
+# ------------------------------------------------------------------ the whole pipeline from a bag
+def test_bag_through_the_whole_pipeline(tmp_path: Path) -> None:
+    """A rendered pick (reach, grasp, withdraw) -> ROS 2 mcap bag with PNG-compressed colour ->
+    track -> segment -> DMP library: the same as from the folder, and the true segments."""
+    from manualbot.segmentation import learn_library, segment_task
+
+    demo = render_demo("dispensing-water", seed=1, clutter=True, noise=True, max_frames=120)
+    bag = write_bag(demo, tmp_path / "pick.mcap", color_format="png")
+    from_bag = load_recording(bag)
+    from_folder = Demonstration.load(demo.save(tmp_path / "pick"))
+    tb, tf = _track(from_bag), _track(from_folder)
+    assert _max_mm(tb, tf) <= 0.1
+    seg = segment_task(tb)
+    truth = demo.truth.segments[:3]  # the ones the clip holds whole
+    assert [s.label for s in seg.segments] == [p["label"] for p in truth] == ["reach", "grasp", "withdraw"]
+    assert [a.label for a in seg.sub_actions] == ["pick"]
+    for s, p in zip(seg.segments, truth, strict=True):
+        assert abs(s.start - p["start"]) <= 3 and abs(s.end - p["end"]) <= 3
+    lib_bag, lib_folder = learn_library(tb, seg), learn_library(tf, segment_task(tf))
+    assert lib_bag.labels == lib_folder.labels == ["00-reach", "01-grasp", "02-withdraw"]
+    for label in lib_bag.labels:
+        np.testing.assert_allclose(lib_bag.get(label).rollout().y, lib_folder.get(label).rollout().y, atol=1e-4)

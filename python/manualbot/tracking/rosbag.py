@@ -332,13 +332,18 @@ def load_bag(path: str | Path, *, color_topic: str | None = None, depth_topic: s
 def write_bag(demo: Demonstration, path: str | Path, *, storage: str | None = None, start_time: float = 1.7e9,
               topics: BagTopics = BagTopics("/camera/color/image_raw", "/camera/aligned_depth_to_color/image_raw",
                                             "/camera/color/camera_info"),
-              camera_frame: str = "camera_color_optical_frame", robot_frame: str = "base_link") -> Path:
+              camera_frame: str = "camera_color_optical_frame", robot_frame: str = "base_link",
+              color_format: str = "raw") -> Path:
     """Write ``demo`` as a bag: ``.bag`` -> ROS 1; ``.db3`` / ``.mcap`` or a folder -> ROS 2
     (``storage`` "sqlite3" or "mcap" for a folder; default by suffix, else sqlite3).
 
-    Colour ``rgb8``, depth ``16UC1`` [mm], CameraInfo (plumb-bob, no distortion) and the camera
-    pose on ``/tf_static``; header stamps ``start_time + t`` [s]. The bag appears atomically."""
+    Colour ``rgb8`` Images (``color_format="raw"``) or ``CompressedImage`` ("png": lossless,
+    about a third of the size; "jpeg"), depth ``16UC1`` [mm], CameraInfo (plumb-bob, no
+    distortion) and the camera pose on ``/tf_static``; header stamps ``start_time + t`` [s].
+    The bag appears atomically."""
     _require_rosbags()
+    if color_format not in ("raw", "png", "jpeg"):
+        raise InvalidParameter(f"color_format must be 'raw', 'png' or 'jpeg', got {color_format!r}")
     path = Path(path)
     if path.exists():
         raise InvalidInput(f"{path} exists already; a bag is never overwritten")
@@ -355,12 +360,12 @@ def write_bag(demo: Demonstration, path: str | Path, *, storage: str | None = No
     if ros1:
         with atomic_path(path, suffix=".bag") as tmp:
             tmp.unlink()  # rosbags creates the file itself
-            _write(demo, tmp, True, None, start_time, topics, camera_frame, robot_frame)
+            _write(demo, tmp, True, None, start_time, topics, camera_frame, robot_frame, color_format)
         return path
     # ROS 2: a bag folder, built beside the target and renamed into place
     work = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
     try:
-        _write(demo, work / "bag", False, storage, start_time, topics, camera_frame, robot_frame)
+        _write(demo, work / "bag", False, storage, start_time, topics, camera_frame, robot_frame, color_format)
         if path.suffix:  # a single storage file was asked for
             (src,) = [p for p in (work / "bag").iterdir() if p.suffix == path.suffix]
             os.replace(src, path)
@@ -372,7 +377,7 @@ def write_bag(demo: Demonstration, path: str | Path, *, storage: str | None = No
 
 
 def _write(demo: Demonstration, path: Path, ros1: bool, storage: str | None, start_time: float, topics: BagTopics,
-           camera_frame: str, robot_frame: str) -> None:
+           camera_frame: str, robot_frame: str, color_format: str) -> None:
     store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
     if ros1:
         store.register(get_types_from_msg(_TF_MSG, TF))
@@ -404,7 +409,8 @@ def _write(demo: Demonstration, path: Path, ros1: bool, storage: str | None, sta
     t0 = int(round(start_time * 1e9))
     with writer:
         kw: dict[str, Any] = {"typestore": store}
-        c_rgb = writer.add_connection(topics.color, IMAGE, **kw)
+        colour_type = IMAGE if color_format == "raw" else COMPRESSED
+        c_rgb = writer.add_connection(topics.color, colour_type, **kw)
         c_dep = writer.add_connection(topics.depth, IMAGE, **kw)
         c_inf = writer.add_connection(topics.camera_info, CAMERA_INFO, **kw)
         c_tf = writer.add_connection("/tf_static", TF, **kw)
@@ -413,11 +419,17 @@ def _write(demo: Demonstration, path: Path, ros1: bool, storage: str | None, sta
         for k in range(len(demo)):
             ns = t0 + int(round((demo.t[k] - demo.t[0]) * 1e9))
             hd = header(ns, k)
-            rgb = Image(header=hd, height=h, width=w, encoding="rgb8", is_bigendian=0, step=3 * w,
-                        data=np.ascontiguousarray(demo.rgb[k]).reshape(-1))
+            if color_format == "raw":
+                rgb = Image(header=hd, height=h, width=w, encoding="rgb8", is_bigendian=0, step=3 * w,
+                            data=np.ascontiguousarray(demo.rgb[k]).reshape(-1))
+            else:
+                ok, enc = cv2.imencode(".png" if color_format == "png" else ".jpg", cv2.cvtColor(demo.rgb[k], cv2.COLOR_RGB2BGR))
+                if not ok:
+                    raise InvalidInput(f"frame {k} could not be encoded as {color_format}")
+                rgb = T[COMPRESSED](header=hd, format=f"rgb8; {color_format} compressed bgr8", data=enc.reshape(-1))
             dep = Image(header=hd, height=h, width=w, encoding="16UC1", is_bigendian=0, step=2 * w,
                         data=np.ascontiguousarray(demo.depth[k].astype("<u2")).view(np.uint8).reshape(-1))
-            writer.write(c_rgb, ns, ser(rgb, IMAGE))
+            writer.write(c_rgb, ns, ser(rgb, colour_type))
             writer.write(c_dep, ns, ser(dep, IMAGE))
             writer.write(c_inf, ns, ser(info(hd), CAMERA_INFO))
 
