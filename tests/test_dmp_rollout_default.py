@@ -52,3 +52,19 @@ def test_settled_length_rule() -> None:
     assert settled_length(t, y, np.array([2.0]), tau=1.0) == 5  # never: all of it
     with pytest.raises(errors.InvalidInput):
         settled_length(t, y, np.array([1.0]), tau=1.0, settle=0.0)
+
+
+def test_cartesian_rollout_reaches_moved_goal_and_orientation(reach) -> None:  # type: ignore[no-untyped-def]
+    from manualbot.dmp import CartesianDMP
+
+    t, Y, _ = reach
+    angle = np.linspace(0.0, 0.6, len(t))
+    Q = np.column_stack([np.cos(angle / 2), np.zeros_like(angle), np.zeros_like(angle), np.sin(angle / 2)])
+    dmp = CartesianDMP(n_basis=30).fit(t, Y[:, :3], Q)
+    assert len(dmp.rollout().t) == len(t)
+    goal = Y[-1, :3] + [0.08, -0.04, 0.0]
+    q_goal = np.array([np.cos(0.45), 0.0, 0.0, np.sin(0.45)])
+    traj = dmp.rollout(goal=goal, q_goal=q_goal)
+    assert np.linalg.norm(traj.p[-1] - goal) <= 1e-4
+    assert 2 * np.arccos(min(1.0, abs(float(traj.q[-1] @ q_goal)))) <= 1e-3
+    assert np.linalg.norm(dmp.rollout(goal=goal, tail=0.0).p[-1] - goal) > 1e-4

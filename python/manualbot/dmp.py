@@ -405,12 +405,25 @@ class CartesianDMP:
         q_goal: ArrayLike | None = None,
         tau: float | None = None,
         dt: float | None = None,
-        tail: float = 0.0,
+        tail: float | None = None,
+        settle: float = DEFAULT_SETTLE,
     ) -> PoseTrajectory:
-        d = self._core.rollout(
-            _vector("start", start), _vector("goal", goal), _vector("q_start", q_start), _vector("q_goal", q_goal), tau, dt, float(tail)
-        )
-        return PoseTrajectory(t=d["t"], p=d["y"], pd=d["yd"], pdd=d["ydd"], q=d["q"], omega=d["omega"], omega_dot=d["omega_dot"])
+        """Replay position and orientation; like :meth:`DMP.rollout`, a new start, goal or
+        orientation ends on the goal by default (``tail=None``: position and quaternion
+        components settled, at most ``2 tau`` more), ``tail`` seconds give a fixed length."""
+        p0, g, q0, qg = (_vector(n, v) for n, v in (("start", start), ("goal", goal), ("q_start", q_start), ("q_goal", q_goal)))
+        demonstrated = all(v is None or (v.shape == ref.shape and np.array_equal(v, ref)) for v, ref in
+                           ((p0, self.position.start), (g, self.position.goal), (q0, self._core.q_start), (qg, self._core.q_goal)))
+        settling = tail is None and not demonstrated
+        # a moved orientation settles more slowly than a position: up to two durations more
+        run_tail = float(tail) if tail is not None else (2.0 * float(self.tau if tau is None else tau) if settling else 0.0)
+        d = self._core.rollout(p0, g, q0, qg, tau, dt, run_tail)
+        k = len(d["t"])
+        if settling:
+            target = np.concatenate([self.position.goal if g is None else g, self._core.q_goal if qg is None else qg])
+            k = settled_length(d["t"], np.column_stack([d["y"], d["q"]]), target, float(self.tau if tau is None else tau), settle)
+        return PoseTrajectory(t=d["t"][:k], p=d["y"][:k], pd=d["yd"][:k], pdd=d["ydd"][:k], q=d["q"][:k],
+                              omega=d["omega"][:k], omega_dot=d["omega_dot"][:k])
 
     @property
     def position(self) -> DMP:
