@@ -7,8 +7,6 @@ import json
 import time
 from pathlib import Path
 
-import numpy as np
-
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("track", help="track the glove in an RGB-D demonstration -> hand CSV")
@@ -53,7 +51,7 @@ def _track(args: argparse.Namespace) -> int:
     from manualbot.tracking.plots import marker_errors, plot_trajectory_3d
     from manualbot.tracking.recording_files import read_json_file
 
-    pose = None if args.camera_pose is None else np.asarray(read_json_file(args.camera_pose), dtype=float)
+    pose = None if args.camera_pose is None else read_json_file(args.camera_pose)
     demo = load_recording(args.demo, color_topic=args.color_topic, depth_topic=args.depth_topic,
                           info_topic=args.info_topic, T_robot_camera=pose, robot_frame=args.robot_frame)
     if "camera_pose" in demo.meta:

@@ -11,6 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from manualbot.errors import InvalidInput
 from manualbot.tracking.recording import Demonstration
@@ -19,7 +20,7 @@ from manualbot.tracking.rosbag import is_bag, load_bag
 
 
 def load_recording(path: str | Path, *, color_topic: str | None = None, depth_topic: str | None = None,
-                   info_topic: str | None = None, T_robot_camera: np.ndarray | None = None,
+                   info_topic: str | None = None, T_robot_camera: ArrayLike | None = None,
                    robot_frame: str = "base_link", max_bytes: int = MAX_RECORDING_BYTES) -> Demonstration:
     """Read any supported recording; the topic and pose options apply to ROS bags only (a
     folder or NPZ carries its own camera pose)."""

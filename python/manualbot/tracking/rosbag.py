@@ -31,6 +31,7 @@ from typing import Any
 
 import cv2
 import numpy as np
+from numpy.typing import ArrayLike
 
 from manualbot.atomicio import atomic_path
 from manualbot.errors import (
@@ -291,8 +292,19 @@ def _read_streams(reader: Any, path: Path, color_topic: str | None, depth_topic:
                     BagTopics(color, depth, info_name), pose_note)
 
 
+def _pose(value: Any) -> np.ndarray:
+    """A finite 4x4 camera pose, or InvalidInput."""
+    try:
+        T = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InvalidInput("T_robot_camera must be a 4x4 matrix of numbers") from None
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise InvalidInput(f"T_robot_camera must be a finite 4x4 matrix, got shape {T.shape}")
+    return T
+
+
 def load_bag(path: str | Path, *, color_topic: str | None = None, depth_topic: str | None = None,
-             info_topic: str | None = None, T_robot_camera: np.ndarray | None = None, robot_frame: str = "base_link",
+             info_topic: str | None = None, T_robot_camera: ArrayLike | None = None, robot_frame: str = "base_link",
              max_sync: float | None = None, max_bytes: int = MAX_RECORDING_BYTES) -> Demonstration:
     """Read a demonstration from a ROS 1 or ROS 2 bag (see the module docstring).
 
@@ -301,6 +313,8 @@ def load_bag(path: str | Path, *, color_topic: str | None = None, depth_topic: s
     bounds the colour-depth stamp difference; ``max_bytes`` the decoded frames.
     """
     path = Path(path)
+    if T_robot_camera is not None:
+        T_robot_camera = _pose(T_robot_camera)
     if max_sync is not None and not (np.isfinite(max_sync) and max_sync > 0):
         raise InvalidParameter(f"max_sync must be a positive number of seconds, got {max_sync}")
     with _open(path) as reader:
