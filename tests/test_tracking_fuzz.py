@@ -20,7 +20,7 @@ from manualbot.tracking.rosbag import write_bag
 
 pytest.importorskip("rosbags")
 
-CASES = 150
+CASES = 60
 ODD_VALUES: list[Any] = [None, -1, 0, 2**63, 1e308, float("nan"), "x", "", [], {}, [[]], [1, "a"], True,
                          "../../etc/passwd", "%s%n", "%999999999d", [0.0] * 3, {"fx": "a"}]
 

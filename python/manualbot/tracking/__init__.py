@@ -1,6 +1,7 @@
 """Human demonstrations: RGB-D recordings, the glove tracker, hand trajectories, synthetic demos.
 
-- :mod:`~manualbot.tracking.recording`: :class:`Demonstration` (folder of PNGs + JSON, or NPZ).
+- :mod:`~manualbot.tracking.recording`: :class:`Demonstration` (folder of PNGs or a video + JSON, or NPZ).
+- :mod:`~manualbot.tracking.rosbag`: ROS 1 / ROS 2 bags; :func:`load_recording` reads any format.
 - :mod:`~manualbot.tracking.tracker`: :class:`GloveTracker` (OpenCV) -> :class:`HandTrajectory`.
 - :mod:`~manualbot.tracking.hand`: the thesis's hand frame, axis-angle, finger distance, CSV.
 - :mod:`~manualbot.tracking.synth`: :func:`render_demo`, demonstrations rendered in the
@@ -9,6 +10,7 @@
 
 from __future__ import annotations
 
+from manualbot.tracking.formats import load_recording
 from manualbot.tracking.hand import HandTrajectory
 from manualbot.tracking.recording import Demonstration, GroundTruth, Intrinsics
 from manualbot.tracking.synth import demo_truth, render_demo
@@ -16,5 +18,5 @@ from manualbot.tracking.tracker import ColorRange, GloveTracker, Markers, Tracke
 
 __all__ = [
     "ColorRange", "Demonstration", "GloveTracker", "GroundTruth", "HandTrajectory", "Intrinsics",
-    "Markers", "TrackerConfig", "default_colors", "demo_truth", "render_demo",
+    "Markers", "TrackerConfig", "default_colors", "demo_truth", "load_recording", "render_demo",
 ]
