@@ -104,13 +104,16 @@ def test_features_ignore_duration_amplitude_and_offset() -> None:
     Y = np.column_stack([0.2 * s, 0.05 * np.sin(np.pi * s), 0 * s, 0.06 - 0.02 * s])
     f = movement_features(t, Y)
     rms = float(np.sqrt(np.mean(f ** 2)))
-    # slower (same frames), larger and elsewhere: the same weights
-    g = movement_features(2.0 * t, 1.7 * Y + 0.3)
-    assert np.sqrt(np.mean((f - g) ** 2)) < 1e-6 * rms
-    # another direction is another movement; twice the frames is still far nearer than that
+    # larger and elsewhere: the same weights
+    assert np.sqrt(np.mean((f - movement_features(t, 1.7 * Y + 0.3)) ** 2)) < 1e-6 * rms
+    # another camera rate (90 Hz): nearly the same weights (the smoothing window is in seconds)
+    t90 = np.linspace(0, 1.2, 109)
+    fast = movement_features(t90, np.column_stack([np.interp(t90, t, Y[:, j]) for j in range(4)]))
+    assert np.sqrt(np.mean((f - fast) ** 2)) < 0.02 * rms
+    # another direction is another movement; twice as slow is far nearer than that
     other = movement_features(t, Y[:, [1, 0, 2, 3]])
-    t2 = np.linspace(0, 2.5, 76)
-    slow = movement_features(t2, np.column_stack([np.interp(t2 / 2.5, u, Y[:, j]) for j in range(4)]))
+    t2 = np.linspace(0, 2.4, 73)
+    slow = movement_features(t2, np.column_stack([np.interp(t2 / 2, t, Y[:, j]) for j in range(4)]))
     assert np.sqrt(np.mean((f - other) ** 2)) > 3 * np.sqrt(np.mean((f - slow) ** 2))
 
 

@@ -4,12 +4,13 @@ segment, or is it a movement the library has never seen?
 A segment is described by the weights of a small DMP fitted to its recognition signals (hand
 position B and finger distance L, metres), normalised so that only the *shape* counts:
 
-* duration: the segment is resampled to ``samples`` points over a unit duration (the DMP phase);
+* duration and frame rate: the segment is resampled to ``samples`` points over a unit duration
+  (the DMP phase);
 * amplitude: the signals are divided by the segment's largest extent (at least
   ``min_amplitude``, so that a hand at rest does not blow its noise up to a full movement);
 * position: relative to the first sample (the Pastor DMP is translation invariant anyway);
-* noise: a Savitzky-Golay filter of ``smoothing_window`` frames before fitting (DMP weights are
-  accelerations: unsmoothed tracker noise would dominate them).
+* noise: then a Savitzky-Golay filter over ``smoothing_time`` seconds before fitting (DMP
+  weights are accelerations: unsmoothed tracker noise would dominate them).
 
 Each library primitive is rolled out and described the same way; its *spread* ``s`` is the RMS
 weight change that tracker noise of ``noise`` metres causes (estimated from ``noise_copies``
@@ -41,7 +42,7 @@ class RecognitionConfig:
     """Feature and decision parameters (lengths in metres)."""
 
     n_basis: int = 10
-    smoothing_window: int = 15  # frames (odd); shorter segments use their own odd length
+    smoothing_time: float = 0.5  # Savitzky-Golay window [s] (15 frames at 30 Hz); at most the segment
     samples: int = 100
     min_amplitude: float = 0.02
     noise: float = 1e-3  # tracker position noise the spread is estimated for
@@ -54,8 +55,8 @@ class RecognitionConfig:
     def __post_init__(self) -> None:
         if not 2 <= self.n_basis <= 100:
             raise InvalidParameter(f"n_basis must be in 2..100, got {self.n_basis}")
-        if self.smoothing_window < 1 or self.smoothing_window % 2 == 0:
-            raise InvalidParameter(f"smoothing_window must be odd and >= 1, got {self.smoothing_window}")
+        if not (np.isfinite(self.smoothing_time) and self.smoothing_time >= 0):
+            raise InvalidParameter(f"smoothing_time must be >= 0 s, got {self.smoothing_time}")
         if not 10 <= self.samples <= 10_000:
             raise InvalidParameter(f"samples must be in 10..10000, got {self.samples}")
         for name in ("min_amplitude", "tolerance", "threshold"):
@@ -104,12 +105,14 @@ def movement_features(t: np.ndarray, Y: np.ndarray, config: RecognitionConfig | 
         raise InvalidInput(f"need t (N,) and Y (N, D), got {t.shape} and {Y.shape}")
     if t.shape[0] < 4 or not np.all(np.isfinite(Y)) or not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
         raise InvalidDemonstration(f"a segment needs >= 4 finite samples at increasing times, got {t.shape[0]}")
-    n = t.shape[0]
-    window = min(cfg.smoothing_window, n if n % 2 else n - 1)
-    Ys = savgol(Y, window, 2) if window >= 3 else Y
+    # uniform samples over unit duration first, so the filter below treats every frame rate alike
     u = np.linspace(0.0, 1.0, cfg.samples)
     phase = (t - t[0]) / (t[-1] - t[0])
-    Yr = np.column_stack([np.interp(u, phase, Ys[:, j]) for j in range(Y.shape[1])])
+    Yr = np.column_stack([np.interp(u, phase, Y[:, j]) for j in range(Y.shape[1])])
+    window = int(round(cfg.smoothing_time / float(t[-1] - t[0]) * (cfg.samples - 1))) | 1
+    window = min(window, cfg.samples - 1 if cfg.samples % 2 == 0 else cfg.samples)
+    if window >= 3:
+        Yr = savgol(Yr, window, 2)
     amplitude = max(float(np.max(np.ptp(Yr, axis=0))), cfg.min_amplitude)
     dmp = DMP(Y.shape[1], n_basis=cfg.n_basis).fit(u, (Yr - Yr[0]) / amplitude)
     return np.asarray(dmp.weights, dtype=float).ravel()
