@@ -130,7 +130,9 @@ def _segment(args: argparse.Namespace) -> int:
         lib = learn_library(trajs[0], results[0]) if len(trajs) == 1 else learn_library_many(trajs, results)
         lib.save(args.save_library)
         if not args.json:
-            print(f"wrote {args.save_library} ({len(lib)} DMPs from {len(trajs)} demonstration(s))")
+            in_all = sum(lib.meta(k).get("n_demos", 1) == len(trajs) for k in lib.labels)
+            print(f"wrote {args.save_library} ({len(lib)} DMPs from {len(trajs)} demonstration(s); "
+                  f"{in_all} of them found in every demonstration)")
     return 0
 
 
