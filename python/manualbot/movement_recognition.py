@@ -59,8 +59,8 @@ class RecognitionConfig:
             raise InvalidParameter(f"smoothing_time must be >= 0 s, got {self.smoothing_time}")
         if not 10 <= self.samples <= 10_000:
             raise InvalidParameter(f"samples must be in 10..10000, got {self.samples}")
-        for name in ("min_amplitude", "tolerance", "threshold"):
-            v = getattr(self, name)
+        for name, v in (("min_amplitude", self.min_amplitude), ("tolerance", self.tolerance), ("threshold", self.threshold),
+                        ("spread_factor", self.spread_factor)):
             if not (np.isfinite(v) and v > 0):
                 raise InvalidParameter(f"{name} must be a positive number, got {v}")
         if not (np.isfinite(self.noise) and self.noise >= 0) or not 1 <= self.noise_copies <= 100:
