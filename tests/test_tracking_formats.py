@@ -152,6 +152,12 @@ def test_bag_without_camera_info_or_depth_is_a_clear_error(clip: Demonstration, 
         write_bag(short, tmp_path / "noinfo.bag")
     with pytest.raises(InvalidInput, match="bags only"):
         load_recording(short.save(tmp_path / "f"), color_topic="/x")
+    # a ROS 2 bag folder without its metadata.yaml: pointed at its storage file
+    bagdir = write_bag(short, tmp_path / "r2")
+    (bagdir / "metadata.yaml").unlink()
+    with pytest.raises(FileFormatError, match="bag.db3"):
+        load_recording(bagdir)
+    assert len(load_recording(bagdir / "bag.db3")) == 3
 
 
 # ------------------------------------------------------------------ folder: documented keys, video

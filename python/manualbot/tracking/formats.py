@@ -13,10 +13,10 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike
 
-from manualbot.errors import InvalidInput
+from manualbot.errors import FileFormatError, InvalidInput
 from manualbot.tracking.recording import Demonstration
 from manualbot.tracking.recording_files import MAX_RECORDING_BYTES
-from manualbot.tracking.rosbag import is_bag, load_bag
+from manualbot.tracking.rosbag import BAG_SUFFIXES, is_bag, load_bag
 
 
 def load_recording(path: str | Path, *, color_topic: str | None = None, depth_topic: str | None = None,
@@ -34,6 +34,11 @@ def load_recording(path: str | Path, *, color_topic: str | None = None, depth_to
                                   ("info_topic", info_topic), ("T_robot_camera", T_robot_camera)) if v is not None]
     if given:
         raise InvalidInput(f"{path} is not a ROS bag: {', '.join(given)} apply to bags only")
+    if path.is_dir() and not (path / "demo.json").exists():
+        storage = sorted(p.name for p in path.iterdir() if p.suffix in BAG_SUFFIXES)[:3]
+        if storage:
+            raise FileFormatError(f"{path}: no demo.json and no metadata.yaml; to read the bag give one of its "
+                                  f"files ({', '.join(storage)})")
     return Demonstration.load(path, max_bytes=max_bytes)
 
 
