@@ -73,11 +73,11 @@ def _matrix(name: str, value: ArrayLike, *, error: type[Exception] = InvalidInpu
     return arr
 
 
-def _tail_or_max(tail: float | None, tau: float | None, dmp: DMP) -> float:
-    """The tail to roll out: as given, or (settling, ``None``) up to one more duration."""
+def _run_tail(tail: float | None, settling: bool, tau: float | None, dmp: DMP) -> float:
+    """The tail to roll out: as given; when settling, up to one more duration; else none."""
     if tail is not None:
         return float(tail)
-    return float(dmp.tau if tau is None else tau)
+    return float(dmp.tau if tau is None else tau) if settling else 0.0
 
 
 def settled_length(t: FloatArray, y: FloatArray, goal: FloatArray, tau: float, settle: float = DEFAULT_SETTLE) -> int:
@@ -256,15 +256,14 @@ class DMP:
         runs past ``tau`` (at most another ``tau``) until every dimension is within ``settle`` x
         its extent of the goal (see :func:`settled_length`) - about ``0.6 tau`` more for a goal
         moved by 3 % of the movement, because the spring-damper lags the moved goal. With the
-        demonstrated start and goal it is the demonstration's ``tau``. ``tail`` seconds instead give a fixed length (``0``: exactly ``tau``,
-        possibly short of a moved goal; the forcing fades out over ``0.2 tau`` after ``tau``)."""
+        demonstrated start and goal it is the demonstration's ``tau``. ``tail`` seconds instead
+        give a fixed length (``0``: exactly ``tau``, possibly short of a moved goal; the forcing
+        fades out over ``0.2 tau`` after ``tau``)."""
         obs = None if obstacles is None else _matrix("obstacles", obstacles)
         s0, g = _vector("start", start), _vector("goal", goal)
         settling = tail is None and not self._demonstrated(s0, g)
-        run_tail = _tail_or_max(tail, tau, self) if settling or tail is not None else 0.0
-        traj = Trajectory._from_core(
-            self._core.rollout(s0, g, tau, dt, run_tail, obs, float(gamma), float(beta))
-        )
+        run_tail = _run_tail(tail, settling, tau, self)
+        traj = Trajectory._from_core(self._core.rollout(s0, g, tau, dt, run_tail, obs, float(gamma), float(beta)))
         if not settling:
             return traj
         g = self.goal if g is None else g
@@ -284,8 +283,7 @@ class DMP:
         ``tail=None`` runs until every rollout has settled on its goal (as :meth:`rollout`)."""
         G, s0 = _matrix("goals", goals), _vector("start", start)
         settling = tail is None and not all(self._demonstrated(s0, g) for g in G)
-        run_tail = _tail_or_max(tail, tau, self) if settling or tail is not None else 0.0
-        ys = self._core.rollout_batch(G, s0, tau, dt, run_tail)
+        ys = self._core.rollout_batch(G, s0, tau, dt, _run_tail(tail, settling, tau, self))
         if not settling or ys.shape[0] == 0:
             return ys
         step = float(self.dt if dt is None else dt)
