@@ -105,11 +105,17 @@ def write_folder(root: Path, task: dict | None = None, model: str = BIN_MJCF, ma
 
 
 def test_a_new_task_folder_runs_end_to_end(tmp_path) -> None:
+    """The demonstration is recorded (rendered by the world-side demonstrator, saved as a
+    recording folder) and the robot learns from the recording alone."""
+    from manualbot.sim.demonstrator import render_demo
+
     folder = write_folder(tmp_path / "bread-bin")
-    res = execute.run_task(str(folder), seed=2)
+    render_demo(str(folder), seed=2).save(tmp_path / "recording")
+    res = execute.run_task(str(folder), seed=2, recording=tmp_path / "recording")
     assert res.success, (res.failure, {k: c.detail for k, c in res.checks.items()})
     stages = {s.name: s.status for s in res.stages}
-    assert all(stages[n] == "ok" for n in ("demonstration", "tracking", "segmentation", "learning", "perception", "execution"))
+    assert "demonstration" not in stages  # nothing rendered: the recording was given
+    assert all(stages[n] == "ok" for n in ("tracking", "segmentation", "learning", "perception", "execution"))
     assert any(s.motion.startswith("dmp:") for s in res.skills)
     assert max(v for k, v in res.located.items() if k.startswith("part:")) < 0.006
 

@@ -33,6 +33,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     run.add_argument("--out", type=Path, help="report folder (plan.json, library.json, trajectory.csv, plots, strip.png, summary.json)")
     run.add_argument("--seed", type=int, default=0, help="seed of the placements, clutter, demonstration and noise (default 0)")
     run.add_argument("--no-demonstration", action="store_true", help="skip the demonstration (minimum-jerk motions instead of DMPs)")
+    run.add_argument("--demo", metavar="RECORDING", type=Path,
+                     help="learn from this recorded demonstration (folder, .npz, video folder or ROS bag) instead of a rendered one")
     run.add_argument("--json", action="store_true", help="print summary.json to stdout")
     run.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     run.set_defaults(run=cmd_run)
@@ -47,6 +49,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     ev.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
     ev.add_argument("--jobs", type=_positive, default=None, help="worker processes (default: CPU count)")
     ev.add_argument("--no-demonstration", action="store_true", help="skip the demonstration (minimum-jerk motions)")
+    ev.add_argument("--demo", metavar="RECORDING", type=Path, help="learn from this recorded demonstration instead of a rendered one")
     ev.add_argument("--ray", metavar="ADDRESS", help="run the worker chunks on Ray ('auto' = running cluster, 'local'); needs manualbot[distributed]")
     ev.add_argument("--json", action="store_true", help="print one JSON object (trials, successes, success_rate, failures, timings)")
     ev.add_argument("--per-trial", action="store_true", help="with --json: include every trial's result")
@@ -120,7 +123,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from manualbot.execute import print_progress, run_task, to_json
 
     res = run_task(args.task, seed=args.seed, out=args.out, progress=None if args.quiet else print_progress,
-                   demonstration=not args.no_demonstration)
+                   demonstration=not args.no_demonstration, recording=args.demo)
     if args.json:
         print(to_json(res.to_dict()))
     else:
@@ -145,7 +148,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
     ev = evaluate(args.task, trials=args.trials, seed=args.seed, jobs=args.jobs,
                   progress=None if args.json else print_progress, demonstration=not args.no_demonstration,
-                  ray_address=args.ray)
+                  ray_address=args.ray, recording=args.demo)
     if args.json:
         print(to_json(ev.to_dict(with_results=args.per_trial), indent=None))
     else:

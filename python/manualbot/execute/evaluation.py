@@ -16,6 +16,7 @@ from manualbot.execute.learning import learn
 from manualbot.execute.running import RunResult, execute_once, trial_placements
 from manualbot.execute.stages import Progress
 from manualbot.task_folder import TaskSpec, load_task
+from manualbot.tracking.formats import load_recording
 
 
 @dataclass
@@ -65,10 +66,11 @@ def _trial_summary(res: RunResult, trial: int) -> dict[str, Any]:
             "seconds": sum(s.seconds for s in res.stages if s.name in ("perception", "execution", "verification"))}
 
 
-def _run_chunk(task: str, seed: int, trials: list[int], demonstration: bool) -> tuple[list[dict[str, Any]], dict[str, float]]:
+def _run_chunk(task: str, seed: int, trials: list[int], demonstration: bool,
+               recording: str | None = None) -> tuple[list[dict[str, Any]], dict[str, float]]:
     t0 = time.perf_counter()
     spec = load_task(task)
-    k = learn(spec, seed, None, demonstration=demonstration)
+    k = learn(spec, seed, None, demonstration=demonstration, recording=None if recording is None else load_recording(recording))
     t_learn = time.perf_counter() - t0
     out = []
     for i in trials:
@@ -79,14 +81,17 @@ def _run_chunk(task: str, seed: int, trials: list[int], demonstration: bool) -> 
 
 
 def evaluate(task: TaskSpec | str = "dispensing-water", trials: int = 100, seed: int = 0, jobs: int | None = None,
-             progress: Progress | None = None, demonstration: bool = True, ray_address: str | None = None) -> EvalResult:
+             progress: Progress | None = None, demonstration: bool = True, ray_address: str | None = None,
+             recording: str | Path | None = None) -> EvalResult:
     """Run ``trials`` executions with every appliance and object placed at random within its
     task-folder range (trial i uses seed ``seed * 100003 + i + 1``), learning once per worker;
     ``jobs`` worker processes (default: CPU count, 1 = in this process). With ``ray_address``
     (``"auto"`` for a running cluster, ``"local"`` for a local one; needs the ``ray`` extra) the
-    chunks run as Ray tasks instead."""
+    chunks run as Ray tasks instead. ``recording``: learn from this recorded demonstration
+    (path) instead of a rendered one."""
     spec = task if isinstance(task, TaskSpec) else load_task(task)
     folder = str(spec.folder)
+    rec = None if recording is None else str(Path(recording).resolve())
     if trials < 1:
         raise InvalidParameter(f"trials must be >= 1, got {trials}")
     if jobs is not None and jobs < 1:
@@ -97,15 +102,15 @@ def evaluate(task: TaskSpec | str = "dispensing-water", trials: int = 100, seed:
     rows: list[dict[str, Any]] = []
     learn_s: list[float] = []
     if ray_address is not None:
-        for r, tm in _run_on_ray(ray_address, folder, seed, chunks, demonstration):
+        for r, tm in _run_on_ray(ray_address, folder, seed, chunks, demonstration, rec):
             rows.extend(r)
             learn_s.append(tm["learn"])
     elif jobs == 1:
-        r, tm = _run_chunk(folder, seed, chunks[0], demonstration)
+        r, tm = _run_chunk(folder, seed, chunks[0], demonstration, rec)
         rows, learn_s = r, [tm["learn"]]
     else:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
-            futs = [pool.submit(_run_chunk, folder, seed, c, demonstration) for c in chunks]
+            futs = [pool.submit(_run_chunk, folder, seed, c, demonstration, rec) for c in chunks]
             for f in futs:
                 r, tm = f.result()
                 rows.extend(r)
@@ -122,7 +127,8 @@ def evaluate(task: TaskSpec | str = "dispensing-water", trials: int = 100, seed:
     return EvalResult(spec.name, seed, trials, sum(r["success"] for r in rows), fails, timings, rows)
 
 
-def _run_on_ray(address: str, task: str, seed: int, chunks: list[list[int]], demonstration: bool) -> list[Any]:
+def _run_on_ray(address: str, task: str, seed: int, chunks: list[list[int]], demonstration: bool,
+                recording: str | None) -> list[Any]:
     try:
         import ray
     except ImportError as err:
@@ -132,7 +138,7 @@ def _run_on_ray(address: str, task: str, seed: int, chunks: list[list[int]], dem
         ray.init(address=None if address == "local" else address, include_dashboard=False, log_to_driver=False)
     try:
         remote = ray.remote(_run_chunk)
-        return list(ray.get([remote.remote(str(Path(task)), seed, c, demonstration) for c in chunks]))
+        return list(ray.get([remote.remote(str(Path(task)), seed, c, demonstration, recording) for c in chunks]))
     finally:
         # Leave the process as we found it: a cluster connection we opened is closed again.
         if started_here:

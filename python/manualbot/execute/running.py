@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from manualbot.atomicio import write_text
 from manualbot.errors import ExecutionError, ManualbotError
 from manualbot.execute import skills as sk
 from manualbot.execute.grounding import Grounder
@@ -31,7 +32,8 @@ from manualbot.sim.runtime import SimWorld
 from manualbot.sim.scene import build_world, sample_placements
 from manualbot.sim.verify import Check, verify
 from manualbot.task_folder import TaskSpec, load_task
-from manualbot.atomicio import write_text
+from manualbot.tracking.formats import load_recording
+from manualbot.tracking.recording import Demonstration
 
 
 @dataclass
@@ -196,14 +198,16 @@ def trial_placements(task: TaskSpec, seed: int) -> dict[str, tuple[float, float,
 
 def run_task(task: TaskSpec | str, seed: int = 0, out: str | Path | None = None, *, progress: Progress | None = None,
              placements: dict[str, tuple[float, float, float]] | None = None, demonstration: bool = True,
-             manual: str | None = None) -> RunResult:
+             manual: str | None = None, recording: str | Path | Demonstration | None = None) -> RunResult:
     """Run a task folder (a path or a shipped task's name) end to end with the things placed at
-    ``placements`` (default: drawn from ``seed``) and the folder's manual (or ``manual`` text);
-    write the report to ``out`` when given. Never raises for a failing stage:
-    ``RunResult.failure`` says why."""
+    ``placements`` (default: drawn from ``seed``) and the folder's manual (or ``manual`` text),
+    learning from ``recording`` (a recorded demonstration: folder, NPZ, video folder or ROS bag;
+    default: one rendered by the world-side demonstrator); write the report to ``out`` when
+    given. Never raises for a failing stage: ``RunResult.failure`` says why."""
     spec = task if isinstance(task, TaskSpec) else load_task(task)
     t0 = time.perf_counter()
-    knowledge = learn(spec, seed, progress, demonstration=demonstration, manual=manual)
+    demo = load_recording(recording) if isinstance(recording, (str, Path)) else recording
+    knowledge = learn(spec, seed, progress, demonstration=demonstration, manual=manual, recording=demo)
     poses = placements if placements is not None else trial_placements(spec, seed)
     res, art = execute_once(knowledge, poses, seed, record=out is not None, progress=progress)
     res.timings["total"] = time.perf_counter() - t0
