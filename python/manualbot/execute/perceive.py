@@ -121,7 +121,7 @@ def _centre(pose: np.ndarray, height: float) -> np.ndarray:
 
 
 def locate_object(rgb: np.ndarray, depth: np.ndarray, camera: CameraInfo, model: ObjectModel, depth_scale: float = 1.0,
-                  max_colour_distance: float = 90.0) -> Detection:
+                  max_colour_distance: float = 90.0, near: np.ndarray | None = None, track_radius: float = 0.05) -> Detection:
     """Recognise the object among the frame's clusters and estimate its pose (see module doc).
 
     Args:
@@ -130,6 +130,8 @@ def locate_object(rgb: np.ndarray, depth: np.ndarray, camera: CameraInfo, model:
             for uint16 millimetres); 0 = no reading.
         camera: intrinsics and ``T_world_camera``.
         model: the object's database and colour (see :func:`object_database`).
+        near: where the object was last seen (world, m): a candidate within ``track_radius`` of
+            it is preferred to a better-scoring one elsewhere (the object is tracked).
 
     Raises:
         ExecutionError: the object is not visible (occluded, out of view, none of its colour).
@@ -144,7 +146,11 @@ def locate_object(rgb: np.ndarray, depth: np.ndarray, camera: CameraInfo, model:
             f"the {model.label} is not visible: {len(dets)} objects in the frame, {len(cands)} recognised as "
             f"{model.label}, none of its colour"
         )
-    col, d = max(matching, key=lambda c: c[1].score)
+    def centre(d: Any) -> np.ndarray:
+        return _centre(np.asarray(d.pose_robot, dtype=float), model.height)
+
+    tracked = [] if near is None else [c for c in matching if np.linalg.norm(centre(c[1])[:2] - np.asarray(near)[:2]) < track_radius]
+    col, d = max(tracked or matching, key=lambda c: c[1].score)
     pose = np.asarray(d.pose_robot, dtype=float)
     top = float((pose @ np.array([0.0, 0.0, model.height, 1.0]))[2])
     return Detection(pose, _centre(pose, model.height), top, float(d.score), col, len(cands), len(dets), int(len(d.points)),

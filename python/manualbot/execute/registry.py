@@ -21,7 +21,7 @@ from typing import Protocol
 
 import numpy as np
 
-from manualbot.errors import ExecutionError
+from manualbot.errors import ExecutionError, Unreachable
 from manualbot.execute import skills as sk
 from manualbot.execute.grounding import Grounder, Grounding
 from manualbot.execute.perceive import Detection, ObjectModel, locate_object
@@ -75,7 +75,8 @@ class Environment:
         for g in grounded:
             if g.kind == "object" and g.name != self.holding:
                 try:
-                    d = locate_object(rgb, depth, cam, self.objects[g.name])
+                    last = self.detections.get(g.name)
+                    d = locate_object(rgb, depth, cam, self.objects[g.name], near=None if last is None else last.position)
                 except ExecutionError as err:
                     if g.name not in self.detections:
                         raise
@@ -136,6 +137,44 @@ def _press_skill(target: Grounding, env: Environment, reach: bool) -> sk.Pressin
     return sk.PressingButton(target.name, T[:3, 3], d, depth=p.press.depth, hold=p.press.hold, reach=reach, while_held=snap)
 
 
+def _hinged_sequence(target: Grounding, env: Environment, g: sk.GraspingObject, R: np.ndarray) -> np.ndarray:
+    """(N, 4, 4) TCP poses of what follows the pre-grasp of a hinged part's handle: the
+    approach, the swing to the open angle about the perceived hinge, the withdrawal."""
+    p = env.part(target)
+    assert p.hinge is not None
+    pre, at = g._pregrasp_position(R), np.asarray(g.position, float)
+    s = np.linspace(0.0, 1.0, 8)[:, None]
+    poses = [sk.pose(R, x) for x in pre + s * (at - pre)]
+    hinge = env.scene.part_pose(target.name, site=p.hinge.site)
+    k = hinge[:3, :3] @ np.asarray(p.hinge.axis)
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    angle = p.hinge.open_angle - env.scene.joint(target.name)
+    for th in np.linspace(0.0, angle, 16)[1:]:
+        Rk = np.eye(3) + np.sin(th) * K + (1 - np.cos(th)) * (K @ K)
+        poses.append(sk.pose(Rk @ R, hinge[:3, 3] + Rk @ (at - hinge[:3, 3])))
+    end = poses[-1]
+    poses.append(sk.pose(end[:3, :3], end[:3, 3] - 0.05 * end[:3, 2] + np.array([0.0, 0.0, 0.05])))
+    return np.stack(poses)
+
+
+def _configuration_for(Ts: np.ndarray, env: Environment) -> np.ndarray | None:
+    """Joint angles at ``Ts[0]`` from which the whole pose sequence is one continuous, reachable
+    joint path: the redundant arm's elbow is placed before a long constrained motion, since the
+    configuration a reach happens to end in may not carry through it."""
+    robot, ik = env.ctx.robot, env.ctx.ik
+    q_now = robot.joint_positions()
+    for elbow in (0.0, 0.4, -0.4, 0.8, -0.8, 1.2, -1.2):
+        ref = q_now.copy()
+        ref[2] += elbow  # the third joint turns the elbow about the shoulder-wrist line
+        try:
+            q0 = ik.solve_pose(Ts[0], ref)
+            ik.ik_path(Ts, q0)
+        except Unreachable:
+            continue
+        return q0
+    return None
+
+
 class Grasping:
     """GraspingObject: close the fingers on an object (from its grasp) or a part's handle."""
 
@@ -144,6 +183,24 @@ class Grasping:
         R = g.approach_rotation(env.ctx)
         env.grasp_R[target.name] = R
         return sk.pose(R, g._pregrasp_position(R))
+
+    def prepare(self, step: PlanStep, target: Grounding, env: Environment) -> sk.SkillResult | None:
+        """At the pre-grasp of a hinged part: move the arm in joint space (same hand pose) to a
+        configuration that carries through the swing, when the reach ended in one that does not."""
+        if target.kind != "part" or env.part(target).hinge is None:
+            return None
+        g = _grasp_skill(target, env, False)
+        Ts = _hinged_sequence(target, env, g, env.grasp_R.get(target.name, g.approach_rotation(env.ctx)))
+        robot, ik = env.ctx.robot, env.ctx.ik
+        try:
+            ik.ik_path(Ts, robot.joint_positions())
+            return None  # the arm is already in a configuration that works
+        except Unreachable:
+            pass
+        q0 = _configuration_for(Ts, env)
+        if q0 is None:
+            return None  # nothing better: the skill will report what fails
+        return sk.MovingToConfiguration(q0, 2.0, target=f"{target.name} elbow placement").run(env.ctx)
 
     def run(self, step: PlanStep, target: Grounding, env: Environment, reach: bool = True) -> sk.SkillResult:
         r = _grasp_skill(target, env, reach).run(env.ctx)
@@ -252,6 +309,8 @@ def run_steps(steps: list[PlanStep], env: Environment) -> list[tuple[PlanStep, s
             impl = SKILLS[nxt.skill]
             goal = impl.pre_pose(nxt, target, env)  # type: ignore[union-attr]
             r = sk.FollowingTrajectory(REACH_MOTION[nxt.skill], goal, 2.5, target=f"{s.target} pre-{nxt.skill}").run(env.ctx)
+            if r.ok and isinstance(impl, Grasping):
+                r = impl.prepare(nxt, target, env) or r
         elif s.skill in SKILLS:
             r = SKILLS[s.skill].run(s, target, env, reach=not prev_move)
         else:

@@ -247,6 +247,30 @@ class MovingToPos:
 
 
 @dataclass
+class MovingToConfiguration:
+    """A minimum-jerk joint-space move to joint angles ``q`` (rad), e.g. to place the elbow."""
+
+    q: np.ndarray
+    duration: float = 2.0
+    target: str = ""
+
+    def run(self, ctx: SkillContext) -> SkillResult:
+        robot = ctx.robot
+        t0 = robot.time
+        n = max(2, int(round(self.duration / ctx.path_dt)) + 1)
+        q = min_jerk(robot.joint_positions(), np.asarray(self.q, float), n)
+        traj = JointTrajectory(np.arange(n) * ctx.path_dt, q, tuple(robot.joint_names), label=f"MovingToConfiguration:{self.target}")
+        try:
+            fr = robot.follow(traj)
+        except ExecutionError as err:
+            return _record(ctx, SkillResult("MovingToConfiguration", self.target, False, str(err), t0, robot.time, trajectory=traj))
+        ok = fr.max_error < ctx.max_tracking_error
+        reason = "" if ok else f"tracking error {fr.max_error:.3f} rad (blocked or collision)"
+        return _record(ctx, SkillResult("MovingToConfiguration", self.target, ok, reason, t0, robot.time, fr.max_error, "joint-space",
+                                        trajectory=traj))
+
+
+@dataclass
 class GraspingObject:
     """Grasp an object from the side.
 
@@ -464,6 +488,6 @@ class RotatingObject:
 
 __all__ = [
     "MotionSource", "MinJerkMotion", "DmpMotion", "min_jerk", "side_rotation", "pose", "slerp_rotations",
-    "SkillResult", "SkillContext", "FollowingTrajectory", "MovingToPos", "GraspingObject", "ReleasingObject",
+    "SkillResult", "SkillContext", "FollowingTrajectory", "MovingToPos", "MovingToConfiguration", "GraspingObject", "ReleasingObject",
     "PressingButton", "RotatingObject",
 ]

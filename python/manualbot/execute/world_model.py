@@ -95,14 +95,11 @@ class ApplianceModel:
         # the body each hinged part turns (its joint's body): its subtree moves with the part
         self._moving_bodies = {n: int(self.model.jnt_bodyid[self.model.joint(f"{app.name}/{p.joint}").id])
                                for n, p in parts.items() if p.hinge is not None and p.joint is not None}
-        # geoms of hinged parts go to their own group, so the fixed body can be rendered alone
+        # geoms of hinged parts go to their own group, so a pixel tells whether a moving part is in front
         moving = np.concatenate([self._subtree(b) for b in self._moving_bodies.values()]) if self._moving_bodies else np.zeros(0, int)
         self.model.geom_group[np.isin(self.model.geom_bodyid, moving)] = _MOVING_GROUP
         self._all = mujoco.MjvOption()
         self._all.geomgroup[:] = 1
-        self._fixed = mujoco.MjvOption()
-        self._fixed.geomgroup[:] = 1
-        self._fixed.geomgroup[_MOVING_GROUP] = 0
 
     def close(self) -> None:
         if self._renderer is not None:
@@ -123,7 +120,8 @@ class ApplianceModel:
                       fixed_only: bool = False) -> np.ndarray:
         """(N, 3) world points of the model's surface as the camera would see it at ``pose``:
         only the points of hinged ``part``'s moving body (and its children) when given, only
-        the points that never move (no hinged part's) with ``fixed_only``."""
+        the points of the body that never moves with ``fixed_only`` (where the moving parts, at
+        their angles in ``joints``, do not hide it)."""
         return _deproject(self.render_depth(pose, joints, part, fixed_only), self.camera, 1.0 / RENDER_SCALE)
 
     def render_depth(self, pose: tuple[float, float, float], joints: dict[str, float], part: str | None = None,
@@ -134,21 +132,28 @@ class ApplianceModel:
         if self._renderer is None:
             self._renderer = mujoco.Renderer(self.model, self.h, self.w)
         r = self._renderer
-        opt = self._fixed if fixed_only else self._all
         r.enable_depth_rendering()
-        r.update_scene(self.data, "robot_camera", scene_option=opt)
+        r.update_scene(self.data, "robot_camera", scene_option=self._all)
         depth = r.render().astype(np.float64)
         r.disable_depth_rendering()
         depth[depth > 10.0] = 0.0
-        if part is not None:  # keep the pixels where the part's moving body is in front
+        if part is not None or fixed_only:
+            # which geom is in front at each pixel: the moving parts, at the believed angles,
+            # occlude the fixed body as they do in the frame
             r.enable_segmentation_rendering()
-            r.update_scene(self.data, "robot_camera", scene_option=opt)
+            r.update_scene(self.data, "robot_camera", scene_option=self._all)
             seg = r.render()
             r.disable_segmentation_rendering()
             ids = seg[:, :, 0]
             valid = (seg[:, :, 1] == int(mujoco.mjtObj.mjOBJ_GEOM)) & (ids >= 0)
-            keep = np.zeros_like(depth, dtype=bool)
-            keep[valid] = np.isin(self.model.geom_bodyid[ids[valid]], self._subtree(self._moving_bodies[part]))
+            moving = np.zeros_like(depth, dtype=bool)
+            moving[valid] = self.model.geom_group[ids[valid]] == _MOVING_GROUP
+            if part is not None:
+                mine = np.zeros_like(depth, dtype=bool)
+                mine[valid] = np.isin(self.model.geom_bodyid[ids[valid]], self._subtree(self._moving_bodies[part]))
+                keep = mine
+            else:
+                keep = valid & ~moving
             depth[~keep] = 0.0
         return depth
 

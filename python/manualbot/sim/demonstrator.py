@@ -286,8 +286,10 @@ def _script(world: Any, data: Any, rng: np.random.Generator, dt: float, open_ang
     sc = _Script(dt)
     first = spec.demonstration[0]
     p = scene.objects[first.target] if first.target in scene.objects else scene.sites[first.target][:3, 3]
-    sc.state = _state_at_M(np.array([p[0] - 0.30, p[1] + 0.06, 0.22]) + rng.uniform(-0.01, 0.01, 3),
-                           _tilt(_hand_frame(np.array([1.0, 0.0, 0.0])), 0.2, -0.3), 0.08)
+    # the hand starts at rest beside what it will act on first: in front of an object, up and
+    # to the side of a handle (the person stands beside the swing of a door)
+    rest = np.array([p[0] - 0.16, p[1] + 0.30, p[2] + 0.10]) if first.do in ("open", "close") else np.array([p[0] - 0.30, p[1] + 0.06, 0.22])
+    sc.state = _state_at_M(rest + rng.uniform(-0.01, 0.01, 3), _tilt(_hand_frame(np.array([1.0, 0.0, 0.0])), 0.2, -0.3), 0.08)
     sc.hold(0.5)
     for step in spec.demonstration:
         if step.do == "pick":
