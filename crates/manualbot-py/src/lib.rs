@@ -11,6 +11,7 @@ mod ik;
 mod pointcloud;
 mod recognize;
 mod scan;
+mod scene;
 
 /// The extension module; each file registers its own classes and functions.
 #[pymodule]
@@ -21,5 +22,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     scan::register(m)?;
     recognize::register(m)?;
     ik::register(m)?;
+    scene::register(m)?;
     Ok(())
 }

@@ -8,6 +8,7 @@
 
 pub mod cloud;
 pub mod cluster;
+pub mod convexity;
 pub mod crh;
 pub mod dense_grid;
 pub mod depth;
@@ -20,10 +21,12 @@ pub mod kdtree;
 pub mod lzf;
 pub mod math;
 pub mod normals;
+pub mod passthrough;
 pub mod pipeline;
 pub mod ransac;
 pub mod recognize;
 pub mod scan;
+pub mod scene;
 pub mod vfh;
 pub mod voxel;
 

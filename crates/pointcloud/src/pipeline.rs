@@ -8,9 +8,12 @@
 use rayon::prelude::*;
 
 use crate::cluster::{ClusterParams, euclidean_clusters};
+use crate::convexity::split_by_convexity;
+use crate::passthrough::crop_to_nan;
+use crate::scene::SceneParams;
 use crate::crh::{CRH_BINS, crh};
 use crate::normals::{Neighbourhood, estimate_normals};
-use crate::ransac::{PlaneParams, extract_outliers, segment_plane};
+use crate::ransac::{PlaneParams, extract_outliers, segment_plane, segment_plane_perpendicular};
 use crate::vfh::{VFH_BINS, VfhParams, vfh};
 use crate::voxel::voxel_down_sample_with_map;
 use crate::{Point, Result, check_positive};
@@ -96,19 +99,76 @@ pub struct Frame {
     pub voxels: usize,
     /// Per-stage wall times, seconds: voxel, plane, cluster, features.
     pub timings: [f64; 4],
+    /// Wall time of the convexity split, seconds (0 without it; part of `timings`' cluster).
+    pub split_time: f64,
+    /// Points inside the workspace box (all finite points without one).
+    pub workspace_points: usize,
 }
 
 /// Segments the objects standing on the dominant plane of a frame.
 pub fn segment_objects(points: &[Point], p: &SegmentParams) -> Result<Frame> {
+    segment_scene(points, None, p, &SceneParams::default())
+}
+
+/// [`segment_objects`] with scene priors ([`SceneParams`]): a workspace box, the support plane
+/// perpendicular to `up` (objects = points above it), and touching objects split by convexity.
+/// `rgba` (packed `0xAARRGGBB`, one per point) feeds the split's colour terms.
+pub fn segment_scene(points: &[Point], rgba: Option<&[u32]>, p: &SegmentParams, s: &SceneParams) -> Result<Frame> {
     check_positive("normal_radius", p.normal_radius)?;
+    s.check()?;
+    if let Some(c) = rgba
+        && c.len() != points.len()
+    {
+        return Err(crate::Error::InvalidInput(format!("{} colours for {} points", c.len(), points.len())));
+    }
     let t0 = std::time::Instant::now();
+    let cropped;
+    let (points, workspace_points) = match &s.workspace {
+        Some(b) => {
+            let (c, n) = crop_to_nan(points, b)?;
+            cropped = c;
+            (&cropped[..], n)
+        }
+        None => (points, points.iter().filter(|q| crate::is_finite(q)).count()),
+    };
     let vox = voxel_down_sample_with_map(points, p.voxel_size)?;
     let t1 = std::time::Instant::now();
-    let plane = segment_plane(&vox.points, &PlaneParams { distance_threshold: p.plane_threshold, max_iterations: p.plane_max_iterations, seed: p.seed, ..PlaneParams::default() })?;
+    let pp = PlaneParams { distance_threshold: p.plane_threshold, max_iterations: p.plane_max_iterations, seed: p.seed, ..PlaneParams::default() };
+    let plane = match s.unit_up() {
+        Some(up) => segment_plane_perpendicular(&vox.points, &pp, up, s.up_eps)?,
+        None => segment_plane(&vox.points, &pp)?,
+    };
     let inl: &[u32] = plane.as_ref().map_or(&[], |pl| &pl.inliers);
-    let (objects, object_idx) = extract_outliers(&vox.points, inl);
+    let (mut objects, mut object_idx) = extract_outliers(&vox.points, inl);
+    if let (Some(up), Some(pl)) = (s.unit_up(), &plane) {
+        // objects stand on the plane: keep the side `up` points to
+        let c = pl.coefficients;
+        let side = if c[0] * up[0] + c[1] * up[1] + c[2] * up[2] >= 0.0 { 1.0 } else { -1.0 };
+        let keep: Vec<bool> = objects.iter().map(|q| side * (c[0] * f64::from(q[0]) + c[1] * f64::from(q[1]) + c[2] * f64::from(q[2]) + c[3]) > 0.0).collect();
+        let mut k = keep.iter();
+        object_idx.retain(|_| *k.next().unwrap_or(&false));
+        let mut k = keep.iter();
+        objects.retain(|_| *k.next().unwrap_or(&false));
+    }
     let t2 = std::time::Instant::now();
-    let clusters = euclidean_clusters(&objects, &ClusterParams { tolerance: p.cluster_tolerance, min_size: p.min_cluster_size, max_size: p.max_cluster_size })?;
+    let mut clusters = euclidean_clusters(&objects, &ClusterParams { tolerance: p.cluster_tolerance, min_size: p.min_cluster_size, max_size: p.max_cluster_size })?;
+    let t_split = std::time::Instant::now();
+    if let Some(cp) = &s.split {
+        let colours: Option<Vec<[f32; 3]>> = rgba.map(|c| voxel_colours(c, &vox.point_to_voxel, vox.points.len()));
+        let split_one = |c: &Vec<u32>| -> Result<Vec<Vec<u32>>> {
+            let pts: Vec<Point> = c.iter().map(|&i| objects[i as usize]).collect();
+            let col: Option<Vec<[f32; 3]>> = colours.as_ref().map(|vc| c.iter().map(|&i| vc[object_idx[i as usize] as usize]).collect());
+            let parts = split_by_convexity(&pts, col.as_deref(), &crate::convexity::ConvexityParams { viewpoint: p.viewpoint, ..*cp })?;
+            Ok(parts.into_iter().filter(|s| s.len() >= p.min_cluster_size).map(|s| s.into_iter().map(|k| c[k as usize]).collect()).collect())
+        };
+        let parts: Vec<Vec<Vec<u32>>> = if p.parallel { clusters.par_iter().map(split_one).collect::<Result<_>>()? } else { clusters.iter().map(split_one).collect::<Result<_>>()? };
+        clusters = parts.into_iter().flatten().map(|mut s| {
+            s.sort_unstable();
+            s
+        }).collect();
+        clusters.sort_by(|a, b| b.len().cmp(&a.len()).then(a[0].cmp(&b[0])));
+    }
+    let split_time = if s.split.is_some() { t_split.elapsed().as_secs_f64() } else { 0.0 };
     let t3 = std::time::Instant::now();
     // voxel -> cluster, then input point -> cluster
     let mut voxel_cluster = vec![u32::MAX; vox.points.len()];
@@ -157,5 +217,21 @@ pub fn segment_objects(points: &[Point], p: &SegmentParams) -> Result<Frame> {
         plane_inliers: inl.len(),
         voxels: vox.points.len(),
         timings: [(t1 - t0).as_secs_f64(), (t2 - t1).as_secs_f64(), (t3 - t2).as_secs_f64(), (t4 - t3).as_secs_f64()],
+        split_time,
+        workspace_points,
     })
+}
+
+/// Mean RGB (0–255) of the input points of every voxel.
+fn voxel_colours(rgba: &[u32], point_to_voxel: &[u32], voxels: usize) -> Vec<[f32; 3]> {
+    let mut acc = vec![[0.0f64; 4]; voxels];
+    for (&c, &v) in rgba.iter().zip(point_to_voxel) {
+        if let Some(a) = acc.get_mut(v as usize) {
+            a[0] += f64::from((c >> 16) & 0xff);
+            a[1] += f64::from((c >> 8) & 0xff);
+            a[2] += f64::from(c & 0xff);
+            a[3] += 1.0;
+        }
+    }
+    acc.iter().map(|a| if a[3] > 0.0 { [a[0] / a[3], a[1] / a[3], a[2] / a[3]].map(|v| v as f32) } else { [0.0; 3] }).collect()
 }

@@ -144,6 +144,33 @@ fn count_within(pts: &[Point], m: &[f32; 4], t: f32) -> usize {
 /// Finds the dominant plane of `points`. Returns `Ok(None)` when there is no plane to find
 /// (fewer than three finite points, or only degenerate samples).
 pub fn segment_plane(points: &[Point], params: &PlaneParams) -> Result<Option<Plane>> {
+    segment_plane_model(points, params, None)
+}
+
+/// The dominant plane whose normal is within `eps_angle` radians of `axis` (either sign): PCL's
+/// `SACMODEL_PERPENDICULAR_PLANE` (a plane perpendicular to the axis, e.g. the table under
+/// gravity). A sampled plane outside the cone has no inliers (PCL's `isModelValid`); a refined
+/// plane that leaves the cone is replaced by its sample. `Ok(None)` when no sample qualifies.
+pub fn segment_plane_perpendicular(points: &[Point], params: &PlaneParams, axis: [f64; 3], eps_angle: f64) -> Result<Option<Plane>> {
+    let len = (axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2]).sqrt();
+    if !(len.is_finite() && len > 0.0) {
+        return Err(Error::InvalidParameter(format!("axis must be a finite non-zero vector, got {axis:?}")));
+    }
+    if !(eps_angle.is_finite() && eps_angle > 0.0 && eps_angle <= std::f64::consts::FRAC_PI_2) {
+        return Err(Error::InvalidParameter(format!("eps_angle must be in (0, pi/2] radians, got {eps_angle}")));
+    }
+    segment_plane_model(points, params, Some((axis.map(|v| v / len), eps_angle.cos())))
+}
+
+/// PCL's angle test of the perpendicular-plane model: `|n·axis| >= cos(eps)` (n unit).
+fn within_cone(m: &[f32; 4], cone: Option<([f64; 3], f64)>) -> bool {
+    cone.is_none_or(|(a, cos_eps)| {
+        let n = (f64::from(m[0]).powi(2) + f64::from(m[1]).powi(2) + f64::from(m[2]).powi(2)).sqrt();
+        (f64::from(m[0]) * a[0] + f64::from(m[1]) * a[1] + f64::from(m[2]) * a[2]).abs() >= cos_eps * n
+    })
+}
+
+fn segment_plane_model(points: &[Point], params: &PlaneParams, cone: Option<([f64; 3], f64)>) -> Result<Option<Plane>> {
     check_positive("distance_threshold", params.distance_threshold)?;
     if params.max_iterations == 0 {
         return Err(Error::InvalidParameter("max_iterations must be >= 1".into()));
@@ -190,8 +217,8 @@ pub fn segment_plane(points: &[Point], params: &PlaneParams) -> Result<Option<Pl
             skipped += 1;
             continue;
         };
-        let c = count_within(&pts, &m, t);
-        if best.is_none_or(|b| c > b.1) {
+        let c = if within_cone(&m, cone) { count_within(&pts, &m, t) } else { 0 };
+        if c > 0 && best.is_none_or(|b| c > b.1) {
             best = Some((m, c));
             let w = c as f64 / n as f64;
             let p_no_outliers = (1.0 - w.powi(3)).clamp(f64::EPSILON, 1.0 - f64::EPSILON);
@@ -218,9 +245,12 @@ pub fn segment_plane(points: &[Point], params: &PlaneParams) -> Result<Option<Pl
         let ev = sym_eigenvalues(&cov);
         let nrm = sym_eigenvector(&cov, ev[0]);
         let d = -(nrm[0] * mean[0] + nrm[1] * mean[1] + nrm[2] * mean[2]);
-        coeff = [nrm[0], nrm[1], nrm[2], d];
-        model = coeff.map(|v| v as f32);
-        inl = select(&model);
+        let refined = [nrm[0], nrm[1], nrm[2], d];
+        if within_cone(&refined.map(|v| v as f32), cone) {
+            coeff = refined;
+            model = coeff.map(|v| v as f32);
+            inl = select(&model);
+        }
     }
     if coeff[3] < 0.0 {
         coeff = coeff.map(|v| -v);

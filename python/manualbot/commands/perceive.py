@@ -27,7 +27,40 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--normal-radius", type=float, default=0.03, help="normal-estimation radius, m (default 0.03)")
     p.add_argument("--vfh", action="store_true", help="include the 308 VFH bins of each cluster in the JSON")
     p.add_argument("--threads", choices=("all", "one"), default="all", help="parallel per-cluster work (default all)")
+    add_scene_flags(p)
     p.set_defaults(run=run_perceive)
+
+
+def add_scene_flags(p: argparse.ArgumentParser) -> None:
+    """The scene-prior flags shared by ``perceive`` and ``recognize``."""
+    p.add_argument("--up", type=float, nargs=3, metavar=("X", "Y", "Z"),
+                   help="gravity up in the camera frame (x right, y down, z forward): the table is the plane "
+                        "perpendicular to it and objects are above it")
+    p.add_argument("--up-eps", type=float, default=15.0, help="largest plane-normal angle from --up, degrees (default 15)")
+    p.add_argument("--workspace", type=float, nargs=6, metavar=("XMIN", "XMAX", "YMIN", "YMAX", "ZMIN", "ZMAX"),
+                   help="keep only points inside this box, m (camera frame, or robot frame with --robot-camera)")
+    p.add_argument("--robot-camera", type=Path, metavar="T.txt",
+                   help="4x4 T_robot_camera (text, metres): up = the robot's +z, --workspace in the robot frame")
+    p.add_argument("--split", action="store_true",
+                   help="split touching objects by local convexity (supervoxels + LCCP)")
+
+
+def scene_kwargs(args: argparse.Namespace) -> dict:
+    """``segment_frame`` keywords from :func:`add_scene_flags`'s flags."""
+    from manualbot.perception.scene import Workspace
+
+    T = None
+    if args.robot_camera is not None:
+        try:
+            T = np.loadtxt(args.robot_camera, dtype=np.float64)
+        except (OSError, ValueError) as e:
+            raise InvalidInput(f"{args.robot_camera}: cannot read a 4x4 matrix: {e}") from e
+        if T.shape != (4, 4):
+            raise InvalidInput(f"{args.robot_camera}: expected a 4x4 matrix, got shape {T.shape}")
+    return {
+        "up": args.up, "up_eps": float(np.radians(args.up_eps)), "split": bool(args.split), "T_robot_camera": T,
+        "workspace": None if args.workspace is None else Workspace.from_limits(args.workspace),
+    }
 
 
 def run_perceive(args: argparse.Namespace) -> int:
@@ -43,7 +76,7 @@ def run_perceive(args: argparse.Namespace) -> int:
     frame = P.segment_frame(
         cloud, voxel_size=args.voxel_size, plane_threshold=args.plane_threshold,
         cluster_tolerance=args.cluster_tolerance, min_cluster_size=args.min_cluster_size,
-        normal_radius=args.normal_radius, parallel=args.threads == "all",
+        normal_radius=args.normal_radius, parallel=args.threads == "all", **scene_kwargs(args),
     )
     if args.plot is not None:
         from manualbot.perception.plots import plot_frame

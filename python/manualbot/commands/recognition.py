@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from manualbot.commands.perceive import add_scene_flags, scene_kwargs
 from manualbot.errors import InvalidInput
 
 MESH_EXTENSIONS = (".obj", ".stl", ".ply")
@@ -46,6 +47,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     r.add_argument("--min-score", type=float, default=0.9, help="inlier fraction below which a cluster is 'unknown'")
     r.add_argument("--json", action="store_true", help="print the detections as JSON")
     r.add_argument("--plot", type=Path, help="write a PNG of the best matches")
+    add_scene_flags(r)
     r.set_defaults(run=run_recognize)
 
 
@@ -90,7 +92,9 @@ def run_recognize(args: argparse.Namespace) -> int:
     db = ObjectDatabase.load(args.db)
     cloud = P.read_pcd(args.cloud) if suffix == ".pcd" else P.read_ply(args.cloud)
     t0 = time.perf_counter()
-    dets = recognize(cloud, db, k=args.k, min_score=args.min_score)
+    scene = scene_kwargs(args)
+    T = scene.pop("T_robot_camera")
+    dets = recognize(cloud, db, k=args.k, min_score=args.min_score, T_robot_camera=T, gravity=T is not None, **scene)
     dt = time.perf_counter() - t0
     if args.plot is not None:
         plot_matches(dets, db, str(args.plot))

@@ -24,9 +24,11 @@ from .features import (
     vfh,
     voxel_down_sample,
 )
+from .scene import ConvexSplit, Workspace
 
 __all__ = [
     "PointCloud", "read_pcd", "write_pcd", "read_ply", "write_ply", "from_depth",
     "voxel_down_sample", "segment_plane", "euclidean_clusters", "estimate_normals", "vfh", "crh",
     "chi_squared", "icp", "IcpResult", "IcpTarget", "segment_objects", "segment_frame", "Cluster", "Frame",
+    "Workspace", "ConvexSplit",
 ]

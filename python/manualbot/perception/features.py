@@ -16,6 +16,7 @@ from manualbot import _core
 from manualbot.errors import InvalidInput, InvalidParameter
 
 from .cloud import PointCloud, as_points
+from .scene import ConvexSplit, Workspace, scene_arguments
 
 __all__ = [
     "voxel_down_sample", "segment_plane", "euclidean_clusters", "estimate_normals", "vfh", "crh",
@@ -261,7 +262,8 @@ class Frame:
         plane: ``(4,)`` support plane ``[a, b, c, d]`` (NaN when none).
         plane_inliers: voxels on the plane.
         voxels: voxels after downsampling.
-        timings: seconds per stage: ``voxel``, ``plane``, ``cluster``, ``features``.
+        timings: seconds per stage: ``voxel``, ``plane``, ``cluster``, ``features`` (and
+            ``split``, the part of ``cluster`` the convexity split took, when asked for).
     """
 
     clusters: list[Cluster]
@@ -284,18 +286,44 @@ def segment_frame(
     seed: int = 0,
     vfh_size_component: bool = False,
     parallel: bool = True,
+    up: np.ndarray | tuple[float, float, float] | None = None,
+    up_eps: float = float(np.radians(15.0)),
+    workspace: Workspace | None = None,
+    split: bool | ConvexSplit = False,
+    T_robot_camera: np.ndarray | None = None,
 ) -> Frame:
     """Voxel grid → RANSAC support plane → Euclidean clusters → per-cluster normals, VFH, CRH.
 
     The same stages as :func:`voxel_down_sample`, :func:`segment_plane`,
     :func:`euclidean_clusters`, :func:`estimate_normals`, :func:`vfh` and :func:`crh` (thesis
     ch. 4, PCL reference parameters by default). ``min_cluster_size`` counts voxels.
+
+    Scene priors (all off by default, which keeps the pipeline PCL's):
+
+    - ``up``: gravity's up in the camera frame (default: the robot's +z when ``T_robot_camera``
+      is given). The support plane is then RANSAC's best plane whose normal is within
+      ``up_eps`` radians of it (PCL ``SACMODEL_PERPENDICULAR_PLANE``), and only points above it
+      are objects — a wall or the floor beside the table can no longer be "the plane".
+    - ``workspace``: a :class:`~manualbot.perception.scene.Workspace` box; points outside are
+      ignored (in the robot frame when ``T_robot_camera`` is given).
+    - ``split``: ``True`` or a :class:`~manualbot.perception.scene.ConvexSplit`: every
+      Euclidean cluster is cut into convex segments (supervoxels joined by LCCP's convex
+      connections), separating touching and stacked objects. Its ``colour_weight`` uses
+      the cloud's colours.
     """
-    d = _core._pc_segment_objects(
-        as_points(cloud), float(voxel_size), float(plane_threshold), int(plane_max_iterations), int(seed),
-        float(cluster_tolerance), int(min_cluster_size), _MAX_SIZE if max_cluster_size is None else int(max_cluster_size),
-        float(normal_radius), [float(v) for v in viewpoint], bool(vfh_size_component), bool(parallel),
-    )
+    pts = as_points(cloud)
+    segment = (float(voxel_size), float(plane_threshold), int(plane_max_iterations), int(seed), float(cluster_tolerance),
+               int(min_cluster_size), _MAX_SIZE if max_cluster_size is None else int(max_cluster_size),
+               float(normal_radius), [float(v) for v in viewpoint], bool(vfh_size_component), bool(parallel))
+    scene = scene_arguments(up, up_eps, workspace, split, T_robot_camera)
+    if scene is None:
+        d = _core._pc_segment_objects(pts, *segment)
+    else:
+        rgba = None
+        if isinstance(cloud, PointCloud) and cloud.colors is not None and scene[3] is not None and scene[3][4] > 0:
+            c = cloud.colors.astype(np.uint32)
+            rgba = np.ascontiguousarray((c[:, 0] << 16) | (c[:, 1] << 8) | c[:, 2], dtype=np.uint32)
+        d = _core._pc_segment_scene(pts, rgba, segment, *scene)
     clusters = [
         Cluster(
             c["points"], c["normals"], c["curvature"], np.asarray(c["centroid"]), np.asarray(c["bbox_min"]),
@@ -304,7 +332,8 @@ def segment_frame(
         for c in d["clusters"]
     ]
     plane = np.full(4, np.nan) if d["plane"] is None else np.asarray(d["plane"])
-    timings = dict(zip(("voxel", "plane", "cluster", "features"), d["timings"], strict=True))
+    names = ("voxel", "plane", "cluster", "features") + (("split",) if scene is not None and scene[3] is not None else ())
+    timings = dict(zip(names, d["timings"][: len(names)], strict=True))
     return Frame(clusters, plane, int(d["plane_inliers"]), int(d["voxels"]), timings)
 
 

@@ -267,17 +267,24 @@ def recognize(
     T_robot_camera: np.ndarray | None = None,
     min_score: float = 0.9,
     search: dict | None = None,
+    gravity: bool = False,
     **segment_kwargs: object,
 ) -> list[Detection]:
     """Segments a frame (camera frame, sensor at the origin) and recognises every cluster.
 
     Clusters come from :func:`~manualbot.perception.segment_frame` with the database's voxel size and normal
-    radius (other keywords are passed on); all clusters are then recognised in one Rust call,
-    in parallel (see :func:`recognize_cluster`; ``search`` holds its tuning keywords). Returns
-    one :class:`Detection` per cluster, in cluster order (largest first).
+    radius (other keywords — ``up``, ``up_eps``, ``workspace``, ``split`` among them — are passed
+    on; ``gravity=True`` also hands it ``T_robot_camera``, so that the plane is the one under the
+    robot's +z and a ``workspace`` is in the robot frame); all clusters are then recognised in one
+    Rust call, in parallel (see :func:`recognize_cluster`; ``search`` holds its tuning
+    keywords). Returns one :class:`Detection` per cluster, in cluster order (largest first).
     """
     s = db.settings
     threshold = float(segment_kwargs.pop("plane_threshold", 0.01))  # type: ignore[arg-type]
+    if gravity:
+        if T_robot_camera is None:
+            raise InvalidParameter("gravity=True needs T_robot_camera")
+        segment_kwargs["T_robot_camera"] = T_robot_camera
     frame = segment_frame(cloud, voxel_size=s.voxel_size, normal_radius=s.normal_radius, plane_threshold=threshold,
                           vfh_size_component=s.vfh_size_component, **segment_kwargs)  # type: ignore[arg-type]
     return recognize_frame(frame, db, k=k, T_robot_camera=T_robot_camera, min_score=min_score, plane_distance=1.5 * threshold,
