@@ -26,7 +26,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     b.add_argument("mesh_dir", type=Path, help="folder of meshes (.obj, .stl, .ply), one object per file")
     b.add_argument("--views", type=int, default=80, help="views per mesh (default 80)")
     b.add_argument("-o", "--output", type=Path, required=True, help="database file to write")
-    b.add_argument("--scale", type=float, default=1.0, help="mesh units to metres (0.001 for millimetres)")
+    b.add_argument("--scale", type=float, nargs="+", default=[1.0], metavar="S",
+                   help="mesh units to metres, one factor (0.001 for millimetres) or three per-axis SX SY SZ")
+    b.add_argument("--variant", nargs=4, action="append", default=[], metavar=("STEM@NAME", "SX", "SY", "SZ"),
+                   help="also scan mesh STEM scaled per axis (after --scale) as model STEM@NAME, labelled STEM "
+                        "(one object at several true sizes); repeatable")
     b.add_argument("--min-elevation", type=float, default=-90.0, help="lowest viewpoint elevation, degrees (default -90)")
     b.add_argument("--distance", type=float, default=1.0, help="camera distance, m (default 1.0)")
     b.add_argument("--no-noise", action="store_true", help="scan without Kinect depth noise")
@@ -45,6 +49,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     r.add_argument("--db", type=Path, required=True, help="database from `manualbot db build`")
     r.add_argument("-k", type=int, default=5, help="candidate views per cluster (default 5)")
     r.add_argument("--min-score", type=float, default=0.9, help="inlier fraction below which a cluster is 'unknown'")
+    r.add_argument("--accept", type=float, default=0.9,
+                   help="stop at the first hypothesis scoring this much (default 0.9; 1.0 verifies the best of every object)")
     r.add_argument("--json", action="store_true", help="print the detections as JSON")
     r.add_argument("--plot", type=Path, help="write a PNG of the best matches")
     add_scene_flags(r)
@@ -70,7 +76,10 @@ def run_db_build(args: argparse.Namespace) -> int:
     files = sorted(p for p in args.mesh_dir.iterdir() if p.suffix.lower() in MESH_EXTENSIONS)
     if not files:
         raise InvalidInput(f"{args.mesh_dir}: no .obj, .stl or .ply meshes")
+    if len(args.scale) not in (1, 3):
+        raise InvalidInput(f"--scale takes 1 or 3 numbers, got {len(args.scale)}")
     meshes = {p.stem: read_mesh(p, scale=args.scale) for p in files}
+    meshes.update(_variants(meshes, args.variant))
     t0 = time.perf_counter()
     db = build_database(meshes, views=args.views, executor=args.executor, ray_address=args.ray_address,
                         progress=sys.stderr.isatty(), min_elevation=np.radians(args.min_elevation),
@@ -79,6 +88,29 @@ def run_db_build(args: argparse.Namespace) -> int:
     dt = time.perf_counter() - t0
     print(f"{args.output}: {len(db)} views of {len(meshes)} objects ({', '.join(meshes)}) in {dt:.2f} s")
     return 0
+
+
+def _variants(meshes: dict, specs: list[list[str]]) -> dict:
+    """``{STEM@NAME: mesh STEM scaled per axis}`` from ``--variant`` values."""
+    from manualbot.perception.meshes import Mesh
+    from manualbot.perception.recognition import VARIANT_SEPARATOR
+
+    out = {}
+    for name, *factors in specs:
+        stem, sep, variant = name.partition(VARIANT_SEPARATOR)
+        if not sep or not variant:
+            raise InvalidInput(f"--variant {name}: expected STEM{VARIANT_SEPARATOR}NAME, e.g. can{VARIANT_SEPARATOR}tall")
+        if stem not in meshes:
+            raise InvalidInput(f"--variant {name}: no mesh {stem!r} in the folder (have {', '.join(meshes)})")
+        try:
+            f = np.array([float(v) for v in factors])
+        except ValueError as e:
+            raise InvalidInput(f"--variant {name}: scale factors must be numbers, got {factors}") from e
+        if not (np.isfinite(f).all() and (f > 0).all()):
+            raise InvalidInput(f"--variant {name}: scale factors must be finite and > 0, got {factors}")
+        m = meshes[stem]
+        out[name] = Mesh(m.vertices * f, m.faces, name)
+    return out
 
 
 def run_recognize(args: argparse.Namespace) -> int:
@@ -94,7 +126,8 @@ def run_recognize(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     scene = scene_kwargs(args)
     T = scene.pop("T_robot_camera")
-    dets = recognize(cloud, db, k=args.k, min_score=args.min_score, T_robot_camera=T, gravity=T is not None, **scene)
+    dets = recognize(cloud, db, k=args.k, min_score=args.min_score, T_robot_camera=T, gravity=T is not None,
+                     search={"accept": args.accept}, **scene)
     dt = time.perf_counter() - t0
     if args.plot is not None:
         plot_matches(dets, db, str(args.plot))

@@ -12,6 +12,7 @@ ray casting in Rust (``pointcloud::scan``), giving partial views exactly as the 
 from __future__ import annotations
 
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from os import PathLike
 from pathlib import Path
@@ -179,13 +180,19 @@ def _positive(**values: float) -> None:
 
 # ---------------------------------------------------------------------------------------- files
 
-def read_mesh(path: str | PathLike[str], scale: float = 1.0) -> Mesh:
+def read_mesh(path: str | PathLike[str], scale: float | Sequence[float] = 1.0) -> Mesh:
     """Reads a triangle mesh from OBJ, STL (ASCII or binary) or PLY (ASCII or binary little endian).
 
     Polygons are fan-triangulated. ``scale`` converts file units to metres (0.001 for a file in
-    millimetres). Raises ``FileNotFoundError`` or :class:`~manualbot.errors.FileFormatError`
-    naming the file and what is wrong.
+    millimetres); three values ``(sx, sy, sz)`` scale each axis of the mesh's frame (an object
+    at its true size: a can mesh of radius 3.3 cm and height 12.2 cm with ``(1.27, 1.27, 1.72)``
+    is one of 4.2 cm and 21 cm). Raises ``FileNotFoundError``, :class:`~manualbot.errors.FileFormatError`
+    naming the file and what is wrong, or :class:`~manualbot.errors.InvalidParameter` for a
+    scale that is not 1 or 3 finite numbers > 0.
     """
+    factors = np.asarray(scale, dtype=np.float64).reshape(-1)
+    if factors.shape not in ((1,), (3,)) or not (np.isfinite(factors).all() and (factors > 0).all()):
+        raise InvalidParameter(f"scale must be 1 or 3 finite numbers > 0, got {factors.tolist()}")
     p = Path(path)
     data = p.read_bytes()
     ext = p.suffix.lower()
@@ -206,7 +213,7 @@ def read_mesh(path: str | PathLike[str], scale: float = 1.0) -> Mesh:
         raise FileFormatError(f"{p}: no {'vertices' if len(v) == 0 else 'faces'}")
     if f.min() < 0 or f.max() >= len(v):
         raise FileFormatError(f"{p}: a face refers to vertex {int(f.max() if f.max() >= len(v) else f.min())} of {len(v)}")
-    return Mesh(v * float(scale), f, p.stem)
+    return Mesh(v * factors, f, p.stem)
 
 
 def _fan(polys: list[list[int]]) -> np.ndarray:

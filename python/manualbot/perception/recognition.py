@@ -41,6 +41,8 @@ __all__ = ["Detection", "recognize", "recognize_frame", "recognize_cluster", "cr
 
 #: The label of a cluster that matches no object well enough.
 UNKNOWN = "unknown"
+#: Separates an object's label from a variant (e.g. a size) in a database model name.
+VARIANT_SEPARATOR = "@"
 
 
 @dataclass
@@ -63,6 +65,9 @@ class Detection:
             frame) when it came from :func:`recognize`.
         fitness, coverage: the two factors of ``score``.
         hypotheses, icp_runs: pose hypotheses ranked and ICP runs made for this cluster.
+        model: the database model of the best hypothesis; a model named ``LABEL@VARIANT``
+            (one object at several sizes, ``manualbot db build --variant``) gives ``label`` and
+            ``best_label`` LABEL.
     """
 
     label: str
@@ -80,6 +85,7 @@ class Detection:
     coverage: float = float("nan")
     hypotheses: int = 0
     icp_runs: int = 0
+    model: str = ""
 
     @property
     def position(self) -> np.ndarray:
@@ -88,7 +94,7 @@ class Detection:
 
     def to_dict(self) -> dict:
         """JSON-ready summary."""
-        d = {"label": self.label, "best_label": self.best_label, "score": round(self.score, 4),
+        d = {"label": self.label, "best_label": self.best_label, "model": self.model, "score": round(self.score, 4),
              "rmse": None if not np.isfinite(self.rmse) else round(self.rmse, 6), "cluster": self.cluster,
              "view": self.view, "pose": np.round(self.pose, 6).tolist()}
         if self.pose_robot is not None:
@@ -178,13 +184,14 @@ def _detection(r: dict | None, db: ObjectDatabase, pts: np.ndarray, cluster: int
     if r is None:
         return Detection(UNKNOWN, np.full((4, 4), np.nan), 0.0, cluster, points=pts,
                          indices=np.zeros(0, np.int64) if indices is None else indices)
-    lab = list(db.models)[r["object"]]
+    model = list(db.models)[r["object"]]
+    lab = model.split(VARIANT_SEPARATOR)[0]
     pose = np.asarray(r["pose"], dtype=np.float64)
     score = float(r["score"])
     pose_robot = None if T_robot_camera is None else np.asarray(T_robot_camera, dtype=np.float64).reshape(4, 4) @ pose
     return Detection(lab if score >= min_score else UNKNOWN, pose, score, cluster, float(r["rmse"]), lab, int(r["view"]),
                      float(r["distance"]), pose_robot, pts, np.zeros(0, np.int64) if indices is None else indices,
-                     float(r["fitness"]), float(r["coverage"]), int(r["hypotheses"]), int(r["icp_runs"]))
+                     float(r["fitness"]), float(r["coverage"]), int(r["hypotheses"]), int(r["icp_runs"]), model)
 
 
 def _search_params(k: int, rolls: int, refine: int, per_label: int, min_view_angle: float, accept: float,
