@@ -14,8 +14,8 @@
 //!    `β` is still cut when `d` lies within `60° / (1 + e^(−0.25 (β − 25°)))` of `n1 × n2`
 //!    (LCCP's sanity criterion: surfaces that only touch edge-on);
 //! 4. **segments**: the supervoxels joined by convex connections; a segment of fewer than
-//!    `min_segment_size` points joins its largest adjacent segment (or, with none, the one
-//!    nearest to it).
+//!    `min_segment_size` points joins its largest adjacent segment (or, with none, the one of
+//!    the nearest point within `seed_resolution`).
 //!
 //! Units: metres, radians, colours 0–255. Everything is deterministic.
 
@@ -72,7 +72,8 @@ impl Default for ConvexityParams {
 }
 
 impl ConvexityParams {
-    fn check(&self) -> Result<()> {
+    /// Checks every field's range.
+    pub fn check(&self) -> Result<()> {
         check_positive("normal_radius", self.normal_radius)?;
         check_positive("adjacency", self.adjacency)?;
         check_positive("seed_resolution", self.seed_resolution)?;
@@ -177,7 +178,7 @@ pub fn split_by_convexity(points: &[Point], colours: Option<&[[f32; 3]]>, p: &Co
         }
     }
     let mut seg: Vec<u32> = (0..nsv as u32).map(|s| find(&mut parent, s)).collect();
-    merge_small_segments(points, &finite, &label, &mut seg, &pairs, p.min_segment_size);
+    merge_small_segments(points, &finite, &label, &mut seg, &pairs, p.min_segment_size, p.seed_resolution as f32);
     // segments -> index lists, largest first (ties: first point)
     let mut groups: std::collections::HashMap<u32, Vec<u32>> = std::collections::HashMap::new();
     for &i in &finite {
@@ -400,11 +401,13 @@ fn is_convex(a: &Centre, b: &Centre, p: &ConvexityParams) -> bool {
 }
 
 /// Joins segments smaller than `min_size` points to their largest adjacent segment, or (with
-/// none) to the segment of the nearest other point; `seg` maps supervoxel -> segment root.
-fn merge_small_segments(points: &[Point], finite: &[u32], label: &[u32], seg: &mut [u32], pairs: &[(u32, u32)], min_size: usize) {
+/// none) to the segment of the nearest other point within `reach` metres; `seg` maps
+/// supervoxel -> segment root.
+fn merge_small_segments(points: &[Point], finite: &[u32], label: &[u32], seg: &mut [u32], pairs: &[(u32, u32)], min_size: usize, reach: f32) {
     if min_size <= 1 {
         return;
     }
+    let mut grid: Option<Grid> = None;
     let nsv = seg.len();
     let size_of = |seg: &[u32]| -> Vec<usize> {
         let mut s = vec![0usize; nsv];
@@ -439,7 +442,11 @@ fn merge_small_segments(points: &[Point], finite: &[u32], label: &[u32], seg: &m
         }
         let target = match best {
             Some((_, o)) => Some(o),
-            None => nearest_other_segment(points, finite, label, seg, s),
+            None => {
+                let g = grid.get_or_insert_with(|| Grid::new(points, reach));
+                let members: Vec<u32> = finite.iter().copied().filter(|&i| seg[label[i as usize] as usize] == s).collect();
+                nearest_other_segment(points, g, reach, &members, label, seg, s)
+            }
         };
         if let Some(t) = target {
             for r in seg.iter_mut() {
@@ -453,20 +460,16 @@ fn merge_small_segments(points: &[Point], finite: &[u32], label: &[u32], seg: &m
     }
 }
 
-fn nearest_other_segment(points: &[Point], finite: &[u32], label: &[u32], seg: &[u32], s: u32) -> Option<u32> {
-    let mine: Vec<u32> = finite.iter().copied().filter(|&i| seg[label[i as usize] as usize] == s).collect();
+/// The segment of the nearest point within `reach` metres that is not in segment `s`.
+fn nearest_other_segment(points: &[Point], grid: &Grid, reach: f32, members: &[u32], label: &[u32], seg: &[u32], s: u32) -> Option<u32> {
     let mut best: Option<(f32, u32)> = None;
-    for &j in finite {
-        let sj = seg[label[j as usize] as usize];
-        if sj == s {
-            continue;
-        }
-        for &i in &mine {
-            let d = dist2(&points[i as usize], &points[j as usize]);
-            if best.is_none_or(|b| d < b.0) {
+    for &i in members {
+        grid.for_each_within(&points[i as usize], reach * reach, |j, d| {
+            let sj = seg[label[j as usize] as usize];
+            if sj != s && best.is_none_or(|b| d < b.0 || (d == b.0 && sj < b.1)) {
                 best = Some((d, sj));
             }
-        }
+        });
     }
     best.map(|b| b.1)
 }

@@ -29,10 +29,10 @@ impl WorkspaceBox {
                 return Err(Error::InvalidParameter(format!("workspace box axis {d}: need min <= max, got [{lo}, {hi}]")));
             }
         }
-        if let Some(t) = &self.transform {
-            if t.iter().flatten().any(|v| !v.is_finite()) || t[3] != [0.0, 0.0, 0.0, 1.0] {
-                return Err(Error::InvalidParameter("workspace transform must be a finite 4x4 matrix with last row 0 0 0 1".into()));
-            }
+        if let Some(t) = &self.transform
+            && (t.iter().flatten().any(|v| !v.is_finite()) || t[3] != [0.0, 0.0, 0.0, 1.0])
+        {
+            return Err(Error::InvalidParameter("workspace transform must be a finite 4x4 matrix with last row 0 0 0 1".into()));
         }
         Ok(())
     }

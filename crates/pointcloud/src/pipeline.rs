@@ -101,8 +101,8 @@ pub struct Frame {
     pub timings: [f64; 4],
     /// Wall time of the convexity split, seconds (0 without it; part of `timings`' cluster).
     pub split_time: f64,
-    /// Points inside the workspace box (all finite points without one).
-    pub workspace_points: usize,
+    /// Points inside the workspace box (None without one).
+    pub workspace_points: Option<usize>,
 }
 
 /// Segments the objects standing on the dominant plane of a frame.
@@ -127,9 +127,9 @@ pub fn segment_scene(points: &[Point], rgba: Option<&[u32]>, p: &SegmentParams, 
         Some(b) => {
             let (c, n) = crop_to_nan(points, b)?;
             cropped = c;
-            (&cropped[..], n)
+            (&cropped[..], Some(n))
         }
-        None => (points, points.iter().filter(|q| crate::is_finite(q)).count()),
+        None => (points, None),
     };
     let vox = voxel_down_sample_with_map(points, p.voxel_size)?;
     let t1 = std::time::Instant::now();

@@ -27,8 +27,19 @@ impl Default for SceneParams {
 }
 
 impl SceneParams {
-    /// Checks `up_eps` (the box and the split are checked where they are used).
+    /// Checks `up` and `up_eps`, the box and the split parameters.
     pub fn check(&self) -> Result<()> {
+        if let Some(u) = self.up
+            && !(u.iter().all(|v| v.is_finite()) && u.iter().any(|&v| v != 0.0))
+        {
+            return Err(Error::InvalidParameter(format!("up must be a finite non-zero vector, got {u:?}")));
+        }
+        if let Some(b) = &self.workspace {
+            b.check()?;
+        }
+        if let Some(c) = &self.split {
+            c.check()?;
+        }
         if self.up.is_some() && !(self.up_eps.is_finite() && self.up_eps > 0.0 && self.up_eps <= std::f64::consts::FRAC_PI_2) {
             return Err(Error::InvalidParameter(format!("up_eps must be in (0, pi/2] radians, got {}", self.up_eps)));
         }

@@ -90,6 +90,7 @@ def run_perceive(args: argparse.Namespace) -> int:
             "voxels": frame.voxels,
             "plane": None if np.isnan(frame.plane).any() else [round(float(v), 9) for v in frame.plane],
             "plane_inliers": frame.plane_inliers,
+            "workspace_points": frame.workspace_points,
             "timings_ms": {k: round(v * 1e3, 3) for k, v in frame.timings.items()},
             "clusters": [
                 {**c.summary(), **({"vfh": [float(v) for v in c.vfh]} if args.vfh else {})} for c in frame.clusters

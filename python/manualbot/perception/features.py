@@ -264,6 +264,7 @@ class Frame:
         voxels: voxels after downsampling.
         timings: seconds per stage: ``voxel``, ``plane``, ``cluster``, ``features`` (and
             ``split``, the part of ``cluster`` the convexity split took, when asked for).
+        workspace_points: input points inside the workspace box (None without one).
     """
 
     clusters: list[Cluster]
@@ -271,6 +272,7 @@ class Frame:
     plane_inliers: int
     voxels: int
     timings: dict[str, float] = field(default_factory=dict)
+    workspace_points: int | None = None
 
 
 def segment_frame(
@@ -334,7 +336,8 @@ def segment_frame(
     plane = np.full(4, np.nan) if d["plane"] is None else np.asarray(d["plane"])
     names = ("voxel", "plane", "cluster", "features") + (("split",) if scene is not None and scene[3] is not None else ())
     timings = dict(zip(names, d["timings"][: len(names)], strict=True))
-    return Frame(clusters, plane, int(d["plane_inliers"]), int(d["voxels"]), timings)
+    inside = d["workspace_points"] if scene is not None else None
+    return Frame(clusters, plane, int(d["plane_inliers"]), int(d["voxels"]), timings, None if inside is None else int(inside))
 
 
 def segment_objects(
