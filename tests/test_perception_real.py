@@ -146,6 +146,8 @@ def test_scene_options_are_checked() -> None:
         P.segment_frame(pts, split=ConvexSplit(seed_resolution=-1.0))
     with pytest.raises(InvalidParameter, match="T_robot_camera"):
         P.segment_frame(pts, T_robot_camera=np.eye(3))
+    with pytest.raises(InvalidParameter, match="gravity=True needs T_robot_camera"):
+        recognize(pts, ObjectDatabase(), gravity=True)
 
 
 def test_read_mesh_scales_per_axis(tmp_path: Path) -> None:

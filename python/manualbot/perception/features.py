@@ -348,7 +348,8 @@ def segment_objects(
     min_cluster_size: int = 100,
     **kwargs: object,
 ) -> list[Cluster]:
-    """The objects on the support plane of a frame, largest first (see :func:`segment_frame`)."""
+    """The objects on the support plane of a frame, largest first (see :func:`segment_frame`,
+    whose keywords — ``up``, ``workspace``, ``split``, ``T_robot_camera`` among them — it takes)."""
     return segment_frame(
         cloud, voxel_size=voxel_size, plane_threshold=plane_threshold, cluster_tolerance=cluster_tolerance,
         min_cluster_size=min_cluster_size, **kwargs,  # type: ignore[arg-type]
