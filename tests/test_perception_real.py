@@ -199,6 +199,19 @@ def test_cli_perceive_up_workspace_split() -> None:
     assert bad.returncode != 0 and "min <= max" in bad.stderr
 
 
+@needs_data
+def test_cli_perceive_robot_camera_gives_up(tmp_path: Path) -> None:
+    mug = str(DATA / "table_scene_mug_stereo_textured.pcd")
+    T = tmp_path / "T_robot_camera.txt"
+    np.savetxt(T, tilted_camera(UP))
+    by_t = json.loads(run_cli("perceive", mug, "--robot-camera", str(T), "--json").stdout)
+    by_up = json.loads(run_cli("perceive", mug, "--up", *map(str, UP), "--json").stdout)
+    assert by_t["plane"] == by_up["plane"] and len(by_t["clusters"]) == 1
+    np.savetxt(T, np.eye(3))
+    r = run_cli("perceive", mug, "--robot-camera", str(T))
+    assert r.returncode != 0 and "4x4" in r.stderr
+
+
 def test_cli_db_build_variants(tmp_path: Path) -> None:
     meshes = tmp_path / "meshes"
     assert run_cli("db", "meshes", str(meshes)).returncode == 0
