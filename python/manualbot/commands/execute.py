@@ -3,12 +3,21 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from manualbot.commands.common import (
+    add_json, add_out, add_seed, connect_ray, fraction, int_range, print_json, progress_bar, status,
+)
+
 if TYPE_CHECKING:
     from manualbot.execute import RunResult
+
+
+MAX_TRIALS = 1_000_000
+MAX_JOBS = 1024
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -22,11 +31,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "execute the plan on the simulated LWA3 and verify the result. Exit code 0 when every check passes.",
     )
     run.add_argument("task", choices=sorted(TASKS), help="task to run")
-    run.add_argument("--out", type=Path, help="report folder (plan.json, library.json, trajectory.csv, plots, strip.png, summary.json)")
-    run.add_argument("--seed", type=int, default=0, help="seed of the cup pose, clutter, demonstration and noise (default 0)")
+    add_out(run, "report folder (plan.json, library.json, trajectory.csv, plots, strip.png, summary.json)")
+    add_seed(run, "seed of the cup pose, clutter, demonstration and noise")
     run.add_argument("--no-demonstration", action="store_true", help="skip the demonstration (minimum-jerk motions instead of DMPs)")
-    run.add_argument("--json", action="store_true", help="print summary.json to stdout")
-    run.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    add_json(run, "summary.json")
     run.set_defaults(run=cmd_run)
 
     ev = subparsers.add_parser(
@@ -35,14 +43,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Learn once per worker process, then run TRIALS executions with random cup poses.",
     )
     ev.add_argument("task", choices=sorted(TASKS), help="task to evaluate")
-    ev.add_argument("--trials", type=int, default=100, help="number of trials (default 100)")
-    ev.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
-    ev.add_argument("--jobs", type=int, default=None, help="worker processes (default: CPU count)")
+    ev.add_argument("--trials", type=int_range(1, MAX_TRIALS), default=100, help=f"number of trials, 1..{MAX_TRIALS} (default 100)")
+    add_seed(ev, "base seed; trial i uses seed*100003 + i + 1")
+    ev.add_argument("--jobs", type=int_range(1, MAX_JOBS), default=None,
+                    help=f"worker processes, 1..{MAX_JOBS} (default: CPU count, {os.cpu_count() or 1} here)")
     ev.add_argument("--no-demonstration", action="store_true", help="skip the demonstration (minimum-jerk motions)")
-    ev.add_argument("--ray", metavar="ADDRESS", help="run the worker chunks on Ray ('auto' = running cluster, 'local'); needs manualbot[distributed]")
-    ev.add_argument("--json", action="store_true", help="print one JSON object (trials, successes, success_rate, failures, timings)")
+    ev.add_argument("--ray", metavar="ADDRESS",
+                    help="run the worker chunks on Ray: 'local' starts one on this machine, 'auto' or HOST:PORT joins "
+                         "a running cluster (an unreachable one is an error); needs manualbot[distributed]")
+    add_json(ev, "trials, successes, success_rate, failures and timings")
     ev.add_argument("--per-trial", action="store_true", help="with --json: include every trial's result")
-    ev.add_argument("--min-rate", type=float, default=0.95, help="exit code 0 when the success rate reaches this (default 0.95)")
+    ev.add_argument("--min-rate", type=fraction, default=0.95, help="exit code 0 when the success rate reaches this, 0..1 (default 0.95)")
     ev.set_defaults(run=cmd_eval)
 
 
@@ -54,23 +65,34 @@ def register_demo(subparsers: argparse._SubParsersAction) -> None:
         "the simulated scene, then learns and replays the embedded reach demonstration (thesis Fig. 3.11-3.13). "
         "Exit code 0 when the task succeeded.",
     )
-    demo.add_argument("--out", type=Path, default=Path("manualbot-report"), help="report folder (default manualbot-report/)")
-    demo.add_argument("--seed", type=int, default=0, help="seed of the cup placement and the demonstration (default 0)")
+    add_out(demo, "report folder (default manualbot-report/)", default=Path("manualbot-report"))
+    add_seed(demo, "seed of the cup placement and the demonstration")
+    add_json(demo, "the run's summary and the DMP replay errors")
     demo.set_defaults(run=cmd_demo)
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    from manualbot.execute import print_progress, run_task
+    from manualbot.execute import run_task
     from manualbot.learn import learn_and_replay
     from manualbot.reference_motion import reach_demonstration
 
-    print("manualbot demo: 'dispensing water' from the thermos-pot manual and a demonstration, in simulation", file=sys.stderr)
-    res = run_task("dispensing-water", seed=args.seed, out=args.out, progress=print_progress)
-    print_run_result("dispensing-water", args.seed, res)
-
-    reach = reach_demonstration()
-    report = learn_and_replay(reach.t, reach.Y, reach.columns, args.out / "dmp", units=reach.units)
+    if not args.json:
+        print("manualbot demo: 'dispensing water' from the thermos-pot manual and a demonstration, in simulation", file=sys.stderr)
+    with progress_bar(args, None, "demo", "step") as bar:
+        res = run_task("dispensing-water", seed=args.seed, out=args.out, progress=status(bar))
+        reach = reach_demonstration()
+        status(bar)("DMP replay of the embedded reach")
+        report = learn_and_replay(reach.t, reach.Y, reach.columns, args.out / "dmp", units=reach.units)
     mm = 1e3
+    if args.json:
+        print_json({"run": res.to_dict(), "dmp": {
+            "samples": len(reach.t), "reproduction_rmse_mm": report.reproduction_rmse * mm,
+            "shifted_goal_error_max_mm": max(report.shifted_goal_errors) * mm,
+            "goal_change_error_mm": report.goal_change_error * mm,
+            "goal_change_peak_acceleration_ratio": report.goal_change_peak_acceleration_ratio,
+            "figures": str(args.out / "dmp")}})
+        return 0 if res.success else 1
+    print_run_result("dispensing-water", args.seed, res)
     print(f"DMP replay of the embedded reach ({len(reach.t)} samples, 8-D): reproduction RMSE "
           f"{report.reproduction_rmse * mm:.4f} mm, moved goals reached within {max(report.shifted_goal_errors) * mm:.4f} mm, "
           f"online goal change {report.goal_change_error * mm:.3f} mm from the new goal at "
@@ -80,12 +102,13 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from manualbot.execute import print_progress, run_task, to_json
+    from manualbot.execute import run_task
 
-    res = run_task(args.task, seed=args.seed, out=args.out, progress=None if args.quiet else print_progress,
-                   demonstration=not args.no_demonstration)
+    with progress_bar(args, None, args.task, "step") as bar:
+        res = run_task(args.task, seed=args.seed, out=args.out, progress=status(bar),
+                       demonstration=not args.no_demonstration)
     if args.json:
-        print(to_json(res.to_dict()))
+        print_json(res.to_dict(), indent=2)
     else:
         print_run_result(args.task, args.seed, res)
     return 0 if res.success else 1
@@ -104,16 +127,21 @@ def print_run_result(task: str, seed: int, res: RunResult) -> None:
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
-    from manualbot.execute import evaluate, print_progress, to_json
+    from manualbot.execute import evaluate
 
-    ev = evaluate(args.task, trials=args.trials, seed=args.seed, jobs=args.jobs,
-                  progress=None if args.json else print_progress, demonstration=not args.no_demonstration,
-                  ray_address=args.ray)
+    ray = connect_ray(args.ray) if args.ray is not None else None
+    try:
+        with progress_bar(args, None, f"eval {args.task}", "step") as bar:
+            ev = evaluate(args.task, trials=args.trials, seed=args.seed, jobs=args.jobs, progress=status(bar),
+                          demonstration=not args.no_demonstration, ray_address=args.ray)
+    finally:
+        if ray is not None:
+            ray.shutdown()
     if args.json:
-        print(to_json(ev.to_dict(with_results=args.per_trial), indent=None))
+        print_json(ev.to_dict(with_results=args.per_trial))
     else:
         print(f"{args.task}: {ev.successes}/{ev.trials} successes ({ev.success_rate * 100:.1f} %), "
               f"wall {ev.timings['wall']:.1f} s, median trial {ev.timings['trial_median']:.2f} s")
         for f in ev.failures:
-            print(f"  trial {f['trial']} (seed {f['seed']}): {f['reason']}", file=sys.stdout)
+            print(f"  trial {f['trial']} (seed {f['seed']}): {f['reason']}")
     return 0 if ev.success_rate >= args.min_rate else 1

@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
 
+from manualbot.commands.common import add_json, add_plot, input_file, int_range, output_file, positive_float, print_json
 from manualbot.errors import InvalidInput
 
 
@@ -18,13 +18,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Run the perception pipeline (PCL semantics) on a PCD or PLY frame and list the objects.",
     )
     p.add_argument("cloud", type=Path, help="frame to segment (.pcd or .ply, metres, camera frame)")
-    p.add_argument("--json", action="store_true", help="print the result as JSON")
-    p.add_argument("--plot", type=Path, help="write a PNG of the clusters over the frame and their VFHs")
-    p.add_argument("--voxel-size", type=float, default=0.005, help="voxel edge, m (default 0.005)")
-    p.add_argument("--plane-threshold", type=float, default=0.01, help="table-plane inlier distance, m (default 0.01)")
-    p.add_argument("--cluster-tolerance", type=float, default=0.02, help="clustering gap, m (default 0.02)")
-    p.add_argument("--min-cluster-size", type=int, default=100, help="smallest object, voxels (default 100)")
-    p.add_argument("--normal-radius", type=float, default=0.03, help="normal-estimation radius, m (default 0.03)")
+    add_json(p)
+    add_plot(p, "write a PNG of the clusters over the frame and their VFHs to PATH")
+    p.add_argument("--voxel-size", type=positive_float, default=0.005, help="voxel edge, m (default 0.005)")
+    p.add_argument("--plane-threshold", type=positive_float, default=0.01, help="table-plane inlier distance, m (default 0.01)")
+    p.add_argument("--cluster-tolerance", type=positive_float, default=0.02, help="clustering gap, m (default 0.02)")
+    p.add_argument("--min-cluster-size", type=int_range(1, 2**31 - 1), default=100, help="smallest object, voxels (default 100)")
+    p.add_argument("--normal-radius", type=positive_float, default=0.03, help="normal-estimation radius, m (default 0.03)")
     p.add_argument("--vfh", action="store_true", help="include the 308 VFH bins of each cluster in the JSON")
     p.add_argument("--threads", choices=("all", "one"), default="all", help="parallel per-cluster work (default all)")
     p.set_defaults(run=run_perceive)
@@ -33,6 +33,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run_perceive(args: argparse.Namespace) -> int:
     from manualbot import perception as P
 
+    input_file(args.cloud, "point-cloud file")
+    if args.plot is not None:
+        output_file(args.plot, "PNG")
     suffix = args.cloud.suffix.lower()
     if suffix == ".pcd":
         cloud = P.read_pcd(args.cloud)
@@ -62,7 +65,7 @@ def run_perceive(args: argparse.Namespace) -> int:
                 {**c.summary(), **({"vfh": [float(v) for v in c.vfh]} if args.vfh else {})} for c in frame.clusters
             ],
         }
-        print(json.dumps(out))
+        print_json(out)
         return 0
     print(f"{args.cloud}: {len(cloud)} points, {frame.voxels} voxels, plane inliers {frame.plane_inliers}")
     if not np.isnan(frame.plane).any():

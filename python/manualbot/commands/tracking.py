@@ -3,35 +3,56 @@
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 
+from manualbot.commands.common import (
+    add_json, add_out, add_plot, add_seed, counter, input_file, int_range, log, odd_int, output_file,
+    print_json, progress_bar,
+)
+
+# Bare ``track --plot`` (the older switch) writes next to the CSV under this name.
+TRACK_PLOT_DEFAULT = "<out>_3d.png"
+MAX_WINDOW = 101
+MAX_FRAMES = 1_000_000
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser("track", help="track the glove in an RGB-D demonstration -> hand CSV")
+    p = subparsers.add_parser("track", help="track the glove in an RGB-D demonstration -> hand CSV",
+                              description="Find the glove's three markers in every frame and write the hand "
+                                          "trajectory (thesis Table 3.1 columns; mm and rad, the CSV's first line says so).")
     p.add_argument("demo", type=Path, help="demonstration folder (demo.json + rgb/ + depth/) or .npz")
-    p.add_argument("-o", "--output", type=Path, required=True, help="hand trajectory CSV (thesis Table 3.1 columns)")
-    p.add_argument("--plot", action="store_true", help="also write <output>_3d.png (thesis Fig. 3.7)")
-    p.add_argument("--smoothing", choices=("moving-average", "savgol", "none"), default="moving-average")
-    p.add_argument("--window", type=int, default=5, help="smoothing window [frames] (odd)")
+    add_out(p, "hand trajectory CSV to write (thesis Table 3.1 columns, mm)", required=True)
+    add_plot(p, f"also write the 3-D marker paths (thesis Fig. 3.7) to PATH; bare --plot: {TRACK_PLOT_DEFAULT}",
+             const=TRACK_PLOT_DEFAULT)
+    p.add_argument("--smoothing", choices=("moving-average", "savgol", "none"), default="moving-average",
+                   help="smoothing of the marker paths (default moving-average)")
+    p.add_argument("--window", type=odd_int(1, MAX_WINDOW), default=5,
+                   help=f"smoothing window in frames, odd, 1..{MAX_WINDOW} (default 5; 1 = none)")
     p.add_argument("--no-background", action="store_true", help="no depth foreground mask (colour + geometry only)")
+    add_json(p, "the tracking summary (frames, gaps, errors against ground truth)")
     p.set_defaults(run=_track)
 
-    s = subparsers.add_parser("segment", help="segment a hand CSV into reach/grasp/... and sub-actions")
+    s = subparsers.add_parser("segment", help="segment a hand CSV into reach/grasp/... and sub-actions",
+                              description="Cut a hand trajectory at the finger-distance and mean-squared-velocity "
+                                          "events (thesis 3.3) and optionally learn one DMP per segment.")
     s.add_argument("csv", type=Path, help="hand trajectory CSV from `manualbot track` (or thesis 8-D CSV)")
-    s.add_argument("--json", action="store_true", help="print the segments as JSON")
-    s.add_argument("--plot", type=Path, help="write the L / MSV figure (thesis Figs. 3.8, 3.9) here")
-    s.add_argument("--library", type=Path, help="fit one DMP per segment and save the PrimitiveLibrary here")
+    add_json(s, "the segments")
+    add_plot(s, "write the L / MSV figure (thesis Figs. 3.8, 3.9) to PATH")
+    s.add_argument("--library", type=Path, metavar="PATH",
+                   help="fit one DMP per segment (SI units) and save the PrimitiveLibrary JSON to PATH")
     s.set_defaults(run=_segment)
 
-    d = subparsers.add_parser("synth-demo", help="render a synthetic gloved-hand demonstration with ground truth")
-    d.add_argument("task", choices=("dispensing-water", "open-microwave-door"))
-    d.add_argument("-o", "--output", type=Path, required=True, help="output folder (or a .npz file)")
-    d.add_argument("--seed", type=int, default=0)
+    d = subparsers.add_parser("synth-demo", help="render a synthetic gloved-hand demonstration with ground truth",
+                              description="Render a Kinect-like RGB-D demonstration of a task in MuJoCo, with the "
+                                          "markers' ground truth and the segment labels.")
+    d.add_argument("task", choices=("dispensing-water", "open-microwave-door"), help="task the hand demonstrates")
+    add_out(d, "output folder (or a .npz file)", required=True)
+    add_seed(d, "seed of the clutter, the hand's variations and the noise")
     d.add_argument("--no-clutter", action="store_true", help="leave out the look-alike objects")
     d.add_argument("--no-noise", action="store_true", help="clean frames (no Kinect-like noise)")
-    d.add_argument("--frames", type=int, help="render only the first N frames")
+    d.add_argument("--frames", type=int_range(1, MAX_FRAMES), help="render only the first N frames")
+    add_json(d, "a summary (frames, seconds, ground-truth segments)")
     d.set_defaults(run=_synth)
 
 
@@ -39,28 +60,44 @@ def _track(args: argparse.Namespace) -> int:
     from manualbot.tracking import Demonstration, GloveTracker, HandTrajectory, TrackerConfig
     from manualbot.tracking.plots import marker_errors, plot_trajectory_3d
 
+    if not args.demo.exists():
+        raise FileNotFoundError(f"{args.demo}: no such demonstration folder or .npz")
+    output_file(args.out, "hand CSV")
+    png = None
+    if args.plot is not None:
+        png = args.out.with_name(args.out.stem + "_3d.png") if str(args.plot) == TRACK_PLOT_DEFAULT else args.plot
+        output_file(png, "PNG")
     demo = Demonstration.load(args.demo)
     cfg = TrackerConfig(smoothing=args.smoothing, smoothing_window=args.window)
     tracker = GloveTracker(demo.intrinsics, demo.T_robot_camera, config=cfg)
     t0 = time.perf_counter()
-    traj = tracker.track(demo, use_background=not args.no_background)
+    with progress_bar(args, len(demo), "track", "frame") as bar:
+        traj = tracker.track(demo, use_background=not args.no_background, progress=counter(bar))
     dt = time.perf_counter() - t0
-    traj.to_csv(args.output)
+    traj.to_csv(args.out)
     gaps = traj.gaps()
+    truth = None
+    err: dict[str, float] = {}
+    if demo.truth is not None:
+        truth = HandTrajectory(demo.t, demo.truth.B, demo.truth.I, demo.truth.T)
+        err = marker_errors(traj, truth)
+    if png is not None:
+        plot_trajectory_3d(traj, png, truth)
+    if args.json:
+        print_json({"demo": str(args.demo), "csv": str(args.out), "plot": png, "frames": len(demo), "seconds": dt,
+                    "interpolated": int(traj.interpolated.sum()), "lost": int((~traj.valid).sum()),
+                    "gaps": [{"start": a, "end": b, "t_start_s": demo.t[a], "t_end_s": demo.t[b]} for a, b in gaps],
+                    "against_truth": err or None})
+        return 0
     print(f"{len(demo)} frames tracked in {dt:.2f} s ({len(demo) / dt:.0f} fps); "
           f"{int(traj.interpolated.sum())} interpolated, {int((~traj.valid).sum())} lost")
     for a, b in gaps:
         print(f"  gap: frames {a}..{b} ({demo.t[a]:.2f}-{demo.t[b]:.2f} s) - hand not found")
-    truth = None
-    if demo.truth is not None:
-        truth = HandTrajectory(demo.t, demo.truth.B, demo.truth.I, demo.truth.T)
-        err = marker_errors(traj, truth)
+    if err:
         print("against ground truth: " + ", ".join(f"{k} {v:.2f}" if isinstance(v, float) else f"{k} {v}"
                                                    for k, v in err.items()))
-    print(f"wrote {args.output}")
-    if args.plot:
-        png = args.output.with_name(args.output.stem + "_3d.png")
-        plot_trajectory_3d(traj, png, truth)
+    print(f"wrote {args.out}")
+    if png is not None:
         print(f"wrote {png}")
     return 0
 
@@ -70,26 +107,33 @@ def _segment(args: argparse.Namespace) -> int:
     from manualbot.tracking import HandTrajectory
     from manualbot.tracking.plots import plot_segmentation
 
+    input_file(args.csv, "hand CSV")
+    for target, what in ((args.plot, "PNG"), (args.library, "library JSON")):
+        if target is not None:
+            output_file(target, what)
     traj = HandTrajectory.from_csv(args.csv)
     result = segment_task(traj)
-    if args.json:
-        print(json.dumps(result.to_dict(), indent=1))
-    else:
-        print(f"{'#':>2} {'segment':<10} {'frames':>11} {'time [s]':>13}  sub-action")
-        for k, s in enumerate(result.segments):
-            print(f"{k:>2} {s.label:<10} {s.start:>5}-{s.end:<5} {traj.t[s.start]:>6.2f}-{traj.t[s.end]:<6.2f}  {s.sub_action or '-'}")
-        print("sub-actions: " + ", ".join(f"{a.label} ({'+'.join(x.label for x in a.segments)})" for a in result.sub_actions))
-        for a, b in result.gaps:
-            print(f"note: frames {a}..{b} had no hand and were interpolated for segmentation")
+    labels: list[str] = []
     if args.plot:
         plot_segmentation(result, args.plot)
-        if not args.json:
-            print(f"wrote {args.plot}")
     if args.library:
         lib = learn_library(traj, result)
         lib.save(args.library)
-        if not args.json:
-            print(f"wrote {args.library} ({len(result.segments)} DMPs)")
+        labels = lib.labels
+    if args.json:
+        print_json({**result.to_dict(), **({"library": str(args.library), "primitives": labels} if args.library else {})},
+                   indent=1)
+        return 0
+    print(f"{'#':>2} {'segment':<10} {'frames':>11} {'time [s]':>13}  sub-action")
+    for k, s in enumerate(result.segments):
+        print(f"{k:>2} {s.label:<10} {s.start:>5}-{s.end:<5} {traj.t[s.start]:>6.2f}-{traj.t[s.end]:<6.2f}  {s.sub_action or '-'}")
+    print("sub-actions: " + ", ".join(f"{a.label} ({'+'.join(x.label for x in a.segments)})" for a in result.sub_actions))
+    for a, b in result.gaps:
+        print(f"note: frames {a}..{b} had no hand and were interpolated for segmentation")
+    if args.plot:
+        print(f"wrote {args.plot}")
+    if args.library:
+        print(f"wrote {args.library}: {len(labels)} DMPs ({', '.join(labels)})")
     return 0
 
 
@@ -97,11 +141,19 @@ def _synth(args: argparse.Namespace) -> int:
     from manualbot.tracking.synth import render_demo
 
     t0 = time.perf_counter()
-    demo = render_demo(args.task, seed=args.seed, clutter=not args.no_clutter, noise=not args.no_noise,
-                       max_frames=args.frames)
+    with progress_bar(args, args.frames, f"render {args.task}", "frame") as bar:
+        demo = render_demo(args.task, seed=args.seed, clutter=not args.no_clutter, noise=not args.no_noise,
+                           max_frames=args.frames, progress=counter(bar))
+        bar.set_postfix_str(f"writing {args.out}")
+        log.info(f"writing {len(demo)} frames to {args.out}")
+        demo.save(args.out)
     dt = time.perf_counter() - t0
-    demo.save(args.output)
-    print(f"rendered {len(demo)} frames of '{args.task}' in {dt:.1f} s; wrote {args.output}")
-    if demo.truth is not None:
-        print("ground-truth segments: " + ", ".join(f"{s['label']} {s['start']}-{s['end']}" for s in demo.truth.segments))
+    segments = [] if demo.truth is None else demo.truth.segments
+    if args.json:
+        print_json({"task": args.task, "seed": args.seed, "frames": len(demo), "seconds": dt, "out": str(args.out),
+                    "segments": segments})
+        return 0
+    print(f"rendered {len(demo)} frames of '{args.task}' in {dt:.1f} s; wrote {args.out}")
+    if segments:
+        print("ground-truth segments: " + ", ".join(f"{s['label']} {s['start']}-{s['end']}" for s in segments))
     return 0

@@ -1,21 +1,44 @@
 """Joint trajectories: the hand-over format between the executor and any robot backend.
 
-A :class:`JointTrajectory` is time stamps (s) and joint angles (rad) for named joints, plus an
-optional gripper command (m per finger, 0 = closed). It exports to CSV (header names columns and
-units: ``t_s,arm_1_joint_rad,...``) and JSON (``{"joint_names", "t", "q", "gripper"}``) so an
-external controller can play it, and loads back from both.
+A :class:`JointTrajectory` is time stamps (s), joint angles (rad), velocities (rad/s) and
+accelerations (rad/s^2) for named joints, plus an optional gripper command (m per finger,
+0 = closed). Velocities and accelerations are the commanded ones when the producer gives them,
+else central finite differences of ``q``. It exports to
+
+* CSV: the header names columns and units, ``t_s, <joint>_rad..., <joint>_rad_s...,
+  <joint>_rad_s2..., gripper_m`` (older files with positions only still load);
+* JSON: ``{"format": "manualbot.joint_trajectory/2", "units", "joint_names", "t", "q", "qd",
+  "qdd", "gripper"}``;
+* a ROS 2 bag (``rosbags``, ``pip install manualbot[ros]``): one ``trajectory_msgs/msg/JointTrajectory``
+  with a point per sample (positions, velocities, accelerations, ``time_from_start``), the form
+  ``ros2 bag play`` hands to a ``joint_trajectory_controller``.
+
+and loads back from all three.
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import io
 import json
+import os
+import shutil
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from manualbot.errors import FileFormatError, InvalidInput
+from manualbot.atomicio import write_text
+from manualbot.errors import FileFormatError, InvalidInput, ModelNotFound
+
+FORMAT = "manualbot.joint_trajectory/2"
+UNITS = {"t": "s", "q": "rad", "qd": "rad/s", "qdd": "rad/s^2", "gripper": "m"}
+DEFAULT_TOPIC = "/joint_trajectory"
+# rosbags serialises with the ROS 2 Humble message definitions (JointTrajectory is the same in
+# Humble, Jazzy and later).
+TRAJECTORY_MSG = "trajectory_msgs/msg/JointTrajectory"
 
 
 @dataclass
@@ -28,6 +51,8 @@ class JointTrajectory:
         joint_names: n names.
         gripper: optional (N,) finger opening command (m per finger), NaN = unchanged.
         label: what produced it (skill name), for reports.
+        qd: optional (N, n) commanded joint velocities (rad/s); None = finite differences of q.
+        qdd: optional (N, n) commanded joint accelerations (rad/s^2); None = differences of qd.
     """
 
     t: np.ndarray
@@ -35,6 +60,8 @@ class JointTrajectory:
     joint_names: tuple[str, ...]
     gripper: np.ndarray | None = None
     label: str = ""
+    qd: np.ndarray | None = None
+    qdd: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.t = np.asarray(self.t, dtype=float)
@@ -51,6 +78,15 @@ class JointTrajectory:
             self.gripper = np.asarray(self.gripper, dtype=float)
             if self.gripper.shape != self.t.shape:
                 raise InvalidInput("gripper must have one value per time stamp")
+        self.joint_names = tuple(str(n) for n in self.joint_names)
+        for name in ("qd", "qdd"):
+            arr = getattr(self, name)
+            if arr is None:
+                continue
+            arr = np.asarray(arr, dtype=float)
+            if arr.shape != self.q.shape or not np.all(np.isfinite(arr)):
+                raise InvalidInput(f"{name} must be finite with the shape of q {self.q.shape}, got {arr.shape}")
+            setattr(self, name, arr)
 
     @property
     def duration(self) -> float:
@@ -63,10 +99,22 @@ class JointTrajectory:
         return out[0] if np.ndim(t) == 0 else out
 
     def velocity(self) -> np.ndarray:
-        """(N, n) joint velocities (rad/s) by finite differences."""
+        """(N, n) joint velocities (rad/s): the commanded ``qd``, else finite differences of q
+        (second-order central inside, one-sided at the ends, exact for non-uniform steps)."""
+        if self.qd is not None:
+            return self.qd
         if len(self.t) < 2:
             return np.zeros_like(self.q)
-        return np.gradient(self.q, self.t, axis=0)
+        return np.gradient(self.q, self.t, axis=0, edge_order=1)
+
+    def acceleration(self) -> np.ndarray:
+        """(N, n) joint accelerations (rad/s^2): the commanded ``qdd``, else differences of
+        :meth:`velocity`."""
+        if self.qdd is not None:
+            return self.qdd
+        if len(self.t) < 2:
+            return np.zeros_like(self.q)
+        return np.gradient(self.velocity(), self.t, axis=0, edge_order=1)
 
     @staticmethod
     def concatenate(parts: list[JointTrajectory], label: str = "") -> JointTrajectory:
@@ -74,8 +122,9 @@ class JointTrajectory:
         if not parts:
             raise InvalidInput("nothing to concatenate")
         names = parts[0].joint_names
-        ts, qs, gs = [], [], []
+        ts, qs, gs, qds, qdds = [], [], [], [], []
         offset = 0.0
+        commanded = all(p.qd is not None and p.qdd is not None for p in parts)
         for p in parts:
             if p.joint_names != names:
                 raise InvalidInput("trajectories have different joints")
@@ -85,55 +134,177 @@ class JointTrajectory:
             ts.append(tt)
             qs.append(p.q)
             gs.append(p.gripper if p.gripper is not None else np.full(len(p.t), np.nan))
+            if commanded:
+                qds.append(p.qd)
+                qdds.append(p.qdd)
             offset = float(tt[-1])
-        return JointTrajectory(np.concatenate(ts), np.concatenate(qs), names, np.concatenate(gs), label)
+        return JointTrajectory(np.concatenate(ts), np.concatenate(qs), names, np.concatenate(gs), label,
+                               np.concatenate(qds) if commanded else None, np.concatenate(qdds) if commanded else None)
 
     # ---- files --------------------------------------------------------------------------------
+    def csv_header(self) -> list[str]:
+        return ["t_s", *[f"{n}_rad" for n in self.joint_names], *[f"{n}_rad_s" for n in self.joint_names],
+                *[f"{n}_rad_s2" for n in self.joint_names], "gripper_m"]
+
     def to_csv(self, path: str | Path) -> Path:
-        """Write ``t_s, <joint>_rad..., gripper_m`` with a header row."""
+        """Write ``t_s, <joint>_rad..., <joint>_rad_s..., <joint>_rad_s2..., gripper_m`` (a header
+        row naming the units; an empty gripper cell = unchanged), atomically."""
         p = Path(path)
         g = self.gripper if self.gripper is not None else np.full(len(self.t), np.nan)
-        with p.open("w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(["t_s", *[f"{n}_rad" for n in self.joint_names], "gripper_m"])
-            for row in np.column_stack([self.t, self.q, g]):
-                w.writerow([f"{v:.6f}" if np.isfinite(v) else "" for v in row])
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(self.csv_header())
+        for row in np.column_stack([self.t, self.q, self.velocity(), self.acceleration(), g]):
+            w.writerow([f"{v:.9g}" if np.isfinite(v) else "" for v in row])
+        write_text(p, buf.getvalue())
         return p
 
     @classmethod
     def from_csv(cls, path: str | Path, label: str = "") -> JointTrajectory:
+        """Read :meth:`to_csv` output (or an older positions-only ``t_s, <joint>_rad..., gripper_m``)."""
         p = Path(path)
-        with p.open(newline="") as fh:
-            rows = list(csv.reader(fh))
-        if not rows or rows[0][0] != "t_s" or rows[0][-1] != "gripper_m":
+        if p.is_dir():
+            raise FileFormatError(f"{p}: is a folder, expected a joint-trajectory CSV")
+        try:
+            with p.open(newline="", encoding="utf-8") as fh:
+                rows = list(csv.reader(fh))
+        except UnicodeDecodeError as err:
+            raise FileFormatError(f"{p}: not a text CSV ({err.reason})") from None
+        if not rows or not rows[0] or rows[0][0] != "t_s" or rows[0][-1] != "gripper_m":
             raise FileFormatError(f"{p}: not a manualbot joint-trajectory CSV (header t_s,...,gripper_m)")
-        names = tuple(h.removesuffix("_rad") for h in rows[0][1:-1])
+        head = rows[0][1:-1]
+        names = tuple(h.removesuffix("_rad") for h in head if h.endswith("_rad"))
+        n = len(names)
+        has_derivatives = len(head) == 3 * n and head[n:] == [f"{x}_rad_s" for x in names] + [f"{x}_rad_s2" for x in names]
+        if not n or not (has_derivatives or len(head) == n):
+            raise FileFormatError(f"{p}: header columns {rows[0]} are not t_s, <joint>_rad..., [<joint>_rad_s..., "
+                                  "<joint>_rad_s2...], gripper_m")
         try:
             data = np.array([[float(v) if v != "" else np.nan for v in r] for r in rows[1:]], dtype=float)
         except ValueError as err:
             raise FileFormatError(f"{p}: non-numeric value: {err}") from err
-        if data.ndim != 2 or data.shape[1] != len(names) + 2:
-            raise FileFormatError(f"{p}: rows do not match the header")
-        return cls(data[:, 0], data[:, 1:-1], names, data[:, -1], label)
+        if data.ndim != 2 or data.shape[0] == 0 or data.shape[1] != len(head) + 2:
+            raise FileFormatError(f"{p}: rows do not match the header's {len(head) + 2} columns")
+        q = data[:, 1:1 + n]
+        qd, qdd = (data[:, 1 + n:1 + 2 * n], data[:, 1 + 2 * n:1 + 3 * n]) if has_derivatives else (None, None)
+        return cls(data[:, 0], q, names, data[:, -1], label, qd, qdd)
+
+    def to_dict(self) -> dict:
+        """The JSON form: units stated, ``null`` for an unchanged gripper sample."""
+        g = None if self.gripper is None else [None if not np.isfinite(v) else float(v) for v in self.gripper]
+        return {"format": FORMAT, "units": UNITS, "label": self.label, "joint_names": list(self.joint_names),
+                "t": self.t.tolist(), "q": self.q.tolist(), "qd": self.velocity().tolist(),
+                "qdd": self.acceleration().tolist(), "gripper": g}
 
     def to_json(self, path: str | Path) -> Path:
+        """Write :meth:`to_dict` as strict JSON, atomically."""
         p = Path(path)
-        g = None if self.gripper is None else [None if not np.isfinite(v) else float(v) for v in self.gripper]
-        p.write_text(json.dumps({"format": "manualbot.joint_trajectory/1", "units": {"t": "s", "q": "rad", "gripper": "m"},
-                                 "label": self.label, "joint_names": list(self.joint_names), "t": self.t.tolist(),
-                                 "q": self.q.tolist(), "gripper": g}))
+        write_text(p, json.dumps(self.to_dict(), allow_nan=False))
         return p
 
     @classmethod
     def from_json(cls, path: str | Path) -> JointTrajectory:
         p = Path(path)
+        if p.is_dir():
+            raise FileFormatError(f"{p}: is a folder, expected a joint-trajectory JSON")
         try:
-            d = json.loads(p.read_text())
+            d = json.loads(p.read_text(encoding="utf-8"))
+            if not isinstance(d, dict):
+                raise TypeError(f"top level is a {type(d).__name__}, not an object")
             g = d.get("gripper")
             grip = None if g is None else np.array([np.nan if v is None else v for v in g], dtype=float)
-            return cls(np.array(d["t"]), np.array(d["q"]), tuple(d["joint_names"]), grip, d.get("label", ""))
-        except (KeyError, TypeError, ValueError) as err:
+            qd = None if d.get("qd") is None else np.array(d["qd"], dtype=float)
+            qdd = None if d.get("qdd") is None else np.array(d["qdd"], dtype=float)
+            return cls(np.array(d["t"], dtype=float), np.array(d["q"], dtype=float), tuple(d["joint_names"]), grip,
+                       str(d.get("label", "")), qd, qdd)
+        except (KeyError, TypeError, ValueError, RecursionError) as err:
             raise FileFormatError(f"{p}: not a manualbot joint-trajectory JSON: {err}") from err
+
+    # ---- ROS 2 ----------------------------------------------------------------------------------
+    def to_ros_bag(self, path: str | Path, topic: str = DEFAULT_TOPIC, stamp_ns: int = 0) -> Path:
+        """Write a ROS 2 bag folder (sqlite3 storage) holding one ``trajectory_msgs/msg/JointTrajectory``
+        on ``topic``: every sample a point with positions (rad), velocities (rad/s), accelerations
+        (rad/s^2) and ``time_from_start``; ``header.stamp`` and the bag time = ``stamp_ns`` (0: a
+        controller starts it on receipt). The gripper is not part of the message. The folder must
+        not exist yet (as with ``ros2 bag record``); it appears whole or not at all.
+        """
+        Writer, typestore = _rosbags()
+        dest = Path(path)
+        if dest.exists():
+            raise InvalidInput(f"{dest}: already exists; a ROS 2 bag is a new folder")
+        if not dest.parent.is_dir():
+            raise FileNotFoundError(f"{dest}: folder {dest.parent} does not exist")
+        if not isinstance(stamp_ns, int) or not 0 <= stamp_ns < 2**63:
+            raise InvalidInput(f"stamp_ns must be an integer in [0, 2**63), got {stamp_ns!r}")
+        msg = self.to_ros_message(typestore, stamp_ns)
+        staging = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", suffix=".tmp", dir=dest.parent))
+        try:
+            bag = staging / dest.name
+            with Writer(bag, version=8) as writer:
+                conn = writer.add_connection(topic, TRAJECTORY_MSG, typestore=typestore)
+                writer.write(conn, stamp_ns, typestore.serialize_cdr(msg, TRAJECTORY_MSG))
+            for f in bag.iterdir():
+                with open(f, "rb+") as fh:
+                    os.fsync(fh.fileno())
+            os.replace(bag, dest)
+        finally:
+            with contextlib.suppress(OSError):
+                shutil.rmtree(staging)
+        return dest
+
+    def to_ros_message(self, typestore: object | None = None, stamp_ns: int = 0) -> object:
+        """This trajectory as a rosbags ``trajectory_msgs/msg/JointTrajectory`` object."""
+        if typestore is None:
+            _, typestore = _rosbags()
+        types = typestore.types  # type: ignore[attr-defined]
+        Point, Duration = types["trajectory_msgs/msg/JointTrajectoryPoint"], types["builtin_interfaces/msg/Duration"]
+        Header, Time = types["std_msgs/msg/Header"], types["builtin_interfaces/msg/Time"]
+        qd, qdd = self.velocity(), self.acceleration()
+        rel = self.t - self.t[0]
+        points = []
+        for k in range(len(self.t)):
+            ns = int(round(rel[k] * 1e9))
+            points.append(Point(positions=self.q[k].copy(), velocities=qd[k].copy(), accelerations=qdd[k].copy(),
+                                effort=np.zeros(0), time_from_start=Duration(sec=ns // 10**9, nanosec=ns % 10**9)))
+        header = Header(stamp=Time(sec=stamp_ns // 10**9, nanosec=stamp_ns % 10**9), frame_id="")
+        return types[TRAJECTORY_MSG](header=header, joint_names=list(self.joint_names), points=points)
+
+    @classmethod
+    def from_ros_bag(cls, path: str | Path, topic: str = DEFAULT_TOPIC, label: str = "") -> JointTrajectory:
+        """The first ``JointTrajectory`` on ``topic`` of a ROS 2 bag folder."""
+        from rosbags.rosbag2 import Reader
+
+        _, typestore = _rosbags()
+        p = Path(path)
+        if not p.is_dir():
+            raise FileFormatError(f"{p}: not a ROS 2 bag folder")
+        try:
+            with Reader(p) as reader:
+                conns = [c for c in reader.connections if c.topic == topic and c.msgtype == TRAJECTORY_MSG]
+                raw = next((m[2] for m in reader.messages(connections=conns)), None) if conns else None
+                if raw is None:
+                    raise FileFormatError(f"{p}: no {TRAJECTORY_MSG} message on topic {topic!r}")
+                msg = typestore.deserialize_cdr(raw, TRAJECTORY_MSG)
+        except FileFormatError:
+            raise
+        except Exception as err:  # noqa: BLE001 - rosbags raises its own errors for broken bags
+            raise FileFormatError(f"{p}: unreadable ROS 2 bag: {err}") from err
+        t = np.array([pt.time_from_start.sec + pt.time_from_start.nanosec * 1e-9 for pt in msg.points])
+        q = np.array([pt.positions for pt in msg.points], dtype=float)
+        qd = np.array([pt.velocities for pt in msg.points], dtype=float)
+        qdd = np.array([pt.accelerations for pt in msg.points], dtype=float)
+        n = len(msg.joint_names)
+        return cls(t, q, tuple(msg.joint_names), None, label, qd if qd.shape == (len(t), n) else None,
+                   qdd if qdd.shape == (len(t), n) else None)
+
+
+def _rosbags() -> tuple[type, object]:
+    try:
+        from rosbags.rosbag2 import Writer
+        from rosbags.typesys import Stores, get_typestore
+    except ImportError as err:
+        raise ModelNotFound("writing ROS 2 bags needs rosbags: pip install 'manualbot[ros]'") from err
+    return Writer, get_typestore(Stores.ROS2_HUMBLE)
 
 
 __all__ = ["JointTrajectory"]

@@ -23,12 +23,38 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from manualbot.atomicio import atomic_open
 from manualbot.errors import FileFormatError, InvalidInput
 
 THESIS_COLUMNS = ("Pos_x", "Pos_y", "Pos_z", "Orient_x", "Orient_y", "Orient_z", "Orient_angle", "Dist_L")
 MARKER_COLUMNS = tuple(f"{m}_{a}" for m in "BIT" for a in "xyz")
 CSV_COLUMNS = ("t", *THESIS_COLUMNS, "valid", "interpolated", *MARKER_COLUMNS)
 CSV_UNITS = "# manualbot hand trajectory; units: t [s], Pos/Dist_L/B/I/T [mm], Orient axis [unit], Orient_angle [rad]"
+# Unit of every column as written in the CSV ("1" = dimensionless); readers convert mm to m.
+CSV_COLUMN_UNITS: dict[str, str] = {
+    "t": "s", "Pos_x": "mm", "Pos_y": "mm", "Pos_z": "mm", "Orient_x": "1", "Orient_y": "1", "Orient_z": "1",
+    "Orient_angle": "rad", "Dist_L": "mm", "valid": "1", "interpolated": "1", **{c: "mm" for c in MARKER_COLUMNS},
+}
+# Factor from a file unit to the API's SI unit.
+TO_SI: dict[str, tuple[float, str]] = {"mm": (1e-3, "m"), "m": (1.0, "m"), "rad": (1.0, "rad"), "s": (1.0, "s"),
+                                       "1": (1.0, "1"), "deg": (float(np.pi / 180), "rad")}
+
+
+def is_hand_csv(units_note: str) -> bool:
+    """True when a CSV's first comment line is the one :meth:`HandTrajectory.to_csv` writes."""
+    return units_note.lstrip("# ").startswith(CSV_UNITS.lstrip("# ").split(";")[0])
+
+
+def hand_csv_to_si(columns: list[str], values: np.ndarray) -> tuple[np.ndarray, list[str]]:
+    """Columns of a hand CSV (file units: mm, rad, s) converted to m, rad, s; returns the values
+    and each column's SI unit."""
+    unknown = [c for c in columns if c not in CSV_COLUMN_UNITS]
+    if unknown:
+        raise InvalidInput(f"not hand-CSV columns: {unknown}; known: {', '.join(CSV_COLUMN_UNITS)}")
+    factors = np.array([TO_SI[CSV_COLUMN_UNITS[c]][0] for c in columns])
+    return np.asarray(values, float) * factors, [TO_SI[CSV_COLUMN_UNITS[c]][1] for c in columns]
+
+
 # Distance B -> M assumed when a CSV carries only the thesis's 8 columns (no markers) [m].
 NOMINAL_B_TO_M = 0.05
 
@@ -235,10 +261,17 @@ class HandTrajectory:
 
     @property
     def quaternion(self) -> np.ndarray:
-        """(N, 4) unit quaternions (w, x, y, z), w >= 0; NaN where lost."""
+        """(N, 4) unit quaternions in **w, x, y, z** order (scalar first), w >= 0; NaN where lost.
+
+        ROS / tf (``geometry_msgs/Quaternion``) use x, y, z, w: see :attr:`quaternion_xyzw`."""
         q = matrix_to_quaternion(np.nan_to_num(self.rotation))
         q[~self.valid] = np.nan
         return q
+
+    @property
+    def quaternion_xyzw(self) -> np.ndarray:
+        """(N, 4) the same unit quaternions in **x, y, z, w** order (scalar last), as ROS and tf."""
+        return self.quaternion[:, [1, 2, 3, 0]]
 
     @property
     def axis_angle(self) -> tuple[np.ndarray, np.ndarray]:
@@ -272,7 +305,7 @@ class HandTrajectory:
         ])
         path.parent.mkdir(parents=True, exist_ok=True)
         fmt = ["%.6f"] + ["%.4f"] * 3 + ["%.7f"] * 4 + ["%.4f", "%d", "%d"] + ["%.4f"] * 9
-        with path.open("w") as fh:
+        with atomic_open(path, "w") as fh:
             fh.write(CSV_UNITS + "\n" + ",".join(CSV_COLUMNS) + "\n")
             np.savetxt(fh, data, delimiter=",", fmt=fmt)
         return path
@@ -284,8 +317,10 @@ class HandTrajectory:
         path = Path(path)
         if not path.exists():
             raise FileNotFoundError(f"no hand trajectory at {path}")
+        if path.is_dir():
+            raise FileFormatError(f"{path}: is a folder, expected a hand-trajectory CSV")
         header, skip = None, 0
-        with path.open() as fh:
+        with path.open(encoding="utf-8", errors="replace") as fh:
             for skip, line in enumerate(fh, start=1):  # noqa: B007 - skip counts header lines
                 if line.strip() and not line.startswith("#"):
                     header = line

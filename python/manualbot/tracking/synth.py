@@ -21,6 +21,7 @@ Ground truth (robot frame): marker centres per frame, segment boundaries with la
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -439,7 +440,8 @@ def demo_truth(task: str = "dispensing-water", seed: int = 0, *, fps: float = FP
 
 def render_demo(task: str = "dispensing-water", seed: int = 0, clutter: bool = True, noise: bool = True,
                 *, fps: float = FPS, noise_model: NoiseModel | None = None, cup_pose: tuple[float, float, float] | None = None,
-                max_frames: int | None = None, door_angle: float = math.radians(30)) -> Demonstration:
+                max_frames: int | None = None, door_angle: float = math.radians(30),
+                progress: Callable[[int, int], None] | None = None) -> Demonstration:
     """Render a synthetic demonstration with ground truth.
 
     Args:
@@ -452,6 +454,7 @@ def render_demo(task: str = "dispensing-water", seed: int = 0, clutter: bool = T
         cup_pose: (x, y, yaw) of the cup (default: the scene's nominal pose).
         max_frames: render only the first frames (for quick tests); ground truth is cut alike.
         door_angle: how far the microwave door is pulled open [rad].
+        progress: called as ``progress(done, total)`` after each rendered frame.
 
     Returns:
         A :class:`Demonstration` in the robot frame (``T_robot_camera`` = the scene camera's pose)
@@ -542,6 +545,8 @@ def render_demo(task: str = "dispensing-water", seed: int = 0, clutter: bool = T
             else:
                 rgb[k] = colour
                 depth[k] = np.clip(np.round(z * 1000.0), 0, 65535).astype(np.uint16)
+            if progress is not None:
+                progress(k + 1, n)
     finally:
         renderer.close()
     truth = _truth(script, n)

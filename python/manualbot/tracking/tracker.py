@@ -18,6 +18,7 @@ reported (frames marked invalid, never dropped), moving-average or Savitzky-Gola
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from itertools import product
 
@@ -317,8 +318,10 @@ class GloveTracker:
                                                                  depth.shape[0])).astype(int))
         return np.max(depth[idx], axis=0)
 
-    def track(self, demo: Demonstration, use_background: bool = True) -> HandTrajectory:
-        """Track every frame of ``demo``; lost frames stay in the result with ``valid`` False."""
+    def track(self, demo: Demonstration, use_background: bool = True, *,
+              progress: Callable[[int, int], None] | None = None) -> HandTrajectory:
+        """Track every frame of ``demo``; lost frames stay in the result with ``valid`` False.
+        ``progress(done, total)`` is called after each frame."""
         if not isinstance(demo, Demonstration):
             raise InvalidInput("track() needs a manualbot.tracking.Demonstration")
         demo.validate()
@@ -343,6 +346,8 @@ class GloveTracker:
                 since += 1
                 if since > 3 * max(self.config.max_gap, 1):
                     prior = None  # lost for long: search without gating
+            if progress is not None:
+                progress(k + 1, n)
         return self.finish(demo.t, raw)
 
     def finish(self, t: np.ndarray, raw: np.ndarray) -> HandTrajectory:
