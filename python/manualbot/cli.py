@@ -68,22 +68,30 @@ def one_line(err: BaseException) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    try:
+        return _main(argv)
+    except BrokenPipeError:
+        # The reader closed stdout (``| head``): say nothing, and keep the interpreter's final
+        # flush quiet too.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return EXIT_BROKEN_PIPE
+
+
+def _main(argv: Sequence[str] | None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     configure_logging(args.verbose, args.quiet)
     if not hasattr(args, "run"):
         parser.print_help(sys.stderr)
         return EXIT_USAGE
-    prog = f"manualbot {args.command}"
+    prog = " ".join(["manualbot", args.command, *([args.db_command] if vars(args).get("db_command") else [])])
     try:
         code = int(args.run(args))
         sys.stdout.flush()
         return code
     except BrokenPipeError:
-        # The reader closed stdout: say nothing, and keep the interpreter's final flush quiet too.
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
-        return EXIT_BROKEN_PIPE
+        raise
     except KeyboardInterrupt:
         print(f"{prog}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
@@ -93,7 +101,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_ERROR
     except OSError as err:
         log.debug("traceback", exc_info=True)
-        where = f"{err.filename}: " if err.filename and str(err.filename) not in str(err.strerror or "") else ""
+        where = f"{err.filename}: " if err.filename else ""
         text = f"{where}{err.strerror}" if err.strerror else one_line(err)
         print(f"{prog}: error: {text}", file=sys.stderr)
         return EXIT_ERROR

@@ -152,14 +152,14 @@ def input_file(path: Path, what: str = "file") -> Path:
     if not path.exists():
         raise FileNotFoundError(f"{path}: no such {what}")
     if path.is_dir():
-        raise FileFormatError(f"{path}: is a folder, expected a {what}")
+        raise FileFormatError(f"{path}: is a folder, not a {what}")
     return path
 
 
 def output_file(path: Path, what: str = "file") -> Path:
     """``path`` as a file we may write: not a folder, its folder existing."""
     if path.is_dir():
-        raise FileFormatError(f"{path}: is a folder, expected a {what} to write")
+        raise FileFormatError(f"{path}: is a folder; cannot write a {what} there")
     if not path.parent.exists() and str(path.parent):
         raise FileNotFoundError(f"{path}: folder {path.parent} does not exist")
     return path

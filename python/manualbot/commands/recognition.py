@@ -126,7 +126,7 @@ def run_recognize(args: argparse.Namespace) -> int:
     from manualbot.perception.recognition import plot_matches, recognize
 
     input_file(args.cloud, "point-cloud file")
-    input_file(args.db, "object database")
+    input_file(args.db, "object-database file")
     if args.plot is not None:
         output_file(args.plot, "PNG")
     suffix = args.cloud.suffix.lower()
