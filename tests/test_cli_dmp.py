@@ -12,8 +12,9 @@ import pytest
 
 from manualbot import __version__
 from manualbot.dmp import PrimitiveLibrary
+from conftest import DATA, missing_reason
 
-DEMO_CSV = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "demos" / "demo_8d.csv"
+DEMO_CSV = DATA / "demos" / "demo_8d.csv"
 
 
 def manualbot(*args: str, check: bool = True) -> subprocess.CompletedProcess[str]:
@@ -30,7 +31,7 @@ def test_help_and_version() -> None:
 
 def test_learn_writes_and_extends_a_library(tmp_path: Path) -> None:
     if not DEMO_CSV.exists():
-        pytest.skip("shared/data missing")
+        pytest.skip(missing_reason(DEMO_CSV))
     lib_path = tmp_path / "library.json"
     out = json.loads(manualbot("learn", str(DEMO_CSV), "-o", str(lib_path), "--label", "approach", "--json").stdout)
     assert out["columns"] == ["x", "y", "z", "ox", "oy", "oz", "angle", "dist"]

@@ -14,15 +14,16 @@ from hypothesis import strategies as st
 
 from manualbot import errors
 from manualbot.dmp import DMP, CartesianDMP, DMPSequence, PrimitiveLibrary, read_demonstration_csv
+from conftest import DATA, missing_reason
 
-SHARED = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
+SHARED = DATA
 DEMO_CSV = SHARED / "demos" / "demo_8d.csv"
 
 
 @pytest.fixture(scope="module")
 def demo() -> tuple[np.ndarray, np.ndarray]:
     if not DEMO_CSV.exists():
-        pytest.skip("shared/data/demos/demo_8d.csv is not there")
+        pytest.skip(missing_reason(SHARED / "demos" / "demo_8d.csv"))
     data = np.loadtxt(DEMO_CSV, delimiter=",", skiprows=1)
     return data[:, 0], data[:, 1:]
 

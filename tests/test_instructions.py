@@ -18,9 +18,10 @@ from manualbot.instructions import (
     load_default_manual,
     load_pipeline,
 )
+from conftest import DATA, missing_reason
 
 HERE = Path(__file__).resolve().parent
-SHARED = HERE.parents[0] / ".." / "shared" / "data" / "instructions"
+SHARED = DATA / "instructions"
 OWN_SET = HERE / "data" / "instructions_manuals.jsonl"
 # Written after the extractor and first scored untouched (47/52; 48/52 after one label fix).
 HELD_OUT = HERE / "data" / "instructions_heldout.jsonl"
@@ -55,7 +56,7 @@ def pairs(ex: Extractor, text: str) -> list[tuple[str, list[str], bool]]:
 def test_all_thesis_sentences_exact(ex: Extractor) -> None:
     path = SHARED / "thesis_texts.jsonl"
     if not path.is_file():
-        pytest.skip("shared/data/instructions is not present")
+        pytest.skip(missing_reason(SHARED))
     rows = [json.loads(line) for line in path.read_text(encoding="utf-8").splitlines() if line.strip()]
     assert len(rows) == 16
     plans = ex.extract_many([r["text"] for r in rows])

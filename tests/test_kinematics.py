@@ -13,14 +13,16 @@ import pytest
 from manualbot import errors
 from manualbot.cli import main as cli_main
 from manualbot.kinematics import Arm, Joint, JointPath, pose_matrix, pose_to_position_quaternion
+from conftest import DATA as DATA_ROOT
+from conftest import missing_reason
 
-DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
+DATA = DATA_ROOT
 LWA3_URDF = DATA / "lwa3" / "lwa3.urdf"
 
 
 def needs_data(path: Path) -> Path:
     if not path.exists():
-        pytest.skip(f"shared data missing: {path}")
+        pytest.skip(missing_reason(path))
     return path
 
 

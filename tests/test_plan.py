@@ -11,8 +11,9 @@ from manualbot.cli import main
 from manualbot.errors import FileFormatError, InvalidInput
 from manualbot.instructions import Extractor, TaskPlan, load_default_manual
 from manualbot.plan import SKILLS, SkillPlan, plan, verb_family
+from conftest import DATA, missing_reason
 
-SHARED = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "instructions"
+SHARED = DATA / "instructions"
 
 
 @pytest.fixture(scope="module")
@@ -27,7 +28,7 @@ def names(sp: SkillPlan) -> list[tuple[str, str, bool]]:
 def thesis_text(group: str) -> str:
     path = SHARED / "thesis_texts.jsonl"
     if not path.is_file():
-        pytest.skip("shared/data/instructions is not present")
+        pytest.skip(missing_reason(SHARED))
     rows = [json.loads(line) for line in path.read_text(encoding="utf-8").splitlines() if line.strip()]
     return "\n".join(r["text"] for r in rows if r["text_group"] == group)
 

@@ -8,9 +8,11 @@ from pathlib import Path
 import pytest
 
 from manualbot.cli import main
+from conftest import DATA as DATA_ROOT
+from conftest import missing_reason
 
-DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "pointclouds"
-needs_data = pytest.mark.skipif(not DATA.is_dir(), reason="shared point-cloud data not present")
+DATA = DATA_ROOT / "pointclouds"
+needs_data = pytest.mark.skipif(not DATA.is_dir(), reason=missing_reason(DATA))
 
 
 @needs_data

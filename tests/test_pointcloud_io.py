@@ -11,9 +11,11 @@ from hypothesis import strategies as st
 
 from manualbot import perception as P
 from manualbot.errors import FileFormatError, InvalidInput, InvalidParameter
+from conftest import DATA as DATA_ROOT
+from conftest import missing_reason
 
-DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "pointclouds"
-needs_data = pytest.mark.skipif(not DATA.is_dir(), reason="shared point-cloud data not present")
+DATA = DATA_ROOT / "pointclouds"
+needs_data = pytest.mark.skipif(not DATA.is_dir(), reason=missing_reason(DATA))
 
 # name -> (points, finite points, organized)
 FILES = {

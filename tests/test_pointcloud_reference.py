@@ -11,10 +11,12 @@ import pytest
 
 from manualbot import perception as P
 from manualbot.errors import InvalidInput, InvalidParameter
+from conftest import DATA as DATA_ROOT
+from conftest import missing_reason
 
-DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "pointclouds"
+DATA = DATA_ROOT / "pointclouds"
 REF = DATA / "reference"
-pytestmark = pytest.mark.skipif(not REF.is_dir(), reason="shared PCL reference data not present")
+pytestmark = pytest.mark.skipif(not REF.is_dir(), reason=missing_reason(REF))
 
 SCENES = {"milk_cartoon_leaf5mm": "milk_cartoon_all_small_clorox.pcd", "mosd_test45_leaf5mm": "mosd_test45.pcd"}
 
@@ -174,7 +176,7 @@ def test_icp_recovers_inverse_of_gt(folder: str, source: str, method: str) -> No
         assert rms_mm < 5.0
 
 
-@pytest.mark.skipif(not DATA.is_dir(), reason="no data")
+@pytest.mark.skipif(not DATA.is_dir(), reason=missing_reason(DATA))
 @pytest.mark.parametrize("method", ["point_to_plane", "point_to_point", "generalized"])
 def test_prepared_target_gives_the_same_icp(method: str) -> None:
     """An IcpTarget prepared once (kd-tree, normals) aligns exactly as the plain call, again and
@@ -208,7 +210,7 @@ def test_icp_rejects_bad_parameters() -> None:
 MOSD = ["mosd_test36.pcd", "mosd_test45.pcd", "mosd_test50.pcd"]
 
 
-@pytest.mark.skipif(not DATA.is_dir(), reason="no data")
+@pytest.mark.skipif(not DATA.is_dir(), reason=missing_reason(DATA))
 @pytest.mark.parametrize("name", MOSD)
 def test_mosd_objects_match_ground_truth(name: str) -> None:
     """Clusters vs ground-truth labels (label // 10): mean IoU >= 0.9 over objects that do not

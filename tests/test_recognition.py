@@ -16,8 +16,10 @@ from manualbot.perception import read_pcd, write_pcd
 from manualbot.perception import meshes as M
 from manualbot.perception.database import DescriptorSettings, ObjectDatabase, build_database, describe_view
 from manualbot.perception.recognition import UNKNOWN, crh_rolls, recognize, recognize_cluster
+from conftest import DATA as DATA_ROOT
+from conftest import missing_reason
 
-DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "pointclouds"
+DATA = DATA_ROOT / "pointclouds"
 VIEWS = 30  # per object, upper hemisphere (the scenes' camera looks down at a table)
 
 
@@ -321,7 +323,7 @@ def test_robot_frame_pose(db: ObjectDatabase) -> None:
 
 def test_real_milk_view_finds_cluster_0() -> None:
     if not DATA.is_dir():
-        pytest.skip("shared data folder missing")
+        pytest.skip(missing_reason(DATA))
     db = ObjectDatabase()
     db.add_view("milk", read_pcd(DATA / "milk.pcd").points)
     dets = recognize(read_pcd(DATA / "milk_cartoon_all_small_clorox.pcd"), db)

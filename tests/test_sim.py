@@ -22,8 +22,9 @@ from manualbot.sim.scene import (  # noqa: E402
     build_world,
     sample_cup_pose,
 )
+from conftest import DATA, missing_reason  # noqa: E402
 
-SHARED = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
+SHARED = DATA
 
 
 def _rpy(r: float, p: float, y: float) -> np.ndarray:
@@ -37,7 +38,7 @@ def urdf_chain() -> ArmChain:
     """The LWA3 chain read from the shared reference URDF (independent of manualbot.kinematics)."""
     path = SHARED / "lwa3" / "lwa3.urdf"
     if not path.exists():
-        pytest.skip("shared LWA3 data missing")
+        pytest.skip(missing_reason(SHARED / "lwa3"))
     root = ET.parse(path).getroot()
     names, origins, axes, lo, hi = [], [], [], [], []
     flange = np.eye(4)

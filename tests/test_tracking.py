@@ -31,8 +31,9 @@ from manualbot.tracking.hand import (
     rotation_angle_between,
     smooth,
 )
+from conftest import DATA, missing_reason
 
-SHARED = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
+SHARED = DATA
 
 
 @pytest.fixture(scope="module")
@@ -291,7 +292,7 @@ def test_csv_roundtrip_and_thesis_columns(water_track: HandTrajectory, tmp_path:
 def test_reads_the_thesis_8d_csv() -> None:
     path = SHARED / "demos" / "demo_8d.csv"
     if not path.exists():
-        pytest.skip("shared data not available")
+        pytest.skip(missing_reason(SHARED))
     traj = HandTrajectory.from_csv(path)
     assert len(traj) == 1000
     assert np.allclose(traj.position[0], [0.4, -0.2, 0.15])

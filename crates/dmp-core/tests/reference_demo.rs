@@ -2,7 +2,8 @@
 //! 8-D hand movement, 1000 samples at 10 ms, positions in mm.
 
 use dmp_core::{Demonstration, Dmp, DmpConfig, Formulation, RolloutOptions};
-use std::path::PathBuf;
+
+mod common;
 
 struct Demo {
     t: Vec<f64>,
@@ -11,9 +12,9 @@ struct Demo {
 
 const D: usize = 8;
 
-fn load() -> Option<Demo> {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/demos/demo_8d.csv");
-    let text = std::fs::read_to_string(&path).ok()?;
+fn load(test: &str) -> Option<Demo> {
+    let path = common::require("demos/demo_8d.csv", test)?;
+    let text = std::fs::read_to_string(&path).expect("demo_8d.csv is readable");
     let (mut t, mut y) = (Vec::new(), Vec::new());
     for line in text.lines().skip(1) {
         let values: Vec<f64> = line.split(',').map(|v| v.trim().parse().unwrap()).collect();
@@ -25,12 +26,9 @@ fn load() -> Option<Demo> {
 
 macro_rules! demo_or_skip {
     () => {
-        match load() {
+        match load(module_path!()) {
             Some(d) => d,
-            None => {
-                eprintln!("shared/data missing: skipped");
-                return;
-            }
+            None => return,
         }
     };
 }

@@ -4,9 +4,10 @@ use std::path::PathBuf;
 use ik::{ik_path, pose_from_matrix, Arm, Error, Method, PathOptions};
 use nalgebra::{Isometry3, Matrix4};
 
-fn urdf_path(name: &str) -> Option<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/lwa3").join(name);
-    p.exists().then_some(p)
+mod common;
+
+fn urdf_path(name: &str, test: &str) -> Option<PathBuf> {
+    common::require(&format!("lwa3/{name}"), test)
 }
 
 struct Rng(u64);
@@ -55,10 +56,7 @@ fn round_trip(arm: &Arm, method: Method, n: usize, q3_zero: bool, with_ref: bool
 
 #[test]
 fn builtin_lwa3_equals_reference_urdf() {
-    let Some(path) = urdf_path("lwa3.urdf") else {
-        eprintln!("shared data missing: skipped");
-        return;
-    };
+    let Some(path) = urdf_path("lwa3.urdf", "builtin_lwa3_equals_reference_urdf") else { return };
     let from_file = Arm::from_urdf_file(&path, "base_link", "tool0").unwrap();
     assert!(from_file.srs().is_some(), "the URDF is recognised as S-R-S");
     let builtin = Arm::lwa3(0.0).unwrap();
@@ -75,7 +73,7 @@ fn builtin_lwa3_equals_reference_urdf() {
 
 #[test]
 fn cob3_variant_gets_the_closed_form() {
-    let Some(path) = urdf_path("lwa3_cob3.urdf") else { return };
+    let Some(path) = urdf_path("lwa3_cob3.urdf", "cob3_variant_gets_the_closed_form") else { return };
     let arm = Arm::from_urdf_file(&path, "base_link", "tool0").unwrap();
     let s = arm.srs().expect("cob3 layout recognised");
     let (a, b) = s.lengths();

@@ -1,13 +1,14 @@
-//! Checks against PCL 1.13 reference outputs in ../shared/data/pointclouds/reference (skipped
-//! when the data folder is absent).
+//! Checks against PCL 1.13 reference outputs in `$MANUALBOT_DATA/pointclouds/reference` (default
+//! `../shared/data`; a missing folder is a reported skip, and a failure under CI).
 
 use std::path::PathBuf;
 
 use pointcloud::{cluster, io_pcd, normals, ransac, vfh, voxel};
 
-fn data() -> Option<PathBuf> {
-    let d = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/pointclouds");
-    d.is_dir().then_some(d)
+mod common;
+
+fn data(test: &str) -> Option<PathBuf> {
+    common::require("pointclouds/reference", test).map(|_| common::data_root().join("pointclouds"))
 }
 
 fn read_floats(p: &PathBuf) -> Vec<f32> {
@@ -16,7 +17,7 @@ fn read_floats(p: &PathBuf) -> Vec<f32> {
 
 #[test]
 fn voxel_count_matches_pcl() {
-    let Some(d) = data() else { return };
+    let Some(d) = data("voxel_count_matches_pcl") else { return };
     let c = io_pcd::read_pcd(d.join("milk_cartoon_all_small_clorox.pcd")).unwrap();
     assert_eq!(c.len(), 307200);
     let v = voxel::voxel_down_sample(&c.points, 0.005).unwrap();
@@ -29,7 +30,7 @@ fn voxel_count_matches_pcl() {
 
 #[test]
 fn plane_and_clusters_match_pcl() {
-    let Some(d) = data() else { return };
+    let Some(d) = data("plane_and_clusters_match_pcl") else { return };
     for (name, inl, coef, sizes) in [
         ("milk_cartoon_leaf5mm", 55205usize, [-0.000998760457, -0.821017504, -0.570902109, 0.466069072], vec![2517usize, 2005, 1711, 1511, 1316, 538, 404, 300, 153, 119]),
         ("mosd_test45_leaf5mm", 35515, [-0.00131190929, -0.828920603, -0.559364796, 0.593945205], vec![4762, 1335, 1118, 711]),
@@ -51,7 +52,7 @@ fn plane_and_clusters_match_pcl() {
 
 #[test]
 fn normals_and_vfh_match_pcl() {
-    let Some(d) = data() else { return };
+    let Some(d) = data("normals_and_vfh_match_pcl") else { return };
     for (name, k) in [("milk_cartoon_leaf5mm", 10), ("mosd_test45_leaf5mm", 4), ("milk_model_leaf5mm", 1)] {
         for i in 0..k {
             let c = io_pcd::read_pcd(d.join("reference").join(name).join(format!("cluster_{i}.pcd"))).unwrap();
@@ -87,7 +88,7 @@ fn read_t(p: &PathBuf) -> nalgebra::Matrix4<f64> {
 #[test]
 fn icp_recovers_inverse_gt() {
     use pointcloud::icp;
-    let Some(d) = data() else { return };
+    let Some(d) = data("icp_recovers_inverse_gt") else { return };
     for name in ["milk_cartoon_leaf5mm", "mosd_test45_leaf5mm"] {
         let dir = d.join("reference").join(name);
         let target = io_pcd::read_pcd(dir.join("icp_target.pcd")).unwrap();
