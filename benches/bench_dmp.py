@@ -25,9 +25,10 @@ from pathlib import Path
 import numpy as np
 
 from manualbot.dmp import DMP
+from datapath import data_root
 
 HERE = Path(__file__).resolve().parent
-DEFAULT_CSV = HERE.parent / ".." / "shared" / "data" / "demos" / "demo_8d.csv"
+DEFAULT_CSV = data_root() / "demos" / "demo_8d.csv"
 ALPHA_Y, BETA_Y = 25.0, 6.25  # the peer's default gains: K = alpha*beta, D = alpha
 
 
@@ -120,7 +121,7 @@ def main() -> int:
     parser.add_argument("--csv", type=Path, default=DEFAULT_CSV, help="demonstration CSV (t + 8 columns)")
     args = parser.parse_args()
     if not args.csv.exists():
-        raise SystemExit(f"{args.csv} not found (the shared reference data)")
+        raise SystemExit(f"{args.csv} not found (the shared reference data; set MANUALBOT_DATA)")
     data = np.loadtxt(args.csv, delimiter=",", skiprows=1)
     t, Y = data[:, 0], data[:, 1:]
     rng = np.random.default_rng(0)

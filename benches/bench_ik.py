@@ -27,8 +27,9 @@ from pathlib import Path
 import numpy as np
 
 from manualbot.kinematics import Arm
+from datapath import data_root
 
-URDF = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "lwa3" / "lwa3.urdf"
+URDF = data_root() / "lwa3" / "lwa3.urdf"
 
 
 @dataclass
@@ -229,7 +230,7 @@ def main() -> int:
     ap.add_argument("--n", type=int, default=None, help="targets (default 1000, quick 100)")
     args = ap.parse_args()
     if not URDF.exists():
-        print(f"shared data missing: {URDF}", file=sys.stderr)
+        print(f"reference data missing: {URDF} (set MANUALBOT_DATA)", file=sys.stderr)
         return 1
     n = args.n or (100 if args.quick else 1000)
     n_ikpy = min(n, 20 if args.quick else 100)

@@ -26,8 +26,10 @@ import sys
 import time
 from pathlib import Path
 
+from datapath import data_root
+
 ROOT = Path(__file__).resolve().parents[1]
-DATA = ROOT / ".." / "shared" / "data" / "pointclouds"
+DATA = data_root() / "pointclouds"
 
 
 def parse() -> argparse.Namespace:
