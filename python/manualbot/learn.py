@@ -112,9 +112,10 @@ def learn_and_replay(
     files = {
         "library": str(lib.save(out / "library.json")),
         "reproduction_csv": str(repro.to_csv(out / "reproduction.csv", columns, units)),
-        "fig_reproduction": str(plot_reproduction(t - t[0], Y, repro, columns, out / "fig_3_11_reproduction.png")),
+        "fig_reproduction": str(plot_reproduction(t - t[0], Y, repro, columns, out / "fig_3_11_reproduction.png", units=units)),
         "fig_adapted": str(plot_adapted_3d(Y, [repro, *shifted], ["reproduction", *labels], out / "fig_3_12_adapted_goals.png")),
-        "fig_goal_change": str(plot_goal_change(start_row, changed, t_change, out / "fig_3_13_goal_change.png", columns[:3])),
+        "fig_goal_change": str(plot_goal_change(start_row, changed, t_change, out / "fig_3_13_goal_change.png", columns[:3],
+                                                units=units)),
     }
     report = ReplayReport(
         n_samples=len(t),

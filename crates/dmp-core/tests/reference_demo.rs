@@ -25,8 +25,8 @@ fn load(test: &str) -> Option<Demo> {
 }
 
 macro_rules! demo_or_skip {
-    () => {
-        match load(module_path!()) {
+    ($test:expr) => {
+        match load($test) {
             Some(d) => d,
             None => return,
         }
@@ -56,7 +56,7 @@ fn peak_acceleration(ydd: &[f64]) -> f64 {
 
 #[test]
 fn reproduces_demonstration_to_microns() {
-    let demo = demo_or_skip!();
+    let demo = demo_or_skip!("reproduces_demonstration_to_microns");
     for formulation in [Formulation::Pastor, Formulation::Ijspeert] {
         let dmp = fitted(&demo, formulation);
         let out = dmp.rollout(&RolloutOptions::default()).unwrap();
@@ -72,7 +72,7 @@ fn reproduces_demonstration_to_microns() {
 
 #[test]
 fn shifted_goal_is_reached_with_the_shape_kept() {
-    let demo = demo_or_skip!();
+    let demo = demo_or_skip!("shifted_goal_is_reached_with_the_shape_kept");
     let dmp = fitted(&demo, Formulation::Pastor);
     let mut goal = dmp.goal().to_vec();
     goal[0] += 80.0;
@@ -93,7 +93,7 @@ fn shifted_goal_is_reached_with_the_shape_kept() {
 
 #[test]
 fn doubled_duration_gives_the_same_path() {
-    let demo = demo_or_skip!();
+    let demo = demo_or_skip!("doubled_duration_gives_the_same_path");
     let dmp = fitted(&demo, Formulation::Pastor);
     let base = dmp.rollout(&RolloutOptions::default()).unwrap();
     let slow = dmp.rollout(&RolloutOptions { tau: Some(2.0 * dmp.tau()), ..Default::default() }).unwrap();
@@ -109,7 +109,7 @@ fn doubled_duration_gives_the_same_path() {
 
 #[test]
 fn online_goal_change_is_smooth_and_reaches_the_new_goal() {
-    let demo = demo_or_skip!();
+    let demo = demo_or_skip!("online_goal_change_is_smooth_and_reaches_the_new_goal");
     let dmp = fitted(&demo, Formulation::Pastor);
     let demo_out = dmp.rollout(&RolloutOptions::default()).unwrap();
     let demo_peak = peak_acceleration(&demo_out.ydd);
@@ -152,7 +152,7 @@ fn start_equal_to_goal_works_in_pastor_form() {
 
 #[test]
 fn joint_fit_of_several_demonstrations_averages_them() {
-    let demo = demo_or_skip!();
+    let demo = demo_or_skip!("joint_fit_of_several_demonstrations_averages_them");
     let scaled: Vec<f64> = demo.y.iter().map(|v| v * 1.02).collect();
     let mut dmp = Dmp::new(DmpConfig::new(D, 50)).unwrap();
     dmp.fit_many(&[
@@ -168,7 +168,7 @@ fn joint_fit_of_several_demonstrations_averages_them() {
 
 #[test]
 fn batch_matches_single_rollouts() {
-    let demo = demo_or_skip!();
+    let demo = demo_or_skip!("batch_matches_single_rollouts");
     let dmp = fitted(&demo, Formulation::Pastor);
     let mut goals = Vec::new();
     for b in 0..5 {
@@ -186,7 +186,7 @@ fn batch_matches_single_rollouts() {
 
 #[test]
 fn non_uniform_time_stamps_fit() {
-    let demo = demo_or_skip!();
+    let demo = demo_or_skip!("non_uniform_time_stamps_fit");
     // Keep every sample whose index is not a multiple of 3 or 7: uneven spacing.
     let keep: Vec<usize> = (0..demo.t.len()).filter(|i| i % 3 != 1 && i % 7 != 2 || *i == 0 || *i == demo.t.len() - 1).collect();
     let t: Vec<f64> = keep.iter().map(|&i| demo.t[i]).collect();

@@ -1,7 +1,7 @@
 """Figures of the perception stage (thesis Fig. 4.10-4.14): clusters over the frame, VFH bars.
 
 Matplotlib (Agg backend, no display needed); every function returns the figure and writes a PNG
-when ``path`` is given.
+when ``path`` is given (exactly that name; constrained layout, so nothing is clipped).
 """
 
 from __future__ import annotations
@@ -15,6 +15,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+
+from manualbot.plots.figure import new_figure, save_figure  # noqa: E402
 
 from .cloud import PointCloud  # noqa: E402
 from .features import Cluster  # noqa: E402
@@ -34,7 +36,7 @@ def plot_clusters(cloud: PointCloud, clusters: Sequence[Cluster], ax: plt.Axes |
     An organized cloud is drawn as an image (grey = scene, black = invalid pixels); an
     unorganized one as an x-y scatter (camera frame, y down).
     """
-    fig = ax.figure if ax is not None else plt.figure(figsize=(8, 6))
+    fig = ax.figure if ax is not None else new_figure((8, 6))
     ax = ax if ax is not None else fig.add_subplot(1, 1, 1)
     cols = _colors(len(clusters))
     if cloud.is_organized:
@@ -62,14 +64,14 @@ def plot_clusters(cloud: PointCloud, clusters: Sequence[Cluster], ax: plt.Axes |
         ax.legend(loc="lower right", fontsize=7)
     ax.set_title(f"{len(clusters)} clusters")
     if path is not None:
-        fig.savefig(path, dpi=120, bbox_inches="tight")
+        save_figure(fig, path, dpi=120, close=False)
     return fig
 
 
 def plot_vfh(histograms: Sequence[np.ndarray] | np.ndarray, labels: Sequence[str] | None = None, ax: plt.Axes | None = None, path: str | PathLike[str] | None = None) -> Figure:
     """VFH histogram(s) as bars over the 308 bins, the f1/f2/f3/size/viewpoint blocks marked."""
     hs = [np.asarray(histograms)] if np.asarray(histograms).ndim == 1 else [np.asarray(h) for h in histograms]
-    fig = ax.figure if ax is not None else plt.figure(figsize=(10, 3.5))
+    fig = ax.figure if ax is not None else new_figure((10, 3.5))
     ax = ax if ax is not None else fig.add_subplot(1, 1, 1)
     cols = _colors(len(hs))
     for k, (h, col) in enumerate(zip(hs, cols, strict=True)):
@@ -78,22 +80,22 @@ def plot_vfh(histograms: Sequence[np.ndarray] | np.ndarray, labels: Sequence[str
         ax.axvline(a - 0.5, color="0.8", lw=0.5)
         ax.text((a + b) / 2, ax.get_ylim()[1] * 0.95, name, ha="center", va="top", fontsize=8)
     ax.set_xlim(-0.5, 307.5)
-    ax.set_xlabel("bin")
-    ax.set_ylabel("percent of points")
+    ax.set_xlabel("VFH bin [index]")
+    ax.set_ylabel("points in bin [%]")
     if labels is not None:
         ax.legend(fontsize=7)
     if path is not None:
-        fig.savefig(path, dpi=120, bbox_inches="tight")
+        save_figure(fig, path, dpi=120, close=False)
     return fig
 
 
 def plot_frame(cloud: PointCloud, clusters: Sequence[Cluster], path: str | PathLike[str] | None = None) -> Figure:
     """Clusters over the frame (top) and their VFHs (bottom) in one figure."""
-    fig = plt.figure(figsize=(10, 10))
+    fig = new_figure((10, 10))
     plot_clusters(cloud, clusters, ax=fig.add_subplot(2, 1, 1))
     ax = fig.add_subplot(2, 1, 2)
     if clusters:
         plot_vfh([c.vfh for c in clusters], labels=[f"cluster {k}" for k in range(len(clusters))], ax=ax)
     if path is not None:
-        fig.savefig(path, dpi=120, bbox_inches="tight")
+        save_figure(fig, path, dpi=120, close=False)
     return fig

@@ -1,0 +1,169 @@
+"""Every figure of manualbot.plots, tracking.plots and perception.plots, rendered on realistic data
+and inspected: each text (titles, axis labels, tick labels, legends) lies inside the canvas, and
+each visible 2-D or 3-D axis names its unit as ``[unit]``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+
+from manualbot.plots import figure as figure_module  # noqa: E402
+
+# Pixels a glyph's antialiasing may reach past the edge.
+TOLERANCE_PX = 1.0
+
+
+@pytest.fixture()
+def captured(monkeypatch: pytest.MonkeyPatch) -> list[Figure]:
+    """Figures handed to save_figure, kept open for inspection."""
+    figures: list[Figure] = []
+    original = figure_module.save_figure
+
+    def keep(fig: Figure, path: str | Path, dpi: int = 110, close: bool = True) -> Path:
+        figures.append(fig)
+        return original(fig, path, dpi=dpi, close=False)
+
+    monkeypatch.setattr(figure_module, "save_figure", keep)
+    for module in ("manualbot.plots.dmp", "manualbot.tracking.plots", "manualbot.perception.plots"):
+        monkeypatch.setattr(f"{module}.save_figure", keep)
+    yield figures
+    for fig in figures:
+        plt.close(fig)
+
+
+def _outside(box, canvas) -> bool:  # noqa: ANN001 - matplotlib Bbox
+    return (box.x0 < canvas.x0 - TOLERANCE_PX or box.y0 < canvas.y0 - TOLERANCE_PX
+            or box.x1 > canvas.x1 + TOLERANCE_PX or box.y1 > canvas.y1 + TOLERANCE_PX)
+
+
+def layout_problems(fig: Figure) -> list[str]:
+    """Drawn texts outside the canvas, and visible axes without a ``[unit]`` label.
+
+    Each axes' tight bounding box covers what is drawn of it (title, axis labels, the tick labels
+    in view, its legend); the figure's own texts (suptitle, legends) are checked one by one."""
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    canvas = fig.bbox
+    problems = []
+    for ax in fig.axes:
+        if not ax.get_visible():
+            continue
+        box = ax.get_tightbbox(renderer)
+        if box is not None and _outside(box, canvas):
+            parts = [t.get_text() for t in (ax.title, ax.xaxis.label, ax.yaxis.label, *ax.get_xticklabels(),
+                                            *ax.get_yticklabels()) if t.get_text() and _outside(t.get_window_extent(renderer), canvas)]
+            problems.append(f"axes {ax.get_title()!r} drawn at {box.bounds}, past the canvas {canvas.bounds}: {parts}")
+    for text in [*fig.texts, *([fig._suptitle] if fig._suptitle is not None else [])]:
+        if text.get_visible() and text.get_text().strip() and _outside(text.get_window_extent(renderer), canvas):
+            problems.append(f"clipped text {text.get_text()!r}")
+    for legend in fig.legends:
+        if _outside(legend.get_window_extent(renderer), canvas):
+            problems.append("clipped figure legend")
+    for ax in fig.axes:
+        if not ax.get_visible() or not ax.axison:
+            continue
+        labels = {"x": ax.get_xlabel(), "y": ax.get_ylabel()}
+        if ax.name == "3d":
+            labels["z"] = ax.get_zlabel()
+        elif not any(t.get_visible() and t.get_text() for t in ax.get_xticklabels()):
+            del labels["x"]  # a shared x axis whose numbers (and unit) are on the panel below
+        for axis, label in labels.items():
+            if not ("[" in label and "]" in label):
+                problems.append(f"axes {ax.get_title()!r}: {axis} label {label!r} has no [unit]")
+    return problems
+
+
+def hand_trajectory(noise: float = 0.0, seed: int = 0):  # noqa: ANN201 - HandTrajectory
+    """The synthetic dispensing-water demonstration's ground-truth hand path (no rendering)."""
+    from manualbot.tracking import HandTrajectory
+    from manualbot.tracking.synth import demo_truth
+
+    t, truth = demo_truth("dispensing-water", seed=seed)
+    rng = np.random.default_rng(seed)
+    jitter = [rng.normal(0.0, noise, truth.B.shape) for _ in range(3)]
+    return HandTrajectory(t, truth.B + jitter[0], truth.I + jitter[1], truth.T + jitter[2]), truth
+
+
+def test_dmp_figures(tmp_path: Path, captured: list[Figure]) -> None:
+    from manualbot.learn import learn_and_replay
+    from manualbot.reference_motion import reach_demonstration
+
+    reach = reach_demonstration()
+    report = learn_and_replay(reach.t, reach.Y, reach.columns, tmp_path, units=reach.units)
+    assert len(captured) == 3
+    for fig in captured:
+        assert layout_problems(fig) == []
+    for name in ("fig_reproduction", "fig_adapted", "fig_goal_change"):
+        assert Path(report.files[name]).stat().st_size > 10_000
+    # the reproduction panels carry each column's own unit
+    ylabels = {ax.get_ylabel() for ax in captured[0].axes if ax.axison}
+    assert {"x [m]", "angle [rad]", "ox [1]", "dist [m]"} <= ylabels
+
+
+def test_tracking_figures(tmp_path: Path, captured: list[Figure]) -> None:
+    from manualbot.segmentation import segment_task
+    from manualbot.tracking.plots import plot_segmentation, plot_trajectory_3d
+
+    tracked, truth = hand_trajectory(noise=0.002)
+    exact, _ = hand_trajectory()
+    plot_trajectory_3d(tracked, tmp_path / "hand_3d.png", exact)
+    seg = segment_task(exact)
+    plot_segmentation(seg, tmp_path / "segments.png", truth.segments)
+    assert len(captured) == 2
+    for fig in captured:
+        assert layout_problems(fig) == []
+    # ground truth is drawn after (above) the tracked paths
+    ax3d = captured[0].axes[0]
+    orders = [(line.get_label(), line.get_zorder()) for line in ax3d.get_lines()]
+    assert max(z for lab, z in orders if "tracked" in lab) < min(z for lab, z in orders if "tracked" not in lab)
+
+
+def test_perception_figures(tmp_path: Path, captured: list[Figure]) -> None:
+    from manualbot.perception import PointCloud, segment_frame
+    from manualbot.perception.plots import plot_clusters, plot_frame, plot_vfh
+
+    # camera frame (x right, y down, z forward), metres: a table 30 cm below the camera and two
+    # cans standing on it, their camera-facing halves sampled like a depth sensor sees them
+    rng = np.random.default_rng(1)
+    n = 30000
+    table = np.column_stack([rng.uniform(-0.4, 0.4, n), np.full(n, 0.3), rng.uniform(0.6, 1.3, n)])
+    cans = []
+    for x0, z0 in ((-0.15, 0.9), (0.15, 1.0)):
+        a = rng.uniform(np.pi, 2 * np.pi, 4000)
+        cans.append(np.column_stack([x0 + 0.04 * np.cos(a), rng.uniform(0.18, 0.3, 4000), z0 + 0.04 * np.sin(a)]))
+    keep = ~np.any([(np.abs(table[:, 0] - x0) < 0.045) & (np.abs(table[:, 2] - z0) < 0.045)
+                    for x0, z0 in ((-0.15, 0.9), (0.15, 1.0))], axis=0)
+    pts = np.vstack([table[keep], *cans]) + rng.normal(0.0, 0.001, (keep.sum() + 8000, 3))
+    cloud = PointCloud(pts.astype(np.float32))
+    frame = segment_frame(cloud, min_cluster_size=30)
+    assert len(frame.clusters) >= 2
+    figs = [plot_clusters(cloud, frame.clusters, path=tmp_path / "clusters.png"),
+            plot_vfh([c.vfh for c in frame.clusters], labels=[f"cluster {k}" for k in range(len(frame.clusters))],
+                     path=tmp_path / "vfh.png"),
+            plot_frame(cloud, frame.clusters, path=tmp_path / "frame")]
+    for fig in figs:
+        assert layout_problems(fig) == []
+        plt.close(fig)
+    # the exact name asked for, even without an extension
+    assert (tmp_path / "frame").stat().st_size > 10_000 and not (tmp_path / "frame.png").exists()
+
+
+def test_layout_check_catches_a_clipped_title() -> None:
+    """The inspection itself: a title pushed past the edge and a unitless axis are reported."""
+    fig = plt.figure(figsize=(3, 2))
+    ax = fig.add_subplot()
+    ax.plot([0, 1], [0, 1])
+    ax.set_title("a very long title that cannot fit into a three inch wide figure at all")
+    ax.set_xlabel("time")
+    ax.set_ylabel("q [rad]")
+    problems = layout_problems(fig)
+    plt.close(fig)
+    assert any("past the canvas" in p for p in problems)
+    assert any("x label 'time' has no [unit]" in p for p in problems)
