@@ -8,12 +8,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from os import PathLike
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
 from manualbot import _core
-from manualbot.errors import InvalidInput
+from manualbot.errors import InvalidInput, ModelNotFound
 
 __all__ = ["PointCloud", "read_pcd", "write_pcd", "read_ply", "write_ply", "from_depth", "as_points"]
 
@@ -90,6 +90,47 @@ class PointCloud:
             self.points[idx], take(self.colors), take(self.normals), take(self.curvature), take(self.labels),
             viewpoint=self.viewpoint.copy(),
         )
+
+    def to_open3d(self) -> Any:
+        """This cloud as an ``open3d.geometry.PointCloud`` (``pip install open3d``).
+
+        Points (m) and normals become float64, colours RGB in [0, 1]; every row is kept (NaN rows
+        too, so indices still match; ``remove_non_finite_points()`` drops them). Open3D has no
+        organized layout, curvature, labels or viewpoint: those stay behind.
+        """
+        o3d = _open3d()
+        out = o3d.geometry.PointCloud()
+        out.points = o3d.utility.Vector3dVector(self.points.astype(np.float64))
+        if self.colors is not None:
+            out.colors = o3d.utility.Vector3dVector(self.colors.astype(np.float64) / 255.0)
+        if self.normals is not None:
+            out.normals = o3d.utility.Vector3dVector(self.normals.astype(np.float64))
+        return out
+
+    @classmethod
+    def from_open3d(cls, cloud: Any) -> PointCloud:
+        """An unorganized PointCloud from an ``open3d.geometry.PointCloud`` (points in metres;
+        colours in [0, 1] are rounded to uint8; normals kept)."""
+        o3d = _open3d()
+        if not isinstance(cloud, o3d.geometry.PointCloud):
+            raise InvalidInput(f"expected an open3d.geometry.PointCloud, got {type(cloud).__name__}")
+        points = np.asarray(cloud.points)
+        colors = None
+        if cloud.has_colors():
+            rgb = np.asarray(cloud.colors)
+            if not np.all(np.isfinite(rgb)) or rgb.min(initial=0.0) < 0.0 or rgb.max(initial=0.0) > 1.0:
+                raise InvalidInput("open3d colours must be finite and within [0, 1]")
+            colors = np.round(rgb * 255.0).astype(np.uint8)
+        normals = np.asarray(cloud.normals) if cloud.has_normals() else None
+        return cls(points, colors, normals)
+
+
+def _open3d() -> Any:
+    try:
+        import open3d
+    except ImportError as err:  # also an Open3D wheel whose system libraries are missing
+        raise ModelNotFound(f"Open3D is not usable here ({err}): pip install open3d") from err
+    return open3d
 
 
 def as_points(points: object, name: str = "points") -> np.ndarray:
