@@ -136,10 +136,20 @@ def add_verbosity(p: argparse.ArgumentParser, *, top_level: bool) -> None:
                    help="no progress bars, only errors on stderr")
 
 
+class TqdmHandler(logging.Handler):
+    """Log records on stderr through ``tqdm.write``, so they never tear a progress bar."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            tqdm.write(self.format(record), file=sys.stderr)
+        except Exception:  # noqa: BLE001 - logging must not raise; the standard handlers do the same
+            self.handleError(record)
+
+
 def configure_logging(verbose: int, quiet: bool) -> None:
     """Route the ``manualbot`` loggers to stderr at the level -v/-q ask for (idempotent)."""
     level = logging.ERROR if quiet else (logging.WARNING, logging.INFO, logging.DEBUG)[min(verbose, 2)]
-    handler = logging.StreamHandler(sys.stderr)
+    handler = TqdmHandler()
     handler.setFormatter(logging.Formatter("%(message)s" if verbose < 2 else "%(levelname)s %(name)s: %(message)s"))
     log.handlers[:] = [handler]
     log.setLevel(level)

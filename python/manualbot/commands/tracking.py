@@ -61,7 +61,7 @@ def _track(args: argparse.Namespace) -> int:
     from manualbot.tracking.plots import marker_errors, plot_trajectory_3d
 
     if not args.demo.exists():
-        raise FileNotFoundError(f"{args.demo}: no such demonstration folder or .npz")
+        raise FileNotFoundError(f"{args.demo}: no demonstration there (expected a folder with demo.json, or a .npz)")
     output_file(args.out, "hand CSV")
     png = None
     if args.plot is not None:
