@@ -267,6 +267,25 @@ def test_json_outputs_parse_strictly(tmp_path: Path) -> None:
     assert value == {"median_B_mm": None}
 
 
+def test_perceive_json_and_a_plot_name_with_a_space(tmp_path: Path) -> None:
+    """Strict JSON from perceive, and the PNG written under exactly the name given and printed."""
+    from manualbot.perception import write_pcd
+
+    rng = np.random.default_rng(0)
+    table = np.column_stack([rng.uniform(-0.4, 0.4, 20000), np.full(20000, 0.3), rng.uniform(0.6, 1.3, 20000)])
+    a = rng.uniform(np.pi, 2 * np.pi, 3000)
+    can = np.column_stack([0.04 * np.cos(a), rng.uniform(0.18, 0.29, 3000), 0.9 + 0.04 * np.sin(a)])
+    write_pcd(tmp_path / "scene.pcd", np.vstack([table, can]).astype(np.float32))
+    plot = tmp_path / "a b"
+    proc = manualbot("perceive", str(tmp_path / "scene.pcd"), "--plot", str(plot), "--json")
+    assert proc.returncode == 0, proc.stderr
+    out = strict_loads(proc.stdout)
+    assert len(out["clusters"]) == 1
+    assert plot.stat().st_size > 10_000 and not (tmp_path / "a b.png").exists()
+    text = manualbot("perceive", str(tmp_path / "scene.pcd"), "--plot", str(plot)).stdout
+    assert f"plot: {plot}" in text
+
+
 def test_closed_pipe_exits_quietly() -> None:
     env = {**os.environ, "PYTHONPATH": str(REPO / "python")}
     proc = subprocess.Popen([sys.executable, "-m", "manualbot", "ik", "--pose", "0.3", "0.2", "0.5", "1", "0", "0", "0",

@@ -127,3 +127,16 @@ def test_cli_converts_csv_to_bag_and_json(tmp_path: Path, capsys: pytest.Capture
     assert JointTrajectory.from_json(tmp_path / "t.json").joint_names == JOINTS
     assert main(["trajectory", str(csv), "-o", str(tmp_path / "bag")]) == 1  # the bag folder exists
     assert "already exists" in capsys.readouterr().err
+
+
+def test_differences_do_not_cross_the_joins_of_concatenated_skills() -> None:
+    """Two skills whose end and start differ by 5 mrad, joined 1 ms apart: no 5 rad/s spike."""
+    t = np.linspace(0.0, 1.0, 26)
+    first = JointTrajectory(t, np.column_stack([0.2 * t, np.zeros_like(t), np.zeros_like(t)]), JOINTS)
+    second = JointTrajectory(t, np.column_stack([0.205 + 0.2 * t, np.zeros_like(t), np.zeros_like(t)]), JOINTS)
+    joined = JointTrajectory.concatenate([first, second, first])
+    assert joined.part_starts == (26, 52)
+    np.testing.assert_allclose(joined.velocity()[:, 0], 0.2, atol=1e-9)
+    np.testing.assert_allclose(joined.acceleration(), 0.0, atol=1e-9)
+    with pytest.raises(InvalidInput, match="part_starts"):
+        JointTrajectory(t, np.zeros((26, 3)), JOINTS, part_starts=(26,))

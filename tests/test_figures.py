@@ -12,6 +12,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
+from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
 from manualbot.plots import figure as figure_module  # noqa: E402
@@ -48,6 +49,8 @@ def layout_problems(fig: Figure) -> list[str]:
 
     Each axes' tight bounding box covers what is drawn of it (title, axis labels, the tick labels
     in view, its legend); the figure's own texts (suptitle, legends) are checked one by one."""
+    if not isinstance(fig.canvas, FigureCanvasAgg):
+        FigureCanvasAgg(fig)  # a figure closed after saving: give it a canvas again
     fig.canvas.draw()
     renderer = fig.canvas.get_renderer()
     canvas = fig.bbox
@@ -167,3 +170,23 @@ def test_layout_check_catches_a_clipped_title() -> None:
     plt.close(fig)
     assert any("past the canvas" in p for p in problems)
     assert any("x label 'time' has no [unit]" in p for p in problems)
+
+
+def test_recognition_figure(tmp_path: Path) -> None:
+    """`recognize --plot`: clusters with the posed models (camera x, y in m) and the VFHs."""
+    from manualbot.perception import PointCloud
+    from manualbot.perception import meshes as M
+    from manualbot.perception.database import build_database
+    from manualbot.perception.recognition import plot_matches, recognize
+
+    db = build_database({"cup": M.cup(), "box": M.box()}, views=20, min_elevation=0.0)
+    table = M.Mesh(np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], float), np.array([[0, 1, 2], [0, 2, 3]]), "table")
+    box_at = np.eye(4)
+    box_at[0, 3] = 0.15
+    scene = M.merge([table, M.cup(), M.box().transformed(box_at)])
+    view = M.scan_poses(scene, M.look_at(np.array([0.0, -0.7, 0.7]), np.zeros(3)), seed=5)[0]
+    dets = recognize(PointCloud(view.points), db)
+    assert sorted(d.label for d in dets) == ["box", "cup"]
+    fig = plot_matches(dets, db, str(tmp_path / "matches"))
+    assert layout_problems(fig) == []
+    assert (tmp_path / "matches").stat().st_size > 10_000

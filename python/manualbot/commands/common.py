@@ -219,8 +219,10 @@ class ProgressSettings:
 @contextmanager
 def progress_bar(args: argparse.Namespace, total: int | None, desc: str, unit: str) -> Iterator[tqdm]:
     """A tqdm bar on stderr (disabled with -q or off a terminal); log lines still go through logging."""
+    # Without a total the bar is a status line: what runs now and for how long.
+    fmt = None if total is not None else "{desc}: {elapsed} {postfix}"
     bar = tqdm(total=total, desc=desc, unit=unit, file=sys.stderr, leave=False, dynamic_ncols=True,
-               disable=not ProgressSettings.from_args(args).enabled)
+               bar_format=fmt, disable=not ProgressSettings.from_args(args).enabled)
     try:
         yield bar
     finally:

@@ -320,13 +320,11 @@ def recognize_frame(
 def plot_matches(detections: list[Detection], db: ObjectDatabase, path: str | None = None):  # noqa: ANN201
     """Each detection's cluster with the posed model over it (camera x–y, metres), and the
     cluster's VFH against the matched view's (thesis Fig. 4.15). Returns the figure."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from manualbot.plots.figure import new_figure, save_figure
 
     n = max(len(detections), 1)
-    fig, axes = plt.subplots(2, n, figsize=(3.2 * n, 6.0), squeeze=False)
+    fig = new_figure((3.2 * n, 6.0))
+    axes = fig.subplots(2, n, squeeze=False)
     for i, d in enumerate(detections):
         top, bottom = axes[0, i], axes[1, i]
         top.scatter(d.points[:, 0], -d.points[:, 1], s=1, c="0.5", label="cluster")
@@ -343,12 +341,13 @@ def plot_matches(detections: list[Detection], db: ObjectDatabase, path: str | No
                 pass
         top.set_title(f"#{d.cluster} {d.label} ({d.score:.2f})", fontsize=9)
         top.set_aspect("equal")
+        top.set_xlabel("camera x [m]", fontsize=7)
+        top.set_ylabel("camera -y (up) [m]", fontsize=7)
         top.tick_params(labelsize=6)
-        bottom.set_xlabel("VFH bin", fontsize=7)
+        bottom.set_xlabel("VFH bin [index]", fontsize=7)
+        bottom.set_ylabel("points in bin [%]", fontsize=7)
         bottom.tick_params(labelsize=6)
         bottom.legend(fontsize=6)
-    fig.tight_layout()
     if path is not None:
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
+        save_figure(fig, path)  # closed like before; the returned figure can still be saved again
     return fig

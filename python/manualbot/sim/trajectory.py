@@ -53,6 +53,8 @@ class JointTrajectory:
         label: what produced it (skill name), for reports.
         qd: optional (N, n) commanded joint velocities (rad/s); None = finite differences of q.
         qdd: optional (N, n) commanded joint accelerations (rad/s^2); None = differences of qd.
+        part_starts: sample indices where a joined part begins (:meth:`concatenate`); finite
+            differences never cross them, so a step between two skills is not read as a velocity.
     """
 
     t: np.ndarray
@@ -62,6 +64,7 @@ class JointTrajectory:
     label: str = ""
     qd: np.ndarray | None = None
     qdd: np.ndarray | None = None
+    part_starts: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
         self.t = np.asarray(self.t, dtype=float)
@@ -79,6 +82,9 @@ class JointTrajectory:
             if self.gripper.shape != self.t.shape:
                 raise InvalidInput("gripper must have one value per time stamp")
         self.joint_names = tuple(str(n) for n in self.joint_names)
+        self.part_starts = tuple(sorted({int(k) for k in self.part_starts}))
+        if any(not 0 < k < len(self.t) for k in self.part_starts):
+            raise InvalidInput(f"part_starts must lie in 1..{len(self.t) - 1}, got {self.part_starts}")
         for name in ("qd", "qdd"):
             arr = getattr(self, name)
             if arr is None:
@@ -103,18 +109,23 @@ class JointTrajectory:
         (second-order central inside, one-sided at the ends, exact for non-uniform steps)."""
         if self.qd is not None:
             return self.qd
-        if len(self.t) < 2:
-            return np.zeros_like(self.q)
-        return np.gradient(self.q, self.t, axis=0, edge_order=1)
+        return self._per_part_gradient(self.q)
 
     def acceleration(self) -> np.ndarray:
         """(N, n) joint accelerations (rad/s^2): the commanded ``qdd``, else differences of
         :meth:`velocity`."""
         if self.qdd is not None:
             return self.qdd
-        if len(self.t) < 2:
-            return np.zeros_like(self.q)
-        return np.gradient(self.velocity(), self.t, axis=0, edge_order=1)
+        return self._per_part_gradient(self.velocity())
+
+    def _per_part_gradient(self, x: np.ndarray) -> np.ndarray:
+        """d x / d t inside each part (a part of one sample has rate 0)."""
+        out = np.zeros_like(x)
+        bounds = [0, *self.part_starts, len(self.t)]
+        for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+            if b - a >= 2:
+                out[a:b] = np.gradient(x[a:b], self.t[a:b], axis=0, edge_order=1)
+        return out
 
     @staticmethod
     def concatenate(parts: list[JointTrajectory], label: str = "") -> JointTrajectory:
@@ -123,7 +134,8 @@ class JointTrajectory:
             raise InvalidInput("nothing to concatenate")
         names = parts[0].joint_names
         ts, qs, gs, qds, qdds = [], [], [], [], []
-        offset = 0.0
+        starts: list[int] = []
+        offset, count = 0.0, 0
         commanded = all(p.qd is not None and p.qdd is not None for p in parts)
         for p in parts:
             if p.joint_names != names:
@@ -137,9 +149,11 @@ class JointTrajectory:
             if commanded:
                 qds.append(p.qd)
                 qdds.append(p.qdd)
-            offset = float(tt[-1])
+            starts += ([count] if count else []) + [count + k for k in p.part_starts]
+            offset, count = float(tt[-1]), count + len(p.t)
         return JointTrajectory(np.concatenate(ts), np.concatenate(qs), names, np.concatenate(gs), label,
-                               np.concatenate(qds) if commanded else None, np.concatenate(qdds) if commanded else None)
+                               np.concatenate(qds) if commanded else None, np.concatenate(qdds) if commanded else None,
+                               tuple(starts))
 
     # ---- files --------------------------------------------------------------------------------
     def csv_header(self) -> list[str]:
