@@ -8,8 +8,10 @@ import argparse
 import json
 import math
 import os
+import shutil
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -23,8 +25,9 @@ from manualbot.tracking import HandTrajectory
 REPO = Path(__file__).resolve().parents[1]
 
 
-def manualbot(*args: str, cwd: Path | None = None, timeout: float = 300) -> subprocess.CompletedProcess[str]:
-    env = {**os.environ, "PYTHONPATH": str(REPO / "python") + os.pathsep + os.environ.get("PYTHONPATH", "")}
+def manualbot(*args: str, cwd: Path | None = None, timeout: float = 300,
+              env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
+    env = {**os.environ, **(env or {}), "PYTHONPATH": str(REPO / "python") + os.pathsep + os.environ.get("PYTHONPATH", "")}
     return subprocess.run([sys.executable, "-m", "manualbot", *args], capture_output=True, text=True,
                           timeout=timeout, cwd=cwd, env=env)
 
@@ -176,16 +179,11 @@ BAD_INVOCATIONS: list = [
     pytest.param("db build {meshes} -o {dir}/db.npz", 1, marks=pytest.mark.xfail(
         reason="read_mesh lets OverflowError through for a huge face index (issue 16)", strict=False)),
     ("db meshes {garbage}", 1),
-    # Ray: an address nobody answers on is one line, not a traceback
-    ("eval dispensing-water --trials 1 --ray 127.0.0.1:1", 1),
-    ("eval dispensing-water --trials 1 --ray auto", 1),
 ]
 
 
 @pytest.mark.parametrize(("command", "code"), BAD_INVOCATIONS)
 def test_bad_invocation_is_one_line(command: str, code: int, files: dict[str, Path]) -> None:
-    if "--ray" in command:
-        pytest.importorskip("ray")
     proc = manualbot(*command.format(**{k: str(v) for k, v in files.items()}).split())
     lines = proc.stderr.strip().splitlines()
     assert proc.returncode == code, f"exit {proc.returncode}, stderr: {proc.stderr}"
@@ -193,6 +191,29 @@ def test_bad_invocation_is_one_line(command: str, code: int, files: dict[str, Pa
     assert lines[0].startswith("manualbot"), lines[0]
     assert "error" in lines[0] and "internal error" not in lines[0], lines[0]
     assert "Traceback" not in proc.stderr
+
+
+@pytest.mark.parametrize("command", [
+    "eval dispensing-water --trials 1 --ray 127.0.0.1:1",
+    "eval dispensing-water --trials 1 --ray auto",
+    "eval dispensing-water --trials 1 --ray not-an-address",
+    "db build {good_meshes} -o {dir}/db.npz --ray ray://127.0.0.1:1",
+])
+def test_unreachable_ray_is_one_line_and_quick(command: str, files: dict[str, Path], tmp_path: Path) -> None:
+    """Ray retries a dead head for minutes; the CLI gives up in seconds with one line. 'auto' is
+    pointed at a dead port (RAY_ADDRESS) and an empty Ray folder, so a cluster someone else runs
+    on this machine does not answer instead."""
+    pytest.importorskip("ray")
+    from manualbot.perception.meshes import can, write_mesh
+
+    (tmp_path / "meshes").mkdir()
+    write_mesh(tmp_path / "meshes" / "can.stl", can())
+    env = {"RAY_ADDRESS": "127.0.0.1:1", "RAY_TMPDIR": str(tmp_path)}
+    names = {**{k: str(v) for k, v in files.items()}, "good_meshes": str(tmp_path / "meshes")}
+    proc = manualbot(*command.format(**names).split(), env=env, timeout=120)
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 1 and len(lines) == 1, proc.stderr
+    assert "Ray" in lines[0] and "Traceback" not in proc.stderr
 
 
 def test_error_names_the_file(files: dict[str, Path]) -> None:
@@ -310,3 +331,23 @@ def test_verbosity(tmp_path: Path) -> None:
 def test_in_process_main_reports_like_the_subprocess(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["segment", str(tmp_path)]) == 1
     assert capsys.readouterr().err.count("\n") == 1
+
+
+def test_ray_local_starts_and_stops_a_local_ray(tmp_path: Path) -> None:
+    """`--ray local`: a Ray instance started for the command, used, and shut down again."""
+    pytest.importorskip("ray")
+    from manualbot.perception.database import ObjectDatabase
+    from manualbot.perception.meshes import box, can, write_mesh
+
+    (tmp_path / "meshes").mkdir()
+    write_mesh(tmp_path / "meshes" / "can.stl", can())
+    write_mesh(tmp_path / "meshes" / "box.stl", box())
+    ray_dir = tempfile.mkdtemp(prefix="mbray", dir="/tmp")  # Ray's socket paths must stay short
+    try:
+        proc = manualbot("db", "build", str(tmp_path / "meshes"), "--views", "4", "-o", str(tmp_path / "db.npz"),
+                         "--ray", "local", "--json", env={"RAY_TMPDIR": ray_dir}, timeout=600)
+    finally:
+        shutil.rmtree(ray_dir, ignore_errors=True)
+    assert proc.returncode == 0, proc.stderr
+    assert strict_loads(proc.stdout)["labels"] == ["box", "can"]
+    assert sorted(set(ObjectDatabase.load(tmp_path / "db.npz").labels)) == ["box", "can"]

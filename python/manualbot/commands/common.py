@@ -13,6 +13,8 @@ import argparse
 import json
 import logging
 import math
+import os
+import socket
 import sys
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
@@ -253,11 +255,37 @@ def status(bar: tqdm) -> Callable[[str], None]:
 
 
 # --------------------------------------------------------------------------------------- Ray
+# How long a Ray head may take to accept a TCP connection before it counts as unreachable.
+RAY_CONNECT_TIMEOUT_S = 5.0
+
+
+def _ray_current_cluster() -> str:
+    """The address a running local Ray wrote for ``address="auto"`` (empty when none)."""
+    marker = Path(os.environ.get("RAY_TMPDIR", "/tmp")) / "ray" / "ray_current_cluster"
+    return marker.read_text(encoding="utf-8", errors="replace").strip() if marker.is_file() else ""
+
+
+def ray_endpoint(address: str) -> tuple[str, int] | None:
+    """The host and port that must answer for ``address`` (HOST:PORT, ray://HOST:PORT or
+    ``auto``); None for ``auto`` with no cluster recorded (Ray then says so at once)."""
+    target = address
+    if address == "auto":
+        target = os.environ.get("RAY_ADDRESS", "").strip() or _ray_current_cluster()
+        if not target or target == "auto":
+            return None
+    host, sep, port = target.removeprefix("ray://").rpartition(":")
+    if not sep or not port.isdigit() or not 0 < int(port) < 65536:
+        raise InvalidParameter(f"Ray address {address!r} is not HOST:PORT, ray://HOST:PORT, 'auto' or 'local'")
+    return host or "127.0.0.1", int(port)
+
+
 def connect_ray(address: str) -> Any:
     """Connect to Ray: ``local`` starts a local instance, anything else must answer now.
 
-    Returns the ``ray`` module, initialised; the caller shuts it down. A missing Ray or an
-    address that cannot be reached is a one-line :class:`ModelNotFound` / :class:`InvalidParameter`.
+    Ray itself retries an unreachable head for minutes; here the head's port must accept a TCP
+    connection within :data:`RAY_CONNECT_TIMEOUT_S`. Returns the ``ray`` module, initialised; the
+    caller shuts it down. A missing Ray or an address that cannot be reached is a one-line
+    :class:`ModelNotFound` / :class:`InvalidParameter`.
     """
     try:
         import ray
@@ -265,18 +293,26 @@ def connect_ray(address: str) -> Any:
         raise ModelNotFound("Ray is not installed: pip install 'manualbot[distributed]'") from err
     if ray.is_initialized():
         return ray
+    hint = "use --ray local to start one on this machine"
+    endpoint = None if address == "local" else ray_endpoint(address)
+    if endpoint is not None:
+        try:
+            with socket.create_connection(endpoint, timeout=RAY_CONNECT_TIMEOUT_S):
+                pass
+        except OSError as err:
+            raise InvalidParameter(f"cannot reach a Ray cluster at {address!r}: {endpoint[0]}:{endpoint[1]} does not "
+                                   f"answer ({err.strerror or type(err).__name__}); {hint}") from err
     try:
         ray.init(address=None if address == "local" else address, include_dashboard=False, log_to_driver=False,
                  logging_level=logging.ERROR, configure_logging=False)
     except Exception as err:  # noqa: BLE001 - Ray raises ConnectionError, RuntimeError, ValueError ... here
         reason = " ".join(str(err).split()) or type(err).__name__
-        raise InvalidParameter(f"cannot reach a Ray cluster at {address!r} ({reason[:300]}); "
-                               "use --ray local to start one on this machine") from err
+        raise InvalidParameter(f"cannot reach a Ray cluster at {address!r} ({reason[:300]}); {hint}") from err
     return ray
 
 
 __all__ = [
     "ManualbotArgumentParser", "int_range", "float_range", "odd_int", "positive_int", "positive_float", "fraction",
     "seed_int", "add_out", "add_json", "add_seed", "add_plot", "add_verbosity", "configure_logging", "input_file",
-    "output_file", "jsonable", "dumps", "print_json", "progress_bar", "counter", "status", "connect_ray", "log",
+    "output_file", "jsonable", "dumps", "print_json", "progress_bar", "counter", "status", "connect_ray", "ray_endpoint", "log",
 ]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from manualbot.commands.common import add_json
+from manualbot.commands.common import add_json, progress_bar, status
 from manualbot.errors import InvalidInput
 
 BUILTIN_PREFIX = "builtin:"
@@ -44,7 +44,12 @@ def _read_manual(arg: str) -> str:
 def _extract(args: argparse.Namespace):  # noqa: ANN202 - TaskPlan, imported lazily
     from manualbot.instructions import DEFAULT_MODEL, Extractor
 
-    return Extractor(model=args.model or DEFAULT_MODEL).extract(_read_manual(args.manual))
+    text = _read_manual(args.manual)
+    with progress_bar(args, None, args.command, "step") as bar:
+        status(bar)(f"loading the spaCy pipeline {args.model or DEFAULT_MODEL}")
+        extractor = Extractor(model=args.model or DEFAULT_MODEL)
+        status(bar)(f"reading {len(text)} characters")
+        return extractor.extract(text)
 
 
 def _run_extract(args: argparse.Namespace) -> int:

@@ -7,7 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
-from manualbot.commands.common import add_json, add_plot, input_file, int_range, output_file, positive_float, print_json
+from manualbot.commands.common import (
+    add_json, add_plot, input_file, int_range, output_file, positive_float, print_json, progress_bar, status,
+)
 from manualbot.errors import InvalidInput
 
 
@@ -43,15 +45,18 @@ def run_perceive(args: argparse.Namespace) -> int:
         cloud = P.read_ply(args.cloud)
     else:
         raise InvalidInput(f"{args.cloud}: expected a .pcd or .ply file")
-    frame = P.segment_frame(
-        cloud, voxel_size=args.voxel_size, plane_threshold=args.plane_threshold,
-        cluster_tolerance=args.cluster_tolerance, min_cluster_size=args.min_cluster_size,
-        normal_radius=args.normal_radius, parallel=args.threads == "all",
-    )
-    if args.plot is not None:
-        from manualbot.perception.plots import plot_frame
+    with progress_bar(args, None, "perceive", "step") as bar:
+        status(bar)(f"segmenting {len(cloud)} points")
+        frame = P.segment_frame(
+            cloud, voxel_size=args.voxel_size, plane_threshold=args.plane_threshold,
+            cluster_tolerance=args.cluster_tolerance, min_cluster_size=args.min_cluster_size,
+            normal_radius=args.normal_radius, parallel=args.threads == "all",
+        )
+        if args.plot is not None:
+            from manualbot.perception.plots import plot_frame
 
-        plot_frame(cloud, frame.clusters, path=args.plot)
+            status(bar)(f"drawing {args.plot}")
+            plot_frame(cloud, frame.clusters, path=args.plot)
     if args.json:
         out = {
             "file": str(args.cloud),

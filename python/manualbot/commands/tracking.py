@@ -8,7 +8,7 @@ from pathlib import Path
 
 from manualbot.commands.common import (
     add_json, add_out, add_plot, add_seed, counter, input_file, int_range, log, odd_int, output_file,
-    print_json, progress_bar,
+    print_json, progress_bar, status,
 )
 
 # Bare ``track --plot`` (the older switch) writes next to the CSV under this name.
@@ -112,14 +112,17 @@ def _segment(args: argparse.Namespace) -> int:
         if target is not None:
             output_file(target, what)
     traj = HandTrajectory.from_csv(args.csv)
-    result = segment_task(traj)
     labels: list[str] = []
-    if args.plot:
-        plot_segmentation(result, args.plot)
-    if args.library:
-        lib = learn_library(traj, result)
-        lib.save(args.library)
-        labels = lib.labels
+    with progress_bar(args, None, "segment", "step") as bar:
+        result = segment_task(traj)
+        if args.plot:
+            status(bar)(f"drawing {args.plot}")
+            plot_segmentation(result, args.plot)
+        if args.library:
+            status(bar)(f"fitting {len(result.segments)} DMPs")
+            lib = learn_library(traj, result)
+            lib.save(args.library)
+            labels = lib.labels
     if args.json:
         print_json({**result.to_dict(), **({"library": str(args.library), "primitives": labels} if args.library else {})},
                    indent=1)
