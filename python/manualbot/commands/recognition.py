@@ -94,12 +94,13 @@ def run_db_build(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     if ray_address is None:
         db = ObjectDatabase(DescriptorSettings())
-        with progress_bar(args, len(meshes) * args.views, "db build", "view") as bar:
+        total = len(meshes) * args.views
+        with progress_bar(args, total, "db build", "view") as bar:
+            update = counter(bar)
             for i, (label, mesh) in enumerate(meshes.items()):
                 bar.set_postfix_str(label)
-                before = bar.n
                 db.add_mesh(label, mesh, views=args.views, seed=args.seed + i, **scan,
-                            progress=lambda done, _total, base=before: counter(bar)(base + done, len(meshes) * args.views))
+                            progress=lambda done, _n, base=i * args.views: update(base + done, total))
                 log.info(f"{label}: {args.views} views scanned")
     else:
         ray = connect_ray(ray_address)
