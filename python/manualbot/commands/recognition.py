@@ -29,7 +29,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                                    "viewpoints on a sphere with a Kinect-like camera and store the views' VFH/CRH.")
     b.add_argument("mesh_dir", type=Path, help="folder of meshes (.obj, .stl, .ply), one object per file")
     b.add_argument("--views", type=int_range(1, MAX_VIEWS), default=80, help=f"views per mesh, 1..{MAX_VIEWS} (default 80)")
-    add_out(b, "database file to write (.npz)", required=True)
+    add_out(b, "object-database file to write", required=True)
     b.add_argument("--scale", type=positive_float, default=1.0, help="mesh units to metres (0.001 for millimetres; default 1)")
     b.add_argument("--min-elevation", type=float_range(-90.0, 90.0), default=-90.0,
                    help="lowest viewpoint elevation, degrees -90..90 (default -90)")
