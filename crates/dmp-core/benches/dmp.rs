@@ -10,7 +10,12 @@ const D: usize = 8;
 
 /// The shared reference file, or a synthetic movement of the same size when it is missing.
 fn demo() -> (Vec<f64>, Vec<f64>) {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/demos/demo_8d.csv");
+    // MANUALBOT_DATA (the tests' and Python benches' setting), else <repo>/../shared/data.
+    let root = std::env::var_os("MANUALBOT_DATA")
+        .filter(|d| !d.is_empty())
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"));
+    let path = root.join("demos/demo_8d.csv");
     if let Ok(text) = std::fs::read_to_string(path) {
         let (mut t, mut y) = (Vec::new(), Vec::new());
         for line in text.lines().skip(1) {

@@ -14,7 +14,8 @@
 //! Run: `cargo bench -p pointcloud --bench kdtree` (`-- --quick` for a short run). Criterion
 //! prints its own report; the last lines are a table of medians (ms) with the kiddo / ours
 //! ratios and, as the very last line, one JSON object with the same figures. Without the shared
-//! data folder (`<repo>/../shared/data/pointclouds`) the bench prints a message and exits.
+//! data folder (`$MANUALBOT_DATA/pointclouds`, default `<repo>/../shared/data/pointclouds`) the
+//! bench prints a message and exits.
 
 use std::cell::RefCell;
 use std::collections::BTreeMap;
@@ -40,8 +41,13 @@ struct Case {
     queries: Vec<Point>,
 }
 
+/// `$MANUALBOT_DATA/pointclouds` (the tests' and Python benches' setting), else
+/// `<repo>/../shared/data/pointclouds`.
 fn data_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/pointclouds")
+    match std::env::var_os("MANUALBOT_DATA") {
+        Some(d) if !d.is_empty() => PathBuf::from(d).join("pointclouds"),
+        _ => Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/pointclouds"),
+    }
 }
 
 fn finite(points: &[Point]) -> Vec<Point> {
