@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,12 +16,13 @@ from manualbot.errors import InvalidInput  # noqa: E402
 from manualbot.sim.runtime import SimWorld  # noqa: E402
 from manualbot.sim.scene import ArmChain, build_world, sample_placements  # noqa: E402
 from manualbot.task_folder import load_task  # noqa: E402
+from conftest import DATA, missing_reason  # noqa: E402
 
 WATER = load_task("dispensing-water")
 DOOR = load_task("open-microwave-door")
 CUP = WATER.objects["cup"]
 
-SHARED = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
+SHARED = DATA
 
 
 def _rpy(r: float, p: float, y: float) -> np.ndarray:
@@ -36,7 +36,7 @@ def urdf_chain() -> ArmChain:
     """The LWA3 chain read from the shared reference URDF (independent of manualbot.kinematics)."""
     path = SHARED / "lwa3" / "lwa3.urdf"
     if not path.exists():
-        pytest.skip("shared LWA3 data missing")
+        pytest.skip(missing_reason(SHARED / "lwa3"))
     root = ET.parse(path).getroot()
     names, origins, axes, lo, hi = [], [], [], [], []
     flange = np.eye(4)

@@ -2,7 +2,8 @@
 //! 8-D hand movement, 1000 samples at 10 ms, positions in mm.
 
 use dmp_core::{Demonstration, Dmp, DmpConfig, Formulation, RolloutOptions};
-use std::path::PathBuf;
+
+mod common;
 
 struct Demo {
     t: Vec<f64>,
@@ -11,9 +12,9 @@ struct Demo {
 
 const D: usize = 8;
 
-fn load() -> Option<Demo> {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/demos/demo_8d.csv");
-    let text = std::fs::read_to_string(&path).ok()?;
+fn load(test: &str) -> Option<Demo> {
+    let path = common::require("demos/demo_8d.csv", test)?;
+    let text = std::fs::read_to_string(&path).expect("demo_8d.csv is readable");
     let (mut t, mut y) = (Vec::new(), Vec::new());
     for line in text.lines().skip(1) {
         let values: Vec<f64> = line.split(',').map(|v| v.trim().parse().unwrap()).collect();
@@ -24,13 +25,10 @@ fn load() -> Option<Demo> {
 }
 
 macro_rules! demo_or_skip {
-    () => {
-        match load() {
+    ($test:expr) => {
+        match load($test) {
             Some(d) => d,
-            None => {
-                eprintln!("shared/data missing: skipped");
-                return;
-            }
+            None => return,
         }
     };
 }
@@ -58,7 +56,7 @@ fn peak_acceleration(ydd: &[f64]) -> f64 {
 
 #[test]
 fn reproduces_demonstration_to_microns() {
-    let demo = demo_or_skip!();
+    let demo = demo_or_skip!("reproduces_demonstration_to_microns");
     for formulation in [Formulation::Pastor, Formulation::Ijspeert] {
         let dmp = fitted(&demo, formulation);
         let out = dmp.rollout(&RolloutOptions::default()).unwrap();
@@ -74,7 +72,7 @@ fn reproduces_demonstration_to_microns() {
 
 #[test]
 fn shifted_goal_is_reached_with_the_shape_kept() {
-    let demo = demo_or_skip!();
+    let demo = demo_or_skip!("shifted_goal_is_reached_with_the_shape_kept");
     let dmp = fitted(&demo, Formulation::Pastor);
     let mut goal = dmp.goal().to_vec();
     goal[0] += 80.0;
@@ -95,7 +93,7 @@ fn shifted_goal_is_reached_with_the_shape_kept() {
 
 #[test]
 fn doubled_duration_gives_the_same_path() {
-    let demo = demo_or_skip!();
+    let demo = demo_or_skip!("doubled_duration_gives_the_same_path");
     let dmp = fitted(&demo, Formulation::Pastor);
     let base = dmp.rollout(&RolloutOptions::default()).unwrap();
     let slow = dmp.rollout(&RolloutOptions { tau: Some(2.0 * dmp.tau()), ..Default::default() }).unwrap();
@@ -111,7 +109,7 @@ fn doubled_duration_gives_the_same_path() {
 
 #[test]
 fn online_goal_change_is_smooth_and_reaches_the_new_goal() {
-    let demo = demo_or_skip!();
+    let demo = demo_or_skip!("online_goal_change_is_smooth_and_reaches_the_new_goal");
     let dmp = fitted(&demo, Formulation::Pastor);
     let demo_out = dmp.rollout(&RolloutOptions::default()).unwrap();
     let demo_peak = peak_acceleration(&demo_out.ydd);
@@ -154,7 +152,7 @@ fn start_equal_to_goal_works_in_pastor_form() {
 
 #[test]
 fn joint_fit_of_several_demonstrations_averages_them() {
-    let demo = demo_or_skip!();
+    let demo = demo_or_skip!("joint_fit_of_several_demonstrations_averages_them");
     let scaled: Vec<f64> = demo.y.iter().map(|v| v * 1.02).collect();
     let mut dmp = Dmp::new(DmpConfig::new(D, 50)).unwrap();
     dmp.fit_many(&[
@@ -170,7 +168,7 @@ fn joint_fit_of_several_demonstrations_averages_them() {
 
 #[test]
 fn batch_matches_single_rollouts() {
-    let demo = demo_or_skip!();
+    let demo = demo_or_skip!("batch_matches_single_rollouts");
     let dmp = fitted(&demo, Formulation::Pastor);
     let mut goals = Vec::new();
     for b in 0..5 {
@@ -188,7 +186,7 @@ fn batch_matches_single_rollouts() {
 
 #[test]
 fn non_uniform_time_stamps_fit() {
-    let demo = demo_or_skip!();
+    let demo = demo_or_skip!("non_uniform_time_stamps_fit");
     // Keep every sample whose index is not a multiple of 3 or 7: uneven spacing.
     let keep: Vec<usize> = (0..demo.t.len()).filter(|i| i % 3 != 1 && i % 7 != 2 || *i == 0 || *i == demo.t.len() - 1).collect();
     let t: Vec<f64> = keep.iter().map(|&i| demo.t[i]).collect();

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
 
+from manualbot.commands.common import (
+    add_json, add_plot, input_file, int_range, output_file, positive_float, print_json, progress_bar, status,
+)
 from manualbot.errors import InvalidInput
 
 
@@ -18,13 +20,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Run the perception pipeline (PCL semantics) on a PCD or PLY frame and list the objects.",
     )
     p.add_argument("cloud", type=Path, help="frame to segment (.pcd or .ply, metres, camera frame)")
-    p.add_argument("--json", action="store_true", help="print the result as JSON")
-    p.add_argument("--plot", type=Path, help="write a PNG of the clusters over the frame and their VFHs")
-    p.add_argument("--voxel-size", type=float, default=0.005, help="voxel edge, m (default 0.005)")
-    p.add_argument("--plane-threshold", type=float, default=0.01, help="table-plane inlier distance, m (default 0.01)")
-    p.add_argument("--cluster-tolerance", type=float, default=0.02, help="clustering gap, m (default 0.02)")
-    p.add_argument("--min-cluster-size", type=int, default=100, help="smallest object, voxels (default 100)")
-    p.add_argument("--normal-radius", type=float, default=0.03, help="normal-estimation radius, m (default 0.03)")
+    add_json(p)
+    add_plot(p, "write a PNG of the clusters over the frame and their VFHs to PATH")
+    p.add_argument("--voxel-size", type=positive_float, default=0.005, help="voxel edge, m (default 0.005)")
+    p.add_argument("--plane-threshold", type=positive_float, default=0.01, help="table-plane inlier distance, m (default 0.01)")
+    p.add_argument("--cluster-tolerance", type=positive_float, default=0.02, help="clustering gap, m (default 0.02)")
+    p.add_argument("--min-cluster-size", type=int_range(1, 2**31 - 1), default=100, help="smallest object, voxels (default 100)")
+    p.add_argument("--normal-radius", type=positive_float, default=0.03, help="normal-estimation radius, m (default 0.03)")
     p.add_argument("--vfh", action="store_true", help="include the 308 VFH bins of each cluster in the JSON")
     p.add_argument("--threads", choices=("all", "one"), default="all", help="parallel per-cluster work (default all)")
     add_scene_flags(p)
@@ -66,6 +68,9 @@ def scene_kwargs(args: argparse.Namespace) -> dict:
 def run_perceive(args: argparse.Namespace) -> int:
     from manualbot import perception as P
 
+    input_file(args.cloud, "point-cloud file")
+    if args.plot is not None:
+        output_file(args.plot, "PNG")
     suffix = args.cloud.suffix.lower()
     if suffix == ".pcd":
         cloud = P.read_pcd(args.cloud)
@@ -73,15 +78,18 @@ def run_perceive(args: argparse.Namespace) -> int:
         cloud = P.read_ply(args.cloud)
     else:
         raise InvalidInput(f"{args.cloud}: expected a .pcd or .ply file")
-    frame = P.segment_frame(
-        cloud, voxel_size=args.voxel_size, plane_threshold=args.plane_threshold,
-        cluster_tolerance=args.cluster_tolerance, min_cluster_size=args.min_cluster_size,
-        normal_radius=args.normal_radius, parallel=args.threads == "all", **scene_kwargs(args),
-    )
-    if args.plot is not None:
-        from manualbot.perception.plots import plot_frame
+    with progress_bar(args, None, "perceive", "step") as bar:
+        status(bar)(f"segmenting {len(cloud)} points")
+        frame = P.segment_frame(
+            cloud, voxel_size=args.voxel_size, plane_threshold=args.plane_threshold,
+            cluster_tolerance=args.cluster_tolerance, min_cluster_size=args.min_cluster_size,
+            normal_radius=args.normal_radius, parallel=args.threads == "all", **scene_kwargs(args),
+        )
+        if args.plot is not None:
+            from manualbot.perception.plots import plot_frame
 
-        plot_frame(cloud, frame.clusters, path=args.plot)
+            status(bar)(f"drawing {args.plot}")
+            plot_frame(cloud, frame.clusters, path=args.plot)
     if args.json:
         out = {
             "file": str(args.cloud),
@@ -96,7 +104,7 @@ def run_perceive(args: argparse.Namespace) -> int:
                 {**c.summary(), **({"vfh": [float(v) for v in c.vfh]} if args.vfh else {})} for c in frame.clusters
             ],
         }
-        print(json.dumps(out))
+        print_json(out)
         return 0
     print(f"{args.cloud}: {len(cloud)} points, {frame.voxels} voxels, plane inliers {frame.plane_inliers}")
     if not np.isnan(frame.plane).any():

@@ -16,7 +16,7 @@ grasp, withdraw, transport, release, press) and the sub-actions (pick, place, pr
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -415,7 +415,8 @@ def demo_truth(task: TaskSpec | str = "dispensing-water", seed: int = 0, *, fps:
 def render_demo(task: TaskSpec | str = "dispensing-water", seed: int = 0, clutter: bool = True, noise: bool = True,
                 *, fps: float = FPS, noise_model: NoiseModel | None = None,
                 placements: Mapping[str, tuple[float, float, float]] | None = None,
-                max_frames: int | None = None, open_angle: float | None = None) -> Demonstration:
+                max_frames: int | None = None, open_angle: float | None = None,
+                progress: Callable[[int, int], None] | None = None) -> Demonstration:
     """Render the task folder's demonstration (its ``demonstration`` steps) with ground truth.
 
     Args:
@@ -428,6 +429,7 @@ def render_demo(task: TaskSpec | str = "dispensing-water", seed: int = 0, clutte
         placements: name -> (x, y, yaw) of appliances and objects (default: nominal).
         max_frames: render only the first frames (for quick tests); ground truth is cut alike.
         open_angle: how far hinged parts are opened [rad] (default: each step's ``angle_deg``).
+        progress: called as ``progress(done, total)`` after each rendered frame.
 
     Returns:
         A :class:`Demonstration` in the robot frame (``T_robot_camera`` = the scene camera's pose)
@@ -512,6 +514,8 @@ def render_demo(task: TaskSpec | str = "dispensing-water", seed: int = 0, clutte
             else:
                 rgb[k] = colour
                 depth[k] = np.clip(np.round(z * 1000.0), 0, 65535).astype(np.uint16)
+            if progress is not None:
+                progress(k + 1, n)
     finally:
         renderer.close()
     truth = _truth(script, n)
