@@ -140,7 +140,9 @@ BAD_INVOCATIONS: list = [
     ("db build {meshes} -o {dir}/db.npz --views -5", 2),
     ("synth-demo dispensing-water -o {dir}/s.npz --frames 0", 2),
     ("run dispensing-water --seed -1", 2),
-    ("run no-such-task", 2),
+    ("run no-such-task", 1),  # a task may be any folder: an unknown one is an input error, not usage
+    ("eval no-such-task --trials 1", 1),
+    ("tasks --check {dir}", 1),  # a folder without task.json
     ("ik --pose 0 0 0 1 0 0", 2),
     ("ik --pose 0 0 inf 1 0 0 0", 2),
     ("learn", 2),
@@ -170,8 +172,7 @@ BAD_INVOCATIONS: list = [
     ("extract {garbage}", 1),
     ("ik --pose 0.3 0.2 0.5 1 0 0 0 --urdf {garbage}", 1),
     ("ik --pose 5 5 5 1 0 0 0", 1),
-    pytest.param("track {npz} -o {dir}/h.csv", 1, marks=pytest.mark.xfail(
-        reason="Demonstration.load lets zipfile.BadZipFile through (issue 16: typed loader errors)", strict=False)),
+    ("track {npz} -o {dir}/h.csv", 1),
     ("track {garbage} -o {dir}/h.csv", 1),
     ("trajectory {json} -o {dir}/t.csv", 1),
     ("trajectory {garbage} -o {dir}/t.csv", 1),
@@ -320,7 +321,7 @@ def test_closed_pipe_exits_quietly() -> None:
 
 def test_verbosity(tmp_path: Path) -> None:
     csv = hand_csv(tmp_path)
-    quiet = manualbot("-q", "segment", str(csv), "--library", str(tmp_path / "lib.json"))
+    quiet = manualbot("-q", "segment", str(csv), "--save-library", str(tmp_path / "lib.json"))
     assert quiet.returncode == 0 and quiet.stderr == ""
     after = manualbot("segment", str(csv), "-q")
     assert after.returncode == 0 and after.stderr == ""
