@@ -80,7 +80,7 @@ def _run_chunk(task: str, seed: int, trials: list[int], demonstration: bool,
     return out, {"learn": t_learn, "trials": time.perf_counter() - t0 - t_learn}
 
 
-def evaluate(task: TaskSpec | str = "dispensing-water", trials: int = 100, seed: int = 0, jobs: int | None = None,
+def evaluate(task: TaskSpec | str, trials: int = 100, seed: int = 0, jobs: int | None = None,
              progress: Progress | None = None, demonstration: bool = True, ray_address: str | None = None,
              recording: str | Path | None = None) -> EvalResult:
     """Run ``trials`` executions with every appliance and object placed at random within its

@@ -403,7 +403,7 @@ def _truth(script: _Script, n: int) -> GroundTruth:
     return GroundTruth(B, I, T, segments, subs)
 
 
-def demo_truth(task: TaskSpec | str = "dispensing-water", seed: int = 0, *, fps: float = FPS,
+def demo_truth(task: TaskSpec | str, seed: int = 0, *, fps: float = FPS,
                placements: Mapping[str, tuple[float, float, float]] | None = None,
                open_angle: float | None = None) -> tuple[np.ndarray, GroundTruth]:
     """Time stamps [s] and ground truth of :func:`render_demo` with the same arguments, without
@@ -412,7 +412,7 @@ def demo_truth(task: TaskSpec | str = "dispensing-water", seed: int = 0, *, fps:
     return np.arange(script.n) / fps, _truth(script, script.n)
 
 
-def render_demo(task: TaskSpec | str = "dispensing-water", seed: int = 0, clutter: bool = True, noise: bool = True,
+def render_demo(task: TaskSpec | str, seed: int = 0, clutter: bool = True, noise: bool = True,
                 *, fps: float = FPS, noise_model: NoiseModel | None = None,
                 placements: Mapping[str, tuple[float, float, float]] | None = None,
                 max_frames: int | None = None, open_angle: float | None = None,
