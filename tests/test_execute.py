@@ -38,7 +38,7 @@ def test_run_task_end_to_end_with_demonstration_writes_report(tmp_path) -> None:
     assert max(v for k, v in res.located.items() if k.startswith("part:")) < 0.005
     rep = res.report_dir
     for f in ("plan.json", "library.json", "trajectory.csv", "trajectory.json", "joints_measured.csv", "summary.json",
-              "strip.png", "fig_joints.png", "fig_dmp_paths.png", "fig_perception.png", "fig_demo_segmentation.png"):
+              "strip.png", "run.mp4", "fig_joints.png", "fig_dmp_paths.png", "fig_perception.png", "fig_demo_segmentation.png"):
         assert (rep / f).is_file(), f
     summary = json.loads((rep / "summary.json").read_text())
     assert summary["success"] is True and set(summary["checks"]) >= {"cup_under_spout", "water_in_cup", "push_key_pressed"}
@@ -46,6 +46,13 @@ def test_run_task_end_to_end_with_demonstration_writes_report(tmp_path) -> None:
     plan = json.loads((rep / "plan.json").read_text())
     assert [s["skill"] for s in plan["executed_steps"]][:2] == ["MovingToPos", "GraspingObject"]
     assert plan["executed_steps"][1]["inserted"] is True  # the pick-up the manual left out
+    import cv2
+
+    video = cv2.VideoCapture(str(rep / "run.mp4"))
+    frames = int(video.get(cv2.CAP_PROP_FRAME_COUNT))
+    ok, first = video.read()
+    video.release()
+    assert ok and first.shape == (240, 320, 3) and frames >= 10 * 20  # >= 20 s of the run at 10 fps
     from manualbot.sim.trajectory import JointTrajectory
 
     tr = JointTrajectory.from_csv(rep / "trajectory.csv")

@@ -30,6 +30,7 @@ from manualbot.sim.backend import SimBackend
 from manualbot.sim.ik import make_ik
 from manualbot.sim.runtime import SimWorld
 from manualbot.sim.scene import build_world, sample_placements
+from manualbot.sim.video import RunRecorder
 from manualbot.sim.verify import Check, verify
 from manualbot.task_folder import TaskSpec, load_task
 from manualbot.tracking.formats import load_recording
@@ -85,10 +86,11 @@ class _Stop(Exception):
 
 
 def execute_once(knowledge: Knowledge, placements: dict[str, tuple[float, float, float]] | None, seed: int = 0, *,
-                 record: bool = False, progress: Progress | None = None) -> tuple[RunResult, dict[str, Any]]:
+                 record: bool = False, progress: Progress | None = None, video: Path | None = None) -> tuple[RunResult, dict[str, Any]]:
     """Stages 7-9 in a fresh world at ``placements`` (default nominal): the robot perceives and
     executes, then the verifier checks. Returns the result and, with ``record``, the artefacts
-    for a report (trajectories, joint log, snapshots, the perception frame)."""
+    for a report (trajectories, joint log, snapshots, the perception frame); with ``video`` an
+    MP4 of the run from the overview camera is written there."""
     spec = knowledge.task
     res = RunResult(spec.name, seed, False)
     res.stages = list(knowledge.stages)
@@ -104,7 +106,8 @@ def execute_once(knowledge: Knowledge, placements: dict[str, tuple[float, float,
         return res, art
     res.placements = dict(world.placements)
     sim = SimWorld(world)
-    robot = SimBackend(sim, log_every=10 if record else 0, seed=seed)
+    recorder = RunRecorder(sim, video) if video is not None else None
+    robot = SimBackend(sim, log_every=10 if record or recorder else 0, seed=seed, on_step=recorder)
     ik = make_ik(world)
     motion = sk.DmpMotion(knowledge.primitives) if knowledge.primitives else sk.MinJerkMotion()
     res.sources = {
@@ -168,6 +171,8 @@ def execute_once(knowledge: Knowledge, placements: dict[str, tuple[float, float,
                 art["detection"] = next(iter(env.detections.values()))
         res.appliance = sim.state.to_dict()
         res.skills = list(ctx.results)
+        if recorder is not None:
+            art["video"] = recorder.close()
         if record:
             art["log"] = robot.log.arrays()
             art["trajectories"] = [r.trajectory for r in ctx.results if r.trajectory is not None]
@@ -209,7 +214,10 @@ def run_task(task: TaskSpec | str, seed: int = 0, out: str | Path | None = None,
     demo = load_recording(recording) if isinstance(recording, (str, Path)) else recording
     knowledge = learn(spec, seed, progress, demonstration=demonstration, manual=manual, recording=demo)
     poses = placements if placements is not None else trial_placements(spec, seed)
-    res, art = execute_once(knowledge, poses, seed, record=out is not None, progress=progress)
+    if out is not None:
+        Path(out).mkdir(parents=True, exist_ok=True)
+    res, art = execute_once(knowledge, poses, seed, record=out is not None, progress=progress,
+                            video=None if out is None else Path(out) / "run.mp4")
     res.timings["total"] = time.perf_counter() - t0
     if out is not None:
         from manualbot.sim.report import write_report

@@ -17,6 +17,7 @@ Files:
   recognised object;
 - ``fig_joints.png``: joint angles commanded vs measured and the TCP path;
 - ``strip.png`` (Fig. 3.20 analogue): the run as an image strip, one frame per plan skill;
+- ``run.mp4``: the whole run from the overview camera (10 frames per simulated second, 320x240);
 - ``summary.json`` (written by ``run_task``): success, checks, errors, per-stage timings.
 """
 
