@@ -52,7 +52,7 @@ def test_run_task_end_to_end_with_demonstration_writes_report(tmp_path) -> None:
     frames = int(video.get(cv2.CAP_PROP_FRAME_COUNT))
     ok, first = video.read()
     video.release()
-    assert ok and first.shape == (240, 320, 3) and frames >= 10 * 20  # >= 20 s of the run at 10 fps
+    assert ok and first.shape == (240, 320, 3) and frames >= 6 * 20  # >= 20 s of the run at 6 fps
     from manualbot.sim.trajectory import JointTrajectory
 
     tr = JointTrajectory.from_csv(rep / "trajectory.csv")

@@ -17,7 +17,7 @@ Files:
   recognised object;
 - ``fig_joints.png``: joint angles commanded vs measured and the TCP path;
 - ``strip.png`` (Fig. 3.20 analogue): the run as an image strip, one frame per plan skill;
-- ``run.mp4``: the whole run from the overview camera (10 frames per simulated second, 320x240);
+- ``run.mp4``: the whole run from the overview camera (6 frames per simulated second, 320x240: each frame costs a render);
 - ``summary.json`` (written by ``run_task``): success, checks, errors, per-stage timings.
 """
 

@@ -25,7 +25,7 @@ MAX_VIDEO_SIDE = 1920
 class RunRecorder:
     """Writes the run as ``path`` (MP4), ``fps`` frames per simulated second, ``width`` x ``height``."""
 
-    def __init__(self, sim: SimWorld, path: str | os.PathLike[str], fps: float = 10.0, width: int = 320, height: int = 240,
+    def __init__(self, sim: SimWorld, path: str | os.PathLike[str], fps: float = 6.0, width: int = 320, height: int = 240,
                  camera: str = "overview") -> None:
         import cv2
 
