@@ -18,16 +18,17 @@ from manualbot.dmp import PrimitiveLibrary
 from manualbot.errors import InvalidDemonstration, InvalidInput, InvalidParameter
 from manualbot.movement_recognition import MovementRecognizer, RecognitionConfig, movement_features
 from manualbot.segmentation import Segment, learn_library
-from manualbot.sim.scene import sample_cup_pose
+from manualbot.sim.scene import sample_placements
+from manualbot.task_folder import load_task
 from manualbot.tracking.hand import HandTrajectory, smooth
 from manualbot.tracking.synth import demo_truth
 
 TASKS = ("dispensing-water", "open-microwave-door")
 
 
-def _noisy(task: str, seed: int, cup_pose: tuple[float, float, float] | None = None,
+def _noisy(task: str, seed: int, placements: dict[str, tuple[float, float, float]] | None = None,
            sigma: float = 1e-3) -> tuple[HandTrajectory, list[Segment]]:
-    t, truth = demo_truth(task, seed=seed, cup_pose=cup_pose)
+    t, truth = demo_truth(task, seed=seed, placements=placements)
     rng = np.random.default_rng(seed + 1000)
     mk = [smooth(getattr(truth, m) + rng.normal(0, sigma, (len(t), 3)), 5) for m in "BIT"]
     return HandTrajectory(t, *mk), [Segment(s["label"], s["start"], s["end"]) for s in truth.segments]
@@ -77,7 +78,7 @@ def test_known_movements_recognized(recognizer: MovementRecognizer) -> None:
     right = total = 0
     for task in TASKS:
         for seed in range(21, 41):
-            cup = sample_cup_pose(np.random.default_rng(seed)) if task == TASKS[0] and seed % 2 else None
+            cup = sample_placements(load_task(task), np.random.default_rng(seed)) if task == TASKS[0] and seed % 2 else None
             traj, segs = _noisy(task, seed, cup)
             for seg, r in zip(segs, recognizer.recognize_segments(traj, segs), strict=True):
                 right += r.label == seg.label

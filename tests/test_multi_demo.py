@@ -12,15 +12,16 @@ from manualbot.dmp import DMP, PrimitiveLibrary
 from manualbot.errors import InvalidInput, InvalidParameter
 from manualbot.multi_demo import align_segments, dtw_path, learn_library_many
 from manualbot.segmentation import segment_data, segment_task
-from manualbot.sim.scene import sample_cup_pose
+from manualbot.sim.scene import sample_placements
+from manualbot.task_folder import load_task
 from manualbot.tracking.hand import HandTrajectory, smooth
 from manualbot.tracking.synth import demo_truth
 
 
-def _noisy(seed: int, cup_pose: tuple[float, float, float] | None = None, stretch: float = 1.0,
+def _noisy(seed: int, placements: dict[str, tuple[float, float, float]] | None = None, stretch: float = 1.0,
            wobble: float = 0.0) -> HandTrajectory:
     """Scripted water demo + 1 mm tracker noise; optionally slower and unevenly paced."""
-    t, truth = demo_truth("dispensing-water", seed=seed, cup_pose=cup_pose)
+    t, truth = demo_truth("dispensing-water", seed=seed, placements=placements)
     rng = np.random.default_rng(seed + 1000)
     mk = [smooth(getattr(truth, m) + rng.normal(0, 1e-3, (len(t), 3)), 5) for m in "BIT"]
     if stretch != 1.0 or wobble:
@@ -38,7 +39,7 @@ def _cut(tr: HandTrajectory, a: int, b: int) -> HandTrajectory:
 
 @pytest.fixture(scope="module")
 def demos() -> list[HandTrajectory]:
-    return [_noisy(1), _noisy(2, sample_cup_pose(np.random.default_rng(2))), _noisy(3, stretch=1.3, wobble=0.08)]
+    return [_noisy(1), _noisy(2, sample_placements(load_task("dispensing-water"), np.random.default_rng(2))), _noisy(3, stretch=1.3, wobble=0.08)]
 
 
 def test_dtw_path_recovers_a_known_warp() -> None:

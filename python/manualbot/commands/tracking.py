@@ -173,10 +173,11 @@ def _segment(args: argparse.Namespace) -> int:
         for a, b in result.gaps:
             print(f"note: frames {a}..{b} had no hand and were interpolated for segmentation")
     if args.json:
-        doc = outputs[0] if len(outputs) == 1 else {"demonstrations": outputs}
-        if lib is not None:
-            doc = {**doc, "library": str(args.save_library), "primitives": lib.labels}
-        print_json(doc, indent=1)
+        if len(outputs) == 1:  # one demonstration: its segments (and the library written)
+            extra = {} if lib is None else {"library": str(args.save_library), "primitives": lib.labels}
+            print_json({**outputs[0], **extra}, indent=1)
+        else:  # several: one entry per CSV, in order
+            print_json(outputs, indent=1)
         return 0
     if args.plot:
         print(f"wrote {args.plot}")
