@@ -140,7 +140,7 @@ def main(argv: list[str] | None = None) -> int:
     t_ex, t_sp, c_ex, c_sp = [], [], [], []
     ex.extract_many(batch[:64])
     list(nlp.pipe(batch[:64]))
-    from manualbot.instructions import _LABEL_COMPONENT
+    from manualbot.instructions.labels import _LABEL_COMPONENT
 
     for _ in range(reps):
         # The peer: the same spaCy pipeline (tokenizer, tagger, parser) without manualbot's
