@@ -6,15 +6,27 @@ import re
 from array import array
 from dataclasses import dataclass, field
 
-MAX_BLOCK_CHARS = 20_000
-"""Paragraphs longer than this are cut at whitespace before parsing (bounded parser memory)."""
+MAX_BLOCK_CHARS = 5_000
+"""Paragraphs longer than this are cut (after a sentence end where there is one, else at
+whitespace) before parsing: the parser's memory and the rules' work grow with a block's length."""
+
+MAX_WORD_CHARS = 64
+"""A run of non-space characters longer than this gets a space every ``MAX_WORD_CHARS``
+characters: spaCy's tokenizer strips prefixes and suffixes one at a time, quadratic in a word's
+length (``'(' * 20000`` took minutes). No real manual word is that long."""
+
+_LONG_WORD = re.compile(r"\S{%d,}" % (MAX_WORD_CHARS + 1))
+# A run of more than 8 punctuation / symbol characters ('((((', '#####', '.-.-.-') keeps its first
+# four and the rest become spaces (same length, so offsets hold): the tokenizer would make a
+# token of every character and the pipeline's cost is per token.
+_PUNCT_RUN = re.compile(r"[^\w\s]{9,}")
 
 _MARKER = re.compile(
     r"^(?P<m>(?:step\s+\d{1,3}\s*[:.)-]?|\(?\d{1,3}[.):]|\(?[a-zA-Z]\)|[a-z]\.|[-*+\u2022\u00b7\u2013"
     r"\u2014\u25aa\u25cf\u25cb\u2023\u2043]))\s+",
     re.IGNORECASE,
 )
-_HEADING = re.compile(r"^(#{1,6})\s+(.*?)\s*#*\s*$")
+_HEADING = re.compile(r"^(#{1,6})\s+(.*)$")  # closing #s are stripped in code: linear
 _RULE = re.compile(r"^\s*(=+|-{3,}|\*{3,}|_{3,})\s*$")
 _INLINE_MARKUP = re.compile(r"\*\*|__|`|(?<!\w)\*(?=\S)|(?<=\S)\*(?!\w)")
 _QUOTED = re.compile(
@@ -59,13 +71,23 @@ class _BlockBuilder:
         self._add_run(text[pos:], source_start + pos)
 
     def _add_run(self, run: str, source_start: int) -> None:
+        run = _PUNCT_RUN.sub(lambda m: m.group()[:4] + " " * (len(m.group()) - 4), run)
+        pos = 0
+        for m in _LONG_WORD.finditer(run):
+            for cut in range(m.start() + MAX_WORD_CHARS, m.end(), MAX_WORD_CHARS):
+                self._append(run[pos:cut], source_start + pos)
+                self._append(" ", source_start + cut)  # inserted: maps onto the next character
+                pos = cut
+        self._append(run[pos:], source_start + pos)
+
+    def _append(self, run: str, source_start: int) -> None:
         if run:
             self.parts.append(run)
             self.src.extend(range(source_start, source_start + len(run)))
 
     def add_space(self, source_pos: int) -> None:
         if self.parts:
-            self._add_run(" ", source_pos)
+            self._append(" ", source_pos)
 
     @property
     def last_text(self) -> str:
@@ -136,7 +158,7 @@ def _split_blocks(text: str) -> list[_Block]:
                 if b is not None:
                     blocks.append(b)
                 current = None
-            heading = hm.group(2)
+            heading = hm.group(2).rstrip().rstrip("#").rstrip()
             continue
         mm = _MARKER.match(stripped)
         body_off = lead
@@ -174,7 +196,8 @@ def _split_blocks(text: str) -> list[_Block]:
         while start < len(b.text):
             end = min(len(b.text), start + MAX_BLOCK_CHARS)
             if end < len(b.text):
-                cut = b.text.rfind(" ", start + 1, end)
+                cut = max(b.text.rfind(". ", start + 1, end), b.text.rfind("; ", start + 1, end))
+                cut = cut + 1 if cut > start + MAX_BLOCK_CHARS // 2 else b.text.rfind(" ", start + 1, end)
                 end = cut if cut > start else end
             if start == 0 and end == len(b.text):
                 out.append(b)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import re
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -16,6 +16,11 @@ from manualbot.instructions.rules import _Parsed, _steps_of
 
 MAX_CHARS = 2_000_000
 """Default limit on the manual size (characters); larger input raises :class:`InvalidInput`."""
+
+BATCH_CHARS = 100_000
+"""Most characters handed to the parser in one batch: its working memory grows with the batch's
+text (about 3 KB a character), so a batch is cut at this many characters or ``batch_size``
+blocks, whichever comes first."""
 
 def _check_text(text: Any, max_chars: int) -> str:
     if isinstance(text, (bytes, bytearray)):
@@ -32,6 +37,11 @@ def _check_text(text: Any, max_chars: int) -> str:
         )
     if "\x00" in text:
         raise InvalidInput("manual text contains NUL bytes: binary data, not a text file")
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError as err:
+        raise InvalidInput(f"manual text holds an unpaired surrogate {text[err.start]!r} at character "
+                           f"{err.start}: not valid Unicode text") from err
     if text:
         sample = text[:100_000]
         ctrl = sum(1 for c in sample if (ord(c) < 32 and c not in "\n\r\t\f\v") or c == "\ufffd")
@@ -79,44 +89,79 @@ class Extractor:
         return self.extract_many([text])[0]
 
     def extract_file(self, path: str | Path) -> TaskPlan:
-        """Steps of a manual file (UTF-8)."""
+        """Steps of a manual file (UTF-8). Reads at most ``4 * max_chars`` bytes (a device or
+        a file that grows while read cannot exhaust memory)."""
         p = Path(path)
-        size = p.stat().st_size
-        if size > 4 * self.max_chars:
-            raise InvalidInput(f"{p}: {size:,} bytes is more than the max_chars limit allows")
-        return self.extract(p.read_bytes())
+        limit = 4 * self.max_chars
+        try:
+            with open(p, "rb") as fh:
+                data = fh.read(limit + 1)
+        except OSError as err:
+            raise InvalidInput(f"cannot read manual {p}: {err.strerror or err}") from err
+        if len(data) > limit:
+            raise InvalidInput(f"{p}: more than {limit:,} bytes, more than the max_chars={self.max_chars:,} "
+                               "limit allows")
+        return self.extract(data)
 
     def extract_many(self, texts: Iterable[str]) -> list[TaskPlan]:
         """Steps of many manuals, parsing all their paragraphs in shared batches."""
-        checked = [_check_text(t, self.max_chars) for t in texts]
+        if isinstance(texts, (str, bytes, bytearray)):
+            raise InvalidInput("extract_many takes a list of manuals, got one "
+                               f"{type(texts).__name__}: use extract() for a single manual")
+        try:
+            items = list(texts)
+        except TypeError as err:
+            raise InvalidInput(f"extract_many takes an iterable of manuals, got {type(texts).__name__}") from err
+        checked = [_check_text(t, self.max_chars) for t in items]
         blocks_per_text = [_split_blocks(t) for t in checked]
         flat: list[tuple[int, _Block]] = [(k, b) for k, bl in enumerate(blocks_per_text) for b in bl]
-        docs = self.nlp.pipe((self._make_doc(b.text, b.labels, b.text) for _k, b in flat),
-                             batch_size=self.batch_size)
         sentences: list[list[Sentence]] = [[] for _ in checked]
         steps: list[list[Step]] = [[] for _ in checked]
-        for (k, block), doc in zip(flat, docs):
-            for sent in doc.sents:
-                if not any(not t.is_space and not t.is_punct for t in sent):
-                    continue
-                start = block.to_source(sent.start_char)
-                end = block.to_source(max(sent.end_char - 1, sent.start_char)) + 1
-                idx = len(sentences[k])
-                marker = block.marker if sent.start == 0 else ""
-                src_text = checked[k][start:end].strip() or sent.text.strip()
-                sentences[k].append(Sentence(idx, " ".join(src_text.split()), (start, end), marker,
-                                             block.heading))
-                steps[k].extend(_steps_of(_Parsed(sent, block), idx))
+        for batch in _char_batches(flat, self.batch_size, BATCH_CHARS):
+            docs = self.nlp.pipe((self._make_doc(b.text, b.labels) for _k, b in batch),
+                                 batch_size=len(batch))
+            for (k, block), doc in zip(batch, docs):
+                self._read_doc(doc, block, checked[k], sentences[k], steps[k])
         return [TaskPlan(steps=st, sentences=se, model=self.model) for st, se in zip(steps, sentences)]
+
+    @staticmethod
+    def _read_doc(doc: Any, block: _Block, text: str, sentences: list[Sentence], steps: list[Step]) -> None:
+        for sent in doc.sents:
+            if not any(not t.is_space and not t.is_punct for t in sent):
+                continue
+            start = block.to_source(sent.start_char)
+            end = block.to_source(max(sent.end_char - 1, sent.start_char)) + 1
+            idx = len(sentences)
+            marker = block.marker if sent.start == 0 else ""
+            src_text = text[start:end].strip() or sent.text.strip()
+            sentences.append(Sentence(idx, " ".join(src_text.split()), (start, end), marker, block.heading))
+            steps.extend(_steps_of(_Parsed(sent, block), idx))
 
     # -- internals ---------------------------------------------------------------------------
 
-    def _make_doc(self, text: str, labels: Sequence[tuple[int, int]], _orig: str) -> Any:
+    def _make_doc(self, text: str, labels: Sequence[tuple[int, int]]) -> Any:
         parse_text = text.lower() if _looks_shouted(text) and len(text.lower()) == len(text) else text
         doc = self.nlp.make_doc(parse_text)
         if labels and parse_text is text:
             doc.user_data["mb_labels"] = list(labels)
         return doc
+
+
+def _char_batches(flat: list[tuple[int, _Block]], max_blocks: int,
+                  max_chars: int) -> Iterator[list[tuple[int, _Block]]]:
+    """Consecutive runs of blocks holding at most ``max_blocks`` blocks and ``max_chars``
+    characters (a single longer block goes alone; blocks are at most MAX_BLOCK_CHARS long)."""
+    batch: list[tuple[int, _Block]] = []
+    chars = 0
+    for item in flat:
+        n = len(item[1].text)
+        if batch and (len(batch) >= max_blocks or chars + n > max_chars):
+            yield batch
+            batch, chars = [], 0
+        batch.append(item)
+        chars += n
+    if batch:
+        yield batch
 
 
 def load_default_manual(name: str) -> str:

@@ -79,17 +79,19 @@ def _make_label_component(nlp: Any) -> None:
                         i += 1
                 if not spans:
                     return doc
-                label_starts = {sp.start for sp, lab in spans if lab}
                 merged = filter_spans([sp for sp, _lab in spans])
+                # Token indices change when spans merge: keep the labels' character offsets
+                # (a merged token starts at its span's first character) and mark by those.
+                label_token_starts = {sp.start for sp, lab in spans if lab}
+                label_chars: set[int] = doc.user_data.setdefault("mb_label_chars", set())
+                label_chars.update(sp.start_char for sp in merged if sp.start in label_token_starts)
                 with doc.retokenize() as retok:
                     for sp in merged:
                         if len(sp) > 1:
                             retok.merge(sp)
-                label_chars: set[int] = doc.user_data.setdefault("mb_label_chars", set())
-                for sp in merged:
-                    if sp.start in label_starts:
-                        doc[sp.start]._.mb_label = True
-                        label_chars.add(doc[sp.start].idx)
+                for tok in doc:
+                    if tok.idx in label_chars:
+                        tok._.mb_label = True
                 return doc
 
             return component

@@ -11,6 +11,39 @@ from manualbot.errors import FileFormatError
 from manualbot.instructions.labels import DEFAULT_MODEL
 
 
+CONDITION_KINDS: tuple[str, ...] = ("if", "unless", "when", "whenever", "while", "until", "after",
+                                    "before", "once", "as soon as")
+"""Subordinators whose clause governs a step (``if the light is off, press ...``)."""
+
+
+@dataclass(frozen=True)
+class Condition:
+    """A clause that governs a step: ``kind`` is its subordinator (one of :data:`CONDITION_KINDS`),
+    ``text`` the clause without it (``'the water boils'``), ``span`` its source range.
+
+    ``if``/``unless``/``when``/``whenever``/``while``/``once`` gate the step; ``until`` ends it
+    (hold / wait until ...); ``after``/``before`` order it against an event.
+    """
+
+    kind: str
+    text: str
+    span: tuple[int, int]
+
+
+@dataclass(frozen=True)
+class Event:
+    """A declarative sentence that says what the appliance does (``the kettle switches off``):
+    something the executor can wait for. ``after_step`` is the index of the last step before it
+    (-1 when it comes first)."""
+
+    text: str
+    subject: list[str]
+    predicate: str
+    sentence_index: int
+    span: tuple[int, int]
+    after_step: int = -1
+
+
 @dataclass(frozen=True)
 class Step:
     """One (action, object) pair of a manual, in text order.
@@ -26,6 +59,7 @@ class Step:
     sentence_index: int
     span: tuple[int, int]
     destination: list[str] = field(default_factory=list)
+    conditions: list[Condition] = field(default_factory=list)
 
     @property
     def object_text(self) -> str:
@@ -56,6 +90,7 @@ class TaskPlan:
     steps: list[Step]
     sentences: list[Sentence]
     model: str = DEFAULT_MODEL
+    events: list[Event] = field(default_factory=list)
 
     @property
     def actions(self) -> list[Step]:
@@ -78,6 +113,7 @@ class TaskPlan:
             "model": self.model,
             "sentences": [asdict(s) for s in self.sentences],
             "steps": [asdict(s) for s in self.steps],
+            "events": [asdict(e) for e in self.events],
         }
 
     def to_json(self, indent: int | None = 2) -> str:
@@ -85,36 +121,29 @@ class TaskPlan:
         return json.dumps(self.to_dict(), indent=indent, ensure_ascii=False)
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> TaskPlan:
+    def from_dict(cls, data: Any) -> TaskPlan:
+        """Read a plan from :meth:`to_dict`'s layout; every field is type-checked
+        (:class:`FileFormatError` naming the field otherwise)."""
         if not isinstance(data, dict) or data.get("format") != "manualbot.taskplan":
             raise FileFormatError("not a manualbot task plan (missing format 'manualbot.taskplan')")
         if data.get("version") != 1:
             raise FileFormatError(f"unsupported task plan version {data.get('version')!r}")
-        try:
-            sentences = [
-                Sentence(
-                    index=int(s["index"]),
-                    text=str(s["text"]),
-                    span=(int(s["span"][0]), int(s["span"][1])),
-                    marker=str(s.get("marker", "")),
-                    heading=str(s.get("heading", "")),
-                )
-                for s in data["sentences"]
-            ]
-            steps = [
-                Step(
-                    action=str(s["action"]),
-                    object=[str(w) for w in s["object"]],
-                    negated=bool(s["negated"]),
-                    sentence_index=int(s["sentence_index"]),
-                    span=(int(s["span"][0]), int(s["span"][1])),
-                    destination=[str(w) for w in s.get("destination", [])],
-                )
-                for s in data["steps"]
-            ]
-        except (KeyError, TypeError, ValueError, IndexError) as err:
-            raise FileFormatError(f"malformed task plan: {err!r}") from err
-        return cls(steps=steps, sentences=sentences, model=str(data.get("model", DEFAULT_MODEL)))
+        sentences = [
+            Sentence(index=_int(s, "index", f"sentences[{n}]"), text=_str(s, "text", f"sentences[{n}]"),
+                     span=_span(s, f"sentences[{n}]"), marker=_str(s, "marker", f"sentences[{n}]", ""),
+                     heading=_str(s, "heading", f"sentences[{n}]", ""))
+            for n, s in enumerate(_list(data, "sentences", "task plan"))
+        ]
+        steps = [_step(s, f"steps[{n}]") for n, s in enumerate(_list(data, "steps", "task plan"))]
+        events = [
+            Event(text=_str(e, "text", f"events[{n}]"), subject=_words(e, "subject", f"events[{n}]"),
+                  predicate=_str(e, "predicate", f"events[{n}]"),
+                  sentence_index=_int(e, "sentence_index", f"events[{n}]"), span=_span(e, f"events[{n}]"),
+                  after_step=_int(e, "after_step", f"events[{n}]", -1))
+            for n, e in enumerate(_list(data, "events", "task plan", []))
+        ]
+        return cls(steps=steps, sentences=sentences, model=_str(data, "model", "task plan", DEFAULT_MODEL),
+                   events=events)
 
     @classmethod
     def from_json(cls, text: str) -> TaskPlan:
@@ -154,3 +183,76 @@ class TaskPlan:
         sep = "-+-".join("-" * w for w in widths)
         return "\n".join([fmt(head), sep, *(fmt(r) for r in rows)])
 
+
+
+# -- strict readers for from_dict (a string is not a list of words, a float is not an index) --
+
+_MISSING = object()
+
+
+def _field(d: Any, key: str, where: str, default: Any) -> Any:
+    if not isinstance(d, dict):
+        raise FileFormatError(f"task plan {where}: expected an object, got {type(d).__name__}")
+    if key in d:
+        return d[key]
+    if default is _MISSING:
+        raise FileFormatError(f"task plan {where}: missing field {key!r}")
+    return default
+
+
+def _str(d: Any, key: str, where: str, default: Any = _MISSING) -> str:
+    v = _field(d, key, where, default)
+    if not isinstance(v, str):
+        raise FileFormatError(f"task plan {where}.{key}: expected a string, got {type(v).__name__}")
+    return v
+
+
+def _int(d: Any, key: str, where: str, default: Any = _MISSING) -> int:
+    v = _field(d, key, where, default)
+    if not isinstance(v, int) or isinstance(v, bool) or not -(2**62) < v < 2**62:
+        raise FileFormatError(f"task plan {where}.{key}: expected an integer, got {v!r:.40}")
+    return v
+
+
+def _bool(d: Any, key: str, where: str) -> bool:
+    v = _field(d, key, where, _MISSING)
+    if not isinstance(v, bool):
+        raise FileFormatError(f"task plan {where}.{key}: expected true/false, got {v!r:.40}")
+    return v
+
+
+def _list(d: Any, key: str, where: str, default: Any = _MISSING) -> list[Any]:
+    v = _field(d, key, where, default)
+    if not isinstance(v, list):
+        raise FileFormatError(f"task plan {where}.{key}: expected a list, got {type(v).__name__}")
+    return v
+
+
+def _words(d: Any, key: str, where: str, default: Any = _MISSING) -> list[str]:
+    v = _list(d, key, where, default)
+    if not all(isinstance(w, str) for w in v):
+        raise FileFormatError(f"task plan {where}.{key}: expected a list of strings")
+    return list(v)
+
+
+def _span(d: Any, where: str) -> tuple[int, int]:
+    v = _list(d, "span", where)
+    if len(v) != 2 or not all(isinstance(x, int) and not isinstance(x, bool) for x in v) or v[0] > v[1]:
+        raise FileFormatError(f"task plan {where}.span: expected [start, end] integers, got {v!r:.60}")
+    return (v[0], v[1])
+
+
+def _step(s: Any, where: str) -> Step:
+    conditions = [
+        Condition(kind=_str(c, "kind", f"{where}.conditions[{n}]"), text=_str(c, "text", f"{where}.conditions[{n}]"),
+                  span=_span(c, f"{where}.conditions[{n}]"))
+        for n, c in enumerate(_list(s, "conditions", where, []))
+    ]
+    return Step(action=_str(s, "action", where), object=_words(s, "object", where),
+                negated=_bool(s, "negated", where), sentence_index=_int(s, "sentence_index", where),
+                span=_span(s, where), destination=_words(s, "destination", where, []), conditions=conditions)
+
+
+def step_from_dict(data: Any, where: str = "step") -> Step:
+    """One :class:`Step` from ``asdict(step)`` (strictly type-checked, :class:`FileFormatError`)."""
+    return _step(data, where)
