@@ -54,9 +54,28 @@ _COMMON_ADJECTIVES = frozenset({
     "pure", "sweet", "sour", "bitter", "frozen", "boiling", "running", "remaining", "equal",
     "single", "double", "maximum", "minimum", "approximately", "above", "below", "outside",
     "inside", "pale", "flexible", "electric", "wooden", "metallic", "solid", "liquid", "fresh",
-    "lukewarm", "unattended", "upright", "halfway", "ajar",
+    "lukewarm", "unattended", "upright", "halfway", "ajar", "ground", "sparkling", "foreign",
+    "enough", "moving", "flowing", "matching", "following", "glowing", "excess", "permanent",
+    "waterproof", "protective", "telescopic", "ultrasonic", "essential", "rear", "natural",
 })
-_ADJ_SUFFIXES = ("able", "ible", "al", "ful", "ous", "ive", "less", "ic", "ish", "ary", "ory",
+# Words that follow an object noun as a predicate or manner word, never as its head
+# ('hold the hose upright', 'use the barbecue indoors', 'turn the handles inwards').
+_PREDICATE_WORDS = frozenset({
+    "upright", "indoors", "outdoors", "inwards", "outwards", "upwards", "downwards", "backwards",
+    "forwards", "sideways", "vertically", "horizontally", "ajar", "apart", "together", "clean",
+    "dry", "open", "closed", "shut", "flat", "tight", "loose", "free", "clear", "empty",
+    "full", "straight", "unattended", "overnight", "halfway",
+})
+# Appliance part nouns the small tagger often reads as verbs inside a noun phrase ('the feed
+# screw into', 'the bun rack on', 'the steam release handle to', 'the wine cooler stand').
+_PART_NOUNS = frozenset("""
+screw screws bit bits handle handles rack racks oven ovens cooler coolers cooker cookers maker
+makers cover covers plug plugs switch switches flap flaps lock locks stand stands press mop mops
+brush brushes roll rolls seal seals guard guards filter filters drain drains tray trays lid lids
+clamp clamps tank tanks spout spouts dial dials knob knobs lever levers nozzle nozzles nozzles
+hose hoses cap caps holder holders container containers base bases plate plates blade blades
+""".split())
+_ADJ_SUFFIXES = ("able", "ible", "al", "ful", "ous", "ive", "less", "ic", "ish", "ary", "ory", "proof",
                  "ed", "est", "y", "ant", "ent", "ile")
 
 # Common imperative verbs of appliance manuals. Used only to repair a parse: a word from this
@@ -74,6 +93,12 @@ replace reset return rinse rotate run scrape screw secure select set shake slide
 squeeze stack start steam stir stop store switch take tamp tap tighten tilt toast touch turn
 twist unclip unfold unhook unload unlock unplug unscrew untie use vacuum wait wash wind wipe
 wrap
+arrange bake blend chill clamp clip coat coil collect confirm dip eject extend feed flatten fry
+grease guide heat iron label lay lean loosen mash melt mop oil overtighten peel pinch pour
+prepare press process remove roll rotate scrub seal sear serve set soak spray spread sprinkle
+squeeze steam sterilise sterilize stretch swirl thaw thread tighten tip toss transfer trim turn
+unwind vacuum wet whisk increase decrease reduce adjust unfold lift lower hold wipe cover empty
+rinse repeat replace reassemble refill reconnect restart resume retighten drop fold fit
 """.split())
 
 
@@ -89,9 +114,23 @@ def _noun_modifier_adjective(t: Token) -> bool:
     if t.tag_ not in ("JJ", "JJR"):
         return False
     w = t.lower_
-    if w in _COMMON_ADJECTIVES or "-" in w:
+    if w in _COMMON_ADJECTIVES:
         return False
+    if "-" in w:
+        return not _hyphen_adjective(w)
     return not any(w.endswith(suf) and len(w) - len(suf) >= 3 for suf in _ADJ_SUFFIXES)
+
+
+_HYPHEN_ADJ_ENDS = ("safe", "free", "proof", "resistant", "based", "sized", "shaped", "like",
+                    "friendly", "stick", "stable", "tight", "coloured", "colored", "frozen", "made", "tone")
+
+
+def _hyphen_adjective(w: str) -> bool:
+    """'microwave-safe', 'non-stick', 'heat-resistant': a hyphenated adjective, not a noun unit."""
+    first, _, last = w.partition("-")
+    last = last.rsplit("-", 1)[-1]
+    return first in ("non", "semi", "extra", "well", "half") or last in _HYPHEN_ADJ_ENDS or \
+        last.endswith(("ed", "ful", "less", "able", "ible", "ous", "ive"))
 
 
 def _np_internal(t: Token) -> bool:
@@ -103,6 +142,8 @@ def _np_internal(t: Token) -> bool:
     toks = _toks(t)
     if tag == "VBD" and t.i + 1 < len(toks) and (toks[t.i + 1].tag_ in _NOUN_TAGS or _is_label(toks[t.i + 1])):
         return True  # 'Place chosen K-Cup': a participle the tagger read as past tense
+    if _part_noun_after_noun(t):
+        return True
     return (tag in _NOUN_TAGS or _is_label(t)
             or tag in ("DT", "PDT", "PRP$", "CD", "JJ", "JJR", "JJS", "VBN", "VBG", "HYPH", "POS", "NNPS")
             or (tag in ("VB", "VBP", "VBD") and t.dep_ in ("dobj", "pobj", "compound", "nsubjpass", "conj"))
@@ -117,9 +158,29 @@ def _title_label(t: Token) -> bool:
         and not t.text.isupper() and t.tag_ not in ("PRP", "DT", "IN", "CC", "MD")
 
 
+def _part_noun_after_noun(t: Token) -> bool:
+    """'the feed screw into', 'the spray arm nozzles regularly', 'the wine cooler stand': a part
+    noun (or a plural the tagger read as a verb) right after a noun, not taking an object."""
+    toks = _toks(t)
+    if t.i == 0 or t.tag_ not in ("VB", "VBD", "VBP", "VBZ", "VBN", "JJR"):
+        return False
+    prev = toks[t.i - 1]
+    if prev.tag_ not in ("NN", "NNS", "JJ") or _is_label(prev):
+        return False
+    nxt = toks[t.i + 1] if t.i + 1 < _bounds(t)[1] else None
+    if nxt is not None and (nxt.lower_ in _OBJECT_STARTS or nxt.tag_ in ("CD",)):
+        return False
+    if t.lower_ in _PART_NOUNS:
+        return True
+    return t.tag_ == "VBZ" and t.dep_ in ("dobj", "pobj", "compound", "conj", "nsubj", "appos") and \
+        t.lower_.endswith("s") and prev.tag_ in ("NN", "NNS")
+
+
 def _headlike(t: Token, nxt: Token | None) -> bool:
     """Can ``t`` be the head noun of the chunk that ends at it?"""
-    if t.tag_ in _NOUN_TAGS or _is_label(t) or _title_label(t):
+    if t.lower_ in _PREDICATE_WORDS and t.i > 0 and _toks(t)[t.i - 1].tag_ in _NOUN_TAGS:
+        return False  # 'hold the hose upright'
+    if t.tag_ in _NOUN_TAGS or _is_label(t) or _title_label(t) or _part_noun_after_noun(t):
         return True
     if t.tag_ == "VBG":
         return True  # nominal -ing at the end of a noun run ('the front facing')
@@ -181,7 +242,18 @@ def _chunk_at(doc: Sequence[Token], i: int, limit: int, stops: set[int]) -> _Chu
     while j < limit and j not in stops:
         u = doc[j]
         if toks and u.dep_ in ("advmod", "oprd", "acomp", "npadvmod", "xcomp", "ccomp", "attr") \
-                and u.head.i < u.i and _headlike(toks[-1], u):
+                and u.head.i < u.i and _headlike(toks[-1], u) and \
+                (u.tag_ not in _NOUN_TAGS or u.lower_ in _PREDICATE_WORDS):
+            break
+        if toks and (toks[-1].tag_ in _NOUN_TAGS or _is_label(toks[-1])) and (
+                u.lower_ in _PREDICATE_WORDS or u.lower_.endswith("wards")
+                or (u.tag_ in ("VBG", "VBN", "VBD", "VBP", "NN") and u.dep_ in ("acl", "relcl", "advcl")
+                    and u.lower_.endswith(("ing", "ed", "wound", "left", "kept"))
+                    and j + 1 < limit and doc[j + 1].tag_ in ("IN", "TO"))
+                or (u.tag_ in ("VBD", "VBN", "VBP") and u.lower_ in ("wound", "left", "stuck", "kept", "held"))):
+            break  # 'the mop standing in', 'threads wound around', 'the hose upright'
+        if toks and u.tag_ == "VBG" and j + 1 < limit and doc[j + 1].lower_ in ("in", "on", "at", "into", "onto") \
+                and toks[-1].tag_ in _NOUN_TAGS:
             break
         if toks and (toks[-1].tag_ in _NOUN_TAGS or _is_label(toks[-1])) and (
                 u.tag_ in ("CD", "DT", "PDT", "PRP$") or (u.tag_ in ("JJ", "JJS") and not _noun_modifier_adjective(u))):
@@ -227,7 +299,8 @@ def _chunk_at(doc: Sequence[Token], i: int, limit: int, stops: set[int]) -> _Chu
         m = toks[-2]
         if _is_label(m) or (m.tag_ in _NOUN_TAGS and m.lower_ not in _UNIT_WORDS) or m.tag_ == "VBG" \
                 or (m.tag_ in ("VB", "VBP") and m.dep_ == "compound") or _noun_modifier_adjective(m):
-            if not (m.tag_ == "VBG" and m.lower_ in _COMMON_ADJECTIVES):
+            # 'ground coffee', 'sparkling water': a participle or adjective the tagger called a noun
+            if not ((m.tag_ in ("VBG", "NN") and m.lower_ in _COMMON_ADJECTIVES) and not _is_label(m)):
                 words = [m, head]
     return _Chunk(toks, words, head, end)
 
@@ -306,6 +379,8 @@ def _clause_initial(v: Token, sent: Span, skip: int, loose: bool) -> bool:
                 or (t.tag_ == "RB" and t.lower_.endswith("ly")):
             i -= 1
             continue
+        if t.text == "," and then:
+            return True  # ', then add the ...'
         if t.text == "," and i - 1 >= sent.start and doc[i - 1].lower_ in _CLAUSE_OPENERS:
             i -= 1
             continue
@@ -326,6 +401,8 @@ def _clause_initial(v: Token, sent: Span, skip: int, loose: bool) -> bool:
 
 def _in_purpose_clause(v: Token) -> bool:
     """``v`` is a to-infinitive or coordinated under one (not the object-gap case)."""
+    if not (_has_to_or_modal(v) or _preceded_by_to(v)) and _after_leading_to_clause(v):
+        return False
     t = v
     for _ in range(32):
         if _has_to_or_modal(t) or _preceded_by_to(t):
@@ -345,13 +422,27 @@ def _in_purpose_clause(v: Token) -> bool:
     return False
 
 
+def _after_leading_to_clause(v: Token) -> bool:
+    """The sentence opens with 'To ...,' and ``v`` comes after that comma."""
+    doc = _toks(v)
+    lo = _bounds(v)[0]
+    if doc[lo].lower_ != "to" and not (lo + 2 < len(doc) and doc[lo].lower_ == "in" and doc[lo + 2].lower_ == "to"):
+        return False
+    for k in range(lo, v.i):
+        if doc[k].text in (",", ";", ":"):
+            return True
+    return False
+
+
 def _imperative_verbs(p: _Parsed) -> list[Token]:
     sent = p.sent
     skip = p.skip
     out: list[Token] = []
     for t in _toks(sent.root)[sent.start:sent.end]:
-        if t.i == skip or not t.is_alpha:
+        if t.i == skip or not (t.is_alpha or (t.text.replace("-", "").isalpha() and "-" in t.text)):
             continue
+        if _after_noun_in_phrase(t):
+            continue  # 'the wire rack before', 'a dry, level surface': inside a noun phrase
         tag = t.tag_
         parser_verb = tag == "VB" or (skip >= 0 and tag == "VBP" and any(c.i == skip for c in t.children))
         if parser_verb:
@@ -369,7 +460,14 @@ def _imperative_verbs(p: _Parsed) -> list[Token]:
             if t.dep_ == "conj" and t.head.tag_ in ("VBZ", "VBD", "VBN", "VBG", "VBP", "IN", "RP", "RB") and \
                     _clause_initial(t, sent, skip, True):
                 out.append(t)
+                continue
+            # '... and unfold its arms', '... and increase the setting': a verb after a
+            # coordinator that opens its own object, whatever the parser attached it to.
+            if _clause_initial(t, sent, skip, True) and _takes_object_next(t):
+                out.append(t)
             continue
+        if t.text.isupper() and len(t.text) > 1:
+            continue  # an ALL-CAPS label ('choose COOL, DRY or FAN'), not a verb
         # Repair: a manual verb opening a clause, tagged as something else.
         if t.lower_ in IMPERATIVE_VERBS and tag not in ("VBZ", "MD", "VBG", "TO") and \
                 not _preceded_by_to(t) and not (t.dep_ in ("aux", "auxpass")) and \
@@ -377,7 +475,61 @@ def _imperative_verbs(p: _Parsed) -> list[Token]:
             if tag in ("VBD", "VBN") and _has_subject(t, skip):
                 continue
             out.append(t)
+        elif tag in ("NN", "NNP", "JJ", "VBN", "VBD") and _opens_sentence(t, sent, skip) and _takes_object_next(t) \
+                and t.lower_ not in _NOT_VERBS:
+            # 'Oil the shuttle race', 'Lay the meat ...': a sentence-opening word followed by a
+            # determiner or an object pronoun is an imperative whatever its tag.
+            out.append(t)
     return out
+
+
+_NOT_VERBS = frozenset({"all", "both", "each", "every", "only", "note", "caution", "warning",
+                        "danger", "important", "tip", "hint", "step", "here", "there", "what",
+                        "which", "this", "that", "these", "those", "such", "one", "none"})
+_OBJECT_STARTS = frozenset({"the", "a", "an", "your", "its", "their", "this", "these", "that",
+                            "those", "any", "all", "each", "both", "it", "them", "some", "every"})
+
+
+def _takes_object_next(t: Token) -> bool:
+    """The next word opens an object: a determiner, a possessive or an object pronoun."""
+    doc = _toks(t)
+    n = t.i + 1
+    if n >= _bounds(t)[1]:
+        return False
+    u = doc[n]
+    if u.lower_ in _PARTICLE_WORDS and n + 1 < _bounds(t)[1] and doc[n + 1].lower_ in _OBJECT_STARTS:
+        return True  # 'mop up the water'
+    return u.lower_ in _OBJECT_STARTS
+
+
+def _opens_sentence(t: Token, sent: Span, skip: int) -> bool:
+    """``t`` is the first word of the sentence or of a clause after ';' / ':', past openers
+    ('then', 'always', 'do not')."""
+    doc = _toks(t)
+    i = t.i - 1
+    while i >= sent.start and i != skip and (doc[i].lower_ in _CLAUSE_OPENERS or doc[i].lower_ in _NEG_WORDS
+                                               or doc[i].lower_ in ("do", "don't")
+                                               or (doc[i].tag_ == "RB" and doc[i].lower_.endswith("ly"))):
+        i -= 1
+    return i < sent.start or i == skip or doc[i].text in (";", ":", "(")
+
+
+def _after_noun_in_phrase(t: Token) -> bool:
+    """``t`` directly follows a noun or adjective of a noun phrase (no comma or coordinator
+    between): imperatives never do. Also 'a dry, level surface': a word between an adjective
+    + comma and a noun."""
+    doc = _toks(t)
+    lo = _bounds(t)[0]
+    if t.i - 1 < lo:
+        return False
+    prev = doc[t.i - 1]
+    if prev.tag_ in ("NN", "NNS") and not _is_label(prev) and t.i - 2 >= lo and \
+            doc[t.i - 2].tag_ in ("DT", "PRP$", "JJ", "NN", "NNS", "VBG") and t.lower_ in _PART_NOUNS:
+        return True
+    if prev.text == "," and t.i - 2 >= lo and doc[t.i - 2].tag_ in ("JJ",) and t.i + 1 < len(doc) \
+            and doc[t.i + 1].tag_ in _NOUN_TAGS and doc[t.i - 2].lower_ in _COMMON_ADJECTIVES:
+        return True
+    return False
 
 
 def _opens_predicate(t: Token) -> bool:
@@ -449,8 +601,14 @@ def _late_particle(u: Token, nxt: Token | None) -> bool:
     """'turn the kettle off', 'pull the container out', 'press the switch down'."""
     if u.lower_ not in _PARTICLE_WORDS:
         return False
+    doc = _toks(u)
     if u.lower_ == "out" and nxt is not None and nxt.lower_ == "of":
-        return True  # 'take the bread out of the pan'
+        after = doc[nxt.i + 1].lower_ if nxt.i + 1 < len(doc) else ""
+        return after not in ("reach", "sight", "range", "direct", "the way")  # 'out of reach' is a place
+    if nxt is not None and nxt.lower_ == "to" and u.lower_ in ("down", "up", "off", "out", "over"):
+        after = doc[nxt.i + 1] if nxt.i + 1 < len(doc) else None
+        if after is not None and (after.tag_ == "VB" or (u.lower_ != "up" and after.tag_ in ("NN", "CD"))):
+            return True  # 'slide the trimmer up to shave', 'turn the controller down to position 1'
     if nxt is not None and (nxt.lower_ in ("to", "into", "onto", "of", "from", "the", "a", "an")
                             or _np_internal(nxt)):
         return False
@@ -525,7 +683,11 @@ def _coordinated(doc: Sequence[Token], first: _Chunk, limit: int, stops: set[int
             w = doc[k]
             if w.lower_ in IMPERATIVE_VERBS and w.tag_ not in ("DT",) and not _np_internal_strict(w):
                 break
-            if w.tag_ in ("VB", "VBP", "VBZ", "MD", "IN", "TO", "RB", "WRB"):
+            noun_modifier = w.tag_ in ("VB", "VBP") and w.lower_ not in IMPERATIVE_VERBS and k + 1 < limit \
+                and doc[k + 1].tag_ in ("NN", "NNS")  # 'lid and filter basket' with 'filter' as a verb
+            if w.tag_ in ("VB", "VBP", "VBZ", "MD", "IN", "TO", "RB", "WRB") and not noun_modifier:
+                break
+            if w.tag_ == "VBG" and k + 1 < limit and doc[k + 1].lower_ in _OBJECT_STARTS:
                 break
             nxt = _chunk_at(doc, k, limit, stops)
             if nxt is None or _is_subject_of_clause(doc, nxt) or _is_measure(nxt):
