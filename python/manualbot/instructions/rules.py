@@ -22,7 +22,8 @@ _PARTITIVE = frozenset({
     "spoonful", "tablespoon", "tablespoons", "teaspoon", "teaspoons", "tbsp", "tsp", "ml", "litre",
     "litres", "liter", "liters", "gram", "grams", "packet", "packets", "sachet", "sachets",
     "handful", "lot", "lots", "couple", "part", "parts", "measure", "measures", "glass", "glasses",
-    "dose", "doses", "capful", "capfuls", "kind", "type",
+    "dose", "doses", "capful", "capfuls", "kind", "type", "ladle", "ladles", "ladleful", "layer",
+    "layers",
 })
 _TIME_WORDS = frozenset({
     "second", "seconds", "sec", "secs", "minute", "minutes", "min", "mins", "hour", "hours", "hr",
@@ -44,7 +45,7 @@ _COMMON_ADJECTIVES = frozenset({
     "hot", "cold", "warm", "cool", "fresh", "clean", "dry", "wet", "new", "old", "small", "large",
     "big", "little", "flat", "soft", "hard", "full", "empty", "inner", "outer", "upper", "lower",
     "rear", "left", "right", "main", "high", "low", "long", "short", "thin", "thick", "red",
-    "green", "blue", "white", "black", "brown", "grey", "gray", "yellow", "light", "dark", "deep",
+    "green", "blue", "white", "black", "brown", "grey", "gray", "yellow", "dark", "deep",
     "shallow", "wide", "narrow", "heavy", "sharp", "smooth", "rough", "safe", "damp", "mild",
     "strong", "weak", "fine", "coarse", "whole", "half", "extra", "same", "other", "each",
     "every", "any", "all", "some", "few", "many", "much", "more", "most", "such", "own", "only",
@@ -70,8 +71,8 @@ _PREDICATE_WORDS = frozenset({
 # screw into', 'the bun rack on', 'the steam release handle to', 'the wine cooler stand').
 _PART_NOUNS = frozenset("""
 screw screws bit bits handle handles rack racks oven ovens cooler coolers cooker cookers maker
-makers cover covers plug plugs switch switches flap flaps lock locks stand stands press mop mops
-brush brushes roll rolls seal seals guard guards filter filters drain drains tray trays lid lids
+makers cover covers plug plugs switch switches flap flaps lock locks mop mops
+brush brushes roll rolls seal seals guard guards filter filters tray trays lid lids
 clamp clamps tank tanks spout spouts dial dials knob knobs lever levers nozzle nozzles nozzles
 hose hoses cap caps holder holders container containers base bases plate plates blade blades
 """.split())
@@ -171,7 +172,11 @@ def _part_noun_after_noun(t: Token) -> bool:
     if nxt is not None and (nxt.lower_ in _OBJECT_STARTS or nxt.tag_ in ("CD",)):
         return False
     if t.lower_ in _PART_NOUNS:
-        return True
+        # not after 'let the lid', 'make the filter': there the next word is the bare infinitive
+        k = t.i - 1
+        while k > _bounds(t)[0] and toks[k].tag_ not in ("DT", "PRP$"):
+            k -= 1
+        return not (k > _bounds(t)[0] and toks[k - 1].lower_ in ("let", "make", "help", "have"))
     return t.tag_ == "VBZ" and t.dep_ in ("dobj", "pobj", "compound", "conj", "nsubj", "appos") and \
         t.lower_.endswith("s") and prev.tag_ in ("NN", "NNS")
 
@@ -243,9 +248,9 @@ def _chunk_at(doc: Sequence[Token], i: int, limit: int, stops: set[int]) -> _Chu
         u = doc[j]
         if toks and u.dep_ in ("advmod", "oprd", "acomp", "npadvmod", "xcomp", "ccomp", "attr") \
                 and u.head.i < u.i and _headlike(toks[-1], u) and \
-                (u.tag_ not in _NOUN_TAGS or u.lower_ in _PREDICATE_WORDS):
+                (u.tag_ not in _NOUN_TAGS or u.lower_ in _PREDICATE_WORDS) and not _part_noun_after_noun(u):
             break
-        if toks and (toks[-1].tag_ in _NOUN_TAGS or _is_label(toks[-1])) and (
+        if toks and (toks[-1].tag_ in _NOUN_TAGS or _is_label(toks[-1]) or _part_noun_after_noun(toks[-1])) and (
                 u.lower_ in _PREDICATE_WORDS or u.lower_.endswith("wards")
                 or (u.tag_ in ("VBG", "VBN", "VBD", "VBP", "NN") and u.dep_ in ("acl", "relcl", "advcl")
                     and u.lower_.endswith(("ing", "ed", "wound", "left", "kept"))
@@ -323,8 +328,13 @@ def _is_measure(ch: _Chunk) -> bool:
     return counted and (h in _TIME_WORDS or h in _UNIT_WORDS)
 
 
+_PARTICIPLE_WORDS = frozenset({"wound", "left", "stuck", "kept", "held", "attached", "supplied",
+                               "provided", "included", "shown", "fitted", "marked"})
+
+
 def _is_subject_of_clause(doc: Sequence[Token], ch: _Chunk) -> bool:
-    return ch.end < len(doc) and doc[ch.end].tag_ in ("MD", "VBZ", "VBP")
+    return ch.end < len(doc) and doc[ch.end].tag_ in ("MD", "VBZ", "VBP") and \
+        doc[ch.end].lower_ not in _PARTICIPLE_WORDS
 
 
 class _Clause:
@@ -627,12 +637,23 @@ def _clause(v: Token, p: _Parsed, limit: int, stops: set[int]) -> _Clause:
     while i < limit and doc[i].tag_ == "RB" and doc[i].lower_ not in _PARTICLE_WORDS \
             and doc[i].lower_ not in _NEG_WORDS and i + 1 < limit and _np_internal(doc[i + 1]):
         i += 1
+    if i + 2 < limit and doc[i].lower_ in ("at", "up") and doc[i + 1].lower_ in ("least", "most", "to") \
+            and (doc[i + 2].like_num or doc[i + 2].lower_ in ("a", "an", "one")):
+        i += 2  # 'add at least one cup of liquid'
+    if i + 1 < limit and doc[i].lower_ in ("about", "approximately", "approx", "around", "roughly") \
+            and doc[i + 1].like_num:
+        i += 1  # 'leave about 10 cm of thread'
+
     ch = None
     if i < limit and not (doc[i].lower_ == "that" and doc[i].tag_ == "IN"):  # 'make sure that ...'
         ch = _chunk_at(doc, i, limit, stops)
     if ch is not None:
         ch = _skip_partitive(doc, ch, limit, stops)
-        if _is_measure(ch):
+        if _is_measure(ch) and ch.end + 1 < limit and doc[ch.end].lower_ == "of" and \
+                (inner := _chunk_at(doc, ch.end + 1, limit, stops)) is not None and not _is_measure(inner):
+            cl.objects = [inner]  # '10 cm of thread': a measure of something is that thing
+            after = inner.end
+        elif _is_measure(ch):
             cl.objects = []
             after = ch.end
         elif _is_subject_of_clause(doc, ch):
