@@ -11,7 +11,8 @@ from typing import Any
 from manualbot.errors import InvalidInput, InvalidParameter
 from manualbot.instructions.blocks import _Block, _split_blocks
 from manualbot.instructions.labels import DEFAULT_MODEL, load_pipeline
-from manualbot.instructions.model import Sentence, Step, TaskPlan
+from manualbot.instructions.model import Event, Sentence, Step, TaskPlan
+from manualbot.instructions.conditions import attach_conditions, events_of
 from manualbot.instructions.rules import _Parsed, _steps_of
 
 MAX_CHARS = 2_000_000
@@ -117,15 +118,18 @@ class Extractor:
         flat: list[tuple[int, _Block]] = [(k, b) for k, bl in enumerate(blocks_per_text) for b in bl]
         sentences: list[list[Sentence]] = [[] for _ in checked]
         steps: list[list[Step]] = [[] for _ in checked]
+        events: list[list[Event]] = [[] for _ in checked]
         for batch in _char_batches(flat, self.batch_size, BATCH_CHARS):
             docs = self.nlp.pipe((self._make_doc(b.text, b.labels) for _k, b in batch),
                                  batch_size=len(batch))
             for (k, block), doc in zip(batch, docs):
-                self._read_doc(doc, block, checked[k], sentences[k], steps[k])
-        return [TaskPlan(steps=st, sentences=se, model=self.model) for st, se in zip(steps, sentences)]
+                self._read_doc(doc, block, checked[k], sentences[k], steps[k], events[k])
+        return [TaskPlan(steps=st, sentences=se, model=self.model, events=ev)
+                for st, se, ev in zip(steps, sentences, events)]
 
     @staticmethod
-    def _read_doc(doc: Any, block: _Block, text: str, sentences: list[Sentence], steps: list[Step]) -> None:
+    def _read_doc(doc: Any, block: _Block, text: str, sentences: list[Sentence], steps: list[Step],
+                  events: list[Event]) -> None:
         for sent in doc.sents:
             if not any(not t.is_space and not t.is_punct for t in sent):
                 continue
@@ -135,7 +139,10 @@ class Extractor:
             marker = block.marker if sent.start == 0 else ""
             src_text = text[start:end].strip() or sent.text.strip()
             sentences.append(Sentence(idx, " ".join(src_text.split()), (start, end), marker, block.heading))
-            steps.extend(_steps_of(_Parsed(sent, block), idx))
+            parsed = _Parsed(sent, block)
+            found = _steps_of(parsed, idx)
+            events.extend(events_of(parsed, found, idx, len(steps)))
+            steps.extend(attach_conditions(parsed, found))
 
     # -- internals ---------------------------------------------------------------------------
 

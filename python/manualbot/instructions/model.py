@@ -42,6 +42,7 @@ class Event:
     sentence_index: int
     span: tuple[int, int]
     after_step: int = -1
+    conditions: list[Condition] = field(default_factory=list)
 
 
 @dataclass(frozen=True)
@@ -139,7 +140,8 @@ class TaskPlan:
             Event(text=_str(e, "text", f"events[{n}]"), subject=_words(e, "subject", f"events[{n}]"),
                   predicate=_str(e, "predicate", f"events[{n}]"),
                   sentence_index=_int(e, "sentence_index", f"events[{n}]"), span=_span(e, f"events[{n}]"),
-                  after_step=_int(e, "after_step", f"events[{n}]", -1))
+                  after_step=_int(e, "after_step", f"events[{n}]", -1),
+                  conditions=_conditions(e, f"events[{n}]"))
             for n, e in enumerate(_list(data, "events", "task plan", []))
         ]
         return cls(steps=steps, sentences=sentences, model=_str(data, "model", "task plan", DEFAULT_MODEL),
@@ -242,12 +244,16 @@ def _span(d: Any, where: str) -> tuple[int, int]:
     return (v[0], v[1])
 
 
-def _step(s: Any, where: str) -> Step:
-    conditions = [
+def _conditions(d: Any, where: str) -> list[Condition]:
+    return [
         Condition(kind=_str(c, "kind", f"{where}.conditions[{n}]"), text=_str(c, "text", f"{where}.conditions[{n}]"),
                   span=_span(c, f"{where}.conditions[{n}]"))
-        for n, c in enumerate(_list(s, "conditions", where, []))
+        for n, c in enumerate(_list(d, "conditions", where, []))
     ]
+
+
+def _step(s: Any, where: str) -> Step:
+    conditions = _conditions(s, where)
     return Step(action=_str(s, "action", where), object=_words(s, "object", where),
                 negated=_bool(s, "negated", where), sentence_index=_int(s, "sentence_index", where),
                 span=_span(s, where), destination=_words(s, "destination", where, []), conditions=conditions)

@@ -419,6 +419,9 @@ def _in_purpose_clause(v: Token) -> bool:
             return True
         if t.dep_ == "conj" and t.head.i != t.i:
             h = t.head
+            if any(c.dep_ == "mark" for c in h.children) and \
+                    any(_toks(t)[k].text == "," for k in range(h.i + 1, t.i)):
+                return False  # 'If you will not use it, unplug it': the main clause after the comma
             if h.tag_ == "VB" and (_has_to_or_modal(h) or _preceded_by_to(h)):
                 # 'Place a cup to fill with hot water ... and press the key': an object-gap
                 # infinitive right after the main verb's object closes before 'and'.
@@ -855,9 +858,10 @@ def _bounds(t: Token) -> tuple[int, int]:
     return _cache(t).bounds
 
 
-def _steps_of(p: _Parsed, sentence_index: int) -> list[Step]:
+def _steps_of(p: _Parsed, sentence_index: int) -> list[tuple[Step, int]]:
+    """The sentence's steps in text order, each with the token index of its verb."""
     _cache(p.sent.root).bounds = (p.sent.start, p.sent.end)
-    steps: list[Step] = []
+    steps: list[tuple[Step, int]] = []
     for cl in _clauses(p):
         action = cl.verb.lower_
         if cl.particle is not None:
@@ -868,12 +872,12 @@ def _steps_of(p: _Parsed, sentence_index: int) -> list[Step]:
             toks = [cl.verb, *words] + ([cl.particle] if cl.particle is not None else [])
             start = min(t.idx for t in toks)
             end = max(t.idx + len(t.text) for t in toks)
-            steps.append(Step(
+            steps.append((Step(
                 action=action,
                 object=[w.text for w in words],
                 negated=cl.negated,
                 sentence_index=sentence_index,
                 span=(p.src(start), p.src_end(end)),
                 destination=dest,
-            ))
+            ), cl.verb.i))
     return steps
