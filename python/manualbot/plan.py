@@ -12,7 +12,18 @@ the (single) hand holds:
   down what the hand holds, again as inserted skills;
 * negated steps ("do not remove the foil lid") are kept as constraints, never as actions;
 * waiting verbs ("wait", "let stand") need no motion and are listed in ``SkillPlan.waits``;
-* verbs the lexicon cannot map are reported in ``SkillPlan.unmapped``, never dropped silently.
+* a verb outside the lexicon is mapped through its inflection (``'placed'``), a synonym
+  (``'actuate'``, ``'grip'``), its particle (``'flick on'``) or the kind of part its object names
+  (a key or button is pressed, a dial rotated, a door, lid or lever manipulated, a loose object
+  picked), each with a lower ``Skill.confidence``; ``plan(..., kind_of=...)`` supplies the kinds
+  of the scene's parts, and also settles ambiguous verbs (``set the dial`` rotates);
+* pronouns resolve to the last object; for a device verb (``unplug``, ``switch on``) to the last
+  thing, never a substance; ``unplug`` acts on the appliance's plug (``pour the water ...
+  unplug it`` does not grasp water);
+* a step's conditions (``if``/``when``/``until`` ...) ride on each of its skills
+  (``Skill.conditions``), and the manual's expected events are in ``SkillPlan.events``;
+* verbs that cannot be mapped are reported in ``SkillPlan.unmapped`` with the reason, never
+  dropped silently and never guessed into a wrong skill.
 
 Example::
 
@@ -26,11 +37,13 @@ Example::
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from manualbot.errors import FileFormatError, InvalidInput
 from manualbot.instructions import Step, TaskPlan
+from manualbot.instructions.model import Condition, Event, conditions_from_list, events_from_list, step_from_dict
 
 FOLLOWING_TRAJECTORY = "FollowingTrajectory"
 GRASPING_OBJECT = "GraspingObject"
@@ -103,6 +116,49 @@ _IRREGULAR = {"kept": "keep", "held": "hold", "put": "put", "set": "set", "taken
               "tightened": "tighten", "stored": "store"}
 
 
+PART_KINDS: tuple[str, ...] = ("key", "button", "dial", "door", "lid", "lever", "spout", "container",
+                               "area", "object")
+"""Kinds a ``kind_of`` callback may return for a target phrase (None: unknown)."""
+
+KindOf = Callable[[str], "str | None"]
+
+# Verbs outside the lexicon that mean one of its verbs.
+SYNONYMS: dict[str, str] = {
+    **dict.fromkeys(["actuate", "engage", "trigger", "toggle", "flick", "poke", "jab", "punch",
+                     "operate"], "press"),
+    **dict.fromkeys(["twirl", "crank", "wind", "swivel", "revolve", "adjust", "regulate"], "turn"),
+    **dict.fromkeys(["grip", "seize", "clutch", "collect", "withdraw", "extract", "retrieve",
+                     "take away", "pull off", "unmount", "dismount", "uncap"], "pick up"),
+    **dict.fromkeys(["deposit", "lay", "rest", "sit", "seat", "locate", "reposition", "park",
+                     "dock", "fix", "clip", "snap", "slot", "feed", "thread", "cap", "screw on",
+                     "put in", "put on", "lay down"], "place"),
+    **dict.fromkeys(["decant", "tip", "ladle", "spoon", "transfer"], "pour"),
+    **dict.fromkeys(["scrub", "polish", "sponge", "mop", "buff", "swab", "whisk", "beat", "knead",
+                     "brush off", "wipe down", "wipe out", "wipe up", "mop up", "rub", "scour"],
+                    "wipe"),
+    **dict.fromkeys(["slam", "swing", "prop", "tilt", "pivot"], "open"),
+}
+# A particle of an unknown verb says where the motion goes.
+_PARTICLE_FAMILIES = {"on": "press", "off": "press", "in": "place", "into": "place", "down": "place",
+                      "out": "pick", "up": "pick", "away": "pick"}
+# What a part of each kind affords when the verb alone does not say.
+_KIND_FAMILIES = {"key": "press", "button": "press", "dial": "rotate", "door": "manipulate",
+                  "lid": "manipulate", "lever": "manipulate", "object": "pick"}
+# Verbs whose skill depends on what they act on ('set the dial' rotates, 'set the timer' presses).
+_AMBIGUOUS = frozenset({"set", "turn", "adjust", "select", "choose", "move", "operate", "use",
+                        "push", "pull", "slide", "lift", "raise", "lower", "switch", "flip",
+                        "open", "close", "shut"})
+# Mass nouns: a pronoun after a device verb never stands for them ('unplug it').
+_SUBSTANCES = frozenset({
+    "water", "milk", "coffee", "tea", "juice", "oil", "fat", "rice", "flour", "sugar", "salt",
+    "detergent", "softener", "soap", "vinegar", "solution", "mixture", "batter", "dough", "liquid",
+    "liquids", "food", "ice", "steam", "air", "powder", "grounds", "beans", "butter", "syrup",
+    "limescale", "scale", "dust", "fluff", "lint", "crumbs", "residue", "residues", "contents",
+})
+# Verbs that pull the appliance's plug.
+_PLUG_OFF = frozenset({"unplug", "disconnect"})
+
+
 def verb_family(action: str) -> str | None:
     """The lexicon family of ``action`` (``'press'``, ``'place'`` ...), or None if unknown.
 
@@ -141,7 +197,10 @@ class Skill:
     ``target`` is the object the skill acts on (the manual's object words joined), ``destination``
     where a carried object goes, ``step_index`` the :class:`~manualbot.instructions.Step` it
     realises (for inserted skills, the step that needed it), ``inserted`` whether the planner
-    added it because the manual left it out, ``reason`` why.
+    added it because the manual left it out, ``reason`` why. ``conditions`` are the step's
+    (``if the light is off``, ``until it clicks``); ``confidence`` is 1.0 for a lexicon verb and
+    lower for a verb mapped through its base form (0.9), a synonym (0.8), a particle (0.6) or the
+    kind of its object (0.5; 0.9 when the kind settles an ambiguous lexicon verb).
     """
 
     name: str
@@ -151,6 +210,8 @@ class Skill:
     inserted: bool = False
     destination: str = ""
     reason: str = ""
+    conditions: list[Condition] = field(default_factory=list)
+    confidence: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -172,6 +233,7 @@ class SkillPlan:
     constraints: list[Step] = field(default_factory=list)
     waits: list[Step] = field(default_factory=list)
     holding: str = ""
+    events: list[Event] = field(default_factory=list)
 
     @property
     def inserted(self) -> list[Skill]:
@@ -187,6 +249,7 @@ class SkillPlan:
             "constraints": [asdict(c) for c in self.constraints],
             "waits": [asdict(w) for w in self.waits],
             "holding": self.holding,
+            "events": [asdict(e) for e in self.events],
         }
 
     def to_json(self, indent: int | None = 2) -> str:
@@ -203,22 +266,21 @@ class SkillPlan:
         if data.get("version") != 1:
             raise FileFormatError(f"unsupported skill plan version {data.get('version')!r}")
         try:
-            skills = [Skill(**s) for s in data["skills"]]
-            for s in skills:
-                if s.name not in SKILLS:
-                    raise FileFormatError(f"unknown skill {s.name!r}")
-            unmapped = [Unmapped(**u) for u in data.get("unmapped", [])]
-
-            def step(d: dict[str, Any]) -> Step:
-                return Step(action=d["action"], object=list(d["object"]), negated=bool(d["negated"]),
-                            sentence_index=int(d["sentence_index"]), span=tuple(d["span"]),  # type: ignore[arg-type]
-                            destination=list(d.get("destination", [])))
-
-            constraints = [step(c) for c in data.get("constraints", [])]
-            waits = [step(w) for w in data.get("waits", [])]
-        except (KeyError, TypeError, ValueError) as err:
+            skills = [_skill_from_dict(s) for s in data["skills"]]
+            unmapped = [Unmapped(step_index=int(u["step_index"]), action=str(u["action"]),
+                                 object=[str(w) for w in u["object"]], reason=str(u["reason"]))
+                        for u in data.get("unmapped", [])]
+            constraints = [step_from_dict(c, f"constraints[{n}]") for n, c in enumerate(data.get("constraints", []))]
+            waits = [step_from_dict(w, f"waits[{n}]") for n, w in enumerate(data.get("waits", []))]
+            events = events_from_list(data.get("events", []), "skill plan events")
+        except FileFormatError:
+            raise
+        except (KeyError, TypeError, ValueError, AttributeError) as err:
             raise FileFormatError(f"malformed skill plan: {err!r}") from err
-        return cls(skills, unmapped, constraints, waits, str(data.get("holding", "")))
+        holding = data.get("holding", "")
+        if not isinstance(holding, str):
+            raise FileFormatError(f"skill plan holding: expected a string, got {type(holding).__name__}")
+        return cls(skills, unmapped, constraints, waits, holding, events)
 
     def table(self) -> str:
         """Skills as a text table (``*`` marks inserted skills)."""
@@ -240,20 +302,121 @@ class SkillPlan:
         return "\n".join(lines)
 
 
+def _skill_from_dict(d: Any) -> Skill:
+    if not isinstance(d, dict):
+        raise FileFormatError(f"skill plan skill: expected an object, got {type(d).__name__}")
+    for key in ("name", "target", "action", "destination", "reason"):
+        if key in d and not isinstance(d[key], str):
+            raise FileFormatError(f"skill plan skill.{key}: expected a string, got {type(d[key]).__name__}")
+    if d.get("name") not in SKILLS:
+        raise FileFormatError(f"unknown skill {d.get('name')!r}")
+    index = d["step_index"]
+    confidence = d.get("confidence", 1.0)
+    if not isinstance(index, int) or isinstance(index, bool):
+        raise FileFormatError(f"skill plan skill.step_index: expected an integer, got {index!r:.40}")
+    if not isinstance(confidence, (int, float)) or isinstance(confidence, bool) or not 0.0 <= confidence <= 1.0:
+        raise FileFormatError(f"skill plan skill.confidence: expected a number in [0, 1], got {confidence!r:.40}")
+    return Skill(name=d["name"], target=d["target"], step_index=index, action=d["action"],
+                 inserted=bool(d.get("inserted", False)), destination=d.get("destination", ""),
+                 reason=d.get("reason", ""), conditions=conditions_from_list(d.get("conditions", []), "skill"),
+                 confidence=float(confidence))
+
+
+@dataclass(frozen=True)
+class VerbMapping:
+    """How a step's verb maps: a skill family, the confidence, and why (empty for a lexicon verb)."""
+
+    family: str
+    confidence: float
+    why: str = ""
+
+
+def map_verb(action: str, kind: str | None, *, has_destination: bool = False) -> VerbMapping | str:
+    """The family for ``action`` acting on a part of ``kind`` (one of :data:`PART_KINDS` or
+    None), or the reason there is none. See the module doc for the order of the rules."""
+    family = verb_family(action)
+    head, _, particle = action.partition(" ")
+    if family is not None:
+        exact = action in VERB_FAMILIES
+        if kind in _KIND_FAMILIES and kind != "object" and head in _AMBIGUOUS and \
+                _KIND_FAMILIES[kind] != family and family in ("press", "rotate", "pick", "place", "manipulate"):
+            return VerbMapping(_KIND_FAMILIES[kind], 0.9, f"'{action}' on a {kind}")
+        return VerbMapping(family, 1.0 if exact else 0.9, "" if exact else f"'{action}' read as its base form")
+    for cand in (action, head):
+        if cand in SYNONYMS:
+            fam = verb_family(SYNONYMS[cand])
+            if fam is not None:
+                if kind in ("key", "button", "dial", "door", "lid", "lever") and fam in ("pick", "place"):
+                    fam = _KIND_FAMILIES[kind]  # 'engage the lever' moves the lever, it is not carried
+                return VerbMapping(fam, 0.8, f"'{cand}' is a synonym of '{SYNONYMS[cand]}'")
+    if particle in _PARTICLE_FAMILIES:
+        fam = _PARTICLE_FAMILIES[particle]
+        if kind in _KIND_FAMILIES and kind != "object":
+            fam = _KIND_FAMILIES[kind]
+        return VerbMapping(fam, 0.6, f"unknown verb '{head}' read through its particle '{particle}'")
+    if kind in _KIND_FAMILIES:
+        fam = _KIND_FAMILIES[kind]
+        if kind == "object" and has_destination:
+            fam = "place"
+        return VerbMapping(fam, 0.5, f"unknown verb '{action}' read through its object, a {kind}")
+    if kind is not None:
+        return f"no skill for the verb '{action}' on a {kind}"
+    return f"no skill for the verb '{action}'"
+
+
+def _lexical_kind(target: str) -> str | None:
+    """The kind a target's head noun names, from the planner's own word lists."""
+    head = target.split()[-1].lower() if target else ""
+    if head in ("key", "keys", "pad", "touchpad", "sensor"):
+        return "key"
+    if head in ("button", "buttons", "switch", "trigger", "pedal") or (target.isupper() and len(target) > 1):
+        return "button"
+    if head in _ROTARY:
+        return "dial"
+    if head in ("door", "drawer", "flap", "hatch", "shutter", "gate"):
+        return "door"
+    if head in ("lid", "cover", "cap", "hood"):
+        return "lid"
+    if head in ("lever", "handle", "latch"):
+        return "lever"
+    if head in ("spout", "outlet", "nozzle", "tap"):
+        return "spout"
+    if head in _FIXED_CONTAINERS:
+        return "container"
+    return None
+
+
 class _Planner:
-    def __init__(self) -> None:
+    def __init__(self, kind_of: KindOf | None = None) -> None:
+        self.kind_of = kind_of
         self.skills: list[Skill] = []
         self.unmapped: list[Unmapped] = []
         self.constraints: list[Step] = []
         self.waits: list[Step] = []
         self.holding = ""
         self.last_object = ""
+        self.last_thing = ""
+        self.conditions: list[Condition] = []
+        self.confidence = 1.0
 
     # -- helpers -----------------------------------------------------------------------------
 
     def emit(self, name: str, target: str, k: int, action: str, *, inserted: bool = False,
              destination: str = "", reason: str = "") -> None:
-        self.skills.append(Skill(name, target, k, action, inserted, destination, reason))
+        self.skills.append(Skill(name, target, k, action, inserted, destination, reason,
+                                 list(self.conditions), self.confidence))
+
+    def kind(self, target: str) -> str | None:
+        """The kind of part ``target`` names: the caller's ``kind_of``, else the word lists."""
+        if not target:
+            return None
+        if self.kind_of is not None:
+            k = self.kind_of(target)
+            if k is not None and k not in PART_KINDS:
+                raise InvalidInput(f"kind_of({target!r}) returned {k!r}, not one of {', '.join(PART_KINDS)}")
+            if k is not None:
+                return k
+        return _lexical_kind(target)
 
     def free_hand(self, k: int, action: str, keep: str = "") -> None:
         """Put down what the hand holds (unless it is ``keep``)."""
@@ -271,10 +434,12 @@ class _Planner:
         self.emit(GRASPING_OBJECT, target, k, action, inserted=inserted, reason=reason)
         self.holding = target
 
-    def resolve(self, step: Step) -> str:
+    def resolve(self, step: Step, device_verb: bool) -> str:
+        """The target phrase; a pronoun is the last object (the last thing, not a substance,
+        when the verb acts on a device: 'pour the water ... switch it on')."""
         words = step.object
-        if len(words) == 1 and words[0].lower() in _PRONOUNS and self.last_object:
-            return self.last_object
+        if len(words) == 1 and words[0].lower() in _PRONOUNS:
+            return (self.last_thing if device_verb else self.last_object) or words[0]
         return " ".join(words)
 
     # -- one step ----------------------------------------------------------------------------
@@ -283,18 +448,32 @@ class _Planner:
         if step.negated:
             self.constraints.append(step)
             return
-        family = verb_family(step.action)
-        if family is None:
-            self.unmapped.append(Unmapped(k, step.action, list(step.object),
-                                          f"no skill for the verb '{step.action}'"))
+        self.conditions = list(step.conditions)
+        a = step.action
+        device_verb = a in _PLUG_OFF or a.startswith(("plug", "switch", "turn on", "turn off"))
+        target = self.resolve(step, device_verb)
+        if a in _PLUG_OFF:
+            # 'unplug the kettle' / 'unplug it': pull the appliance's plug out of the outlet
+            if self.kind_of is not None and self.kind_of("plug") is None:
+                self.unmapped.append(Unmapped(k, a, list(step.object), f"'{a}' needs a plug and the scene has none"))
+                return
+            self.confidence = 1.0
+            self.free_hand(k, a)
+            why = f"'{a} {target}'".replace(" '", "'") + " pulls the plug out"
+            for name in (MOVING_TO_POS, GRASPING_OBJECT, FOLLOWING_TRAJECTORY, RELEASING_OBJECT):
+                self.emit(name, "plug", k, a, reason=why)
             return
+        mapping = map_verb(a, self.kind(target), has_destination=bool(step.destination))
+        if isinstance(mapping, str):
+            self.unmapped.append(Unmapped(k, a, list(step.object), mapping))
+            return
+        family = mapping.family
+        self.confidence = mapping.confidence
         if family == "wait":
             self.waits.append(step)
             return
-        target = self.resolve(step)
-        head = step.object[-1].lower() if step.object else ""
+        head = target.split()[-1].lower() if target else ""
         dest = " ".join(step.destination)
-        a = step.action
         if not target and family not in ("press", "pour", "trajectory"):
             if family == "place" and a.startswith("plug"):
                 target = "plug"
@@ -373,26 +552,39 @@ class _Planner:
             self.emit(FOLLOWING_TRAJECTORY, target, k, a)
         else:  # pragma: no cover - every family is handled above
             raise InvalidInput(f"unknown verb family {family!r}")
-        if target:
+        if target and target.lower() not in _PRONOUNS:
             self.last_object = target
+            if head not in _SUBSTANCES:
+                self.last_thing = target
 
 
-def plan(task_plan: TaskPlan) -> SkillPlan:
-    """Map a :class:`~manualbot.instructions.TaskPlan` to primitive skills (see module doc)."""
+def plan(task_plan: TaskPlan, kind_of: KindOf | None = None) -> SkillPlan:
+    """Map a :class:`~manualbot.instructions.TaskPlan` to primitive skills (see module doc).
+
+    ``kind_of(target)`` may name the kind of scene part a target phrase stands for (one of
+    :data:`PART_KINDS`, None when unknown); it maps verbs outside the lexicon and settles
+    ambiguous ones. Without it the planner uses its own word lists.
+    """
     if not isinstance(task_plan, TaskPlan):
         raise InvalidInput(f"plan() takes a TaskPlan, got {type(task_plan).__name__}")
-    p = _Planner()
+    if kind_of is not None and not callable(kind_of):
+        raise InvalidInput(f"kind_of must be a callable (target -> kind or None), got {type(kind_of).__name__}")
+    p = _Planner(kind_of)
     for k, st in enumerate(task_plan.steps):
         p.step(k, st)
-    return SkillPlan(p.skills, p.unmapped, p.constraints, p.waits, p.holding)
+    return SkillPlan(p.skills, p.unmapped, p.constraints, p.waits, p.holding, list(task_plan.events))
 
 
 __all__ = [
+    "PART_KINDS",
     "SKILLS",
+    "SYNONYMS",
     "VERB_FAMILIES",
     "Skill",
     "SkillPlan",
     "Unmapped",
+    "VerbMapping",
+    "map_verb",
     "plan",
     "verb_family",
 ]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from manualbot.errors import InvalidInput
@@ -25,36 +26,54 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         p.set_defaults(run=fn)
 
 
-def _read_manual(arg: str) -> str:
+def _read_manual(arg: str, max_bytes: int) -> str | bytes:
+    """The manual's text (a builtin) or bytes (a file or stdin, at most ``max_bytes`` + 1 read:
+    the extractor checks the size and the encoding)."""
     from manualbot.instructions import load_default_manual
 
     if arg == "-":
-        return sys.stdin.read()
+        return sys.stdin.buffer.read(max_bytes + 1)
     if arg.startswith(BUILTIN_PREFIX):
         return load_default_manual(arg[len(BUILTIN_PREFIX):])
-    with open(arg, "rb") as fh:  # FileNotFoundError is reported by cli.main
-        data = fh.read()
     try:
-        return data.decode("utf-8")
-    except UnicodeDecodeError as err:
-        raise InvalidInput(f"{arg}: not UTF-8 text ({err})") from err
+        with open(arg, "rb") as fh:
+            return fh.read(max_bytes + 1)
+    except FileNotFoundError:
+        raise  # reported by cli.main as 'No such file'
+    except OSError as err:
+        raise InvalidInput(f"cannot read manual {arg}: {err.strerror or err}") from err
 
 
 def _extract(args: argparse.Namespace):  # noqa: ANN202 - TaskPlan, imported lazily
-    from manualbot.instructions import DEFAULT_MODEL, Extractor
+    from manualbot.instructions import DEFAULT_MODEL, MAX_CHARS, Extractor
 
-    return Extractor(model=args.model or DEFAULT_MODEL).extract(_read_manual(args.manual))
+    ex = Extractor(model=args.model or DEFAULT_MODEL)
+    data = _read_manual(args.manual, 4 * MAX_CHARS)
+    if isinstance(data, bytes) and len(data) > 4 * MAX_CHARS:
+        raise InvalidInput(f"{args.manual}: more than {4 * MAX_CHARS:,} bytes, larger than a manual may be")
+    return ex.extract(data)
+
+
+def _print(text: str) -> int:
+    """Print ``text``; a reader that closed the pipe early (``| head``) is not an error."""
+    try:
+        sys.stdout.write(text + "\n")
+        sys.stdout.flush()
+    except BrokenPipeError:
+        # Point stdout at /dev/null so the interpreter's final flush does not fail again.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    return 0
 
 
 def _run_extract(args: argparse.Namespace) -> int:
     tp = _extract(args)
-    print(tp.to_json() if args.json else tp.table())
-    return 0
+    return _print(tp.to_json() if args.json else tp.table())
 
 
 def _run_plan(args: argparse.Namespace) -> int:
     from manualbot.plan import plan
 
     sp = plan(_extract(args))
-    print(sp.to_json() if args.json else sp.table())
-    return 0
+    return _print(sp.to_json() if args.json else sp.table())

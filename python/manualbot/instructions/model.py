@@ -136,14 +136,7 @@ class TaskPlan:
             for n, s in enumerate(_list(data, "sentences", "task plan"))
         ]
         steps = [_step(s, f"steps[{n}]") for n, s in enumerate(_list(data, "steps", "task plan"))]
-        events = [
-            Event(text=_str(e, "text", f"events[{n}]"), subject=_words(e, "subject", f"events[{n}]"),
-                  predicate=_str(e, "predicate", f"events[{n}]"),
-                  sentence_index=_int(e, "sentence_index", f"events[{n}]"), span=_span(e, f"events[{n}]"),
-                  after_step=_int(e, "after_step", f"events[{n}]", -1),
-                  conditions=_conditions(e, f"events[{n}]"))
-            for n, e in enumerate(_list(data, "events", "task plan", []))
-        ]
+        events = events_from_list(_list(data, "events", "task plan", []), "events")
         return cls(steps=steps, sentences=sentences, model=_str(data, "model", "task plan", DEFAULT_MODEL),
                    events=events)
 
@@ -257,6 +250,22 @@ def _step(s: Any, where: str) -> Step:
     return Step(action=_str(s, "action", where), object=_words(s, "object", where),
                 negated=_bool(s, "negated", where), sentence_index=_int(s, "sentence_index", where),
                 span=_span(s, where), destination=_words(s, "destination", where, []), conditions=conditions)
+
+
+def conditions_from_list(data: Any, where: str = "conditions") -> list[Condition]:
+    """Conditions from a list of ``asdict(condition)`` (strictly type-checked)."""
+    return _conditions({"conditions": data}, where)
+
+
+def events_from_list(data: Any, where: str = "events") -> list[Event]:
+    """Events from a list of ``asdict(event)`` (strictly type-checked)."""
+    return [
+        Event(text=_str(e, "text", f"{where}[{n}]"), subject=_words(e, "subject", f"{where}[{n}]"),
+              predicate=_str(e, "predicate", f"{where}[{n}]"),
+              sentence_index=_int(e, "sentence_index", f"{where}[{n}]"), span=_span(e, f"{where}[{n}]"),
+              after_step=_int(e, "after_step", f"{where}[{n}]", -1), conditions=_conditions(e, f"{where}[{n}]"))
+        for n, e in enumerate(_list({"events": data}, "events", where))
+    ]
 
 
 def step_from_dict(data: Any, where: str = "step") -> Step:
