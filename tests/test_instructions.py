@@ -20,7 +20,9 @@ from manualbot.instructions import (
 )
 
 HERE = Path(__file__).resolve().parent
-SHARED = HERE.parents[0] / ".." / "shared" / "data" / "instructions"
+# shared/data beside the checkout (or beside the folder of worktrees)
+SHARED = next((d / "shared" / "data" / "instructions" for d in Path(__file__).resolve().parents
+               if (d / "shared" / "data" / "instructions").is_dir()), Path("shared/data/instructions"))
 OWN_SET = HERE / "data" / "instructions_manuals.jsonl"
 # Written after the extractor and first scored untouched (47/52; 48/52 after one label fix).
 HELD_OUT = HERE / "data" / "instructions_heldout.jsonl"

@@ -12,7 +12,9 @@ from manualbot.errors import FileFormatError, InvalidInput
 from manualbot.instructions import Extractor, TaskPlan, load_default_manual
 from manualbot.plan import SKILLS, SkillPlan, plan, verb_family
 
-SHARED = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "instructions"
+# shared/data beside the checkout (or beside the folder of worktrees)
+SHARED = next((d / "shared" / "data" / "instructions" for d in Path(__file__).resolve().parents
+               if (d / "shared" / "data" / "instructions").is_dir()), Path("shared/data/instructions"))
 
 
 @pytest.fixture(scope="module")
