@@ -346,7 +346,8 @@ def map_verb(action: str, kind: str | None, *, has_destination: bool = False) ->
         if cand in SYNONYMS:
             fam = verb_family(SYNONYMS[cand])
             if fam is not None:
-                if kind in ("key", "button", "dial", "door", "lid", "lever") and fam in ("pick", "place"):
+                if (kind in ("key", "button") and fam in ("pick", "place")) or \
+                        (kind in ("dial", "door", "lid", "lever") and fam in ("pick", "place", "press")):
                     fam = _KIND_FAMILIES[kind]  # 'engage the lever' moves the lever, it is not carried
                 return VerbMapping(fam, 0.8, f"'{cand}' is a synonym of '{SYNONYMS[cand]}'")
     if particle in _PARTICLE_FAMILIES:
@@ -360,7 +361,8 @@ def map_verb(action: str, kind: str | None, *, has_destination: bool = False) ->
             fam = "place"
         return VerbMapping(fam, 0.5, f"unknown verb '{action}' read through its object, a {kind}")
     if kind is not None:
-        return f"no skill for the verb '{action}' on a {kind}"
+        article = "an" if kind[0] in "aeiou" else "a"
+        return f"no skill for the verb '{action}' on {article} {kind}"
     return f"no skill for the verb '{action}'"
 
 
@@ -452,6 +454,14 @@ class _Planner:
         a = step.action
         device_verb = a in _PLUG_OFF or a.startswith(("plug", "switch", "turn on", "turn off"))
         target = self.resolve(step, device_verb)
+        if target.lower() in _PRONOUNS and a not in _PLUG_OFF:
+            self.unmapped.append(Unmapped(k, a, list(step.object),
+                                          f"'{a} {target}': no earlier object for '{target}' to stand for"))
+            return
+        if target and target.lower() not in _PRONOUNS:
+            self.last_object = target
+            if target.split()[-1].lower() not in _SUBSTANCES:
+                self.last_thing = target
         if a in _PLUG_OFF:
             # 'unplug the kettle' / 'unplug it': pull the appliance's plug out of the outlet
             if self.kind_of is not None and self.kind_of("plug") is None:
@@ -528,7 +538,13 @@ class _Planner:
             self.emit(RELEASING_OBJECT, target, k, a)
         elif family == "pour":
             vessel = self.holding
-            if not vessel and head and head not in _FIXED_CONTAINERS and a in ("pour", "pour out", "empty"):
+            if not vessel and head in _SUBSTANCES and self.last_thing and \
+                    self.last_thing.split()[-1].lower() not in _FIXED_CONTAINERS:
+                # 'Fill the kettle with water. Pour the water into the cup': from the kettle
+                vessel = self.last_thing
+                self.pick_up(vessel, k, a, inserted=True, reason=f"'{a} {target}' pours from the {vessel}")
+            elif not vessel and head and head not in _FIXED_CONTAINERS and head not in _SUBSTANCES \
+                    and a in ("pour", "pour out", "empty"):
                 # 'Empty the carafe', 'pour out the kettle': the object is the vessel.
                 vessel = target
                 self.pick_up(vessel, k, a, inserted=True, reason=f"'{a} {target}' pours from the {target}")
@@ -552,10 +568,6 @@ class _Planner:
             self.emit(FOLLOWING_TRAJECTORY, target, k, a)
         else:  # pragma: no cover - every family is handled above
             raise InvalidInput(f"unknown verb family {family!r}")
-        if target and target.lower() not in _PRONOUNS:
-            self.last_object = target
-            if head not in _SUBSTANCES:
-                self.last_thing = target
 
 
 def plan(task_plan: TaskPlan, kind_of: KindOf | None = None) -> SkillPlan:
