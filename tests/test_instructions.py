@@ -294,3 +294,97 @@ def test_bracketed_labels_and_spans_include_closing_marks(ex: Extractor) -> None
                           ("plug in", ["cooker"], False), ("press", ["COOK"], False)]
     assert [text[s.span[0]:s.span[1]] for s in tp.steps] == [
         "Press [START]", "hold <Menu>", "Plug the cooker in", "press [COOK]"]
+
+
+# -- issue 15: the dev / sealed corpus, conditions and events -------------------------------------
+
+DEV = HERE / "data" / "instructions_dev.jsonl"
+SEALED = HERE / "data" / "instructions_sealed.jsonl"
+
+
+def _rows(path: Path) -> list[dict]:
+    return [json.loads(line) for line in path.read_text(encoding="utf-8").splitlines() if line.strip()]
+
+
+def test_corpus_is_big_varied_and_consistent() -> None:
+    dev, sealed = _rows(DEV), _rows(SEALED)
+    rows = dev + sealed
+    assert len(rows) >= 1000 and len({r["appliance"] for r in rows}) >= 40
+    assert len(sealed) >= 400
+    assert not {r["text"] for r in dev} & {r["text"] for r in sealed}
+    older = {r["text"] for p in (OWN_SET, HELD_OUT, HELD_OUT2) for r in _rows(p)}
+    assert not {r["text"] for r in rows} & older
+    for r in rows:
+        low = r["text"].lower()
+        for g in r["gold"]:
+            assert set(g) == {"action", "object", "negated"} and g["action"] == g["action"].lower()
+            assert all(w in low for w in g["action"].split()), (r["id"], g)
+            assert all(w.lower() in low for w in g["object"]), (r["id"], g)
+            assert not g["negated"] or re.search(r"\b(not|never|n't)\b", low), r["id"]
+
+
+@pytest.mark.parametrize("path", [DEV, SEALED], ids=["dev", "sealed"])
+def test_corpus_sets_at_least_90_percent_exact_and_f1_095(ex: Extractor, path: Path) -> None:
+    rows = _rows(path)
+    plans = ex.extract_many([r["text"] for r in rows])
+    exact = tp = n_pred = n_gold = 0
+    for r, p in zip(rows, plans):
+        got, gold = _keys(p.pairs()), _gold(r)
+        exact += got == gold
+        rest = list(gold)
+        for x in got:
+            if x in rest:
+                rest.remove(x)
+                tp += 1
+        n_pred += len(got)
+        n_gold += len(gold)
+    f1 = 2 * tp / (n_pred + n_gold)
+    assert exact / len(rows) >= 0.90 and f1 >= 0.95, f"{exact}/{len(rows)} exact, F1 {f1:.3f}"
+
+
+def _conds(step: Step) -> list[tuple[str, str]]:
+    return [(c.kind, c.text) for c in step.conditions]
+
+
+def test_leading_and_trailing_conditions_attach_to_their_steps(ex: Extractor) -> None:
+    text = ("If the light is off, press the reset button and wait. Press and hold START until the "
+            "light flashes. Use oven gloves when removing hot dishes. Press the key once for one cup.")
+    tp = ex.extract(text)
+    got = [(s.action, _conds(s)) for s in tp.steps]
+    assert got == [
+        ("press", [("if", "the light is off")]),
+        ("wait", [("if", "the light is off")]),
+        ("press", []),
+        ("hold", [("until", "the light flashes")]),
+        ("use", [("when", "removing hot dishes")]),
+        ("press", []),  # 'once' without a verb of its own is a count
+    ]
+    c = tp.steps[0].conditions[0]
+    assert text[c.span[0]:c.span[1]] == "If the light is off"
+    assert TaskPlan.from_json(tp.to_json()).steps == tp.steps
+
+
+def test_once_after_before_as_soon_as(ex: Extractor) -> None:
+    tp = ex.extract("Once the water has boiled, pour it into the teapot. Descale the kettle after each use. "
+                    "Unplug the iron before cleaning it. As soon as the beeper sounds, add the nuts.")
+    assert [(s.action, _conds(s)) for s in tp.steps] == [
+        ("pour", [("once", "the water has boiled")]),
+        ("descale", [("after", "each use")]),
+        ("unplug", [("before", "cleaning it")]),
+        ("add", [("as soon as", "the beeper sounds")]),
+    ]
+
+
+def test_declaratives_become_expected_events(ex: Extractor) -> None:
+    text = ("Press the ON/OFF switch down; the power light comes on.\n"
+            "The kettle switches off automatically once the water has boiled.\n"
+            "The jug can be washed in the dishwasher. The blades are very sharp.")
+    tp = ex.extract(text)
+    assert [(e.subject, e.predicate, e.after_step) for e in tp.events] == [
+        (["power", "light"], "comes on", 0),
+        (["kettle"], "switches off", 0),
+    ]
+    assert [(c.kind, c.text) for c in tp.events[1].conditions] == [("once", "the water has boiled")]
+    for e in tp.events:
+        assert text[e.span[0]:e.span[1]] == e.text
+    assert TaskPlan.from_json(tp.to_json()).events == tp.events

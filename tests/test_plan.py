@@ -173,3 +173,90 @@ def test_plug_in_an_appliance_and_hold_a_named_control(ex: Extractor) -> None:
     assert plug[-1].name == "ReleasingObject" and plug[-1].destination == "outlet"
     hold = [s.name for s in sp.skills if s.action == "hold"]
     assert hold == ["MovingToPos", "PressingButton"]
+
+
+# -- verbs beyond the lexicon, kinds, conditions, events (issue 15) -------------------------------
+
+KETTLE = """Fill the kettle with water. Pour the water into the cup, then unplug it.
+If the kettle is switched on without water, the boil-dry protection switches it off.
+If you will not use the kettle for a long time, unplug it and store it in a dry place."""
+
+
+def test_unplug_it_pulls_the_plug_never_grasps_water(ex: Extractor) -> None:
+    sp = plan(ex.extract(KETTLE))
+    assert ("GraspingObject", "water") not in [(s.name, s.target) for s in sp.skills]
+    unplug = [s for s in sp.skills if s.action == "unplug" and not s.inserted]
+    assert {s.target for s in unplug} == {"plug"}
+    assert [s.name for s in unplug[:4]] == ["MovingToPos", "GraspingObject", "FollowingTrajectory",
+                                            "ReleasingObject"]
+    # the water is poured from the kettle the manual filled
+    pour = [s for s in sp.skills if s.action == "pour"]
+    assert {s.target for s in pour} == {"kettle"} and pour[-1].destination == "cup"
+    # 'store it' after 'unplug it' is the kettle
+    assert {s.target for s in sp.skills if s.action == "store"} == {"kettle"}
+
+
+def test_conditions_ride_on_the_skills_they_govern(ex: Extractor) -> None:
+    sp = plan(ex.extract(KETTLE + "\nPress and hold START until the light flashes."))
+    cond = {(s.action, s.target): [(c.kind, c.text) for c in s.conditions] for s in sp.skills if not s.inserted}
+    second_unplug = [s for s in sp.skills if s.action == "unplug" and s.step_index == 3]
+    assert second_unplug and all([(c.kind, c.text) for c in s.conditions] ==
+                                 [("if", "you will not use the kettle for a long time")] for s in second_unplug)
+    assert cond[("store", "kettle")] == [("if", "you will not use the kettle for a long time")]
+    assert cond[("hold", "START")] == [("until", "the light flashes")]
+    assert cond[("press", "START")] == []
+    first_unplug = [s for s in sp.skills if s.action == "unplug" and s.step_index == 2]
+    assert all(s.conditions == [] for s in first_unplug)  # the first unplug is unconditional
+    (event,) = sp.events
+    assert event.predicate == "switches off" and event.subject == ["boil-dry", "protection"]
+    assert [(c.kind, c.text) for c in event.conditions] == [("if", "the kettle is switched on without water")]
+    back = SkillPlan.from_json(sp.to_json())
+    assert back.skills == sp.skills and back.events == sp.events
+
+
+def test_kind_of_maps_unknown_and_ambiguous_verbs(ex: Extractor) -> None:
+    kinds = {"grinder": "object", "hob": "area", "stop lever": "lever", "mode dial": "dial",
+             "Eco key": "key", "timer": "button", "lid": "lid", "plug": "object"}
+    tp = ex.extract("Engage the stop lever. Set the mode dial to 3. Actuate the Eco key. Frobnicate the grinder. "
+                    "Frobnicate the hob. Flick on the timer. Swirl the lid.")
+    sp = plan(tp, kind_of=kinds.get)
+    by_step = {}
+    for s in sp.skills:
+        if not s.inserted:
+            by_step.setdefault(s.step_index, []).append(s)
+    assert "RotatingObject" not in [s.name for s in by_step[0]] and \
+        [s.name for s in by_step[0]] == ["MovingToPos", "GraspingObject", "FollowingTrajectory", "ReleasingObject"]
+    assert "RotatingObject" in [s.name for s in by_step[1]] and by_step[1][0].confidence == 0.9
+    assert [s.name for s in by_step[2]] == ["MovingToPos", "PressingButton"] and by_step[2][0].confidence == 0.8
+    assert [s.name for s in by_step[3]][:2] == ["MovingToPos", "GraspingObject"] and by_step[3][0].confidence == 0.5
+    assert [(u.action, u.reason) for u in sp.unmapped] == [("frobnicate", "no skill for the verb 'frobnicate' on an area")]
+    assert [s.name for s in by_step[5]] == ["MovingToPos", "PressingButton"]
+    assert "FollowingTrajectory" in [s.name for s in by_step[6]] and by_step[6][0].confidence == 0.5
+    # without kinds the unknown verbs stay unmapped, with the reason
+    plain = plan(tp)
+    assert {u.action for u in plain.unmapped} == {"frobnicate"} and len(plain.unmapped) == 2
+    assert all("no skill for the verb 'frobnicate'" in u.reason for u in plain.unmapped)
+
+
+def test_kind_of_errors_and_a_scene_without_a_plug(ex: Extractor) -> None:
+    tp = ex.extract("Unplug the kettle. Press the button.")
+    sp = plan(tp, kind_of={"button": "button"}.get)
+    assert [u.reason for u in sp.unmapped] == ["'unplug' needs a plug and the scene has none"]
+    with pytest.raises(InvalidInput, match="not one of"):
+        plan(tp, kind_of=lambda _t: "spaceship")
+    with pytest.raises(InvalidInput, match="callable"):
+        plan(tp, kind_of="button")  # type: ignore[arg-type]
+
+
+def test_map_verb_rules() -> None:
+    from manualbot.plan import VerbMapping, map_verb
+
+    assert map_verb("press", None) == VerbMapping("press", 1.0)
+    assert map_verb("pressed", None).confidence == 0.9
+    assert map_verb("set", "dial").family == "rotate"
+    assert map_verb("press", "button").family == "press"
+    assert map_verb("grip", None).family == "pick"
+    assert map_verb("clonk on", None).family == "press"
+    assert map_verb("clonk out", "door").family == "manipulate"
+    assert map_verb("clonk", "object", has_destination=True).family == "place"
+    assert isinstance(map_verb("clonk", None), str)
