@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import pytest
@@ -260,3 +261,28 @@ def test_map_verb_rules() -> None:
     assert map_verb("clonk out", "door").family == "manipulate"
     assert map_verb("clonk", "object", has_destination=True).family == "place"
     assert isinstance(map_verb("clonk", None), str)
+
+
+def test_cli_one_line_errors_and_a_closed_pipe(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                               monkeypatch: pytest.MonkeyPatch) -> None:
+    import io
+    import subprocess
+    import sys
+
+    assert main(["extract", str(tmp_path)]) == 1  # a directory
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "cannot read manual" in err
+    monkeypatch.setattr(sys, "stdin", io.TextIOWrapper(io.BytesIO(b"\xff\xfe Press it")))
+    assert main(["extract", "-"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "UTF-8" in err
+    # '| head': the reader closes the pipe after one line; no traceback, exit 0
+    manual = tmp_path / "long.txt"
+    manual.write_text("Press the START button. Open the lid.\n" * 400, encoding="utf-8")
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1] / "python"))
+    proc = subprocess.Popen([sys.executable, "-m", "manualbot", "plan", str(manual), "--json"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
+    assert proc.stdout is not None and proc.stdout.readline().strip() == b"{"
+    proc.stdout.close()
+    _out, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 0 and b"Traceback" not in stderr and b"BrokenPipe" not in stderr
