@@ -132,6 +132,24 @@ def test_own_manual_sets_at_least_90_percent_exact(ex: Extractor, path: Path) ->
          [("close", ["lid"], False), ("press down", ["it"], False)]),
         # an ALL-CAPS warning line is read like normal text
         ("DO NOT IMMERSE THE BASE IN WATER.", [("immerse", ["base"], True)]),
+        # issue 15: section labels, shouted particles, 'back', counted partitives, parts the
+        # tagger reads as verbs, verbs it reads as nouns, the second and third verb
+        ("WARNING: Do not touch the hot plate.", [("touch", ["plate"], True)]),
+        ("Switch the kettle OFF and unplug it.", [("switch off", ["kettle"], False), ("unplug", ["it"], False)]),
+        ("Clean the filter, dry it and put it back.",
+         [("clean", ["filter"], False), ("dry", ["it"], False), ("put", ["it"], False)]),
+        ("Add a pinch of salt and a knob of butter.", [("add", ["salt"], False), ("add", ["butter"], False)]),
+        ("Insert the feed screw into the grinder head.", [("insert", ["feed", "screw"], False)]),
+        ("Oil the shuttle race with one drop of sewing machine oil.", [("oil", ["shuttle", "race"], False)]),
+        ("Place the bun rack on top of the toaster and unfold its arms.",
+         [("place", ["bun", "rack"], False), ("unfold", ["arms"], False)]),
+        ("To add laundry, press START/PAUSE and wait until the door unlocks.",
+         [("press", ["START/PAUSE"], False), ("wait", [], False)]),
+        ("Never use sparkling water in the machine.", [("use", ["water"], True)]),
+        ("Turn the controller down to position 1.", [("turn down", ["controller"], False)]),
+        ("Keep the appliance out of reach of children.", [("keep", ["appliance"], False)]),
+        ("Press MODE to choose COOL, DRY or FAN.", [("press", ["MODE"], False)]),
+        ("If you will not use the kettle for a long time, unplug it.", [("unplug", ["it"], False)]),
     ],
 )
 def test_rules(ex: Extractor, text: str, expected: list) -> None:

@@ -260,6 +260,9 @@ def _chunk_at(doc: Sequence[Token], i: int, limit: int, stops: set[int]) -> _Chu
         if toks and u.tag_ == "VBG" and j + 1 < limit and doc[j + 1].lower_ in ("in", "on", "at", "into", "onto") \
                 and toks[-1].tag_ in _NOUN_TAGS:
             break
+        if toks and u.text in ("ON", "OFF", "UP", "DOWN", "OUT") and toks[-1].tag_ in _NOUN_TAGS \
+                and not _is_label(toks[-1]) and (j + 1 >= limit or doc[j + 1].tag_ not in _NOUN_TAGS):
+            break  # 'switch the kettle OFF': a shouted particle after the object
         if toks and (toks[-1].tag_ in _NOUN_TAGS or _is_label(toks[-1])) and (
                 u.tag_ in ("CD", "DT", "PDT", "PRP$") or (u.tag_ in ("JJ", "JJS") and not _noun_modifier_adjective(u))):
             break  # 'rinse the rice two or three times', 'press PULSE several times'
@@ -310,8 +313,17 @@ def _chunk_at(doc: Sequence[Token], i: int, limit: int, stops: set[int]) -> _Chu
     return _Chunk(toks, words, head, end)
 
 
+# Container nouns that are partitive only when counted ('a knob of butter', 'two jars of ...'),
+# not 'the knob of the oven'.
+_COUNTED_PARTITIVE = frozenset({"knob", "knobs", "jar", "jars", "bottle", "bottles", "tube", "tubes",
+                                "bag", "bags", "can", "cans", "carton", "cartons", "bowl", "bowls",
+                                "jug", "jugs", "mug", "mugs", "slice", "slices"})
+
+
 def _skip_partitive(doc: Sequence[Token], ch: _Chunk, limit: int, stops: set[int]) -> _Chunk:
-    if ch.head.lower_ in _PARTITIVE and ch.end + 1 < limit and doc[ch.end].lower_ == "of":
+    counted = ch.head.lower_ in _COUNTED_PARTITIVE and ch.tokens[0].lower_ in ("a", "an", "one") \
+        or ch.head.lower_ in _COUNTED_PARTITIVE and ch.tokens[0].like_num
+    if (ch.head.lower_ in _PARTITIVE or counted) and ch.end + 1 < limit and doc[ch.end].lower_ == "of":
         inner = _chunk_at(doc, ch.end + 1, limit, stops)
         if inner is not None:
             return inner
@@ -350,14 +362,19 @@ class _Clause:
 
 
 def _has_subject(v: Token, skip: int) -> bool:
-    """A real subject: not the injected 'You', not split from the verb by a comma."""
+    """A real subject: not the injected 'You', not split from the verb by a comma or colon, not
+    a section label ('WARNING: Do not touch ...')."""
     doc = _toks(v)
     for c in v.children:
-        if c.dep_ in _SUBJ and c.i != skip:
+        if c.dep_ in _SUBJ and c.i != skip and c.lower_ not in _SECTION_LABELS:
             lo, hi = sorted((c.right_edge.i, v.i))
-            if not any(doc[k].text == "," for k in range(lo, hi)):
+            if not any(doc[k].text in (",", ":", ";", "(", "\u2013", "\u2014") for k in range(lo, hi)):
                 return True
     return False
+
+
+_SECTION_LABELS = frozenset({"warning", "caution", "note", "notes", "important", "danger", "tip",
+                             "tips", "notice", "attention", "hint", "remember", "reminder"})
 
 
 def _has_to_or_modal(v: Token) -> bool:
@@ -625,7 +642,7 @@ def _late_particle(u: Token, nxt: Token | None) -> bool:
     if nxt is not None and (nxt.lower_ in ("to", "into", "onto", "of", "from", "the", "a", "an")
                             or _np_internal(nxt)):
         return False
-    return u.tag_ in ("RP", "RB", "IN") or u.dep_ in ("prt", "advmod", "prep")
+    return u.tag_ in ("RP", "RB", "IN") or u.dep_ in ("prt", "advmod", "prep") or u.text in ("ON", "OFF", "UP", "DOWN", "OUT")
 
 
 def _clause(v: Token, p: _Parsed, limit: int, stops: set[int]) -> _Clause:
@@ -669,7 +686,7 @@ def _clause(v: Token, p: _Parsed, limit: int, stops: set[int]) -> _Clause:
         if cl.particle is None and after + 1 < limit and doc[after].lower_ in ("back", "again") \
                 and doc[after + 1].lower_ in _PARTICLE_WORDS:
             after += 1  # 'slide the tank back in'
-        if cl.particle is None and after < limit:
+        if cl.particle is None and after < limit and doc[after].lower_ not in ("back", "again", "together"):
             n2 = doc[after + 1] if after + 1 < limit else None
             if _late_particle(doc[after], n2) or (
                     doc[after].dep_ == "prt" and doc[after].head.i == v.i
