@@ -160,10 +160,22 @@ def test_mistyped_task_plans_are_file_format_errors(ex: Extractor, mutate) -> No
     '"target": "key", "step_index": 0, "action": "press", "confidence": 7}]}',
     '{"format": "manualbot.skillplan", "version": 1, "skills": [], "events": [{"text": 1}]}',
     "[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[]]]]]]]]]]]]]]]]]]]]]]]]]]]]]]]]]]]]",
+    "[" * 100000 + "]" * 100000,
+    '{"a":' * 50000 + "1" + "}" * 50000,
+    b"\xff\xfe",
+    None,
 ])
 def test_mistyped_skill_plans_are_file_format_errors(bad: str) -> None:
     with pytest.raises(FileFormatError):
-        SkillPlan.from_json(bad)
+        SkillPlan.from_json(bad)  # type: ignore[arg-type]
+    if not isinstance(bad, str) or bad.startswith(("[", "{\"a\"")):
+        with pytest.raises(FileFormatError):
+            TaskPlan.from_json(bad)  # type: ignore[arg-type]
+
+
+def test_plan_json_with_brackets_in_strings_round_trips(ex: Extractor) -> None:
+    tp = ex.extract("Press the " + "[" * 200 + " button.")
+    assert TaskPlan.from_json(tp.to_json()).sentences == tp.sentences
 
 
 # -- fuzz ---------------------------------------------------------------------------------------

@@ -43,7 +43,14 @@ from typing import Any
 
 from manualbot.errors import FileFormatError, InvalidInput
 from manualbot.instructions import Step, TaskPlan
-from manualbot.instructions.model import Condition, Event, conditions_from_list, events_from_list, step_from_dict
+from manualbot.instructions.model import (
+    Condition,
+    Event,
+    conditions_from_list,
+    events_from_list,
+    load_plan_json,
+    step_from_dict,
+)
 
 FOLLOWING_TRAJECTORY = "FollowingTrajectory"
 GRASPING_OBJECT = "GraspingObject"
@@ -257,10 +264,7 @@ class SkillPlan:
 
     @classmethod
     def from_json(cls, text: str) -> SkillPlan:
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as err:
-            raise FileFormatError(f"skill plan is not valid JSON: {err}") from err
+        data = load_plan_json(text, "skill plan")
         if not isinstance(data, dict) or data.get("format") != "manualbot.skillplan":
             raise FileFormatError("not a manualbot skill plan (missing format 'manualbot.skillplan')")
         if data.get("version") != 1:

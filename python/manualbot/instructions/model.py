@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -143,11 +144,7 @@ class TaskPlan:
     @classmethod
     def from_json(cls, text: str) -> TaskPlan:
         """Read a plan written by :meth:`to_json`."""
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as err:
-            raise FileFormatError(f"task plan is not valid JSON: {err}") from err
-        return cls.from_dict(data)
+        return cls.from_dict(load_plan_json(text, "task plan"))
 
     def table(self) -> str:
         """The thesis's layout (Tables 2.1-2.3): sentence, then its action and object rows."""
@@ -178,6 +175,43 @@ class TaskPlan:
         sep = "-+-".join("-" * w for w in widths)
         return "\n".join([fmt(head), sep, *(fmt(r) for r in rows)])
 
+
+
+MAX_PLAN_JSON_CHARS = 64_000_000
+"""Largest plan JSON :meth:`TaskPlan.from_json` / ``SkillPlan.from_json`` read (characters)."""
+
+MAX_PLAN_JSON_DEPTH = 64
+"""Deepest nesting of brackets a plan JSON may have (plans nest four levels)."""
+
+
+def load_plan_json(text: Any, what: str) -> Any:
+    """``json.loads`` for plan files: type, size and nesting checked first, every failure a
+    :class:`FileFormatError` naming ``what``."""
+    if isinstance(text, (bytes, bytearray)):
+        try:
+            text = bytes(text).decode("utf-8")
+        except UnicodeDecodeError as err:
+            raise FileFormatError(f"{what} is not UTF-8 text: {err}") from err
+    if not isinstance(text, str):
+        raise FileFormatError(f"{what} JSON must be str or bytes, got {type(text).__name__}")
+    if len(text) > MAX_PLAN_JSON_CHARS:
+        raise FileFormatError(f"{what} JSON has {len(text):,} characters, more than {MAX_PLAN_JSON_CHARS:,}")
+    depth = deepest = 0
+    for m in _BRACKETS.finditer(text):
+        ch = m.group()
+        if ch[0] == '"':
+            continue  # a string: its brackets do not nest
+        depth += 1 if ch in "[{" else -1
+        deepest = max(deepest, depth)
+        if deepest > MAX_PLAN_JSON_DEPTH:
+            raise FileFormatError(f"{what} JSON nests deeper than {MAX_PLAN_JSON_DEPTH} levels")
+    try:
+        return json.loads(text)
+    except (json.JSONDecodeError, RecursionError) as err:
+        raise FileFormatError(f"{what} is not valid JSON: {err}") from err
+
+
+_BRACKETS = re.compile(r'"(?:[^"\\]|\\.)*"|[\[\]{}]')
 
 
 # -- strict readers for from_dict (a string is not a list of words, a float is not an index) --
