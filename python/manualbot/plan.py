@@ -292,7 +292,9 @@ class SkillPlan:
         for k, s in enumerate(self.skills, 1):
             mark = "*" if s.inserted else ""
             rows.append((f"{k}{mark}", s.name, s.target or "-", s.destination or "-",
-                         f"{s.step_index + 1}: {s.action}" + (f" ({s.reason})" if s.reason else "")))
+                         f"{s.step_index + 1}: {s.action}" + (f" ({s.reason})" if s.reason else "")
+                         + "".join(f" [{c.kind} {c.text}]" for c in s.conditions)
+                         + (f" (confidence {s.confidence:.1f})" if s.confidence < 1.0 else "")))
         widths = [max(len(r[c]) for r in rows) for c in range(5)]
         lines = [" | ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows]
         lines.insert(1, "-+-".join("-" * w for w in widths))
@@ -303,6 +305,9 @@ class SkillPlan:
         for u in self.unmapped:
             lines.append(f"unmapped: step {u.step_index + 1} '{u.action} {' '.join(u.object)}'".rstrip()
                          + f" - {u.reason}")
+        for e in self.events:
+            lines.append(f"event: {' '.join(e.subject)} {e.predicate}"
+                         + "".join(f" [{c.kind} {c.text}]" for c in e.conditions))
         return "\n".join(lines)
 
 

@@ -160,8 +160,8 @@ class TaskPlan:
                 continue
             for k, st in enumerate(steps):
                 action = ("NOT " if st.negated else "") + st.action
-                rows.append((label if k == 0 else "", sent.text if k == 0 else "", action,
-                             st.object_text or "-"))
+                obj = (st.object_text or "-") + "".join(f" [{c.kind} {c.text}]" for c in st.conditions)
+                rows.append((label if k == 0 else "", sent.text if k == 0 else "", action, obj))
         head = ("No.", "Sentence", "Action", "Object")
         widths = [max(len(head[c]), *(len(r[c]) for r in rows)) if rows else len(head[c])
                   for c in range(4)]
@@ -173,7 +173,9 @@ class TaskPlan:
             return " | ".join(c.ljust(w) for c, w in zip(cells, widths)).rstrip()
 
         sep = "-+-".join("-" * w for w in widths)
-        return "\n".join([fmt(head), sep, *(fmt(r) for r in rows)])
+        events = [f"event after step {e.after_step + 1}: {' '.join(e.subject)} {e.predicate}"
+                  + "".join(f" [{c.kind} {c.text}]" for c in e.conditions) for e in self.events]
+        return "\n".join([fmt(head), sep, *(fmt(r) for r in rows), *events])
 
 
 
