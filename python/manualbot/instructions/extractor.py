@@ -18,6 +18,9 @@ from manualbot.instructions.rules import _Parsed, _steps_of
 MAX_CHARS = 2_000_000
 """Default limit on the manual size (characters); larger input raises :class:`InvalidInput`."""
 
+MAX_CHARS_LIMIT = 100_000_000
+"""Largest ``max_chars`` an Extractor accepts (at the worst case, ~60 µs a character, 1.5 h of parsing)."""
+
 BATCH_CHARS = 100_000
 """Most characters handed to the parser in one batch: its working memory grows with the batch's
 text (about 3 KB a character), so a batch is cut at this many characters or ``batch_size``
@@ -76,10 +79,10 @@ class Extractor:
 
     def __init__(self, model: str = DEFAULT_MODEL, *, batch_size: int = 256,
                  max_chars: int = MAX_CHARS) -> None:
-        if batch_size < 1:
-            raise InvalidParameter(f"batch_size must be >= 1, got {batch_size}")
-        if max_chars < 1:
-            raise InvalidParameter(f"max_chars must be >= 1, got {max_chars}")
+        if not isinstance(batch_size, int) or isinstance(batch_size, bool) or not 1 <= batch_size <= 100_000:
+            raise InvalidParameter(f"batch_size must be an integer in [1, 100000], got {batch_size!r}")
+        if not isinstance(max_chars, int) or isinstance(max_chars, bool) or not 1 <= max_chars <= MAX_CHARS_LIMIT:
+            raise InvalidParameter(f"max_chars must be an integer in [1, {MAX_CHARS_LIMIT:,}], got {max_chars!r}")
         self.model = model
         self.batch_size = batch_size
         self.max_chars = max_chars
