@@ -52,6 +52,7 @@ def _read(ex: Extractor, text: str) -> None:
     for sent in tp.sentences:
         assert 0 <= sent.span[0] <= sent.span[1] <= len(text)
     sp = plan(tp)
+    assert isinstance(tp.table(), str) and isinstance(sp.table(), str)
     assert SkillPlan.from_json(sp.to_json()).skills == sp.skills
     assert TaskPlan.from_json(tp.to_json()).steps == tp.steps
 
