@@ -26,35 +26,40 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         p.set_defaults(run=fn)
 
 
-def _read_manual(arg: str) -> str:
+def _read_manual(arg: str, max_bytes: int) -> str | bytes:
+    """The manual's text (a builtin) or bytes (a file or stdin, at most ``max_bytes`` + 1 read:
+    the extractor checks the size and the encoding)."""
     from manualbot.instructions import load_default_manual
 
     if arg == "-":
-        return sys.stdin.read()
+        return sys.stdin.buffer.read(max_bytes + 1)
     if arg.startswith(BUILTIN_PREFIX):
         return load_default_manual(arg[len(BUILTIN_PREFIX):])
-    with open(arg, "rb") as fh:  # FileNotFoundError is reported by cli.main
-        data = fh.read()
     try:
-        return data.decode("utf-8")
-    except UnicodeDecodeError as err:
-        raise InvalidInput(f"{arg}: not UTF-8 text ({err})") from err
+        with open(arg, "rb") as fh:
+            return fh.read(max_bytes + 1)
+    except FileNotFoundError:
+        raise  # reported by cli.main as 'No such file'
+    except OSError as err:
+        raise InvalidInput(f"cannot read manual {arg}: {err.strerror or err}") from err
 
 
 def _extract(args: argparse.Namespace):  # noqa: ANN202 - TaskPlan, imported lazily
-    from manualbot.instructions import DEFAULT_MODEL, Extractor
+    from manualbot.instructions import DEFAULT_MODEL, MAX_CHARS, Extractor
 
-    text = _read_manual(args.manual)
+    data = _read_manual(args.manual, 4 * MAX_CHARS)
+    if isinstance(data, bytes) and len(data) > 4 * MAX_CHARS:
+        raise InvalidInput(f"{args.manual}: more than {4 * MAX_CHARS:,} bytes, larger than a manual may be")
     with progress_bar(args, None, args.command, "step") as bar:
         status(bar)(f"loading the spaCy pipeline {args.model or DEFAULT_MODEL}")
         extractor = Extractor(model=args.model or DEFAULT_MODEL)
-        status(bar)(f"reading {len(text)} characters")
-        return extractor.extract(text)
+        status(bar)(f"reading {len(data)} characters")
+        return extractor.extract(data)
 
 
 def _run_extract(args: argparse.Namespace) -> int:
     tp = _extract(args)
-    print(tp.to_json() if args.json else tp.table())
+    print(tp.to_json() if args.json else tp.table())  # a closed pipe is handled by cli.main (exit 141)
     return 0
 
 
