@@ -52,6 +52,7 @@ class Grounder:
 
     def __init__(self, task: TaskSpec) -> None:
         self.candidates: list[tuple[str, str, str, list[str]]] = []  # kind, name, phrase, tokens
+        self.part_kinds = {name: p.kind for name, p in task.parts.items()}
         for name, p in task.parts.items():
             for w in (*p.words, name.replace("_", " ")):
                 self.candidates.append(("part", name, w, _tokens(w)))
@@ -90,6 +91,16 @@ class Grounder:
             tied = [f"{g.kind} {g.name} ({g.phrase!r})" for g in found if g.score >= found[0].score - 1e-9]
             raise ExecutionError(f"{target!r} is ambiguous: it matches {' and '.join(tied)} equally well")
         return found[0]
+
+    def kind_of(self, target: str) -> str | None:
+        """The kind of what ``target`` names (a part's kind, ``"object"`` for a loose object), or
+        None when it names nothing unambiguously: the planner's hint for verbs it does not know
+        (``manualbot.plan.plan(..., kind_of=)``)."""
+        try:
+            g = self.ground(target)
+        except ExecutionError:
+            return None
+        return self.part_kinds[g.name] if g.kind == "part" else "object"
 
     def is_appliance(self, target: str) -> bool:
         """Whether ``target`` names a whole appliance ("the pot"), as constraints do."""

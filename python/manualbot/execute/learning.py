@@ -89,7 +89,7 @@ def learn(task: TaskSpec | str, seed: int = 0, progress: Progress | None = None,
         k.failure = st[-1].message
         return k
     with Stage("plan", st, progress) as rec:
-        k.skill_plan = make_plan(k.task_plan)
+        k.skill_plan = make_plan(k.task_plan, kind_of=grounder.kind_of)  # the task's part kinds settle unknown verbs
         k.steps = [PlanStep(s.name, s.target, s.destination, bool(s.inserted), s.action) for s in k.skill_plan.skills]
         rec.source = f"manualbot.plan ({len(k.steps)} skills, {sum(s.inserted for s in k.steps)} inserted)"
         if not k.steps:
