@@ -161,8 +161,10 @@ impl CartesianDmp {
 
     /// Rolls out position and orientation.
     pub fn rollout(&self, options: &PoseRolloutOptions) -> Result<PoseTrajectory> {
-        let position = self.position.rollout(&options.position)?;
         let plan = self.position.plan(&options.position)?;
+        // position (3 x 3 arrays) plus quaternion, angular velocity and acceleration
+        crate::limits::check_rollout_size(plan.n_samples, 19)?;
+        let position = self.position.rollout(&options.position)?;
         let q0 = match &options.q_start {
             Some(q) => check_unit("q_start", q)?,
             None => self.q_start,

@@ -32,6 +32,7 @@ impl ObstacleAvoidance {
                 "obstacle avoidance acts on the first 3 dimensions; this DMP has {n_dims}"
             )));
         }
+        crate::limits::check_count("the number of obstacles", self.obstacles.len(), crate::limits::MAX_OBSTACLES)?;
         check_positive("gamma", self.gamma)?;
         check_positive("beta", self.beta)?;
         let flat: Vec<f64> = self.obstacles.iter().flatten().copied().collect();

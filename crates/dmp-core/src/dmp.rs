@@ -78,6 +78,8 @@ impl DmpConfig {
         if self.n_basis < 1 {
             return Err(Error::InvalidParameter(format!("n_basis must be >= 1, got {}", self.n_basis)));
         }
+        crate::limits::check_count("n_dims", self.n_dims, crate::limits::MAX_DIMS)?;
+        crate::limits::check_count("n_basis", self.n_basis, crate::limits::MAX_BASIS)?;
         check_positive("K", self.k)?;
         check_positive("D", self.d)?;
         check_positive("alpha", self.alpha)?;
@@ -410,9 +412,10 @@ impl Dmp {
     /// Rolls the DMP out from `start` to `goal` over `tau` seconds (plus `tail`) at step `dt`.
     pub fn rollout(&self, options: &RolloutOptions) -> Result<Trajectory> {
         let plan = self.plan(options)?;
+        crate::limits::check_rollout_size(plan.n_samples, self.config.n_dims)?;
         if let Some(obstacles) = &options.obstacles {
             obstacles.validate(self.config.n_dims)?;
-            return Ok(self.rollout_coupled(&plan, obstacles));
+            return self.rollout_coupled(&plan, obstacles);
         }
         let nd = self.config.n_dims;
         let n = plan.n_samples;
@@ -485,7 +488,7 @@ impl Dmp {
     }
 
     /// Rollout with a state-dependent coupling term: inputs held over each step (zero-order).
-    fn rollout_coupled(&self, plan: &Plan, obstacles: &ObstacleAvoidance) -> Trajectory {
+    fn rollout_coupled(&self, plan: &Plan, obstacles: &ObstacleAvoidance) -> Result<Trajectory> {
         let mut exec = Execution::from_plan(self.clone(), plan);
         exec.set_obstacles(Some(obstacles.clone()));
         let n = plan.n_samples;
@@ -494,13 +497,14 @@ impl Dmp {
         for i in 0..n {
             if i > 0 {
                 exec.advance(plan.dt);
+                exec.check_diverged()?;
             }
             traj.t.push(exec.t);
             traj.y.extend_from_slice(&exec.x);
             traj.yd.extend_from_slice(&exec.xd);
             traj.ydd.extend_from_slice(&exec.xdd);
         }
-        traj
+        Ok(traj)
     }
 
     /// Positions of one rollout per goal (`goals` row-major `B × D`), row-major `B × N × D`,
@@ -520,6 +524,7 @@ impl Dmp {
         }
         let plan = self.plan(options)?;
         let n = plan.n_samples;
+        crate::limits::check_rollout_size(n, goals.len())?;
         let inputs = self.inputs(&plan);
         let step = Step::new(self.config.k, self.config.d, plan.tau, plan.dt);
         let mut out = vec![0.0; goals.len() / nd * n * nd];
@@ -742,7 +747,36 @@ impl Execution {
     pub fn step(&mut self, dt: f64) -> Result<()> {
         check_positive("dt", dt)?;
         self.advance(dt);
-        Ok(())
+        self.check_diverged()
+    }
+
+    /// Fails once the state is non-finite or has left the ball of
+    /// [`DIVERGENCE_FACTOR`](crate::limits::DIVERGENCE_FACTOR) scene sizes (an obstacle coupling
+    /// too strong for the step: the integration blows up instead of steering).
+    pub(crate) fn check_diverged(&self) -> Result<()> {
+        let reach = self.x.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+        if !reach.is_finite() {
+            return Err(self.diverged(reach));
+        }
+        let Some(obstacles) = &self.obstacles else { return Ok(()) };
+        let amax = |v: &[f64]| v.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
+        let span = self.start.iter().zip(&self.goal_target).fold(1.0_f64, |m, (a, b)| m.max((b - a).abs()));
+        let scene = 1.0
+            + amax(&self.start).max(amax(&self.goal)).max(amax(&self.goal_target))
+            + obstacles.obstacles.iter().fold(0.0_f64, |m, o| m.max(amax(o)))
+            + amax(self.dmp.weights()) * span;
+        if reach <= scene * crate::limits::DIVERGENCE_FACTOR {
+            return Ok(());
+        }
+        Err(self.diverged(reach))
+    }
+
+    fn diverged(&self, reach: f64) -> Error {
+        Error::InvalidParameter(format!(
+            "the rollout diverged (|y| reached {reach:.3e} at t = {:.3} s): lower the obstacle gain gamma, use fewer \
+             obstacles or a smaller dt",
+            self.t
+        ))
     }
 
     /// The coupling term at the current state, into `self.p`.

@@ -30,6 +30,7 @@ pub mod dmp;
 pub mod error;
 mod fastexp;
 pub mod formulation;
+pub mod limits;
 pub mod quaternion;
 pub mod sequence;
 mod validate;

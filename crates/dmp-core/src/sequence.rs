@@ -76,6 +76,7 @@ impl DmpSequence {
                 obstacles: None,
             };
             let seg = dmp.rollout(&options)?;
+            crate::limits::check_rollout_size(out.t.len() + seg.t.len(), nd)?;
             let tau = options.tau.unwrap_or(dmp.tau());
             // Cut the tail where the segment has settled.
             let n_main = ((tau / dt).round() as usize + 1).min(seg.t.len());

@@ -22,6 +22,7 @@
 pub mod arm;
 pub mod chain;
 mod error;
+pub mod limits;
 pub mod numeric;
 pub mod path;
 pub mod srs;

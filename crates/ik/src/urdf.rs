@@ -19,8 +19,15 @@ use crate::error::{Error, Result};
 /// `InvalidParameter` when `base`/`tip` name no link of the file.
 pub fn chain_from_urdf_file(path: impl AsRef<Path>, base: &str, tip: &str) -> Result<Chain> {
     let path = path.as_ref();
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| Error::UrdfFormat(format!("cannot read {}: {e}", path.display())))?;
+    use std::io::Read;
+    let cannot = |e: std::io::Error| Error::UrdfFormat(format!("cannot read {}: {e}", path.display()));
+    // read at most one byte over the limit (a device or pipe has no size to check first)
+    let mut bytes = Vec::new();
+    std::fs::File::open(path).map_err(cannot)?.take(crate::limits::MAX_URDF_BYTES as u64 + 1).read_to_end(&mut bytes).map_err(cannot)?;
+    if bytes.len() > crate::limits::MAX_URDF_BYTES {
+        return Err(Error::UrdfFormat(format!("{} is over the limit of {} bytes", path.display(), crate::limits::MAX_URDF_BYTES)));
+    }
+    let text = String::from_utf8(bytes).map_err(|e| Error::UrdfFormat(format!("{} is not UTF-8: {e}", path.display())))?;
     chain_from_urdf_str(&text, base, tip)
 }
 
@@ -29,6 +36,7 @@ pub fn chain_from_urdf_file(path: impl AsRef<Path>, base: &str, tip: &str) -> Re
 /// # Errors
 /// As [`chain_from_urdf_file`].
 pub fn chain_from_urdf_str(text: &str, base: &str, tip: &str) -> Result<Chain> {
+    crate::limits::check_urdf_text(text)?;
     let robot = urdf_rs::read_from_string(text).map_err(|e| Error::UrdfFormat(format!("{e}")))?;
     let links: HashSet<&str> = robot.links.iter().map(|l| l.name.as_str()).collect();
     // child link -> joint; a link with two parents makes a loop / non-tree.

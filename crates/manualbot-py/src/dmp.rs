@@ -90,7 +90,9 @@ impl PyDmp {
     #[new]
     #[pyo3(signature = (n_dims, n_basis, formulation, k, d, alpha, goal_alpha))]
     fn new(n_dims: usize, n_basis: usize, formulation: &str, k: f64, d: Option<f64>, alpha: f64, goal_alpha: f64) -> PyResult<Self> {
-        Ok(Self { inner: Dmp::new(config_of(n_dims, n_basis, formulation, k, d, alpha, goal_alpha)?).py_err()? })
+        crate::errors::guard(|| {
+            Ok(Self { inner: Dmp::new(config_of(n_dims, n_basis, formulation, k, d, alpha, goal_alpha)?).py_err()? })
+        })
     }
 
     /// Rebuilds a fitted DMP from stored parameters.
@@ -110,31 +112,35 @@ impl PyDmp {
         tau: f64,
         dt: f64,
     ) -> PyResult<Self> {
-        let cfg = config_of(n_dims, n_basis, formulation, k, Some(d), alpha, goal_alpha)?;
-        let (w, _, _) = slice2("weights", &weights, Some(n_dims))?;
-        let inner = Dmp::from_parts(cfg, w.to_vec(), slice1("start", &start)?.to_vec(), slice1("goal", &goal)?.to_vec(), tau, dt).py_err()?;
-        Ok(Self { inner })
+        crate::errors::guard(|| {
+            let cfg = config_of(n_dims, n_basis, formulation, k, Some(d), alpha, goal_alpha)?;
+            let (w, _, _) = slice2("weights", &weights, Some(n_dims))?;
+            let inner = Dmp::from_parts(cfg, w.to_vec(), slice1("start", &start)?.to_vec(), slice1("goal", &goal)?.to_vec(), tau, dt).py_err()?;
+            Ok(Self { inner })
+        })
     }
 
     /// Fits to demonstrations: a list of `(t, Y, Yd or None, Ydd or None)`.
     fn fit_many(&mut self, py: Python<'_>, demos: Vec<(PyReadonlyArray1<'_, f64>, PyReadonlyArray2<'_, f64>, Option<PyReadonlyArray2<'_, f64>>, Option<PyReadonlyArray2<'_, f64>>)>) -> PyResult<()> {
-        let nd = self.inner.config().n_dims;
-        let mut views = Vec::with_capacity(demos.len());
-        for (t, y, yd, ydd) in &demos {
-            let t = slice1("t", t)?;
-            let (y, rows, cols) = slice2("Y", y, None)?;
-            if cols != nd || rows != t.len() {
-                return Err(crate::errors::manualbot_error(
-                    "InvalidDemonstration",
-                    format!("Y must have shape ({}, {nd}) to match t and n_dims, got ({rows}, {cols})", t.len()),
-                ));
+        crate::errors::guard(|| {
+            let nd = self.inner.config().n_dims;
+            let mut views = Vec::with_capacity(demos.len());
+            for (t, y, yd, ydd) in &demos {
+                let t = slice1("t", t)?;
+                let (y, rows, cols) = slice2("Y", y, None)?;
+                if cols != nd || rows != t.len() {
+                    return Err(crate::errors::manualbot_error(
+                        "InvalidDemonstration",
+                        format!("Y must have shape ({}, {nd}) to match t and n_dims, got ({rows}, {cols})", t.len()),
+                    ));
+                }
+                let yd = yd.as_ref().map(|a| slice2("Yd", a, Some(nd)).map(|s| s.0)).transpose()?;
+                let ydd = ydd.as_ref().map(|a| slice2("Ydd", a, Some(nd)).map(|s| s.0)).transpose()?;
+                views.push(Demonstration { t, y, yd, ydd });
             }
-            let yd = yd.as_ref().map(|a| slice2("Yd", a, Some(nd)).map(|s| s.0)).transpose()?;
-            let ydd = ydd.as_ref().map(|a| slice2("Ydd", a, Some(nd)).map(|s| s.0)).transpose()?;
-            views.push(Demonstration { t, y, yd, ydd });
-        }
-        let inner = &mut self.inner;
-        py.detach(|| inner.fit_many(&views)).py_err()
+            let inner = &mut self.inner;
+            py.detach(|| inner.fit_many(&views)).py_err()
+        })
     }
 
     #[pyo3(signature = (start=None, goal=None, tau=None, dt=None, tail=0.0, obstacles=None, gamma=1000.0, beta=6.366197723675814))]
@@ -151,17 +157,19 @@ impl PyDmp {
         gamma: f64,
         beta: f64,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let options = RolloutOptions {
-            start: vec_of("start", start)?,
-            goal: vec_of("goal", goal)?,
-            tau,
-            dt,
-            tail,
-            obstacles: obstacles_of(obstacles, gamma, beta)?,
-        };
-        let inner = &self.inner;
-        let traj = py.detach(|| inner.rollout(&options)).py_err()?;
-        trajectory_dict(py, traj, self.inner.config().n_dims)
+        crate::errors::guard(|| {
+            let options = RolloutOptions {
+                start: vec_of("start", start)?,
+                goal: vec_of("goal", goal)?,
+                tau,
+                dt,
+                tail,
+                obstacles: obstacles_of(obstacles, gamma, beta)?,
+            };
+            let inner = &self.inner;
+            let traj = py.detach(|| inner.rollout(&options)).py_err()?;
+            trajectory_dict(py, traj, self.inner.config().n_dims)
+        })
     }
 
     #[pyo3(signature = (goals, start=None, tau=None, dt=None, tail=0.0))]
@@ -174,12 +182,14 @@ impl PyDmp {
         dt: Option<f64>,
         tail: f64,
     ) -> PyResult<Bound<'py, PyArray3<f64>>> {
-        let nd = self.inner.config().n_dims;
-        let (g, b, _) = slice2("goals", &goals, Some(nd))?;
-        let options = RolloutOptions { start: vec_of("start", start)?, goal: None, tau, dt, tail, obstacles: None };
-        let inner = &self.inner;
-        let (out, n) = py.detach(|| inner.rollout_batch(g, &options)).py_err()?;
-        PyArray1::from_vec(py, out).reshape([b, n, nd])
+        crate::errors::guard(|| {
+            let nd = self.inner.config().n_dims;
+            let (g, b, _) = slice2("goals", &goals, Some(nd))?;
+            let options = RolloutOptions { start: vec_of("start", start)?, goal: None, tau, dt, tail, obstacles: None };
+            let inner = &self.inner;
+            let (out, n) = py.detach(|| inner.rollout_batch(g, &options)).py_err()?;
+            PyArray1::from_vec(py, out).reshape([b, n, nd])
+        })
     }
 
     #[pyo3(signature = (start=None, goal=None, tau=None, obstacles=None, gamma=1000.0, beta=6.366197723675814))]
@@ -192,24 +202,28 @@ impl PyDmp {
         gamma: f64,
         beta: f64,
     ) -> PyResult<PyExecution> {
-        let options = RolloutOptions {
-            start: vec_of("start", start)?,
-            goal: vec_of("goal", goal)?,
-            tau,
-            dt: None,
-            tail: 0.0,
-            obstacles: obstacles_of(obstacles, gamma, beta)?,
-        };
-        Ok(PyExecution { inner: self.inner.start_execution(&options).py_err()? })
+        crate::errors::guard(|| {
+            let options = RolloutOptions {
+                start: vec_of("start", start)?,
+                goal: vec_of("goal", goal)?,
+                tau,
+                dt: None,
+                tail: 0.0,
+                obstacles: obstacles_of(obstacles, gamma, beta)?,
+            };
+            Ok(PyExecution { inner: self.inner.start_execution(&options).py_err()? })
+        })
     }
 
     /// Learned forcing term at the given phases, `(len(s), n_dims)`.
     fn forcing<'py>(&self, py: Python<'py>, s: PyReadonlyArray1<'_, f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        if !self.inner.is_fitted() {
-            return Err(dmp_core::Error::NotFitted).py_err();
-        }
-        let s = slice1("s", &s)?;
-        array2(py, self.inner.forcing_at(s), self.inner.config().n_dims)
+        crate::errors::guard(|| {
+            if !self.inner.is_fitted() {
+                return Err(dmp_core::Error::NotFitted).py_err();
+            }
+            let s = slice1("s", &s)?;
+            array2(py, self.inner.forcing_at(s), self.inner.config().n_dims)
+        })
     }
 
     #[getter]
@@ -248,7 +262,9 @@ impl PyDmp {
     }
     #[getter]
     fn weights<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        array2(py, self.inner.weights().to_vec(), self.inner.config().n_dims)
+        crate::errors::guard(|| {
+            array2(py, self.inner.weights().to_vec(), self.inner.config().n_dims)
+        })
     }
     #[getter]
     fn start<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
@@ -287,24 +303,29 @@ impl PyExecution {
     /// Advances `dt` seconds; `goal` (optional) is requested first.
     #[pyo3(signature = (dt, goal=None))]
     fn step(&mut self, dt: f64, goal: Option<PyReadonlyArray1<'_, f64>>) -> PyResult<()> {
-        if let Some(goal) = goal {
-            self.inner.set_goal(slice1("goal", &goal)?).py_err()?;
-        }
-        self.inner.step(dt).py_err()
+        crate::errors::guard(|| {
+            if let Some(goal) = goal {
+                self.inner.set_goal(slice1("goal", &goal)?).py_err()?;
+            }
+            self.inner.step(dt).py_err()
+        })
     }
 
     /// Advances `n_steps` steps of `dt` seconds; returns `(t, y, yd, ydd)` of every new sample.
     fn run<'py>(&mut self, py: Python<'py>, dt: f64, n_steps: usize) -> PyResult<Bound<'py, PyDict>> {
-        let nd = self.inner.x.len();
-        let mut traj = Trajectory::default();
-        for _ in 0..n_steps {
-            self.inner.step(dt).py_err()?;
-            traj.t.push(self.inner.t);
-            traj.y.extend_from_slice(&self.inner.x);
-            traj.yd.extend_from_slice(&self.inner.xd);
-            traj.ydd.extend_from_slice(&self.inner.xdd);
-        }
-        trajectory_dict(py, traj, nd)
+        crate::errors::guard(|| {
+            let nd = self.inner.x.len();
+            dmp_core::limits::check_rollout_size(n_steps, nd).py_err()?;
+            let mut traj = Trajectory::default();
+            for _ in 0..n_steps {
+                self.inner.step(dt).py_err()?;
+                traj.t.push(self.inner.t);
+                traj.y.extend_from_slice(&self.inner.x);
+                traj.yd.extend_from_slice(&self.inner.xd);
+                traj.ydd.extend_from_slice(&self.inner.xdd);
+            }
+            trajectory_dict(py, traj, nd)
+        })
     }
 
     #[getter]
@@ -353,23 +374,29 @@ impl PyCartesianDmp {
     #[new]
     #[pyo3(signature = (n_basis, k, d, alpha, goal_alpha))]
     fn new(n_basis: usize, k: f64, d: Option<f64>, alpha: f64, goal_alpha: f64) -> PyResult<Self> {
-        Ok(Self { inner: CartesianDmp::new(config_of(3, n_basis, "pastor", k, d, alpha, goal_alpha)?).py_err()? })
+        crate::errors::guard(|| {
+            Ok(Self { inner: CartesianDmp::new(config_of(3, n_basis, "pastor", k, d, alpha, goal_alpha)?).py_err()? })
+        })
     }
 
     #[staticmethod]
     fn from_parts(position: PyRef<'_, PyDmp>, orientation_weights: PyReadonlyArray2<'_, f64>, q_start: PyReadonlyArray1<'_, f64>, q_goal: PyReadonlyArray1<'_, f64>) -> PyResult<Self> {
-        let (w, _, _) = slice2("orientation_weights", &orientation_weights, Some(3))?;
-        let q0 = quat_of("q_start", Some(q_start))?.unwrap_or([1.0, 0.0, 0.0, 0.0]);
-        let qg = quat_of("q_goal", Some(q_goal))?.unwrap_or([1.0, 0.0, 0.0, 0.0]);
-        Ok(Self { inner: CartesianDmp::from_parts(position.inner.clone(), w.to_vec(), q0, qg).py_err()? })
+        crate::errors::guard(|| {
+            let (w, _, _) = slice2("orientation_weights", &orientation_weights, Some(3))?;
+            let q0 = quat_of("q_start", Some(q_start))?.unwrap_or([1.0, 0.0, 0.0, 0.0]);
+            let qg = quat_of("q_goal", Some(q_goal))?.unwrap_or([1.0, 0.0, 0.0, 0.0]);
+            Ok(Self { inner: CartesianDmp::from_parts(position.inner.clone(), w.to_vec(), q0, qg).py_err()? })
+        })
     }
 
     fn fit(&mut self, py: Python<'_>, t: PyReadonlyArray1<'_, f64>, p: PyReadonlyArray2<'_, f64>, q: PyReadonlyArray2<'_, f64>) -> PyResult<()> {
-        let t = slice1("t", &t)?;
-        let (p, _, _) = slice2("P", &p, Some(3))?;
-        let (q, _, _) = slice2("Q", &q, Some(4))?;
-        let inner = &mut self.inner;
-        py.detach(|| inner.fit(t, p, q)).py_err()
+        crate::errors::guard(|| {
+            let t = slice1("t", &t)?;
+            let (p, _, _) = slice2("P", &p, Some(3))?;
+            let (q, _, _) = slice2("Q", &q, Some(4))?;
+            let inner = &mut self.inner;
+            py.detach(|| inner.fit(t, p, q)).py_err()
+        })
     }
 
     #[pyo3(signature = (start=None, goal=None, q_start=None, q_goal=None, tau=None, dt=None, tail=0.0))]
@@ -385,18 +412,20 @@ impl PyCartesianDmp {
         dt: Option<f64>,
         tail: f64,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let options = PoseRolloutOptions {
-            position: RolloutOptions { start: vec_of("start", start)?, goal: vec_of("goal", goal)?, tau, dt, tail, obstacles: None },
-            q_start: quat_of("q_start", q_start)?,
-            q_goal: quat_of("q_goal", q_goal)?,
-        };
-        let inner = &self.inner;
-        let out = py.detach(|| inner.rollout(&options)).py_err()?;
-        let d = trajectory_dict(py, out.position, 3)?;
-        d.set_item("q", array2(py, out.quaternions, 4)?)?;
-        d.set_item("omega", array2(py, out.omega, 3)?)?;
-        d.set_item("omega_dot", array2(py, out.omega_dot, 3)?)?;
-        Ok(d)
+        crate::errors::guard(|| {
+            let options = PoseRolloutOptions {
+                position: RolloutOptions { start: vec_of("start", start)?, goal: vec_of("goal", goal)?, tau, dt, tail, obstacles: None },
+                q_start: quat_of("q_start", q_start)?,
+                q_goal: quat_of("q_goal", q_goal)?,
+            };
+            let inner = &self.inner;
+            let out = py.detach(|| inner.rollout(&options)).py_err()?;
+            let d = trajectory_dict(py, out.position, 3)?;
+            d.set_item("q", array2(py, out.quaternions, 4)?)?;
+            d.set_item("omega", array2(py, out.omega, 3)?)?;
+            d.set_item("omega_dot", array2(py, out.omega_dot, 3)?)?;
+            Ok(d)
+        })
     }
 
     #[getter]
@@ -405,7 +434,9 @@ impl PyCartesianDmp {
     }
     #[getter]
     fn orientation_weights<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        array2(py, self.inner.orientation_weights().to_vec(), 3)
+        crate::errors::guard(|| {
+            array2(py, self.inner.orientation_weights().to_vec(), 3)
+        })
     }
     #[getter]
     fn q_start<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
@@ -429,12 +460,14 @@ fn _dmp_sequence_rollout<'py>(
     dt: f64,
     max_tail: f64,
 ) -> PyResult<(Bound<'py, PyDict>, Vec<usize>)> {
-    let sequence = DmpSequence::new(dmps.iter().map(|d| d.inner.clone()).collect()).py_err()?;
-    let nd = sequence.dmps()[0].config().n_dims;
-    let start = vec_of("start", start)?;
-    let goals: Vec<Option<Vec<f64>>> = goals.into_iter().enumerate().map(|(i, g)| vec_of(&format!("goals[{i}]"), g)).collect::<PyResult<_>>()?;
-    let (traj, joints) = py.detach(|| sequence.rollout(start, &goals, &taus, dt, max_tail)).py_err()?;
-    Ok((trajectory_dict(py, traj, nd)?, joints))
+    crate::errors::guard(|| {
+        let sequence = DmpSequence::new(dmps.iter().map(|d| d.inner.clone()).collect()).py_err()?;
+        let nd = sequence.dmps()[0].config().n_dims;
+        let start = vec_of("start", start)?;
+        let goals: Vec<Option<Vec<f64>>> = goals.into_iter().enumerate().map(|(i, g)| vec_of(&format!("goals[{i}]"), g)).collect::<PyResult<_>>()?;
+        let (traj, joints) = py.detach(|| sequence.rollout(start, &goals, &taus, dt, max_tail)).py_err()?;
+        Ok((trajectory_dict(py, traj, nd)?, joints))
+    })
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

@@ -94,3 +94,20 @@ impl<T, E: IntoPyErr> ResultExt<T> for Result<T, E> {
         self.map_err(IntoPyErr::into_py_err)
     }
 }
+
+/// Runs a binding's body and turns a panic (a bug: the crates return errors for bad input) into
+/// `manualbot.errors.InternalError` carrying the panic message, so no panic crosses into Python
+/// as pyo3's `PanicException` (a `BaseException` that `except Exception` misses).
+pub fn guard<T>(body: impl FnOnce() -> PyResult<T>) -> PyResult<T> {
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(body)) {
+        Ok(result) => result,
+        Err(payload) => {
+            let what = payload
+                .downcast_ref::<&str>()
+                .map(|s| (*s).to_string())
+                .or_else(|| payload.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "a panic without a message".to_string());
+            Err(manualbot_error("InternalError", format!("internal error (please report it): {what}")))
+        }
+    }
+}

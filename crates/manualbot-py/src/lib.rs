@@ -21,5 +21,31 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     scan::register(m)?;
     recognize::register(m)?;
     ik::register(m)?;
+    m.add_function(wrap_pyfunction!(limits, m)?)?;
     Ok(())
+}
+
+/// The crates' size limits by name (`manualbot.limits` documents the same numbers; a test
+/// checks they agree).
+#[pyfunction]
+fn limits() -> std::collections::HashMap<&'static str, f64> {
+    use ::pointcloud::limits as pc;
+    [
+        ("MAX_DMP_DIMS", dmp_core::limits::MAX_DIMS as f64),
+        ("MAX_BASIS", dmp_core::limits::MAX_BASIS as f64),
+        ("MAX_ROLLOUT_VALUES", dmp_core::limits::MAX_ROLLOUT_VALUES as f64),
+        ("MAX_OBSTACLES", dmp_core::limits::MAX_OBSTACLES as f64),
+        ("MAX_NEIGHBOURS", pc::MAX_NEIGHBOURS as f64),
+        ("MAX_RANSAC_ITERATIONS", pc::MAX_RANSAC_ITERATIONS as f64),
+        ("MAX_ICP_ITERATIONS", pc::MAX_ICP_ITERATIONS as f64),
+        ("MAX_VIEWS", pc::MAX_VIEWS as f64),
+        ("MAX_SCAN_RAYS", pc::MAX_SCAN_RAYS as f64),
+        ("MAX_HYPOTHESES", pc::MAX_HYPOTHESES as f64),
+        ("MAX_RECOGNITION_POINTS", pc::MAX_RECOGNITION_POINTS as f64),
+        ("MAX_RECOGNITION_ITERATIONS", pc::MAX_RECOGNITION_ITERATIONS as f64),
+        ("MAX_URDF_BYTES", ::ik::limits::MAX_URDF_BYTES as f64),
+        ("MAX_URDF_DEPTH", ::ik::limits::MAX_URDF_DEPTH as f64),
+    ]
+    .into_iter()
+    .collect()
 }

@@ -52,8 +52,10 @@ fn cloud_dict<'py>(py: Python<'py>, c: PointCloud) -> PyResult<Bound<'py, PyDict
 
 #[pyfunction]
 fn _pc_read(py: Python<'_>, path: std::path::PathBuf, ply: bool) -> PyResult<Bound<'_, PyDict>> {
-    let c = py.detach(|| if ply { io_ply::read_ply(&path) } else { io_pcd::read_pcd(&path) }).py_err()?;
-    cloud_dict(py, c)
+    crate::errors::guard(|| {
+        let c = py.detach(|| if ply { io_ply::read_ply(&path) } else { io_pcd::read_pcd(&path) }).py_err()?;
+        cloud_dict(py, c)
+    })
 }
 
 #[pyfunction]
@@ -73,96 +75,112 @@ fn _pc_write(
     data: &str,
     ply: bool,
 ) -> PyResult<()> {
-    let vec1 = |a: &Option<PyReadonlyArray1<'_, u32>>| a.as_ref().map(|a| a.as_array().to_vec());
-    let cloud = PointCloud {
-        points: points_of("points", &points)?.to_vec(),
-        rgba: vec1(&rgba),
-        normals: match &normals { Some(n) => Some(points_of("normals", n)?.to_vec()), None => None },
-        curvature: curvature.as_ref().map(|a| a.as_array().to_vec()),
-        labels: vec1(&labels),
-        width,
-        height,
-        viewpoint,
-    };
-    if ply {
-        let f = io_ply::PlyFormat::parse(data).py_err()?;
-        py.detach(|| io_ply::write_ply(&path, &cloud, f)).py_err()
-    } else {
-        let f = io_pcd::PcdData::parse(data).py_err()?;
-        py.detach(|| io_pcd::write_pcd(&path, &cloud, f)).py_err()
-    }
+    crate::errors::guard(|| {
+        let vec1 = |a: &Option<PyReadonlyArray1<'_, u32>>| a.as_ref().map(|a| a.as_array().to_vec());
+        let cloud = PointCloud {
+            points: points_of("points", &points)?.to_vec(),
+            rgba: vec1(&rgba),
+            normals: match &normals { Some(n) => Some(points_of("normals", n)?.to_vec()), None => None },
+            curvature: curvature.as_ref().map(|a| a.as_array().to_vec()),
+            labels: vec1(&labels),
+            width,
+            height,
+            viewpoint,
+        };
+        if ply {
+            let f = io_ply::PlyFormat::parse(data).py_err()?;
+            py.detach(|| io_ply::write_ply(&path, &cloud, f)).py_err()
+        } else {
+            let f = io_pcd::PcdData::parse(data).py_err()?;
+            py.detach(|| io_pcd::write_pcd(&path, &cloud, f)).py_err()
+        }
+    })
 }
 
 #[pyfunction]
 fn _pc_from_depth<'py>(py: Python<'py>, depth: PyReadonlyArray2<'py, f32>, fx: f64, fy: f64, cx: f64, cy: f64, depth_scale: f64) -> PyResult<Bound<'py, PyArray2<f32>>> {
-    let shape = depth.shape();
-    let (h, w) = (shape[0], shape[1]);
-    let s = depth.as_slice().map_err(|_| invalid_input("depth must be C-contiguous"))?;
-    let k = depth::Intrinsics { fx, fy, cx, cy };
-    let c = py.detach(|| depth::from_depth(s, w, h, &k, depth_scale)).py_err()?;
-    points_array(py, c.points)
+    crate::errors::guard(|| {
+        let shape = depth.shape();
+        let (h, w) = (shape[0], shape[1]);
+        let s = depth.as_slice().map_err(|_| invalid_input("depth must be C-contiguous"))?;
+        let k = depth::Intrinsics { fx, fy, cx, cy };
+        let c = py.detach(|| depth::from_depth(s, w, h, &k, depth_scale)).py_err()?;
+        points_array(py, c.points)
+    })
 }
 
 #[pyfunction]
 fn _pc_voxel<'py>(py: Python<'py>, points: PyReadonlyArray2<'py, f32>, voxel_size: f64, return_inverse: bool) -> PyResult<(Bound<'py, PyArray2<f32>>, Bound<'py, PyArray1<i64>>)> {
-    let p = points_of("points", &points)?;
-    let r = if return_inverse {
-        py.detach(|| voxel::voxel_down_sample_with_map(p, voxel_size)).py_err()?
-    } else {
-        voxel::VoxelResult { points: py.detach(|| voxel::voxel_down_sample(p, voxel_size)).py_err()?, point_to_voxel: Vec::new() }
-    };
-    let inv: Vec<i64> = r.point_to_voxel.iter().map(|&v| if v == u32::MAX { -1 } else { i64::from(v) }).collect();
-    Ok((points_array(py, r.points)?, PyArray1::from_vec(py, inv)))
+    crate::errors::guard(|| {
+        let p = points_of("points", &points)?;
+        let r = if return_inverse {
+            py.detach(|| voxel::voxel_down_sample_with_map(p, voxel_size)).py_err()?
+        } else {
+            voxel::VoxelResult { points: py.detach(|| voxel::voxel_down_sample(p, voxel_size)).py_err()?, point_to_voxel: Vec::new() }
+        };
+        let inv: Vec<i64> = r.point_to_voxel.iter().map(|&v| if v == u32::MAX { -1 } else { i64::from(v) }).collect();
+        Ok((points_array(py, r.points)?, PyArray1::from_vec(py, inv)))
+    })
 }
 
 #[pyfunction]
 fn _pc_segment_plane<'py>(py: Python<'py>, points: PyReadonlyArray2<'py, f32>, distance_threshold: f64, max_iterations: usize, probability: f64, seed: u64, refine: bool) -> PyResult<(Option<[f64; 4]>, Bound<'py, PyArray1<i64>>)> {
-    let p = points_of("points", &points)?;
-    let params = ransac::PlaneParams { distance_threshold, max_iterations, probability, seed, refine };
-    let r = py.detach(|| ransac::segment_plane(p, &params)).py_err()?;
-    Ok(match r {
-        Some(pl) => (Some(pl.coefficients), u32_array(py, pl.inliers)),
-        None => (None, u32_array(py, Vec::new())),
+    crate::errors::guard(|| {
+        let p = points_of("points", &points)?;
+        let params = ransac::PlaneParams { distance_threshold, max_iterations, probability, seed, refine };
+        let r = py.detach(|| ransac::segment_plane(p, &params)).py_err()?;
+        Ok(match r {
+            Some(pl) => (Some(pl.coefficients), u32_array(py, pl.inliers)),
+            None => (None, u32_array(py, Vec::new())),
+        })
     })
 }
 
 #[pyfunction]
 fn _pc_clusters<'py>(py: Python<'py>, points: PyReadonlyArray2<'py, f32>, tolerance: f64, min_size: usize, max_size: usize) -> PyResult<Bound<'py, PyList>> {
-    let p = points_of("points", &points)?;
-    let params = cluster::ClusterParams { tolerance, min_size, max_size };
-    let r = py.detach(|| cluster::euclidean_clusters(p, &params)).py_err()?;
-    PyList::new(py, r.into_iter().map(|c| u32_array(py, c)))
+    crate::errors::guard(|| {
+        let p = points_of("points", &points)?;
+        let params = cluster::ClusterParams { tolerance, min_size, max_size };
+        let r = py.detach(|| cluster::euclidean_clusters(p, &params)).py_err()?;
+        PyList::new(py, r.into_iter().map(|c| u32_array(py, c)))
+    })
 }
 
 #[pyfunction]
 #[pyo3(signature = (points, radius, k, viewpoint, parallel, surface=None))]
 fn _pc_normals<'py>(py: Python<'py>, points: PyReadonlyArray2<'py, f32>, radius: Option<f64>, k: Option<usize>, viewpoint: [f32; 3], parallel: bool, surface: Option<PyReadonlyArray2<'py, f32>>) -> PyResult<(Bound<'py, PyArray2<f32>>, Bound<'py, PyArray1<f32>>)> {
-    let p = points_of("points", &points)?;
-    let s = match &surface { Some(s) => points_of("surface", s)?, None => p };
-    let nb = match (radius, k) {
-        (Some(r), None) => normals::Neighbourhood::Radius(r),
-        (None, Some(k)) => normals::Neighbourhood::Knn(k),
-        (Some(r), Some(k)) => normals::Neighbourhood::Hybrid(r, k),
-        (None, None) => return Err(crate::errors::manualbot_error("InvalidParameter", "give radius, k, or both")),
-    };
-    let (n, c) = py.detach(|| normals::estimate_normals(p, s, nb, viewpoint, parallel)).py_err()?;
-    Ok((points_array(py, n)?, PyArray1::from_vec(py, c)))
+    crate::errors::guard(|| {
+        let p = points_of("points", &points)?;
+        let s = match &surface { Some(s) => points_of("surface", s)?, None => p };
+        let nb = match (radius, k) {
+            (Some(r), None) => normals::Neighbourhood::Radius(r),
+            (None, Some(k)) => normals::Neighbourhood::Knn(k),
+            (Some(r), Some(k)) => normals::Neighbourhood::Hybrid(r, k),
+            (None, None) => return Err(crate::errors::manualbot_error("InvalidParameter", "give radius, k, or both")),
+        };
+        let (n, c) = py.detach(|| normals::estimate_normals(p, s, nb, viewpoint, parallel)).py_err()?;
+        Ok((points_array(py, n)?, PyArray1::from_vec(py, c)))
+    })
 }
 
 #[pyfunction]
 fn _pc_vfh<'py>(py: Python<'py>, points: PyReadonlyArray2<'py, f32>, normals: PyReadonlyArray2<'py, f32>, size_component: bool, viewpoint: [f32; 3]) -> PyResult<Bound<'py, PyArray1<f32>>> {
-    let p = points_of("points", &points)?;
-    let n = points_of("normals", &normals)?;
-    let h = py.detach(|| vfh::vfh(p, n, &vfh::VfhParams { size_component, viewpoint })).py_err()?;
-    Ok(PyArray1::from_vec(py, h.to_vec()))
+    crate::errors::guard(|| {
+        let p = points_of("points", &points)?;
+        let n = points_of("normals", &normals)?;
+        let h = py.detach(|| vfh::vfh(p, n, &vfh::VfhParams { size_component, viewpoint })).py_err()?;
+        Ok(PyArray1::from_vec(py, h.to_vec()))
+    })
 }
 
 #[pyfunction]
 fn _pc_crh<'py>(py: Python<'py>, points: PyReadonlyArray2<'py, f32>, normals: PyReadonlyArray2<'py, f32>, centroid: Option<[f64; 3]>) -> PyResult<Bound<'py, PyArray1<f32>>> {
-    let p = points_of("points", &points)?;
-    let n = points_of("normals", &normals)?;
-    let h = py.detach(|| crh::crh(p, n, centroid)).py_err()?;
-    Ok(PyArray1::from_vec(py, h.to_vec()))
+    crate::errors::guard(|| {
+        let p = points_of("points", &points)?;
+        let n = points_of("normals", &normals)?;
+        let h = py.detach(|| crh::crh(p, n, centroid)).py_err()?;
+        Ok(PyArray1::from_vec(py, h.to_vec()))
+    })
 }
 
 #[pyfunction]
@@ -180,12 +198,14 @@ fn _pc_icp<'py>(
     transformation_epsilon: f64,
     relative_rmse: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let s = points_of("source", &source)?;
-    let t = points_of("target", &target)?;
-    let tn = match &target_normals { Some(n) => Some(points_of("target_normals", n)?), None => None };
-    let params = icp_params(max_correspondence_distance, method, max_iterations, transformation_epsilon, relative_rmse)?;
-    let r = py.detach(|| icp::icp(s, t, tn, init, &params)).py_err()?;
-    icp_result_dict(py, &r)
+    crate::errors::guard(|| {
+        let s = points_of("source", &source)?;
+        let t = points_of("target", &target)?;
+        let tn = match &target_normals { Some(n) => Some(points_of("target_normals", n)?), None => None };
+        let params = icp_params(max_correspondence_distance, method, max_iterations, transformation_epsilon, relative_rmse)?;
+        let r = py.detach(|| icp::icp(s, t, tn, init, &params)).py_err()?;
+        icp_result_dict(py, &r)
+    })
 }
 
 /// The ICP settings both entry points take from Python.
@@ -222,10 +242,12 @@ impl PyIcpTarget {
     #[new]
     #[pyo3(signature = (points, normals=None, with_normals=true))]
     fn new(py: Python<'_>, points: PyReadonlyArray2<'_, f32>, normals: Option<PyReadonlyArray2<'_, f32>>, with_normals: bool) -> PyResult<Self> {
-        let p = points_of("points", &points)?;
-        let n = match &normals { Some(n) => Some(points_of("normals", n)?), None => None };
-        let inner = py.detach(|| icp::IcpTarget::new(p, n, with_normals)).py_err()?;
-        Ok(Self { inner })
+        crate::errors::guard(|| {
+            let p = points_of("points", &points)?;
+            let n = match &normals { Some(n) => Some(points_of("normals", n)?), None => None };
+            let inner = py.detach(|| icp::IcpTarget::new(p, n, with_normals)).py_err()?;
+            Ok(Self { inner })
+        })
     }
 
     fn __len__(&self) -> usize {
@@ -251,11 +273,13 @@ fn _pc_icp_prepared<'py>(
     transformation_epsilon: f64,
     relative_rmse: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let s = points_of("source", &source)?;
-    let params = icp_params(max_correspondence_distance, method, max_iterations, transformation_epsilon, relative_rmse)?;
-    let prepared = &target.inner;
-    let r = py.detach(|| icp::icp_prepared(s, prepared, init, &params)).py_err()?;
-    icp_result_dict(py, &r)
+    crate::errors::guard(|| {
+        let s = points_of("source", &source)?;
+        let params = icp_params(max_correspondence_distance, method, max_iterations, transformation_epsilon, relative_rmse)?;
+        let prepared = &target.inner;
+        let r = py.detach(|| icp::icp_prepared(s, prepared, init, &params)).py_err()?;
+        icp_result_dict(py, &r)
+    })
 }
 
 #[pyfunction]
@@ -276,51 +300,58 @@ fn _pc_segment_objects<'py>(
     vfh_size_component: bool,
     parallel: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let p = points_of("points", &points)?;
-    let params = pipeline::SegmentParams {
-        voxel_size,
-        plane_threshold,
-        plane_max_iterations,
-        seed,
-        cluster_tolerance,
-        min_cluster_size,
-        max_cluster_size,
-        normal_radius,
-        viewpoint,
-        vfh_size_component,
-        parallel,
-    };
-    let f = py.detach(|| pipeline::segment_objects(p, &params)).py_err()?;
-    let d = PyDict::new(py);
-    d.set_item("plane", f.plane.map(|c| c.to_vec()))?;
-    d.set_item("plane_inliers", f.plane_inliers)?;
-    d.set_item("voxels", f.voxels)?;
-    d.set_item("timings", f.timings.to_vec())?;
-    let clusters = PyList::empty(py);
-    for c in f.clusters {
-        let cd = PyDict::new(py);
-        cd.set_item("points", points_array(py, c.points)?)?;
-        cd.set_item("normals", points_array(py, c.normals)?)?;
-        cd.set_item("curvature", PyArray1::from_vec(py, c.curvature))?;
-        cd.set_item("centroid", c.centroid.to_vec())?;
-        cd.set_item("bbox_min", c.bbox_min.to_vec())?;
-        cd.set_item("bbox_max", c.bbox_max.to_vec())?;
-        cd.set_item("vfh", PyArray1::from_vec(py, c.vfh.to_vec()))?;
-        cd.set_item("crh", PyArray1::from_vec(py, c.crh.to_vec()))?;
-        cd.set_item("indices", u32_array(py, c.indices))?;
-        clusters.append(cd)?;
-    }
-    d.set_item("clusters", clusters)?;
-    Ok(d)
+    crate::errors::guard(|| {
+        let p = points_of("points", &points)?;
+        let params = pipeline::SegmentParams {
+            voxel_size,
+            plane_threshold,
+            plane_max_iterations,
+            seed,
+            cluster_tolerance,
+            min_cluster_size,
+            max_cluster_size,
+            normal_radius,
+            viewpoint,
+            vfh_size_component,
+            parallel,
+        };
+        let f = py.detach(|| pipeline::segment_objects(p, &params)).py_err()?;
+        let d = PyDict::new(py);
+        d.set_item("plane", f.plane.map(|c| c.to_vec()))?;
+        d.set_item("plane_inliers", f.plane_inliers)?;
+        d.set_item("voxels", f.voxels)?;
+        d.set_item("timings", f.timings.to_vec())?;
+        let clusters = PyList::empty(py);
+        for c in f.clusters {
+            let cd = PyDict::new(py);
+            cd.set_item("points", points_array(py, c.points)?)?;
+            cd.set_item("normals", points_array(py, c.normals)?)?;
+            cd.set_item("curvature", PyArray1::from_vec(py, c.curvature))?;
+            cd.set_item("centroid", c.centroid.to_vec())?;
+            cd.set_item("bbox_min", c.bbox_min.to_vec())?;
+            cd.set_item("bbox_max", c.bbox_max.to_vec())?;
+            cd.set_item("vfh", PyArray1::from_vec(py, c.vfh.to_vec()))?;
+            cd.set_item("crh", PyArray1::from_vec(py, c.crh.to_vec()))?;
+            cd.set_item("indices", u32_array(py, c.indices))?;
+            clusters.append(cd)?;
+        }
+        d.set_item("clusters", clusters)?;
+        Ok(d)
+    })
 }
 
 #[pyfunction]
 fn _pc_chi_squared(a: PyReadonlyArray1<'_, f32>, b: PyReadonlyArray1<'_, f32>) -> PyResult<f64> {
-    let (a, b) = (a.as_array(), b.as_array());
-    if a.len() != b.len() {
-        return Err(invalid_input(format!("histograms have {} and {} bins", a.len(), b.len())));
-    }
-    Ok(vfh::chi_squared(&a.to_vec(), &b.to_vec()))
+    crate::errors::guard(|| {
+        let (a, b) = (a.as_array(), b.as_array());
+        if a.len() != b.len() {
+            return Err(invalid_input(format!("histograms have {} and {} bins", a.len(), b.len())));
+        }
+        let (a, b) = (a.to_vec(), b.to_vec());
+        pointcloud::histogram::check_bins("the first histogram", &a).py_err()?;
+        pointcloud::histogram::check_bins("the second histogram", &b).py_err()?;
+        Ok(vfh::chi_squared(&a, &b))
+    })
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

@@ -47,11 +47,13 @@ struct PyHistogramIndex {
 impl PyHistogramIndex {
     #[new]
     fn new(py: Python<'_>, data: PyReadonlyArray2<'_, f32>, metric: &str) -> PyResult<Self> {
-        let m = HistogramMetric::parse(metric).py_err()?;
-        let dim = data.shape()[1];
-        let d = rows_of("data", &data, dim)?;
-        let inner = py.detach(|| HistogramIndex::new(m, d, dim)).py_err()?;
-        Ok(Self { inner })
+        crate::errors::guard(|| {
+            let m = HistogramMetric::parse(metric).py_err()?;
+            let dim = data.shape()[1];
+            let d = rows_of("data", &data, dim)?;
+            let inner = py.detach(|| HistogramIndex::new(m, d, dim)).py_err()?;
+            Ok(Self { inner })
+        })
     }
 
     fn __len__(&self) -> usize {
@@ -60,21 +62,25 @@ impl PyHistogramIndex {
 
     /// `(indices int64, distances float64)` of the `k` nearest, nearest first.
     fn knn<'py>(&self, py: Python<'py>, query: PyReadonlyArray1<'py, f32>, k: usize) -> PyResult<Neighbours<'py>> {
-        let q = query.as_slice().map_err(|_| invalid_input("query must be contiguous"))?;
-        let r = py.detach(|| self.inner.knn(q, k)).py_err()?;
-        Ok(results(py, r))
+        crate::errors::guard(|| {
+            let q = query.as_slice().map_err(|_| invalid_input("query must be contiguous"))?;
+            let r = py.detach(|| self.inner.knn(q, k)).py_err()?;
+            Ok(results(py, r))
+        })
     }
 }
 
 /// Brute-force kNN over the rows of `data` (the reference the index is tested against).
 #[pyfunction]
 fn _hist_knn_brute<'py>(py: Python<'py>, data: PyReadonlyArray2<'py, f32>, query: PyReadonlyArray1<'py, f32>, k: usize, metric: &str) -> PyResult<Neighbours<'py>> {
-    let m = HistogramMetric::parse(metric).py_err()?;
-    let dim = data.shape()[1];
-    let d = rows_of("data", &data, dim)?;
-    let q = query.as_slice().map_err(|_| invalid_input("query must be contiguous"))?;
-    let r = py.detach(|| histogram::knn_brute_force(m, d, dim, q, k)).py_err()?;
-    Ok(results(py, r))
+    crate::errors::guard(|| {
+        let m = HistogramMetric::parse(metric).py_err()?;
+        let dim = data.shape()[1];
+        let d = rows_of("data", &data, dim)?;
+        let q = query.as_slice().map_err(|_| invalid_input("query must be contiguous"))?;
+        let r = py.detach(|| histogram::knn_brute_force(m, d, dim, q, k)).py_err()?;
+        Ok(results(py, r))
+    })
 }
 
 /// The views and object models prepared for recognition (built once per database).
@@ -97,41 +103,43 @@ impl PyRecognizer {
         view_poses: PyReadonlyArray3<'_, f64>,
         models: Vec<(PyReadonlyArray2<'_, f32>, PyReadonlyArray2<'_, f32>)>,
     ) -> PyResult<Self> {
-        let obj = objects.as_slice().map_err(|_| invalid_input("objects must be contiguous"))?;
-        let n = obj.len();
-        let h = rows_of("vfh", &vfh, VFH_BINS)?;
-        let c = rows_of("crh", &crh, CRH_BINS)?;
-        let ce = rows_of("centroids", &centroids, 3)?;
-        let vs = view_poses.shape();
-        if vs[1] != 4 || vs[2] != 4 {
-            return Err(invalid_input(format!("view_poses must have shape (N, 4, 4), got {vs:?}")));
-        }
-        let vp = view_poses.as_slice().map_err(|_| invalid_input("view_poses must be C-contiguous"))?;
-        if h.len() != n * VFH_BINS || c.len() != n * CRH_BINS || ce.len() != n * 3 || vp.len() != n * 16 {
-            return Err(invalid_input(format!("{n} views but {} VFHs, {} CRHs, {} centroids, {} poses", h.len() / VFH_BINS, c.len() / CRH_BINS, ce.len() / 3, vp.len() / 16)));
-        }
-        let mut views = Vec::with_capacity(n);
-        for i in 0..n {
-            let object = usize::try_from(obj[i]).map_err(|_| invalid_input(format!("view {i} has object index {}", obj[i])))?;
-            views.push(View {
-                object,
-                vfh: h[i * VFH_BINS..(i + 1) * VFH_BINS].try_into().map_err(|_| invalid_input("vfh row"))?,
-                crh: c[i * CRH_BINS..(i + 1) * CRH_BINS].try_into().map_err(|_| invalid_input("crh row"))?,
-                centroid: [ce[3 * i], ce[3 * i + 1], ce[3 * i + 2]],
-                view_pose: std::array::from_fn(|r| std::array::from_fn(|k| vp[16 * i + 4 * r + k])),
-            });
-        }
-        let mut parts = Vec::with_capacity(models.len());
-        for (p, nr) in &models {
-            parts.push((points_of("model points", p)?, points_of("model normals", nr)?));
-        }
-        let db = py
-            .detach(|| -> pointcloud::Result<Database> {
-                let ms = parts.iter().map(|(p, nr)| ObjectModel::new(p, nr)).collect::<pointcloud::Result<Vec<_>>>()?;
-                Database::new(views, ms)
-            })
-            .py_err()?;
-        Ok(Self { db })
+        crate::errors::guard(|| {
+            let obj = objects.as_slice().map_err(|_| invalid_input("objects must be contiguous"))?;
+            let n = obj.len();
+            let h = rows_of("vfh", &vfh, VFH_BINS)?;
+            let c = rows_of("crh", &crh, CRH_BINS)?;
+            let ce = rows_of("centroids", &centroids, 3)?;
+            let vs = view_poses.shape();
+            if vs[1] != 4 || vs[2] != 4 {
+                return Err(invalid_input(format!("view_poses must have shape (N, 4, 4), got {vs:?}")));
+            }
+            let vp = view_poses.as_slice().map_err(|_| invalid_input("view_poses must be C-contiguous"))?;
+            if h.len() != n * VFH_BINS || c.len() != n * CRH_BINS || ce.len() != n * 3 || vp.len() != n * 16 {
+                return Err(invalid_input(format!("{n} views but {} VFHs, {} CRHs, {} centroids, {} poses", h.len() / VFH_BINS, c.len() / CRH_BINS, ce.len() / 3, vp.len() / 16)));
+            }
+            let mut views = Vec::with_capacity(n);
+            for i in 0..n {
+                let object = usize::try_from(obj[i]).map_err(|_| invalid_input(format!("view {i} has object index {}", obj[i])))?;
+                views.push(View {
+                    object,
+                    vfh: h[i * VFH_BINS..(i + 1) * VFH_BINS].try_into().map_err(|_| invalid_input("vfh row"))?,
+                    crh: c[i * CRH_BINS..(i + 1) * CRH_BINS].try_into().map_err(|_| invalid_input("crh row"))?,
+                    centroid: [ce[3 * i], ce[3 * i + 1], ce[3 * i + 2]],
+                    view_pose: std::array::from_fn(|r| std::array::from_fn(|k| vp[16 * i + 4 * r + k])),
+                });
+            }
+            let mut parts = Vec::with_capacity(models.len());
+            for (p, nr) in &models {
+                parts.push((points_of("model points", p)?, points_of("model normals", nr)?));
+            }
+            let db = py
+                .detach(|| -> pointcloud::Result<Database> {
+                    let ms = parts.iter().map(|(p, nr)| ObjectModel::new(p, nr)).collect::<pointcloud::Result<Vec<_>>>()?;
+                    Database::new(views, ms)
+                })
+                .py_err()?;
+            Ok(Self { db })
+        })
     }
 
     fn __len__(&self) -> usize {
@@ -169,58 +177,60 @@ impl PyRecognizer {
         depth_tolerance: Option<f64>,
         parallel: Option<bool>,
     ) -> PyResult<Bound<'py, PyList>> {
-        let d = RecognitionParams::default();
-        let p = RecognitionParams {
-            k: k.unwrap_or(d.k),
-            rolls: rolls.unwrap_or(d.rolls),
-            per_label: per_label.unwrap_or(d.per_label),
-            min_view_angle: min_view_angle.unwrap_or(d.min_view_angle),
-            inlier_distance: inlier_distance.unwrap_or(d.inlier_distance),
-            rank_points: rank_points.unwrap_or(d.rank_points),
-            coarse_points: coarse_points.unwrap_or(d.coarse_points),
-            fine_points: fine_points.unwrap_or(d.fine_points),
-            per_object: per_object.unwrap_or(d.per_object),
-            refine: refine.unwrap_or(d.refine),
-            coarse_iterations: coarse_iterations.unwrap_or(d.coarse_iterations),
-            fine_iterations: fine_iterations.unwrap_or(d.fine_iterations),
-            fine_tolerance: fine_tolerance.unwrap_or(d.fine_tolerance),
-            accept: accept.unwrap_or(d.accept),
-            coverage_radius: coverage_radius.unwrap_or(d.coverage_radius),
-            focal: focal.unwrap_or(d.focal),
-            bin_pixels: bin_pixels.unwrap_or(d.bin_pixels),
-            depth_tolerance: depth_tolerance.unwrap_or(d.depth_tolerance),
-            parallel: parallel.unwrap_or(d.parallel),
-        };
-        let mut queries = Vec::with_capacity(clusters.len());
-        for (i, (pts, h, c)) in clusters.iter().enumerate() {
-            let pts = points_of("cluster points", pts)?;
-            let h: &[f32; VFH_BINS] = h.as_slice().ok().and_then(|s| s.try_into().ok()).ok_or_else(|| invalid_input(format!("cluster {i}: vfh must have {VFH_BINS} bins")))?;
-            let c: &[f32; CRH_BINS] = c.as_slice().ok().and_then(|s| s.try_into().ok()).ok_or_else(|| invalid_input(format!("cluster {i}: crh must have {CRH_BINS} bins")))?;
-            queries.push(ClusterQuery { points: pts, vfh: h, crh: c });
-        }
-        let sp = plane.map(|coefficients| SupportPlane { coefficients, distance: plane_distance });
-        let out = py.detach(|| recognize::recognize_clusters(&self.db, &queries, sp.as_ref(), &p)).py_err()?;
-        let list = PyList::empty(py);
-        for r in out {
-            match r {
-                None => list.append(py.None())?,
-                Some(r) => {
-                    let d = PyDict::new(py);
-                    d.set_item("object", r.object)?;
-                    d.set_item("pose", r.pose.to_vec())?;
-                    d.set_item("score", r.score)?;
-                    d.set_item("fitness", r.fitness)?;
-                    d.set_item("coverage", r.coverage)?;
-                    d.set_item("rmse", r.rmse)?;
-                    d.set_item("view", r.view)?;
-                    d.set_item("distance", r.distance)?;
-                    d.set_item("hypotheses", r.hypotheses)?;
-                    d.set_item("icp_runs", r.icp_runs)?;
-                    list.append(d)?;
+        crate::errors::guard(|| {
+            let d = RecognitionParams::default();
+            let p = RecognitionParams {
+                k: k.unwrap_or(d.k),
+                rolls: rolls.unwrap_or(d.rolls),
+                per_label: per_label.unwrap_or(d.per_label),
+                min_view_angle: min_view_angle.unwrap_or(d.min_view_angle),
+                inlier_distance: inlier_distance.unwrap_or(d.inlier_distance),
+                rank_points: rank_points.unwrap_or(d.rank_points),
+                coarse_points: coarse_points.unwrap_or(d.coarse_points),
+                fine_points: fine_points.unwrap_or(d.fine_points),
+                per_object: per_object.unwrap_or(d.per_object),
+                refine: refine.unwrap_or(d.refine),
+                coarse_iterations: coarse_iterations.unwrap_or(d.coarse_iterations),
+                fine_iterations: fine_iterations.unwrap_or(d.fine_iterations),
+                fine_tolerance: fine_tolerance.unwrap_or(d.fine_tolerance),
+                accept: accept.unwrap_or(d.accept),
+                coverage_radius: coverage_radius.unwrap_or(d.coverage_radius),
+                focal: focal.unwrap_or(d.focal),
+                bin_pixels: bin_pixels.unwrap_or(d.bin_pixels),
+                depth_tolerance: depth_tolerance.unwrap_or(d.depth_tolerance),
+                parallel: parallel.unwrap_or(d.parallel),
+            };
+            let mut queries = Vec::with_capacity(clusters.len());
+            for (i, (pts, h, c)) in clusters.iter().enumerate() {
+                let pts = points_of("cluster points", pts)?;
+                let h: &[f32; VFH_BINS] = h.as_slice().ok().and_then(|s| s.try_into().ok()).ok_or_else(|| invalid_input(format!("cluster {i}: vfh must have {VFH_BINS} bins")))?;
+                let c: &[f32; CRH_BINS] = c.as_slice().ok().and_then(|s| s.try_into().ok()).ok_or_else(|| invalid_input(format!("cluster {i}: crh must have {CRH_BINS} bins")))?;
+                queries.push(ClusterQuery { points: pts, vfh: h, crh: c });
+            }
+            let sp = plane.map(|coefficients| SupportPlane { coefficients, distance: plane_distance });
+            let out = py.detach(|| recognize::recognize_clusters(&self.db, &queries, sp.as_ref(), &p)).py_err()?;
+            let list = PyList::empty(py);
+            for r in out {
+                match r {
+                    None => list.append(py.None())?,
+                    Some(r) => {
+                        let d = PyDict::new(py);
+                        d.set_item("object", r.object)?;
+                        d.set_item("pose", r.pose.to_vec())?;
+                        d.set_item("score", r.score)?;
+                        d.set_item("fitness", r.fitness)?;
+                        d.set_item("coverage", r.coverage)?;
+                        d.set_item("rmse", r.rmse)?;
+                        d.set_item("view", r.view)?;
+                        d.set_item("distance", r.distance)?;
+                        d.set_item("hypotheses", r.hypotheses)?;
+                        d.set_item("icp_runs", r.icp_runs)?;
+                        list.append(d)?;
+                    }
                 }
             }
-        }
-        Ok(list)
+            Ok(list)
+        })
     }
 }
 

@@ -33,38 +33,42 @@ fn _scan_virtual<'py>(
     camera: (usize, usize, f64, f64, f64, f64, f64, f64),
     noise: Option<(f64, Option<(f64, f64)>, u64)>,
 ) -> PyResult<Bound<'py, PyList>> {
-    let (v, f) = mesh_of(&vertices, &faces)?;
-    let s = poses.shape();
-    if s[1] != 4 || s[2] != 4 {
-        return Err(invalid_input(format!("poses must have shape (P, 4, 4), got {s:?}")));
-    }
-    let flat = poses.as_slice().map_err(|_| invalid_input("poses must be C-contiguous"))?;
-    let ps: Vec<[[f64; 4]; 4]> = flat.as_chunks::<16>().0.iter().map(|c| std::array::from_fn(|i| std::array::from_fn(|j| c[4 * i + j]))).collect();
-    let (width, height, fx, fy, cx, cy, min_depth, max_depth) = camera;
-    let cam = Camera { width, height, fx, fy, cx, cy, min_depth, max_depth };
-    let dn = noise.map(|(sigma_coefficient, q, seed)| DepthNoise { sigma_coefficient, quantization: q.map(|(baseline, disparity_step)| Quantization { baseline, disparity_step }), seed });
-    let views = py
-        .detach(|| {
-            let mesh = ScanMesh::new(&v, &f)?;
-            scan::virtual_scan(&mesh, &ps, &cam, dn.as_ref())
-        })
-        .py_err()?;
-    let out = PyList::empty(py);
-    for view in views {
-        let n = view.points.len();
-        let pts = PyArray1::from_vec(py, view.points.into_flattened()).reshape([n, 3])?;
-        let px = PyArray1::from_vec(py, view.pixels.into_iter().map(i64::from).collect());
-        out.append((pts, px))?;
-    }
-    Ok(out)
+    crate::errors::guard(|| {
+        let (v, f) = mesh_of(&vertices, &faces)?;
+        let s = poses.shape();
+        if s[1] != 4 || s[2] != 4 {
+            return Err(invalid_input(format!("poses must have shape (P, 4, 4), got {s:?}")));
+        }
+        let flat = poses.as_slice().map_err(|_| invalid_input("poses must be C-contiguous"))?;
+        let ps: Vec<[[f64; 4]; 4]> = flat.as_chunks::<16>().0.iter().map(|c| std::array::from_fn(|i| std::array::from_fn(|j| c[4 * i + j]))).collect();
+        let (width, height, fx, fy, cx, cy, min_depth, max_depth) = camera;
+        let cam = Camera { width, height, fx, fy, cx, cy, min_depth, max_depth };
+        let dn = noise.map(|(sigma_coefficient, q, seed)| DepthNoise { sigma_coefficient, quantization: q.map(|(baseline, disparity_step)| Quantization { baseline, disparity_step }), seed });
+        let views = py
+            .detach(|| {
+                let mesh = ScanMesh::new(&v, &f)?;
+                scan::virtual_scan(&mesh, &ps, &cam, dn.as_ref())
+            })
+            .py_err()?;
+        let out = PyList::empty(py);
+        for view in views {
+            let n = view.points.len();
+            let pts = PyArray1::from_vec(py, view.points.into_flattened()).reshape([n, 3])?;
+            let px = PyArray1::from_vec(py, view.pixels.into_iter().map(i64::from).collect());
+            out.append((pts, px))?;
+        }
+        Ok(out)
+    })
 }
 
 /// `n` poses `T_target_camera` on a sphere: `(n, 4, 4)` float64.
 #[pyfunction]
 fn _scan_viewpoints(py: Python<'_>, n: usize, radius: f64, center: [f64; 3], min_elevation: f64, max_elevation: f64) -> PyResult<Bound<'_, PyArray3<f64>>> {
-    let poses = scan::sphere_viewpoints(n, radius, center, min_elevation, max_elevation).py_err()?;
-    let flat: Vec<f64> = poses.iter().flatten().flatten().copied().collect();
-    PyArray1::from_vec(py, flat).reshape([n, 4, 4])
+    crate::errors::guard(|| {
+        let poses = scan::sphere_viewpoints(n, radius, center, min_elevation, max_elevation).py_err()?;
+        let flat: Vec<f64> = poses.iter().flatten().flatten().copied().collect();
+        PyArray1::from_vec(py, flat).reshape([n, 4, 4])
+    })
 }
 
 /// Registers the functions on `manualbot._core`.

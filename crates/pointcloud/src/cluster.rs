@@ -34,6 +34,10 @@ impl Default for ClusterParams {
 /// Clusters `points`; returns index lists into `points`, largest first.
 pub fn euclidean_clusters(points: &[Point], params: &ClusterParams) -> Result<Vec<Vec<u32>>> {
     check_positive("tolerance", params.tolerance)?;
+    let t2 = (params.tolerance * params.tolerance) as f32;
+    if !(t2.is_normal() && (params.tolerance as f32).is_normal()) {
+        return Err(Error::InvalidParameter(format!("tolerance {} m is outside the float32 range of the points", params.tolerance)));
+    }
     if params.max_size < params.min_size {
         return Err(Error::InvalidParameter(format!("max_size {} < min_size {}", params.max_size, params.min_size)));
     }
@@ -58,11 +62,18 @@ fn cell_components(points: &[Point], tolerance: f64) -> Option<Vec<u32>> {
     let r2 = (tolerance * tolerance) as f32;
     let edge = (tolerance / 3f64.sqrt() * (1.0 - 1e-4)) as f32;
     let inv = 1.0 / edge;
+    if !(inv.is_finite() && r2 > 0.0 && r2.is_finite()) {
+        return None; // a tolerance at the ends of the float32 range: no exact cell keys
+    }
     let mut lo = [i64::MAX; 3];
     let mut hi = [i64::MIN; 3];
     let coord = |p: &Point| [floor_i64(p[0] * inv), floor_i64(p[1] * inv), floor_i64(p[2] * inv)];
     let mut any = false;
     for p in points.iter().filter(|p| crate::is_finite(p)) {
+        // a coordinate too far for an exact i64 cell (it would saturate and merge cells)
+        if p.iter().any(|&v| !(f64::from(v * inv).abs() < crate::limits::MAX_CELL_COORDINATE)) {
+            return None;
+        }
         let c = coord(p);
         for d in 0..3 {
             lo[d] = lo[d].min(c[d]);
@@ -73,8 +84,10 @@ fn cell_components(points: &[Point], tolerance: f64) -> Option<Vec<u32>> {
     if !any {
         return Some(vec![u32::MAX; points.len()]);
     }
+    // |coordinates| < 2^61, so the spans fit in i64 and the product in u128 (< 2^189 would
+    // not: checked)
     let dims = [hi[0] - lo[0] + 1, hi[1] - lo[1] + 1, hi[2] - lo[2] + 1];
-    let total = dims[0] as u128 * dims[1] as u128 * dims[2] as u128;
+    let total = (dims[0] as u128).checked_mul(dims[1] as u128).and_then(|t| t.checked_mul(dims[2] as u128))?;
     if total > 1u128 << 48 {
         return None;
     }
@@ -304,5 +317,20 @@ mod tests {
         a2.sort_by(|x, y| y.len().cmp(&x.len()).then(x[0].cmp(&y[0])));
         assert_eq!(a2, b);
         assert!(a.len() > 5);
+    }
+
+    #[test]
+    fn extreme_coordinates_neither_panic_nor_merge() {
+        // from issue 16: a divide by zero on wrapped cell spans, and far points merged
+        let pts: Vec<Point> = vec![[0.0, 0.0, 0.0], [1e30, -1e30, 1e38]];
+        let c = euclidean_clusters(&pts, &ClusterParams { tolerance: 0.02, min_size: 1, max_size: usize::MAX }).unwrap();
+        assert_eq!(c, vec![vec![0], vec![1]]);
+        let far: Vec<Point> = vec![[1e30, 0.0, 0.0], [2e30, 0.0, 0.0], [f32::MAX, -f32::MAX, 0.0], [1e30, 0.0, 0.0]];
+        let mut c = euclidean_clusters(&far, &ClusterParams { tolerance: 0.02, min_size: 1, max_size: usize::MAX }).unwrap();
+        c.sort();
+        assert_eq!(c, vec![vec![0, 3], vec![1], vec![2]]);
+        for tolerance in [1e-300, 1e300] {
+            assert!(euclidean_clusters(&pts, &ClusterParams { tolerance, min_size: 1, max_size: 10 }).is_err());
+        }
     }
 }

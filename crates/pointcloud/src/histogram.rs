@@ -79,16 +79,24 @@ fn check(data: &[f32], dim: usize, query: &[f32]) -> Result<usize> {
     if query.len() != dim {
         return Err(Error::InvalidInput(format!("the query has {} bins, the histograms {dim}", query.len())));
     }
-    if query.iter().any(|v| !v.is_finite()) {
-        return Err(Error::InvalidInput("the query histogram has non-finite bins".into()));
-    }
+    check_bins("the query histogram", query)?;
     Ok(data.len() / dim)
+}
+
+/// Fails unless every bin of `values` is finite and >= 0 (a NaN or negative bin would make
+/// distances meaningless: chi-squared and Hellinger would call a garbage histogram a match).
+pub fn check_bins(name: &str, values: &[f32]) -> Result<()> {
+    match values.iter().position(|v| !(v.is_finite() && *v >= 0.0)) {
+        None => Ok(()),
+        Some(i) => Err(Error::InvalidInput(format!("{name} has bin {i} = {}: bins must be finite and >= 0", values[i]))),
+    }
 }
 
 /// The `k` nearest of the histograms `data` (rows of `dim` bins) to `query` by scanning them
 /// all: `(index, distance)`, nearest first, ties by index.
 pub fn knn_brute_force(metric: HistogramMetric, data: &[f32], dim: usize, query: &[f32], k: usize) -> Result<Vec<(usize, f64)>> {
     let n = check(data, dim, query)?;
+    check_bins("the histograms", data)?;
     let mut all: Vec<(usize, f64)> = (0..n).map(|i| (i, distance(metric, query, &data[i * dim..(i + 1) * dim]))).collect();
     let k = k.min(n);
     let cmp = |a: &(usize, f64), b: &(usize, f64)| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0));
@@ -134,9 +142,7 @@ impl HistogramIndex {
         if dim == 0 || !data.len().is_multiple_of(dim) {
             return Err(Error::InvalidInput(format!("{} values are not rows of {dim} bins", data.len())));
         }
-        if data.iter().any(|v| !v.is_finite()) {
-            return Err(Error::InvalidInput("histograms must have finite bins".into()));
-        }
+        check_bins("the histograms", data)?;
         let n = data.len() / dim;
         let key_of = |row: &[f32]| -> Vec<f64> {
             match metric {

@@ -146,6 +146,26 @@ fn check_params(params: &IcpParams) -> Result<()> {
     if params.max_iterations == 0 {
         return Err(Error::InvalidParameter("max_iterations must be >= 1".into()));
     }
+    crate::limits::check_count("max_iterations", params.max_iterations, crate::limits::MAX_ICP_ITERATIONS)?;
+    Ok(())
+}
+
+/// Fails unless `m` is a finite rigid transform: orthonormal rotation block with determinant
+/// +1 (to 1e-4, float32 round-off passes) and last row `0 0 0 1`.
+pub fn check_rigid(name: &str, m: &[[f64; 4]; 4]) -> Result<()> {
+    if m.iter().flatten().any(|v| !v.is_finite()) {
+        return Err(Error::InvalidInput(format!("{name} holds NaN or infinite values")));
+    }
+    let r = nalgebra::Matrix3::from_fn(|i, j| m[i][j]);
+    let off = (r.transpose() * r - nalgebra::Matrix3::identity()).abs().max();
+    let det = r.determinant();
+    let bottom = [m[3][0], m[3][1], m[3][2], m[3][3] - 1.0].iter().fold(0.0_f64, |a, v| a.max(v.abs()));
+    if off > 1e-4 || (det - 1.0).abs() > 1e-4 || bottom > 1e-9 {
+        return Err(Error::InvalidInput(format!(
+            "{name} is not a rigid transform (|R^T R - I| = {off:.2e}, det R = {det:.6}, last row {:?})",
+            m[3]
+        )));
+    }
     Ok(())
 }
 
@@ -170,6 +190,7 @@ pub fn icp_prepared(source: &[Point], prepared: &IcpTarget, init: Option<[[f64; 
     let src: Vec<Point> = source.iter().copied().filter(crate::is_finite).collect();
     let mut t = Matrix4::<f64>::identity();
     if let Some(m) = init {
+        check_rigid("init", &m)?;
         for r in 0..4 {
             for c in 0..4 {
                 t[(r, c)] = m[r][c];

@@ -17,6 +17,7 @@ pub mod icp;
 pub mod io_pcd;
 pub mod io_ply;
 pub mod kdtree;
+pub mod limits;
 pub mod lzf;
 pub mod math;
 pub mod normals;

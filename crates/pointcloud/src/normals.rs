@@ -42,6 +42,7 @@ pub fn estimate_normals(
             if k < 3 {
                 return Err(Error::InvalidParameter(format!("k must be >= 3, got {k}")));
             }
+            crate::limits::check_count("k", k, crate::limits::MAX_NEIGHBOURS)?;
             (None, Some(k))
         }
         Neighbourhood::Hybrid(r, k) => {
@@ -49,6 +50,7 @@ pub fn estimate_normals(
             if k < 3 {
                 return Err(Error::InvalidParameter(format!("k must be >= 3, got {k}")));
             }
+            crate::limits::check_count("k", k, crate::limits::MAX_NEIGHBOURS)?;
             (Some(r), Some(k))
         }
     };

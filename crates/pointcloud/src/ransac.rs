@@ -148,6 +148,7 @@ pub fn segment_plane(points: &[Point], params: &PlaneParams) -> Result<Option<Pl
     if params.max_iterations == 0 {
         return Err(Error::InvalidParameter("max_iterations must be >= 1".into()));
     }
+    crate::limits::check_count("max_iterations", params.max_iterations, crate::limits::MAX_RANSAC_ITERATIONS)?;
     if !(params.probability > 0.0 && params.probability < 1.0) {
         return Err(Error::InvalidParameter(format!("probability must be in (0, 1), got {}", params.probability)));
     }

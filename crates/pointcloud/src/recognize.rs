@@ -321,6 +321,17 @@ impl RecognitionParams {
         if self.k == 0 && self.per_label == 0 {
             return Err(Error::InvalidParameter("k or per_label must be >= 1".into()));
         }
+        use crate::limits::{MAX_HYPOTHESES, MAX_RECOGNITION_ITERATIONS, MAX_RECOGNITION_POINTS, check_count};
+        for (name, v) in [("k", self.k), ("per_label", self.per_label), ("per_object", self.per_object), ("refine", self.refine)] {
+            check_count(name, v, MAX_HYPOTHESES)?;
+        }
+        check_count("rolls", self.rolls, crate::crh::CRH_BINS)?;
+        for (name, v) in [("rank_points", self.rank_points), ("coarse_points", self.coarse_points), ("fine_points", self.fine_points)] {
+            check_count(name, v, MAX_RECOGNITION_POINTS)?;
+        }
+        for (name, v) in [("coarse_iterations", self.coarse_iterations), ("fine_iterations", self.fine_iterations)] {
+            check_count(name, v, MAX_RECOGNITION_ITERATIONS)?;
+        }
         Ok(())
     }
 }
@@ -507,9 +518,12 @@ pub fn model_coverage(
         v0 = v0.min(v);
         v1 = v1.max(v);
     }
-    let (w, h) = ((u1 - u0 + 1) as usize, (v1 - v0 + 1) as usize);
+    // spans checked: far or grazing points give extreme bins (the map path takes those)
+    let span = |a: i64, b: i64| b.checked_sub(a).and_then(|d| d.checked_add(1)).and_then(|d| usize::try_from(d).ok());
+    let (w, h) = (span(u0, u1), span(v0, v1));
+    let zbuf_ok = matches!((w, h), (Some(w), Some(h)) if w.saturating_mul(h) <= 4_000_000);
+    let (w, h) = if zbuf_ok { (w.unwrap_or(0), h.unwrap_or(0)) } else { (0, 0) };
     let bin = |u: i64, v: i64| (u - u0) as usize * h + (v - v0) as usize;
-    let zbuf_ok = w.saturating_mul(h) <= 4_000_000;
     let mut zmin = if zbuf_ok { vec![f32::INFINITY; w * h] } else { Vec::new() };
     let mut zmap = std::collections::HashMap::new();
     for (q, &(u, v)) in pts.iter().zip(&uv) {

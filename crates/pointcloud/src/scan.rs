@@ -239,6 +239,17 @@ pub fn virtual_scan(mesh: &ScanMesh, poses: &[[[f64; 4]; 4]], camera: &Camera, n
             check_positive("disparity_step", q.disparity_step)?;
         }
     }
+    crate::limits::check_count("the number of views", poses.len(), crate::limits::MAX_VIEWS)?;
+    let rays = poses.len().saturating_mul(camera.width).saturating_mul(camera.height);
+    if rays > crate::limits::MAX_SCAN_RAYS {
+        return Err(Error::InvalidParameter(format!(
+            "{} views of {}x{} pixels = {rays} rays, over the limit of {}",
+            poses.len(),
+            camera.width,
+            camera.height,
+            crate::limits::MAX_SCAN_RAYS
+        )));
+    }
     for t in poses {
         check_pose(t)?;
     }
@@ -300,6 +311,7 @@ pub fn virtual_scan(mesh: &ScanMesh, poses: &[[[f64; 4]; 4]], camera: &Camera, n
 /// "up" (−y) towards +z (towards +y when looking straight down or up).
 pub fn sphere_viewpoints(n: usize, radius: f64, center: [f64; 3], min_elevation: f64, max_elevation: f64) -> Result<Vec<[[f64; 4]; 4]>> {
     check_positive("radius", radius)?;
+    crate::limits::check_count("views", n, crate::limits::MAX_VIEWS)?;
     let half = std::f64::consts::FRAC_PI_2;
     if n == 0 {
         return Err(Error::InvalidParameter("views must be >= 1".into()));

@@ -326,6 +326,12 @@ fn voxelize_sorted(points: &[Point], inv: f32, leaf: f64, want_map: bool) -> Res
     let ijk = |p: &Point| [floor_i64(p[0] * inv), floor_i64(p[1] * inv), floor_i64(p[2] * inv)];
     for p in points {
         if crate::is_finite(p) {
+            // beyond 2^61 voxels the i64 index saturates and far points would share a voxel
+            if let Some(&v) = p.iter().find(|&&v| !(f64::from(v * inv).abs() < crate::limits::MAX_CELL_COORDINATE)) {
+                return Err(crate::Error::InvalidParameter(format!(
+                    "voxel_size {leaf} is too small for a cloud with coordinate {v:e} (beyond 2^61 voxels from the origin)"
+                )));
+            }
             let c = ijk(p);
             for d in 0..3 {
                 lo[d] = lo[d].min(c[d]);
@@ -339,7 +345,7 @@ fn voxelize_sorted(points: &[Point], inv: f32, leaf: f64, want_map: bool) -> Res
         return Ok(VoxelResult { points: Vec::new(), point_to_voxel });
     }
     let dims = [hi[0] - lo[0] + 1, hi[1] - lo[1] + 1, hi[2] - lo[2] + 1];
-    let total = (dims[0] as u128) * (dims[1] as u128) * (dims[2] as u128);
+    let total = (dims[0] as u128).checked_mul(dims[1] as u128).and_then(|t| t.checked_mul(dims[2] as u128)).unwrap_or(u128::MAX);
     if total > u128::from(u64::MAX) {
         return Err(crate::Error::InvalidParameter(format!(
             "voxel_size {leaf} is too small for a cloud of this extent ({total} voxels)"
@@ -352,7 +358,8 @@ fn voxelize_sorted(points: &[Point], inv: f32, leaf: f64, want_map: bool) -> Res
     for (i, p) in points.iter().enumerate() {
         if crate::is_finite(p) {
             let c = ijk(p);
-            let k = (c[0] - lo[0]) as u64 + (c[1] - lo[1]) as u64 * dims[0] as u64 + (c[2] - lo[2]) as u64 * (dims[0] * dims[1]) as u64;
+            // total <= u64::MAX: none of these products overflows
+            let k = (c[0] - lo[0]) as u64 + (c[1] - lo[1]) as u64 * dims[0] as u64 + (c[2] - lo[2]) as u64 * (dims[0] as u64 * dims[1] as u64);
             keys.push(k);
             idx.push(i as u32);
         }
@@ -484,5 +491,15 @@ mod tests {
         // so does one that is too deep
         let deep = [[0.0, 0.0, 0.0], [0.0, 0.0, 1.0e5]];
         assert_eq!(voxel_down_sample(&deep, 0.01).unwrap(), deep.to_vec());
+    }
+
+    #[test]
+    fn far_points_never_share_a_voxel() {
+        // from issue 16: 1e30 apart, one voxel (the i64 voxel index saturated)
+        let pts: Vec<Point> = vec![[1e30, 0.0, 0.0], [2e30, 0.0, 0.0]];
+        assert!(voxel_down_sample(&pts, 0.01).is_err());
+        // within the exact range distinct voxels stay distinct
+        let pts: Vec<Point> = vec![[1e15, 0.0, 0.0], [2e15, 0.0, 0.0], [0.0, 0.0, 0.0]];
+        assert_eq!(voxel_down_sample(&pts, 0.01).unwrap().len(), 3);
     }
 }
