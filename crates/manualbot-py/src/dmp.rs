@@ -10,6 +10,7 @@ use dmp_core::{
 use numpy::{PyArray1, PyArray2, PyArray3, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
+use std::sync::{Arc, Mutex, PoisonError};
 
 use crate::errors::{ResultExt, invalid_input};
 
@@ -79,10 +80,34 @@ fn config_of(n_dims: usize, n_basis: usize, formulation: &str, k: f64, d: Option
 }
 
 /// Multi-dimensional DMP (see `manualbot.dmp.DMP` for the documented face).
+///
+/// The fitted state is immutable and shared: a fit works on a copy and swaps it in, a rollout
+/// takes a snapshot, so one thread may fit while others roll out (they see the old or the new
+/// fit, never a half-written one) and no call ever meets a borrow conflict.
 #[pyclass(module = "manualbot._core", name = "Dmp")]
-#[derive(Clone)]
 pub struct PyDmp {
-    inner: Dmp,
+    state: Mutex<Arc<Dmp>>,
+}
+
+impl PyDmp {
+    fn of(dmp: Dmp) -> Self {
+        Self { state: Mutex::new(Arc::new(dmp)) }
+    }
+
+    /// The current fitted state (a snapshot).
+    fn inner(&self) -> Arc<Dmp> {
+        Arc::clone(&self.state.lock().unwrap_or_else(PoisonError::into_inner))
+    }
+
+    fn replace(&self, dmp: Dmp) {
+        *self.state.lock().unwrap_or_else(PoisonError::into_inner) = Arc::new(dmp);
+    }
+}
+
+impl Clone for PyDmp {
+    fn clone(&self) -> Self {
+        Self::of(Dmp::clone(&self.inner()))
+    }
 }
 
 #[pymethods]
@@ -91,7 +116,7 @@ impl PyDmp {
     #[pyo3(signature = (n_dims, n_basis, formulation, k, d, alpha, goal_alpha))]
     fn new(n_dims: usize, n_basis: usize, formulation: &str, k: f64, d: Option<f64>, alpha: f64, goal_alpha: f64) -> PyResult<Self> {
         crate::errors::guard(|| {
-            Ok(Self { inner: Dmp::new(config_of(n_dims, n_basis, formulation, k, d, alpha, goal_alpha)?).py_err()? })
+            Ok(Self::of(Dmp::new(config_of(n_dims, n_basis, formulation, k, d, alpha, goal_alpha)?).py_err()?))
         })
     }
 
@@ -116,14 +141,14 @@ impl PyDmp {
             let cfg = config_of(n_dims, n_basis, formulation, k, Some(d), alpha, goal_alpha)?;
             let (w, _, _) = slice2("weights", &weights, Some(n_dims))?;
             let inner = Dmp::from_parts(cfg, w.to_vec(), slice1("start", &start)?.to_vec(), slice1("goal", &goal)?.to_vec(), tau, dt).py_err()?;
-            Ok(Self { inner })
+            Ok(Self::of(inner))
         })
     }
 
     /// Fits to demonstrations: a list of `(t, Y, Yd or None, Ydd or None)`.
-    fn fit_many(&mut self, py: Python<'_>, demos: Vec<(PyReadonlyArray1<'_, f64>, PyReadonlyArray2<'_, f64>, Option<PyReadonlyArray2<'_, f64>>, Option<PyReadonlyArray2<'_, f64>>)>) -> PyResult<()> {
+    fn fit_many(&self, py: Python<'_>, demos: Vec<(PyReadonlyArray1<'_, f64>, PyReadonlyArray2<'_, f64>, Option<PyReadonlyArray2<'_, f64>>, Option<PyReadonlyArray2<'_, f64>>)>) -> PyResult<()> {
         crate::errors::guard(|| {
-            let nd = self.inner.config().n_dims;
+            let nd = self.inner().config().n_dims;
             let mut views = Vec::with_capacity(demos.len());
             for (t, y, yd, ydd) in &demos {
                 let t = slice1("t", t)?;
@@ -138,8 +163,10 @@ impl PyDmp {
                 let ydd = ydd.as_ref().map(|a| slice2("Ydd", a, Some(nd)).map(|s| s.0)).transpose()?;
                 views.push(Demonstration { t, y, yd, ydd });
             }
-            let inner = &mut self.inner;
-            py.detach(|| inner.fit_many(&views)).py_err()
+            let mut next = Dmp::clone(&self.inner());
+            py.detach(|| next.fit_many(&views)).py_err()?;
+            self.replace(next);
+            Ok(())
         })
     }
 
@@ -166,9 +193,9 @@ impl PyDmp {
                 tail,
                 obstacles: obstacles_of(obstacles, gamma, beta)?,
             };
-            let inner = &self.inner;
+            let inner = self.inner();
             let traj = py.detach(|| inner.rollout(&options)).py_err()?;
-            trajectory_dict(py, traj, self.inner.config().n_dims)
+            trajectory_dict(py, traj, self.inner().config().n_dims)
         })
     }
 
@@ -183,10 +210,10 @@ impl PyDmp {
         tail: f64,
     ) -> PyResult<Bound<'py, PyArray3<f64>>> {
         crate::errors::guard(|| {
-            let nd = self.inner.config().n_dims;
+            let nd = self.inner().config().n_dims;
             let (g, b, _) = slice2("goals", &goals, Some(nd))?;
             let options = RolloutOptions { start: vec_of("start", start)?, goal: None, tau, dt, tail, obstacles: None };
-            let inner = &self.inner;
+            let inner = self.inner();
             let (out, n) = py.detach(|| inner.rollout_batch(g, &options)).py_err()?;
             PyArray1::from_vec(py, out).reshape([b, n, nd])
         })
@@ -211,84 +238,84 @@ impl PyDmp {
                 tail: 0.0,
                 obstacles: obstacles_of(obstacles, gamma, beta)?,
             };
-            Ok(PyExecution { inner: self.inner.start_execution(&options).py_err()? })
+            Ok(PyExecution { inner: self.inner().start_execution(&options).py_err()? })
         })
     }
 
     /// Learned forcing term at the given phases, `(len(s), n_dims)`.
     fn forcing<'py>(&self, py: Python<'py>, s: PyReadonlyArray1<'_, f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
         crate::errors::guard(|| {
-            if !self.inner.is_fitted() {
+            if !self.inner().is_fitted() {
                 return Err(dmp_core::Error::NotFitted).py_err();
             }
             let s = slice1("s", &s)?;
-            array2(py, self.inner.forcing_at(s), self.inner.config().n_dims)
+            array2(py, self.inner().forcing_at(s), self.inner().config().n_dims)
         })
     }
 
     #[getter]
     fn n_dims(&self) -> usize {
-        self.inner.config().n_dims
+        self.inner().config().n_dims
     }
     #[getter]
     fn n_basis(&self) -> usize {
-        self.inner.config().n_basis
+        self.inner().config().n_basis
     }
     #[getter]
     fn formulation(&self) -> &'static str {
-        self.inner.config().formulation.name()
+        self.inner().config().formulation.name()
     }
     #[getter]
     #[allow(non_snake_case)]
     fn K(&self) -> f64 {
-        self.inner.config().k
+        self.inner().config().k
     }
     #[getter]
     #[allow(non_snake_case)]
     fn D(&self) -> f64 {
-        self.inner.config().d
+        self.inner().config().d
     }
     #[getter]
     fn alpha(&self) -> f64 {
-        self.inner.config().alpha
+        self.inner().config().alpha
     }
     #[getter]
     fn goal_alpha(&self) -> f64 {
-        self.inner.config().goal_alpha
+        self.inner().config().goal_alpha
     }
     #[getter]
     fn is_fitted(&self) -> bool {
-        self.inner.is_fitted()
+        self.inner().is_fitted()
     }
     #[getter]
     fn weights<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
         crate::errors::guard(|| {
-            array2(py, self.inner.weights().to_vec(), self.inner.config().n_dims)
+            array2(py, self.inner().weights().to_vec(), self.inner().config().n_dims)
         })
     }
     #[getter]
     fn start<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_vec(py, self.inner.start().to_vec())
+        PyArray1::from_vec(py, self.inner().start().to_vec())
     }
     #[getter]
     fn goal<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_vec(py, self.inner.goal().to_vec())
+        PyArray1::from_vec(py, self.inner().goal().to_vec())
     }
     #[getter]
     fn tau(&self) -> f64 {
-        self.inner.tau()
+        self.inner().tau()
     }
     #[getter]
     fn dt(&self) -> f64 {
-        self.inner.dt()
+        self.inner().dt()
     }
     #[getter]
     fn centres<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_vec(py, self.inner.basis().centres().to_vec())
+        PyArray1::from_vec(py, self.inner().basis().centres().to_vec())
     }
     #[getter]
     fn widths<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_vec(py, self.inner.basis().widths().to_vec())
+        PyArray1::from_vec(py, self.inner().basis().widths().to_vec())
     }
 }
 
@@ -362,11 +389,25 @@ impl PyExecution {
     }
 }
 
-/// Cartesian DMP: position plus unit-quaternion orientation.
+/// Cartesian DMP: position plus unit-quaternion orientation (shared immutable state, as
+/// [`PyDmp`]).
 #[pyclass(module = "manualbot._core", name = "CartesianDmp")]
-#[derive(Clone)]
 pub struct PyCartesianDmp {
-    inner: CartesianDmp,
+    state: Mutex<Arc<CartesianDmp>>,
+}
+
+impl PyCartesianDmp {
+    fn of(dmp: CartesianDmp) -> Self {
+        Self { state: Mutex::new(Arc::new(dmp)) }
+    }
+
+    fn inner(&self) -> Arc<CartesianDmp> {
+        Arc::clone(&self.state.lock().unwrap_or_else(PoisonError::into_inner))
+    }
+
+    fn replace(&self, dmp: CartesianDmp) {
+        *self.state.lock().unwrap_or_else(PoisonError::into_inner) = Arc::new(dmp);
+    }
 }
 
 #[pymethods]
@@ -375,7 +416,7 @@ impl PyCartesianDmp {
     #[pyo3(signature = (n_basis, k, d, alpha, goal_alpha))]
     fn new(n_basis: usize, k: f64, d: Option<f64>, alpha: f64, goal_alpha: f64) -> PyResult<Self> {
         crate::errors::guard(|| {
-            Ok(Self { inner: CartesianDmp::new(config_of(3, n_basis, "pastor", k, d, alpha, goal_alpha)?).py_err()? })
+            Ok(Self::of(CartesianDmp::new(config_of(3, n_basis, "pastor", k, d, alpha, goal_alpha)?).py_err()?))
         })
     }
 
@@ -385,17 +426,19 @@ impl PyCartesianDmp {
             let (w, _, _) = slice2("orientation_weights", &orientation_weights, Some(3))?;
             let q0 = quat_of("q_start", Some(q_start))?.unwrap_or([1.0, 0.0, 0.0, 0.0]);
             let qg = quat_of("q_goal", Some(q_goal))?.unwrap_or([1.0, 0.0, 0.0, 0.0]);
-            Ok(Self { inner: CartesianDmp::from_parts(position.inner.clone(), w.to_vec(), q0, qg).py_err()? })
+            Ok(Self::of(CartesianDmp::from_parts(Dmp::clone(&position.inner()), w.to_vec(), q0, qg).py_err()?))
         })
     }
 
-    fn fit(&mut self, py: Python<'_>, t: PyReadonlyArray1<'_, f64>, p: PyReadonlyArray2<'_, f64>, q: PyReadonlyArray2<'_, f64>) -> PyResult<()> {
+    fn fit(&self, py: Python<'_>, t: PyReadonlyArray1<'_, f64>, p: PyReadonlyArray2<'_, f64>, q: PyReadonlyArray2<'_, f64>) -> PyResult<()> {
         crate::errors::guard(|| {
             let t = slice1("t", &t)?;
             let (p, _, _) = slice2("P", &p, Some(3))?;
             let (q, _, _) = slice2("Q", &q, Some(4))?;
-            let inner = &mut self.inner;
-            py.detach(|| inner.fit(t, p, q)).py_err()
+            let mut next = CartesianDmp::clone(&self.inner());
+            py.detach(|| next.fit(t, p, q)).py_err()?;
+            self.replace(next);
+            Ok(())
         })
     }
 
@@ -418,7 +461,7 @@ impl PyCartesianDmp {
                 q_start: quat_of("q_start", q_start)?,
                 q_goal: quat_of("q_goal", q_goal)?,
             };
-            let inner = &self.inner;
+            let inner = self.inner();
             let out = py.detach(|| inner.rollout(&options)).py_err()?;
             let d = trajectory_dict(py, out.position, 3)?;
             d.set_item("q", array2(py, out.quaternions, 4)?)?;
@@ -430,21 +473,21 @@ impl PyCartesianDmp {
 
     #[getter]
     fn position(&self) -> PyDmp {
-        PyDmp { inner: self.inner.position().clone() }
+        PyDmp::of(self.inner().position().clone())
     }
     #[getter]
     fn orientation_weights<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
         crate::errors::guard(|| {
-            array2(py, self.inner.orientation_weights().to_vec(), 3)
+            array2(py, self.inner().orientation_weights().to_vec(), 3)
         })
     }
     #[getter]
     fn q_start<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_vec(py, self.inner.orientation_start_goal().0.to_vec())
+        PyArray1::from_vec(py, self.inner().orientation_start_goal().0.to_vec())
     }
     #[getter]
     fn q_goal<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_vec(py, self.inner.orientation_start_goal().1.to_vec())
+        PyArray1::from_vec(py, self.inner().orientation_start_goal().1.to_vec())
     }
 }
 
@@ -461,7 +504,7 @@ fn _dmp_sequence_rollout<'py>(
     max_tail: f64,
 ) -> PyResult<(Bound<'py, PyDict>, Vec<usize>)> {
     crate::errors::guard(|| {
-        let sequence = DmpSequence::new(dmps.iter().map(|d| d.inner.clone()).collect()).py_err()?;
+        let sequence = DmpSequence::new(dmps.iter().map(|d| Dmp::clone(&d.inner())).collect()).py_err()?;
         let nd = sequence.dmps()[0].config().n_dims;
         let start = vec_of("start", start)?;
         let goals: Vec<Option<Vec<f64>>> = goals.into_iter().enumerate().map(|(i, g)| vec_of(&format!("goals[{i}]"), g)).collect::<PyResult<_>>()?;
