@@ -35,8 +35,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from manualbot import _core
-from manualbot.errors import InvalidDemonstration, InvalidInput, LibraryFormatError
+from manualbot import _core, atomicio, limits
+from manualbot.errors import InvalidDemonstration, InvalidInput, InvalidParameter, LibraryFormatError, ManualbotError, NotFound
 
 FloatArray = NDArray[np.float64]
 
@@ -52,7 +52,7 @@ HOFFMANN_BETA = 20.0 / math.pi
 def _vector(name: str, value: ArrayLike | None) -> FloatArray | None:
     if value is None:
         return None
-    arr = np.ascontiguousarray(value, dtype=np.float64)
+    arr = limits.array(name, value, np.float64)
     if arr.ndim != 1:
         raise InvalidInput(f"{name} must be a 1-D array, got shape {arr.shape}")
     return arr
@@ -60,9 +60,9 @@ def _vector(name: str, value: ArrayLike | None) -> FloatArray | None:
 
 def _matrix(name: str, value: ArrayLike, *, error: type[Exception] = InvalidInput) -> FloatArray:
     try:
-        arr = np.ascontiguousarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as err:
-        raise error(f"{name} must be numeric: {err}") from None
+        arr = limits.array(name, value, np.float64)
+    except InvalidInput as err:
+        raise error(str(err)) from None
     if arr.ndim == 1:
         arr = arr[:, None]
     if arr.ndim != 2:
@@ -92,9 +92,11 @@ class Trajectory:
         names = list(columns) if columns is not None else [f"y{j}" for j in range(self.y.shape[1])]
         if len(names) != self.y.shape[1]:
             raise InvalidInput(f"{len(names)} column names for {self.y.shape[1]} dimensions")
+        if not all(isinstance(n, str) and n and not set(n) & set(",\n\r") for n in names) or not isinstance(units, str) or set(units) & set("\n\r"):
+            raise InvalidInput("column names must be non-empty strings without commas or line breaks, units one line")
         header = ",".join(["t", *names])
         comment = f"# units: t [s]{', ' + units if units else ''}\n"
-        with path.open("w") as fh:
+        with atomicio.atomic_open(path, "w") as fh:
             fh.write(comment + header + "\n")
             np.savetxt(fh, np.column_stack([self.t, self.y]), delimiter=",", fmt="%.9g")
         return path
@@ -126,12 +128,12 @@ class Execution:
 
     def step(self, dt: float, goal: ArrayLike | None = None) -> Execution:
         """Advance ``dt`` seconds, requesting ``goal`` first when given."""
-        self._core.step(float(dt), _vector("goal", goal))
+        self._core.step(limits.real("dt", dt, positive=True), _vector("goal", goal))
         return self
 
     def run(self, dt: float, n_steps: int) -> Trajectory:
         """Advance ``n_steps`` steps of ``dt`` seconds; return the new samples."""
-        return Trajectory._from_core(self._core.run(float(dt), int(n_steps)))
+        return Trajectory._from_core(self._core.run(limits.real("dt", dt, positive=True), limits.count("n_steps", n_steps, limits.MAX_ROLLOUT_VALUES)))
 
     @property
     def t(self) -> float:
@@ -164,6 +166,15 @@ class Execution:
         return self._core.goal_target
 
 
+def _config(n_dims: object, n_basis: object, formulation: object, K: object, D: object, alpha: object, goal_alpha: object) -> tuple:
+    """The DMP settings checked for type and against :mod:`manualbot.limits`."""
+    if not isinstance(formulation, str):
+        raise InvalidParameter(f"formulation must be 'pastor' or 'ijspeert', got {formulation!r}")
+    return (limits.count("n_dims", n_dims, limits.MAX_DMP_DIMS, 1), limits.count("n_basis", n_basis, limits.MAX_BASIS, 1), formulation,
+            limits.real("K", K, positive=True), limits.optional_real("D", D, positive=True), limits.real("alpha", alpha, positive=True),
+            limits.real("goal_alpha", goal_alpha, nonnegative=True))
+
+
 class DMP:
     """A multi-dimensional DMP with one basis shared by every dimension.
 
@@ -184,7 +195,7 @@ class DMP:
         alpha: float = DEFAULT_ALPHA,
         goal_alpha: float = DEFAULT_GOAL_ALPHA,
     ) -> None:
-        self._core = _core.Dmp(int(n_dims), int(n_basis), str(formulation), float(K), None if D is None else float(D), float(alpha), float(goal_alpha))
+        self._core = _core.Dmp(*_config(n_dims, n_basis, formulation, K, D, alpha, goal_alpha))
 
     @classmethod
     def _wrap(cls, core: Any) -> DMP:
@@ -201,10 +212,12 @@ class DMP:
     def fit_many(self, demos: Iterable[tuple[ArrayLike, ...]]) -> DMP:
         """Learn one set of weights from several demonstrations ``[(t, Y), ...]`` jointly."""
         prepared = []
+        if isinstance(demos, str | bytes) or not isinstance(demos, Iterable):
+            raise InvalidDemonstration(f"demos must be a list of (t, Y) tuples, got {type(demos).__name__}")
         for i, demo in enumerate(demos):
-            if not 2 <= len(demo) <= 4:
-                raise InvalidDemonstration(f"demonstration {i} must be (t, Y[, Yd[, Ydd]]), got {len(demo)} items")
-            t = np.ascontiguousarray(demo[0], dtype=np.float64).ravel()
+            if not isinstance(demo, tuple | list) or not 2 <= len(demo) <= 4:
+                raise InvalidDemonstration(f"demonstration {i} must be (t, Y[, Yd[, Ydd]])")
+            t = _matrix("t", demo[0], error=InvalidDemonstration).ravel()
             Y = _matrix("Y", demo[1], error=InvalidDemonstration)
             Yd = None if len(demo) < 3 or demo[2] is None else _matrix("Yd", demo[2], error=InvalidDemonstration)
             Ydd = None if len(demo) < 4 or demo[3] is None else _matrix("Ydd", demo[3], error=InvalidDemonstration)
@@ -228,9 +241,10 @@ class DMP:
         at step ``dt``; ``tail`` seconds more let the system settle exactly on the goal (the
         forcing fades out over ``0.2 tau`` after ``tau``). ``obstacles`` (M, 3) adds the
         Hoffmann et al. (2009) avoidance coupling on the first three dimensions."""
-        obs = None if obstacles is None else _matrix("obstacles", obstacles)
+        obs = None if obstacles is None else _obstacles(obstacles)
         return Trajectory._from_core(
-            self._core.rollout(_vector("start", start), _vector("goal", goal), tau, dt, float(tail), obs, float(gamma), float(beta))
+            self._core.rollout(_vector("start", start), _vector("goal", goal), *_timing(tau, dt, tail), obs,
+                               limits.real("gamma", gamma, positive=True), limits.real("beta", beta, positive=True))
         )
 
     def rollout_batch(
@@ -242,7 +256,7 @@ class DMP:
         tail: float = 0.0,
     ) -> FloatArray:
         """Positions of one rollout per goal, ``(B, N, D)``, in parallel with the GIL released."""
-        return self._core.rollout_batch(_matrix("goals", goals), _vector("start", start), tau, dt, float(tail))
+        return self._core.rollout_batch(_matrix("goals", goals), _vector("start", start), *_timing(tau, dt, tail))
 
     def start_execution(
         self,
@@ -254,12 +268,13 @@ class DMP:
         beta: float = HOFFMANN_BETA,
     ) -> Execution:
         """Begin step-by-step execution (see :class:`Execution`)."""
-        obs = None if obstacles is None else _matrix("obstacles", obstacles)
-        return Execution(self._core.start_execution(_vector("start", start), _vector("goal", goal), tau, obs, float(gamma), float(beta)))
+        obs = None if obstacles is None else _obstacles(obstacles)
+        return Execution(self._core.start_execution(_vector("start", start), _vector("goal", goal), limits.optional_real("tau", tau, positive=True), obs,
+                                                    limits.real("gamma", gamma, positive=True), limits.real("beta", beta, positive=True)))
 
     def forcing(self, s: ArrayLike) -> FloatArray:
         """The learned forcing term at phases ``s``, ``(len(s), D)``."""
-        return self._core.forcing(np.ascontiguousarray(s, dtype=np.float64).ravel())
+        return self._core.forcing(limits.array("s", s, np.float64).ravel())
 
     # -- parameters -------------------------------------------------------------------------
     n_dims = property(lambda self: self._core.n_dims)
@@ -298,31 +313,47 @@ class DMP:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> DMP:
-        """Inverse of :meth:`to_dict`."""
+        """Inverse of :meth:`to_dict`; every field is checked (type, range, shape)."""
+        if not isinstance(d, dict):
+            raise LibraryFormatError(f"DMP parameters must be an object, got {type(d).__name__}")
         try:
+            cfg = _config(d["n_dims"], d["n_basis"], d["formulation"], d["K"], d["D"], d["alpha"], d["goal_alpha"])
             if d.get("weights") is None:
-                return cls(d["n_dims"], d["n_basis"], d["formulation"], d["K"], d["D"], d["alpha"], d["goal_alpha"])
+                return cls._wrap(_core.Dmp(*cfg))
+            n_dims, n_basis = cfg[0], cfg[1]
+            weights = limits.array("weights", d["weights"], np.float64, finite=True)
+            if weights.shape != (n_basis, n_dims):
+                raise InvalidInput(f"weights must have shape ({n_basis}, {n_dims}), got {weights.shape}")
             core = _core.Dmp.from_parts(
-                int(d["n_dims"]),
-                int(d["n_basis"]),
-                str(d["formulation"]),
-                float(d["K"]),
-                float(d["D"]),
-                float(d["alpha"]),
-                float(d["goal_alpha"]),
-                np.ascontiguousarray(d["weights"], dtype=np.float64).reshape(int(d["n_basis"]), int(d["n_dims"])),
-                np.ascontiguousarray(d["start"], dtype=np.float64),
-                np.ascontiguousarray(d["goal"], dtype=np.float64),
-                float(d["tau"]),
-                float(d["dt"]),
+                *cfg[:4], limits.real("D", d["D"], positive=True), *cfg[5:],
+                weights,
+                limits.array("start", d["start"], np.float64, ndim=1),
+                limits.array("goal", d["goal"], np.float64, ndim=1),
+                limits.real("tau", d["tau"], positive=True),
+                limits.real("dt", d["dt"], positive=True),
             )
-        except (KeyError, TypeError, ValueError) as err:  # manualbot's InvalidInput is a ValueError
-            raise LibraryFormatError(f"bad DMP parameters: {type(err).__name__}: {err}") from None
+        except KeyError as err:
+            raise LibraryFormatError(f"bad DMP parameters: missing field {err}") from None
+        except ManualbotError as err:
+            raise LibraryFormatError(f"bad DMP parameters: {err}") from None
         return cls._wrap(core)
 
     def __repr__(self) -> str:
         state = f"tau={self.tau:.3g}s" if self.is_fitted else "unfitted"
         return f"DMP(n_dims={self.n_dims}, n_basis={self.n_basis}, formulation={self.formulation!r}, {state})"
+
+
+def _timing(tau: object, dt: object, tail: object) -> tuple[float | None, float | None, float]:
+    return (limits.optional_real("tau", tau, positive=True), limits.optional_real("dt", dt, positive=True),
+            limits.real("tail", tail, nonnegative=True))
+
+
+def _obstacles(obstacles: ArrayLike) -> FloatArray:
+    obs = _matrix("obstacles", obstacles)
+    if obs.shape[1] != 3:
+        raise InvalidInput(f"obstacles must have shape (M, 3), got {obs.shape}")
+    limits.count("the number of obstacles", len(obs), limits.MAX_OBSTACLES)
+    return obs
 
 
 class CartesianDMP:
@@ -332,11 +363,12 @@ class CartesianDMP:
     ``tau dq/dt = 1/2 eta * q``; quaternions are (w, x, y, z)."""
 
     def __init__(self, n_basis: int = 50, K: float = DEFAULT_K, D: float | None = None, alpha: float = DEFAULT_ALPHA, goal_alpha: float = DEFAULT_GOAL_ALPHA) -> None:
-        self._core = _core.CartesianDmp(int(n_basis), float(K), None if D is None else float(D), float(alpha), float(goal_alpha))
+        _, nb, _, k, d, a, ga = _config(3, n_basis, "pastor", K, D, alpha, goal_alpha)
+        self._core = _core.CartesianDmp(nb, k, d, a, ga)
 
     def fit(self, t: ArrayLike, P: ArrayLike, Q: ArrayLike) -> CartesianDMP:
         """Learn from ``t`` (N,), positions ``P`` (N, 3) and unit quaternions ``Q`` (N, 4, wxyz)."""
-        t_arr = np.ascontiguousarray(t, dtype=np.float64).ravel()
+        t_arr = _matrix("t", t, error=InvalidDemonstration).ravel()
         self._core.fit(t_arr, _matrix("P", P, error=InvalidDemonstration), _matrix("Q", Q, error=InvalidDemonstration))
         return self
 
@@ -351,7 +383,7 @@ class CartesianDMP:
         tail: float = 0.0,
     ) -> PoseTrajectory:
         d = self._core.rollout(
-            _vector("start", start), _vector("goal", goal), _vector("q_start", q_start), _vector("q_goal", q_goal), tau, dt, float(tail)
+            _vector("start", start), _vector("goal", goal), _vector("q_start", q_start), _vector("q_goal", q_goal), *_timing(tau, dt, tail)
         )
         return PoseTrajectory(t=d["t"], p=d["y"], pd=d["yd"], pdd=d["ydd"], q=d["q"], omega=d["omega"], omega_dot=d["omega_dot"])
 
@@ -374,14 +406,23 @@ class CartesianDMP:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> CartesianDMP:
+        if not isinstance(d, dict):
+            raise LibraryFormatError(f"Cartesian DMP parameters must be an object, got {type(d).__name__}")
         try:
             position = DMP.from_dict(d["position"])
-            weights = np.ascontiguousarray(d["orientation_weights"], dtype=np.float64).reshape(-1, 3)
+            weights = limits.array("orientation_weights", d["orientation_weights"], np.float64, finite=True)
+            if weights.ndim != 2 or weights.shape != (position.n_basis, 3):
+                raise InvalidInput(f"orientation_weights must have shape ({position.n_basis}, 3), got {weights.shape}")
             core = _core.CartesianDmp.from_parts(
-                position._core, weights, np.asarray(d["q_start"], dtype=np.float64), np.asarray(d["q_goal"], dtype=np.float64)
+                position._core, weights, limits.array("q_start", d["q_start"], np.float64, ndim=1),
+                limits.array("q_goal", d["q_goal"], np.float64, ndim=1),
             )
-        except (KeyError, TypeError, ValueError) as err:
-            raise LibraryFormatError(f"bad Cartesian DMP parameters: {type(err).__name__}: {err}") from None
+        except KeyError as err:
+            raise LibraryFormatError(f"bad Cartesian DMP parameters: missing field {err}") from None
+        except ManualbotError as err:
+            if isinstance(err, LibraryFormatError):
+                raise
+            raise LibraryFormatError(f"bad Cartesian DMP parameters: {err}") from None
         obj = cls.__new__(cls)
         obj._core = core
         return obj
@@ -391,9 +432,13 @@ class DMPSequence:
     """DMPs of one dimension played in order, each starting where the last ended, at rest."""
 
     def __init__(self, dmps: Sequence[DMP]) -> None:
-        if not dmps:
-            raise InvalidInput("a DMP sequence needs at least one DMP")
+        if isinstance(dmps, str | bytes) or not isinstance(dmps, Iterable):
+            raise InvalidInput(f"a DMP sequence takes a list of DMPs, got {type(dmps).__name__}")
         self.dmps = list(dmps)
+        if not self.dmps:
+            raise InvalidInput("a DMP sequence needs at least one DMP")
+        if not all(isinstance(d, DMP) for d in self.dmps):
+            raise InvalidInput("every item of a DMP sequence must be a DMP")
 
     def rollout(
         self,
@@ -408,16 +453,16 @@ class DMPSequence:
         Each segment runs past its duration until it is at rest (or ``max_tail`` seconds, by
         default twice the longest segment's duration)."""
         goals = list(goals) if goals is not None else []
-        taus = list(taus) if taus is not None else []
+        taus = [None if t is None else limits.real(f"taus[{i}]", t, positive=True) for i, t in enumerate(taus or [])]
         if max_tail is None:
             max_tail = 2.0 * max((t if t is not None else d.tau) for d, t in zip(self.dmps, taus + [None] * len(self.dmps)))
         traj, joints = _core._dmp_sequence_rollout(
             [d._core for d in self.dmps],
             _vector("start", start),
             [_vector(f"goals[{i}]", g) for i, g in enumerate(goals)],
-            [None if t is None else float(t) for t in taus],
-            float(dt),
-            float(max_tail),
+            taus,
+            limits.real("dt", dt, positive=True),
+            limits.real("max_tail", max_tail, nonnegative=True),
         )
         return Trajectory._from_core(traj), list(joints)
 
@@ -457,8 +502,8 @@ class PrimitiveLibrary:
     def get(self, label: str) -> DMP | CartesianDMP:
         try:
             return self._items[label].dmp
-        except KeyError:
-            raise KeyError(f"no primitive {label!r}; the library has {sorted(self._items)}") from None
+        except (KeyError, TypeError):
+            raise NotFound(f"no primitive {label!r}; the library has {sorted(self._items)}") from None
 
     def meta(self, label: str) -> dict[str, Any]:
         self.get(label)
@@ -487,9 +532,7 @@ class PrimitiveLibrary:
     def save(self, path: str | Path) -> Path:
         """Write the library as JSON (atomically: a crash never leaves half a file)."""
         path = Path(path)
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(json.dumps(self.to_dict(), indent=1))
-        tmp.replace(path)
+        atomicio.write_text(path, json.dumps(self.to_dict(), indent=1, allow_nan=False))
         return path
 
     @classmethod
@@ -500,31 +543,34 @@ class PrimitiveLibrary:
         if version != LIBRARY_VERSION:
             raise LibraryFormatError(f"{source}: library version {version!r} is not supported (this manualbot reads version {LIBRARY_VERSION})")
         lib = cls()
-        for i, item in enumerate(data.get("primitives", [])):
+        items = data.get("primitives", [])
+        if not isinstance(items, list):
+            raise LibraryFormatError(f"{source}: 'primitives' must be a list, got {type(items).__name__}")
+        for i, item in enumerate(items):
+            if not isinstance(item, dict) or not isinstance(item.get("label"), str) or not item["label"] or not isinstance(item.get("dmp"), dict):
+                raise LibraryFormatError(f"{source}: primitive {i} lacks a label or parameters")
+            if not isinstance(item.get("meta") or {}, dict):
+                raise LibraryFormatError(f"{source}: primitive {item['label']!r} has meta that is not an object")
+            if item["label"] in lib:
+                raise LibraryFormatError(f"{source}: primitive {item['label']!r} appears twice")
+            label, params = item["label"], item["dmp"]
+            kind = params.get("kind", "dmp")
             try:
-                label, params = item["label"], item["dmp"]
-                kind = params.get("kind", "dmp")
-            except (KeyError, TypeError, AttributeError):
-                raise LibraryFormatError(f"{source}: primitive {i} lacks a label or parameters") from None
-            if kind == "dmp":
-                dmp: DMP | CartesianDMP = DMP.from_dict(params)
-            elif kind == "cartesian_dmp":
-                dmp = CartesianDMP.from_dict(params)
-            else:
-                raise LibraryFormatError(f"{source}: primitive {label!r} has unknown kind {kind!r}")
+                if kind == "dmp":
+                    dmp: DMP | CartesianDMP = DMP.from_dict(params)
+                elif kind == "cartesian_dmp":
+                    dmp = CartesianDMP.from_dict(params)
+                else:
+                    raise LibraryFormatError(f"unknown kind {kind!r}")
+            except LibraryFormatError as err:
+                raise LibraryFormatError(f"{source}: primitive {label!r}: {err}") from None
             lib.add(label, dmp, item.get("meta") or {})
         return lib
 
     @classmethod
     def load(cls, path: str | Path) -> PrimitiveLibrary:
         path = Path(path)
-        try:
-            data = json.loads(path.read_text())
-        except json.JSONDecodeError as err:
-            raise LibraryFormatError(f"{path}: not valid JSON (truncated?): {err}") from None
-        except UnicodeDecodeError:
-            raise LibraryFormatError(f"{path}: not a text file") from None
-        return cls.from_dict(data, source=str(path))
+        return cls.from_dict(limits.read_json(path, LibraryFormatError), source=str(path))
 
 
 # -- demonstration files -------------------------------------------------------------------
@@ -550,7 +596,7 @@ def read_demonstration_csv(path: str | Path, columns: Sequence[str] | None = Non
     every column but ``t`` and the validity flags is a dimension."""
     path = Path(path)
     try:
-        lines = path.read_text().splitlines()
+        lines = limits.read_bytes(path, limits.MAX_CSV_BYTES, "CSV file").decode("utf-8").splitlines()
     except UnicodeDecodeError:
         raise InvalidDemonstration(f"{path}: not a text CSV file") from None
     comments = [ln for ln in lines if ln.startswith("#")]

@@ -25,6 +25,13 @@ class InvalidDemonstration(InvalidInput):
     """A demonstration cannot be learned from (too few samples, non-increasing time ...)."""
 
 
+class NotFound(ManualbotError, KeyError):
+    """A name (a primitive's label, an object's label ...) is not in the collection asked."""
+
+    def __str__(self) -> str:  # KeyError would show the message in quotes
+        return str(self.args[0]) if self.args else ""
+
+
 class FileFormatError(ManualbotError, ValueError):
     """A file is malformed, truncated, or of an unsupported version."""
 
@@ -58,6 +65,7 @@ __all__ = [
     "InvalidInput",
     "InvalidParameter",
     "InvalidDemonstration",
+    "NotFound",
     "FileFormatError",
     "LibraryFormatError",
     "NotFitted",

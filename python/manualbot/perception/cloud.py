@@ -12,7 +12,7 @@ from typing import Literal
 
 import numpy as np
 
-from manualbot import _core
+from manualbot import _core, atomicio, limits
 from manualbot.errors import InvalidInput
 
 __all__ = ["PointCloud", "read_pcd", "write_pcd", "read_ply", "write_ply", "from_depth", "as_points"]
@@ -45,12 +45,14 @@ class PointCloud:
     def __post_init__(self) -> None:
         self.points = as_points(self.points)
         n = len(self.points)
+        self.width = limits.integer("width", self.width, -1)
+        self.height = limits.integer("height", self.height, 0)
         if self.width < 0:
             self.width, self.height = n, 1
         if self.width * self.height != n:
             raise InvalidInput(f"width {self.width} x height {self.height} does not match {n} points")
         if self.colors is not None:
-            self.colors = np.ascontiguousarray(self.colors, dtype=np.uint8)
+            self.colors = limits.array("colors", self.colors, np.uint8)
             if self.colors.shape != (n, 3):
                 raise InvalidInput(f"colors must have shape ({n}, 3), got {self.colors.shape}")
         if self.normals is not None:
@@ -60,11 +62,13 @@ class PointCloud:
         for name in ("curvature", "labels"):
             value = getattr(self, name)
             if value is not None:
-                arr = np.ascontiguousarray(value, dtype=np.float32 if name == "curvature" else np.uint32)
+                arr = limits.array(name, value, np.float32 if name == "curvature" else np.uint32)
                 if arr.shape != (n,):
                     raise InvalidInput(f"{name} must have shape ({n},), got {arr.shape}")
                 setattr(self, name, arr)
-        self.viewpoint = np.asarray(self.viewpoint, dtype=np.float64).reshape(7)
+        self.viewpoint = limits.array("viewpoint", self.viewpoint, np.float64, finite=True).reshape(-1)
+        if self.viewpoint.shape != (7,):
+            raise InvalidInput(f"viewpoint must have 7 values (tx ty tz qw qx qy qz), got {self.viewpoint.shape}")
 
     def __len__(self) -> int:
         return len(self.points)
@@ -96,7 +100,7 @@ def as_points(points: object, name: str = "points") -> np.ndarray:
     """``points`` (a PointCloud or array-like ``(N, 3)``) as C-contiguous float32, copying only if needed."""
     if isinstance(points, PointCloud):
         return points.points
-    arr = np.ascontiguousarray(points, dtype=np.float32)
+    arr = limits.array(name, points, np.float32)
     if arr.ndim != 2 or arr.shape[1] != 3:
         raise InvalidInput(f"{name} must have shape (N, 3), got {arr.shape}")
     return arr
@@ -120,10 +124,14 @@ def _write(path: str | PathLike[str], cloud: PointCloud | np.ndarray, data: str,
     if cloud.colors is not None:
         c = cloud.colors.astype(np.uint32)
         rgba = np.ascontiguousarray((0xFF << 24) | (c[:, 0] << 16) | (c[:, 1] << 8) | c[:, 2], dtype=np.uint32)
-    _core._pc_write(
-        str(path), cloud.points, rgba, cloud.normals, cloud.curvature, cloud.labels,
-        cloud.width, cloud.height, [float(v) for v in cloud.viewpoint], data, ply,
-    )
+    if not isinstance(data, str):
+        raise InvalidInput(f"data must be a format name, got {data!r}")
+    # the Rust writer fills a fresh temporary beside the file; the rename publishes it whole
+    with atomicio.atomic_path(path) as tmp:
+        _core._pc_write(
+            str(tmp), cloud.points, rgba, cloud.normals, cloud.curvature, cloud.labels,
+            cloud.width, cloud.height, [float(v) for v in cloud.viewpoint], data, ply,
+        )
 
 
 def read_pcd(path: str | PathLike[str]) -> PointCloud:
@@ -174,9 +182,8 @@ def from_depth(
     Returns:
         A ``H x W`` organized :class:`PointCloud` in the camera frame, metres.
     """
-    d = np.asarray(depth)
-    if d.ndim != 2:
-        raise InvalidInput(f"depth must be a 2-D image, got shape {d.shape}")
-    d32 = np.ascontiguousarray(d, dtype=np.float32)
-    pts = _core._pc_from_depth(d32, float(fx), float(fy), float(cx), float(cy), float(depth_scale))
+    d32 = limits.array("depth", depth, np.float32, ndim=2)
+    d = d32
+    pts = _core._pc_from_depth(d32, limits.real("fx", fx, positive=True), limits.real("fy", fy, positive=True),
+                               limits.real("cx", cx), limits.real("cy", cy), limits.real("depth_scale", depth_scale, positive=True))
     return PointCloud(pts, width=d.shape[1], height=d.shape[0])

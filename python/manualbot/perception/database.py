@@ -20,7 +20,7 @@ from typing import Literal
 
 import numpy as np
 
-from manualbot import _core
+from manualbot import _core, atomicio, limits
 from manualbot.errors import InvalidInput, InvalidParameter, LibraryFormatError
 
 from .features import IcpTarget, estimate_normals, voxel_down_sample
@@ -51,6 +51,14 @@ class DescriptorSettings:
     normal_radius: float = 0.03
     vfh_size_component: bool = False
     model_voxel: float = 0.004
+
+    def __post_init__(self) -> None:
+        # checked here so a settings file with "abc" or NaN fails on load, not mid-recognition
+        for name in ("voxel_size", "normal_radius", "model_voxel"):
+            object.__setattr__(self, name, limits.real(name, getattr(self, name), positive=True))
+        if not isinstance(self.vfh_size_component, bool | np.bool_):
+            raise InvalidParameter(f"vfh_size_component must be true or false, got {self.vfh_size_component!r}")
+        object.__setattr__(self, "vfh_size_component", bool(self.vfh_size_component))
 
 
 def describe_view(points: np.ndarray, settings: DescriptorSettings, normals: np.ndarray | None = None) -> dict:
@@ -270,7 +278,7 @@ class ObjectDatabase:
             arrays[f"model_points_{i}"], arrays[f"model_normals_{i}"] = p, n
         buf = io.BytesIO()
         np.savez_compressed(buf, **arrays)
-        Path(path).write_bytes(buf.getvalue())
+        atomicio.write_bytes(path, buf.getvalue())
 
     @classmethod
     def load(cls, path: str | PathLike[str], settings: DescriptorSettings | None = None) -> ObjectDatabase:
@@ -280,36 +288,71 @@ class ObjectDatabase:
         version, or built with other descriptor settings than ``settings`` (when given).
         """
         p = Path(path)
-        try:
-            with np.load(io.BytesIO(p.read_bytes()), allow_pickle=False) as z:
-                meta = json.loads(bytes(z["meta"]).decode())
-                arrays = {k: z[k] for k in z.files}
-        except FileNotFoundError:
-            raise
-        except Exception as e:  # noqa: BLE001 - any decoding failure is a format error
-            raise LibraryFormatError(f"{p}: not an object database ({type(e).__name__}: {e})") from e
-        if meta.get("format") != "manualbot-object-db":
-            raise LibraryFormatError(f"{p}: not an object database")
-        if meta.get("version") != FORMAT_VERSION:
-            raise LibraryFormatError(f"{p}: database version {meta.get('version')}, this manualbot reads version {FORMAT_VERSION}")
+        meta = _read_meta(p)
+        n = len(meta["labels"])
+        names = [f"{kind}_{i}" for i in range(len(meta["objects"])) for kind in ("model_points", "model_normals")]
+        arrays = limits.read_npz(p, ["vfh", "crh", "centroids", "view_poses", *names], error=LibraryFormatError)
         try:
             stored = DescriptorSettings(**meta["settings"])
-        except TypeError as e:
-            raise LibraryFormatError(f"{p}: unknown descriptor settings {meta['settings']}") from e
+        except (TypeError, InvalidParameter) as e:
+            raise LibraryFormatError(f"{p}: bad descriptor settings {meta['settings']}: {e}") from None
         if settings is not None and settings != stored:
             raise LibraryFormatError(f"{p}: built with descriptor settings {stored}, expected {settings}")
         db = cls(stored)
         db.labels = list(meta["labels"])
-        db.vfh, db.crh = arrays["vfh"].astype(np.float32), arrays["crh"].astype(np.float32)
-        db.centroids, db.view_poses = arrays["centroids"], arrays["view_poses"]
-        n = len(db.labels)
-        if not (len(db.vfh) == len(db.crh) == len(db.centroids) == len(db.view_poses) == n):
-            raise LibraryFormatError(f"{p}: inconsistent number of views")
+        db.vfh = _member(p, arrays, "vfh", (n, 308), np.float32, histogram=True)
+        db.crh = _member(p, arrays, "crh", (n, 90), np.float32)
+        db.centroids = _member(p, arrays, "centroids", (n, 3), np.float64)
+        db.view_poses = _member(p, arrays, "view_poses", (n, 4, 4), np.float64)
+        for i, T in enumerate(db.view_poses):
+            if not np.allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-4) or not np.allclose(T[3], [0, 0, 0, 1]):
+                raise LibraryFormatError(f"{p}: view_poses[{i}] is not a rigid transform")
         for i, k in enumerate(meta["objects"]):
-            db.models[k] = (arrays[f"model_points_{i}"], arrays[f"model_normals_{i}"])
-            db._model_parts[k] = [arrays[f"model_points_{i}"]]
+            pts = _member(p, arrays, f"model_points_{i}", (-1, 3), np.float32)
+            nrm = _member(p, arrays, f"model_normals_{i}", (len(pts), 3), np.float32)
+            db.models[k] = (pts, nrm)
+            db._model_parts[k] = [pts]
         return db
 
+
+def _read_meta(p: Path) -> dict:
+    """The JSON ``meta`` member of a database file, its fields checked for type."""
+    raw = limits.read_npz(p, ["meta"], error=LibraryFormatError)["meta"]
+    if raw.dtype != np.uint8 or raw.ndim != 1:
+        raise LibraryFormatError(f"{p}: not an object database (meta is not a byte string)")
+    try:
+        meta = limits.parse_json(raw.tobytes().decode("utf-8"), f"{p}: meta", LibraryFormatError)
+    except UnicodeDecodeError:
+        raise LibraryFormatError(f"{p}: not an object database (meta is not UTF-8)") from None
+    if not isinstance(meta, dict) or meta.get("format") != "manualbot-object-db":
+        raise LibraryFormatError(f"{p}: not an object database")
+    if meta.get("version") != FORMAT_VERSION:
+        raise LibraryFormatError(f"{p}: database version {meta.get('version')!r}, this manualbot reads version {FORMAT_VERSION}")
+    for field_name, kind in (("labels", list), ("objects", list), ("settings", dict)):
+        if not isinstance(meta.get(field_name), kind):
+            raise LibraryFormatError(f"{p}: meta field {field_name!r} must be a {kind.__name__}, got {type(meta.get(field_name)).__name__}")
+    for field_name in ("labels", "objects"):
+        if not all(isinstance(v, str) and v for v in meta[field_name]):
+            raise LibraryFormatError(f"{p}: meta field {field_name!r} must hold non-empty strings")
+    if len(set(meta["objects"])) != len(meta["objects"]):
+        raise LibraryFormatError(f"{p}: meta field 'objects' names an object twice")
+    if len(meta["objects"]) > limits.MAX_ARCHIVE_MEMBERS:
+        raise LibraryFormatError(f"{p}: {len(meta['objects'])} objects, over the limit of {limits.MAX_ARCHIVE_MEMBERS}")
+    return meta
+
+
+def _member(p: Path, arrays: dict[str, np.ndarray], name: str, shape: tuple[int, ...], dtype: type, histogram: bool = False) -> np.ndarray:
+    """Archive member ``name`` checked for shape (-1: any), numeric dtype and finiteness."""
+    a = arrays[name]
+    if a.dtype.kind not in "iuf" or a.ndim != len(shape) or any(want not in (-1, got) for want, got in zip(shape, a.shape, strict=True)):
+        raise LibraryFormatError(f"{p}: member {name!r} has shape {a.shape} and dtype {a.dtype}, expected {shape} numbers")
+    with np.errstate(over="ignore"):
+        a = np.ascontiguousarray(a, dtype=dtype)
+    if not np.isfinite(a).all():
+        raise LibraryFormatError(f"{p}: member {name!r} holds NaN or infinite values")
+    if histogram and (a < 0).any():
+        raise LibraryFormatError(f"{p}: member {name!r} holds negative histogram bins")
+    return a
 
 def _build_one(label: str, mesh: Mesh | str, views: int, settings: DescriptorSettings, seed: int, kwargs: dict) -> ObjectDatabase:
     m = read_mesh(mesh) if isinstance(mesh, str | Path) else mesh

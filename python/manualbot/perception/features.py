@@ -12,7 +12,7 @@ from typing import Literal
 
 import numpy as np
 
-from manualbot import _core
+from manualbot import _core, limits
 from manualbot.errors import InvalidInput, InvalidParameter
 
 from .cloud import PointCloud, as_points
@@ -22,7 +22,15 @@ __all__ = [
     "chi_squared", "icp", "IcpResult", "Cluster", "Frame", "segment_frame", "segment_objects",
 ]
 
-_MAX_SIZE = 2**63 - 1
+_MAX_SIZE = limits.MAX_SIZE
+
+
+def _xyz(name: str, value: object) -> list[float]:
+    """A point ``(x, y, z)`` in metres, finite."""
+    a = limits.array(name, value, np.float64, finite=True).reshape(-1)
+    if a.shape != (3,):
+        raise InvalidInput(f"{name} must have 3 values, got {a.shape}")
+    return [float(v) for v in a]
 
 
 def voxel_down_sample(points: PointCloud | np.ndarray, voxel_size: float, return_inverse: bool = False):
@@ -35,7 +43,7 @@ def voxel_down_sample(points: PointCloud | np.ndarray, voxel_size: float, return
         ``(M, 3)`` float32 centroids; with ``return_inverse`` also ``(N,)`` int64: the voxel of
         every input point (-1 for non-finite points).
     """
-    pts, inverse = _core._pc_voxel(as_points(points), float(voxel_size), bool(return_inverse))
+    pts, inverse = _core._pc_voxel(as_points(points), limits.real("voxel_size", voxel_size, positive=True), bool(return_inverse))
     return (pts, inverse) if return_inverse else pts
 
 
@@ -58,7 +66,9 @@ def segment_plane(
         ascending. With no plane to find (fewer than 3 points): NaN coefficients, no indices.
     """
     coef, inl = _core._pc_segment_plane(
-        as_points(points), float(distance_threshold), int(max_iterations), float(probability), int(seed), bool(refine)
+        as_points(points), limits.real("distance_threshold", distance_threshold, positive=True),
+        limits.count("max_iterations", max_iterations, limits.MAX_RANSAC_ITERATIONS, 1), limits.real("probability", probability),
+        limits.integer("seed", seed, 0, limits.MAX_U64), bool(refine),
     )
     c = np.full(4, np.nan) if coef is None else np.asarray(coef, dtype=np.float64)
     return c, inl
@@ -72,9 +82,9 @@ def euclidean_clusters(
     Points closer than ``tolerance`` metres are connected; clusters of ``min_size`` to
     ``max_size`` points are returned, each index array ascending.
     """
-    if min_size < 0 or (max_size is not None and max_size < 0):
-        raise InvalidParameter("min_size and max_size must be >= 0")
-    return list(_core._pc_clusters(as_points(points), float(tolerance), int(min_size), _MAX_SIZE if max_size is None else int(max_size)))
+    lo = limits.integer("min_size", min_size)
+    hi = _MAX_SIZE if max_size is None else limits.integer("max_size", max_size)
+    return list(_core._pc_clusters(as_points(points), limits.real("tolerance", tolerance, positive=True), lo, hi))
 
 
 def estimate_normals(
@@ -102,8 +112,9 @@ def estimate_normals(
     pts = as_points(points)
     surf = None if surface is None else as_points(surface, "surface")
     return _core._pc_normals(
-        pts, None if radius is None else float(radius), None if k is None else int(k),
-        [float(v) for v in viewpoint], bool(parallel), surf,
+        pts, limits.optional_real("radius", radius, positive=True),
+        None if k is None else limits.count("k", k, limits.MAX_NEIGHBOURS, 3),
+        _xyz("viewpoint", viewpoint), bool(parallel), surf,
     )
 
 
@@ -119,19 +130,19 @@ def vfh(
     ``size_component``, which fills it with normalized centroid distances), viewpoint
     ``[180:308]``. Matches PCL's ``VFHEstimation`` to float rounding.
     """
-    return _core._pc_vfh(as_points(points), as_points(normals, "normals"), bool(size_component), [float(v) for v in viewpoint])
+    return _core._pc_vfh(as_points(points), as_points(normals, "normals"), bool(size_component), _xyz("viewpoint", viewpoint))
 
 
 def crh(points: PointCloud | np.ndarray, normals: np.ndarray, centroid: np.ndarray | None = None) -> np.ndarray:
     """Camera Roll Histogram, ``(90,)`` float32: the normalized real FFT of the 90-bin (4°)
     histogram of normal directions about the view ray through ``centroid`` (default: mean)."""
-    c = None if centroid is None else [float(v) for v in np.asarray(centroid).reshape(3)]
+    c = None if centroid is None else _xyz("centroid", centroid)
     return _core._pc_crh(as_points(points), as_points(normals, "normals"), c)
 
 
 def chi_squared(a: np.ndarray, b: np.ndarray) -> float:
     """Chi-squared distance ``Σ (a-b)²/(a+b)`` between histograms (FLANN's VFH metric)."""
-    return float(_core._pc_chi_squared(np.ascontiguousarray(a, dtype=np.float32), np.ascontiguousarray(b, dtype=np.float32)))
+    return float(_core._pc_chi_squared(limits.array("a", a, np.float32).reshape(-1), limits.array("b", b, np.float32).reshape(-1)))
 
 
 @dataclass(frozen=True)
@@ -197,9 +208,17 @@ def icp(
     """
     if method not in ("point_to_plane", "point_to_point", "generalized"):
         raise InvalidParameter(f"method must be 'point_to_plane', 'point_to_point' or 'generalized', got {method!r}")
-    init_l = None if init is None else np.asarray(init, dtype=np.float64).reshape(4, 4).tolist()
-    settings = (float(max_correspondence_distance), method, int(max_iterations),
-                float(transformation_epsilon), float(relative_rmse))
+    if init is None:
+        init_l = None
+    else:
+        init_a = limits.array("init", init, np.float64, finite=True)
+        if init_a.shape != (4, 4):
+            raise InvalidInput(f"init must be a (4, 4) transform, got shape {init_a.shape}")
+        init_l = init_a.tolist()
+    settings = (limits.real("max_correspondence_distance", max_correspondence_distance, positive=True), method,
+                limits.count("max_iterations", max_iterations, limits.MAX_ICP_ITERATIONS, 1),
+                limits.real("transformation_epsilon", transformation_epsilon, nonnegative=True),
+                limits.real("relative_rmse", relative_rmse, nonnegative=True))
     if isinstance(target, IcpTarget):
         if target_normals is not None:
             raise InvalidInput("target_normals go into IcpTarget(points, normals), not into icp()")
@@ -292,9 +311,11 @@ def segment_frame(
     ch. 4, PCL reference parameters by default). ``min_cluster_size`` counts voxels.
     """
     d = _core._pc_segment_objects(
-        as_points(cloud), float(voxel_size), float(plane_threshold), int(plane_max_iterations), int(seed),
-        float(cluster_tolerance), int(min_cluster_size), _MAX_SIZE if max_cluster_size is None else int(max_cluster_size),
-        float(normal_radius), [float(v) for v in viewpoint], bool(vfh_size_component), bool(parallel),
+        as_points(cloud), limits.real("voxel_size", voxel_size, positive=True), limits.real("plane_threshold", plane_threshold, positive=True),
+        limits.count("plane_max_iterations", plane_max_iterations, limits.MAX_RANSAC_ITERATIONS, 1), limits.integer("seed", seed, 0, limits.MAX_U64),
+        limits.real("cluster_tolerance", cluster_tolerance, positive=True), limits.integer("min_cluster_size", min_cluster_size),
+        _MAX_SIZE if max_cluster_size is None else limits.integer("max_cluster_size", max_cluster_size),
+        limits.real("normal_radius", normal_radius, positive=True), _xyz("viewpoint", viewpoint), bool(vfh_size_component), bool(parallel),
     )
     clusters = [
         Cluster(

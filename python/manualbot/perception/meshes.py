@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from manualbot import _core
+from manualbot import _core, atomicio, limits
 from manualbot.errors import FileFormatError, InvalidInput, InvalidParameter
 
 __all__ = [
@@ -42,12 +42,17 @@ class Mesh:
     name: str = ""
 
     def __post_init__(self) -> None:
-        self.vertices = np.ascontiguousarray(self.vertices, dtype=np.float64)
-        self.faces = np.ascontiguousarray(self.faces, dtype=np.int64)
+        self.vertices = limits.array("vertices", self.vertices, np.float64, finite=True)
+        self.faces = limits.array("faces", self.faces, np.int64)
         if self.vertices.ndim != 2 or self.vertices.shape[1] != 3:
             raise InvalidInput(f"vertices must have shape (V, 3), got {self.vertices.shape}")
         if self.faces.ndim != 2 or self.faces.shape[1] != 3:
             raise InvalidInput(f"faces must have shape (F, 3), got {self.faces.shape}")
+        if len(self.faces) > limits.MAX_MESH_FACES:
+            raise InvalidInput(f"the mesh has {len(self.faces)} faces, over the limit of {limits.MAX_MESH_FACES}")
+        if len(self.faces) and (self.faces.min() < 0 or self.faces.max() >= len(self.vertices)):
+            bad = int(self.faces.min() if self.faces.min() < 0 else self.faces.max())
+            raise InvalidInput(f"a face refers to vertex {bad}; the mesh has {len(self.vertices)}")
 
     @property
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -80,8 +85,7 @@ def merge(meshes: list[Mesh], name: str = "scene") -> Mesh:
 def _lathe(profile: np.ndarray, segments: int, name: str) -> Mesh:
     """Surface of revolution about z of a profile ``(K, 2)`` of ``(r, z)`` from the axis back to
     the axis (r = 0 at both ends), a closed manifold surface."""
-    if segments < 3:
-        raise InvalidParameter(f"segments must be >= 3, got {segments}")
+    segments = limits.count("segments", segments, limits.MAX_MESH_SEGMENTS, minimum=3)
     z = profile[:, 1]
     inner = profile[1:-1]
     phi = np.linspace(0.0, 2 * np.pi, segments, endpoint=False)
@@ -173,8 +177,7 @@ def standard_objects() -> dict[str, Mesh]:
 
 def _positive(**values: float) -> None:
     for k, v in values.items():
-        if not (np.isfinite(v) and v > 0):
-            raise InvalidParameter(f"{k} must be a finite number > 0 (metres), got {v}")
+        limits.real(f"{k} (metres)", v, positive=True)
 
 
 # ---------------------------------------------------------------------------------------- files
@@ -187,7 +190,8 @@ def read_mesh(path: str | PathLike[str], scale: float = 1.0) -> Mesh:
     naming the file and what is wrong.
     """
     p = Path(path)
-    data = p.read_bytes()
+    scale = limits.real("scale", scale, positive=True)
+    data = limits.read_bytes(p, limits.MAX_MESH_BYTES, "mesh file")
     ext = p.suffix.lower()
     try:
         if ext == ".obj":
@@ -198,15 +202,19 @@ def read_mesh(path: str | PathLike[str], scale: float = 1.0) -> Mesh:
             v, f = _read_ply(data)
         else:
             raise FileFormatError(f"{p}: unknown mesh extension {ext!r} (use .obj, .stl or .ply)")
-    except (ValueError, IndexError, UnicodeDecodeError) as e:
+    except (ValueError, IndexError, KeyError, TypeError, OverflowError, UnicodeDecodeError, MemoryError) as e:
         if isinstance(e, FileFormatError):
             raise FileFormatError(f"{p}: {e}") from None
-        raise FileFormatError(f"{p}: malformed {ext[1:].upper()} file: {e}") from e
+        raise FileFormatError(f"{p}: malformed {ext[1:].upper()} file: {type(e).__name__}: {e}") from None
     if len(v) == 0 or len(f) == 0:
         raise FileFormatError(f"{p}: no {'vertices' if len(v) == 0 else 'faces'}")
     if f.min() < 0 or f.max() >= len(v):
         raise FileFormatError(f"{p}: a face refers to vertex {int(f.max() if f.max() >= len(v) else f.min())} of {len(v)}")
-    return Mesh(v * float(scale), f, p.stem)
+    if len(f) > limits.MAX_MESH_FACES:
+        raise FileFormatError(f"{p}: {len(f)} faces, over the limit of {limits.MAX_MESH_FACES}")
+    if not np.isfinite(v).all() or not np.isfinite(v * scale).all():
+        raise FileFormatError(f"{p}: a vertex coordinate is NaN or infinite")
+    return Mesh(v * scale, f, p.stem)
 
 
 def _fan(polys: list[list[int]]) -> np.ndarray:
@@ -273,6 +281,8 @@ def _read_ply(data: bytes) -> tuple[np.ndarray, np.ndarray]:
         if t[0] == "format":
             fmt = t[1]
         elif t[0] == "element":
+            if len(t) != 3 or not t[2].isdigit() or int(t[2]) > limits.MAX_MESH_FACES * 3:
+                raise FileFormatError(f"PLY element line {line!r} needs a name and a count 0..{limits.MAX_MESH_FACES * 3}")
             elements.append((t[1], int(t[2]), []))
         elif t[0] == "property" and elements:
             elements[-1][2].append(tuple(t[1:]))
@@ -332,14 +342,14 @@ def write_mesh(path: str | PathLike[str], mesh: Mesh) -> None:
     if ext == ".obj":
         lines = [f"# {mesh.name}"] + [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in mesh.vertices]
         lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in mesh.faces]
-        p.write_text("\n".join(lines) + "\n")
+        atomicio.write_text(p, "\n".join(lines) + "\n")
     elif ext == ".stl":
         tri = mesh.vertices[mesh.faces].astype("<f4")
         n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
         n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
         rec = np.zeros(len(tri), np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)), ("a", "<u2")]))
         rec["n"], rec["v"] = n, tri
-        p.write_bytes(b"manualbot".ljust(80, b" ") + np.uint32(len(tri)).tobytes() + rec.tobytes())
+        atomicio.write_bytes(p, b"manualbot".ljust(80, b" ") + np.uint32(len(tri)).tobytes() + rec.tobytes())
     elif ext == ".ply":
         head = (
             f"ply\nformat binary_little_endian 1.0\nelement vertex {len(mesh.vertices)}\nproperty float x\n"
@@ -347,7 +357,7 @@ def write_mesh(path: str | PathLike[str], mesh: Mesh) -> None:
         )
         fr = np.zeros(len(mesh.faces), np.dtype([("k", "u1"), ("i", "<i4", 3)]))
         fr["k"], fr["i"] = 3, mesh.faces
-        p.write_bytes(head.encode() + mesh.vertices.astype("<f4").tobytes() + fr.tobytes())
+        atomicio.write_bytes(p, head.encode() + mesh.vertices.astype("<f4").tobytes() + fr.tobytes())
     else:
         raise InvalidParameter(f"unknown mesh extension {ext!r} (use .obj, .stl or .ply)")
 
@@ -373,8 +383,10 @@ class Camera:
         return cls()
 
     def _tuple(self) -> tuple:
-        return (int(self.width), int(self.height), float(self.fx), float(self.fy), float(self.cx), float(self.cy),
-                float(self.min_depth), float(self.max_depth))
+        return (limits.count("camera width", self.width, 16384, 1), limits.count("camera height", self.height, 16384, 1),
+                limits.real("fx", self.fx, positive=True), limits.real("fy", self.fy, positive=True),
+                limits.real("cx", self.cx), limits.real("cy", self.cy),
+                limits.real("min_depth", self.min_depth, nonnegative=True), limits.real("max_depth", self.max_depth, positive=True))
 
 
 @dataclass
@@ -400,8 +412,11 @@ def sphere_viewpoints(
 
     Elevations in radians above the x-y plane; image "up" points towards +z.
     """
-    c = [float(x) for x in np.asarray(center, dtype=np.float64).reshape(3)]
-    return _core._scan_viewpoints(int(views), float(radius), c, float(min_elevation), float(max_elevation))
+    c = limits.array("center", center, np.float64, finite=True).reshape(-1)
+    if c.shape != (3,):
+        raise InvalidInput(f"center must have 3 values, got {c.shape}")
+    return _core._scan_viewpoints(limits.count("views", views, limits.MAX_VIEWS, 1), limits.real("radius", radius, positive=True),
+                                  [float(x) for x in c], limits.real("min_elevation", min_elevation), limits.real("max_elevation", max_elevation))
 
 
 def look_at(eye: np.ndarray, target: np.ndarray) -> np.ndarray:
@@ -430,8 +445,17 @@ def scan_poses(
     or non-manifold mesh.
     """
     cam = Camera.kinect() if camera is None else camera
-    P = np.ascontiguousarray(np.asarray(poses, dtype=np.float64).reshape(-1, 4, 4))
-    nz = (float(sigma_coefficient), (0.075, 0.125) if quantize else None, int(seed)) if noise else None
+    if not isinstance(cam, Camera):
+        raise InvalidInput(f"camera must be a Camera, got {type(cam).__name__}")
+    if not isinstance(mesh, Mesh):
+        raise InvalidInput(f"mesh must be a Mesh, got {type(mesh).__name__}")
+    P = limits.array("poses", poses, np.float64)
+    if P.size % 16 or P.size == 0:
+        raise InvalidInput(f"poses must be (4, 4) or (P, 4, 4), got shape {P.shape}")
+    P = np.ascontiguousarray(P.reshape(-1, 4, 4))
+    limits.count("the number of poses", len(P), limits.MAX_VIEWS)
+    nz = (limits.real("sigma_coefficient", sigma_coefficient, nonnegative=True), (0.075, 0.125) if quantize else None,
+          limits.integer("seed", seed, 0, limits.MAX_U64)) if noise else None
     out = _core._scan_virtual(mesh.vertices, mesh.faces, P, cam._tuple(), nz)
     return [ScanView(pts, P[i].copy(), px) for i, (pts, px) in enumerate(out)]
 
@@ -446,6 +470,8 @@ def virtual_scan(
 
     Views that see nothing are returned with zero points (the caller decides).
     """
+    if not isinstance(mesh, Mesh):
+        raise InvalidInput(f"mesh must be a Mesh, got {type(mesh).__name__}")
     if len(mesh.vertices) == 0 or len(mesh.faces) == 0:
         raise InvalidInput(f"mesh {mesh.name!r} is empty ({len(mesh.vertices)} vertices, {len(mesh.faces)} faces)")
     lo, hi = mesh.bounds

@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from manualbot import limits
 from manualbot.errors import InvalidInput, InvalidParameter
 
 from .cloud import PointCloud
@@ -187,17 +188,36 @@ def _detection(r: dict | None, db: ObjectDatabase, pts: np.ndarray, cluster: int
                      float(r["fitness"]), float(r["coverage"]), int(r["hypotheses"]), int(r["icp_runs"]))
 
 
+_COUNT_LIMITS = {
+    "k": limits.MAX_HYPOTHESES, "per_label": limits.MAX_HYPOTHESES, "refine": limits.MAX_HYPOTHESES,
+    "per_object": limits.MAX_HYPOTHESES, "rolls": 90, "rank_points": limits.MAX_RECOGNITION_POINTS,
+    "coarse_points": limits.MAX_RECOGNITION_POINTS, "fine_points": limits.MAX_RECOGNITION_POINTS,
+    "coarse_iterations": limits.MAX_RECOGNITION_ITERATIONS, "fine_iterations": limits.MAX_RECOGNITION_ITERATIONS,
+}
+_REALS = ("min_view_angle", "accept", "inlier_distance", "fine_tolerance", "coverage_radius", "focal", "bin_pixels",
+          "depth_tolerance")
+
+
 def _search_params(k: int, rolls: int, refine: int, per_label: int, min_view_angle: float, accept: float,
                    inlier_distance: float, search: dict) -> dict:
+    """The recognition settings checked for type and against :mod:`manualbot.limits`."""
     unknown = set(search) - {"rank_points", "coarse_points", "fine_points", "per_object", "coarse_iterations", "fine_iterations", "fine_tolerance",
                              "coverage_radius", "focal", "bin_pixels", "depth_tolerance", "parallel"}
     if unknown:
         raise InvalidParameter(f"unknown recognition parameters {sorted(unknown)}")
-    for name, v in (("k", k), ("rolls", rolls), ("refine", refine), ("per_label", per_label)):
-        if int(v) < 0:
-            raise InvalidParameter(f"{name} must be >= 0, got {v}")
-    return {"k": int(k), "rolls": int(rolls), "refine": int(refine), "per_label": int(per_label),
-            "min_view_angle": float(min_view_angle), "accept": float(accept), "inlier_distance": float(inlier_distance), **search}
+    given = {"k": k, "rolls": rolls, "refine": refine, "per_label": per_label, "min_view_angle": min_view_angle,
+             "accept": accept, "inlier_distance": inlier_distance, **search}
+    out: dict[str, object] = {}
+    for name, v in given.items():
+        if name in _COUNT_LIMITS:
+            out[name] = limits.count(name, v, _COUNT_LIMITS[name])
+        elif name in _REALS:
+            out[name] = limits.real(name, v)
+        elif not isinstance(v, bool | np.bool_):
+            raise InvalidParameter(f"parallel must be true or false, got {v!r}")
+        else:
+            out[name] = bool(v)
+    return out
 
 
 def recognize_cluster(
@@ -239,25 +259,43 @@ def recognize_cluster(
     if len(db) == 0:
         raise InvalidInput("the object database is empty")
     params = _search_params(k, rolls, refine, per_label, min_view_angle, accept, inlier_distance, search)
-    pts = np.asarray(points, dtype=np.float32).reshape(-1, 3)
+    min_score = limits.real("min_score", min_score)
+    pts = limits.array("points", points, np.float32)
+    if pts.size % 3:
+        raise InvalidInput(f"points must have shape (N, 3), got {pts.shape}")
+    pts = pts.reshape(-1, 3)
     try:
         if vfh is None or crh is None or normals is None:
             d = describe_view(pts, db.settings, normals)
             pts, vfh, crh = d["points"], d["vfh"], d["crh"]
         else:
-            ok = np.isfinite(np.asarray(normals)).all(axis=1) & np.isfinite(pts).all(axis=1)
+            nrm = limits.array("normals", normals, np.float32)
+            if nrm.shape != pts.shape:
+                raise InvalidParameter(f"normals must have the shape of points {pts.shape}, got {nrm.shape}")
+            ok = np.isfinite(nrm).all(axis=1) & np.isfinite(pts).all(axis=1)
             pts = pts[ok]
             if len(pts) < 10:
                 raise InvalidInput("cluster too small")
     except InvalidInput:
         return Detection(UNKNOWN, np.full((4, 4), np.nan), 0.0, cluster, points=pts)
-    pl = None if plane is None or not np.isfinite(plane).all() else [float(v) for v in np.asarray(plane).reshape(4)]
-    (r,) = db.recognizer().recognize([(np.ascontiguousarray(pts), _f32(vfh), _f32(crh))], pl, float(plane_distance), **params)
+    pl = _plane(plane)
+    (r,) = db.recognizer().recognize([(np.ascontiguousarray(pts), _f32(vfh, "vfh"), _f32(crh, "crh"))], pl,
+                                     limits.real("plane_distance", plane_distance, nonnegative=True), **params)
     return _detection(r, db, pts, cluster, min_score, T_robot_camera)
 
 
-def _f32(a: np.ndarray) -> np.ndarray:
-    return np.ascontiguousarray(np.asarray(a, dtype=np.float32).reshape(-1))
+def _f32(a: np.ndarray, name: str = "histogram") -> np.ndarray:
+    return limits.array(name, a, np.float32).reshape(-1)
+
+
+def _plane(plane: np.ndarray | None) -> list[float] | None:
+    """A support plane ``[a, b, c, d]`` (None, or NaN for none)."""
+    if plane is None:
+        return None
+    pl = limits.array("plane", plane, np.float64).reshape(-1)
+    if pl.shape != (4,):
+        raise InvalidInput(f"plane must have 4 coefficients, got {pl.shape}")
+    return [float(v) for v in pl] if np.isfinite(pl).all() else None
 
 
 def recognize(
@@ -276,8 +314,12 @@ def recognize(
     in parallel (see :func:`recognize_cluster`; ``search`` holds its tuning keywords). Returns
     one :class:`Detection` per cluster, in cluster order (largest first).
     """
+    if not isinstance(db, ObjectDatabase):
+        raise InvalidInput(f"db must be an ObjectDatabase, got {type(db).__name__}")
+    if search is not None and not isinstance(search, dict):
+        raise InvalidParameter(f"search must be a dict of recognition settings, got {type(search).__name__}")
     s = db.settings
-    threshold = float(segment_kwargs.pop("plane_threshold", 0.01))  # type: ignore[arg-type]
+    threshold = limits.real("plane_threshold", segment_kwargs.pop("plane_threshold", 0.01), positive=True)
     frame = segment_frame(cloud, voxel_size=s.voxel_size, normal_radius=s.normal_radius, plane_threshold=threshold,
                           vfh_size_component=s.vfh_size_component, **segment_kwargs)  # type: ignore[arg-type]
     return recognize_frame(frame, db, k=k, T_robot_camera=T_robot_camera, min_score=min_score, plane_distance=1.5 * threshold,
@@ -305,14 +347,16 @@ def recognize_frame(
     if len(db) == 0:
         raise InvalidInput("the object database is empty")
     params = _search_params(k, rolls, refine, per_label, min_view_angle, accept, inlier_distance, search)
+    min_score = limits.real("min_score", min_score)
+    plane_distance = limits.real("plane_distance", plane_distance, nonnegative=True)
     kept, queries = [], []
     for c in frame.clusters:
         ok = np.isfinite(c.normals).all(axis=1) & np.isfinite(c.points).all(axis=1)
         pts = np.ascontiguousarray(c.points[ok], np.float32)
         kept.append(pts)
         queries.append((pts, _f32(c.vfh), _f32(c.crh)))
-    pl = None if not np.isfinite(frame.plane).all() else [float(v) for v in frame.plane]
-    out = db.recognizer().recognize(queries, pl, float(plane_distance), **params) if queries else []
+    pl = _plane(frame.plane)
+    out = db.recognizer().recognize(queries, pl, plane_distance, **params) if queries else []
     return [_detection(r if len(kept[i]) >= 10 else None, db, kept[i], i, min_score, T_robot_camera, np.asarray(c.indices))
             for i, (r, c) in enumerate(zip(out, frame.clusters, strict=True))]
 
