@@ -31,8 +31,8 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from manualbot import _core
-from manualbot.errors import InvalidInput, Unreachable
+from manualbot import _core, limits
+from manualbot.errors import FileFormatError, InvalidInput, InvalidParameter, Unreachable
 
 Method = Literal["auto", "arm_angle", "thesis", "numeric"]
 
@@ -130,12 +130,22 @@ def _array(x: ArrayLike, name: str, shape: tuple[int | None, ...]) -> NDArray[np
         return x  # fast path for single poses / configurations
     try:
         a = np.ascontiguousarray(x, dtype=np.float64)
-    except (TypeError, ValueError) as err:
+    except (TypeError, ValueError, OverflowError) as err:
         raise InvalidInput(f"{name} must be a float array: {err}") from None
     if a.ndim != len(shape) or any(s is not None and s != d for s, d in zip(shape, a.shape, strict=True)):
         want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ")"
         raise InvalidInput(f"{name} must have shape {want}, got {a.shape}")
     return a
+
+
+def _check_link_names(base: object, tip: object) -> None:
+    for what, name in (("base", base), ("tip", tip)):
+        if not isinstance(name, str) or not name:
+            raise InvalidParameter(f"{what} must be a link name, got {name!r}")
+        try:
+            name.encode("utf-8")
+        except UnicodeEncodeError:
+            raise InvalidParameter(f"{what} link name {name!r} is not valid Unicode") from None
 
 
 def pose_matrix(position: ArrayLike, quaternion_wxyz: ArrayLike, *, atol: float = 1e-6) -> NDArray[np.float64]:
@@ -215,7 +225,7 @@ class Arm:
         5, 7) and +-1.97 rad (pitch joints 2, 4, 6); 2.0 rad/s per joint (the URDF's values).
         ``tool_length`` (m) moves the tool frame along the flange's z axis.
         """
-        return cls(_core.IkArm.lwa3(float(tool_length)))
+        return cls(_core.IkArm.lwa3(limits.real("tool_length", tool_length, nonnegative=True)))
 
     @classmethod
     def from_urdf(cls, path: str | Path, base: str = "base_link", tip: str = "tool0") -> Arm:
@@ -224,13 +234,24 @@ class Arm:
         joint types, loops, no chain between the links) and ``FileNotFoundError`` for a missing
         file."""
         p = Path(path)
+        if p.exists() and not p.is_file():
+            raise FileFormatError(f"{p}: not a regular file (a URDF file was expected)")
         if not p.is_file():
             raise FileNotFoundError(f"URDF file not found: {p}")
+        _check_link_names(base, tip)
         return cls(_core.IkArm.from_urdf(str(p), base, tip))
 
     @classmethod
     def from_urdf_string(cls, text: str, base: str = "base_link", tip: str = "tool0") -> Arm:
-        """As :meth:`from_urdf`, from URDF text."""
+        """As :meth:`from_urdf`, from URDF text (at most ``limits.MAX_URDF_BYTES``, elements
+        nested at most ``limits.MAX_URDF_DEPTH`` deep)."""
+        if not isinstance(text, str):
+            raise InvalidInput(f"URDF text must be a str, got {type(text).__name__}")
+        _check_link_names(base, tip)
+        try:
+            text.encode("utf-8")
+        except UnicodeEncodeError as err:
+            raise FileFormatError(f"URDF text is not valid Unicode: {err}") from None
         return cls(_core.IkArm.from_urdf_string(text, base, tip))
 
     # -- description --------------------------------------------------------------------------
@@ -315,9 +336,11 @@ class Arm:
     # -- inverse kinematics -------------------------------------------------------------------
 
     def _method(self, method: Method) -> str:
+        if not isinstance(method, str):
+            raise InvalidParameter(f"method must be a name, got {method!r}")
         if method == "auto":
             return self._auto
-        return str(method)
+        return method
 
     def ik(self, T: ArrayLike, method: Method = "auto", q_ref: ArrayLike | None = None) -> NDArray[np.float64]:
         """Joint configuration (n,) reaching tool pose ``T`` (4, 4) within the joint limits.
@@ -360,10 +383,9 @@ class Arm:
         into an exception.
         """
         start = None if q_start is None else self._q(q_start, "q_start")
-        if dt is not None:
-            dt = float(dt)
         q, ok, disc, ratio = self._core.ik_path(
-            _array(Ts, "Ts", (None, 4, 4)), start, dt, float(max_step), self._method(method)
+            _array(Ts, "Ts", (None, 4, 4)), start, limits.optional_real("dt", dt, positive=True),
+            limits.real("max_step", max_step, positive=True), self._method(method)
         )
         return JointPath(q=q, ok=ok, discontinuities=disc, step_ratio=ratio)
 

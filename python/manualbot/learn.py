@@ -13,7 +13,9 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from manualbot import atomicio, limits
 from manualbot.dmp import DMP, Execution, PrimitiveLibrary, Trajectory
+from manualbot.errors import InvalidDemonstration, InvalidParameter
 from manualbot.plots.dmp import plot_adapted_3d, plot_goal_change, plot_reproduction
 
 
@@ -62,7 +64,17 @@ def learn_and_replay(
 ) -> ReplayReport:
     """Fit a DMP to ``(t, Y)`` (the first three columns are a position), replay it and write
     ``library.json``, ``reproduction.csv``, three plots and ``dmp_summary.json`` to ``out_dir``."""
+    t = limits.array("t", t, np.float64, ndim=1, finite=True)
+    Y = limits.array("Y", Y, np.float64, ndim=2, finite=True)
+    if Y.shape[0] != len(t) or Y.shape[1] < 3 or len(columns) != Y.shape[1]:
+        raise InvalidDemonstration(f"Y must be (len(t), >= 3) with one column name each, got {Y.shape} for {len(t)} times and {len(columns)} names")
+    n_basis = limits.count("n_basis", n_basis, limits.MAX_BASIS, 1)
+    shifts = limits.array("goal_shifts", goal_shifts, np.float64, ndim=2, finite=True)
+    if shifts.shape[1] != 3 or len(shifts) == 0:
+        raise InvalidParameter(f"goal_shifts must be (K >= 1, 3) offsets, got {shifts.shape}")
     out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise InvalidParameter(f"{out} exists and is not a folder")
     out.mkdir(parents=True, exist_ok=True)
     dmp = DMP(n_dims=Y.shape[1], n_basis=n_basis)
     t0 = time.perf_counter()
@@ -129,5 +141,5 @@ def learn_and_replay(
         goal_change_peak_acceleration_ratio=peak_ratio,
         files=files,
     )
-    (out / "dmp_summary.json").write_text(json.dumps(report.to_dict(), indent=1))
+    atomicio.write_text(out / "dmp_summary.json", json.dumps(report.to_dict(), indent=1))
     return report

@@ -50,9 +50,10 @@ class Mesh:
             raise InvalidInput(f"faces must have shape (F, 3), got {self.faces.shape}")
         if len(self.faces) > limits.MAX_MESH_FACES:
             raise InvalidInput(f"the mesh has {len(self.faces)} faces, over the limit of {limits.MAX_MESH_FACES}")
-        if len(self.faces) and (self.faces.min() < 0 or self.faces.max() >= len(self.vertices)):
-            bad = int(self.faces.min() if self.faces.min() < 0 else self.faces.max())
-            raise InvalidInput(f"a face refers to vertex {bad}; the mesh has {len(self.vertices)}")
+        wrong = ((self.faces < 0) | (self.faces >= len(self.vertices))).any(axis=1)
+        if wrong.any():
+            i = int(np.argmax(wrong))
+            raise InvalidInput(f"face {i} {self.faces[i].tolist()} refers to a vertex outside 0..{len(self.vertices) - 1}")
 
     @property
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:

@@ -24,6 +24,7 @@ from itertools import product
 import cv2
 import numpy as np
 
+from manualbot import limits
 from manualbot.errors import InvalidDemonstration, InvalidInput, InvalidParameter
 from manualbot.tracking.hand import HandTrajectory, runs, smooth
 from manualbot.tracking.recording import Demonstration, Intrinsics
@@ -154,16 +155,28 @@ class GloveTracker:
         Returns and installs the new ranges.
         """
         rgb = self._check_rgb(rgb)
+        if not isinstance(regions, dict):
+            raise InvalidInput(f"regions must map marker names to masks or boxes, got {type(regions).__name__}")
+        hue_margin = limits.integer("hue_margin", hue_margin, 0, 90)
+        sat_margin = limits.integer("sat_margin", sat_margin, 0, 255)
+        val_margin = limits.integer("val_margin", val_margin, 0, 255)
         hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)
+        height, width = rgb.shape[:2]
         for name, region in regions.items():
             if name not in MARKERS:
                 raise InvalidInput(f"unknown marker {name!r} (B, I, T)")
             if isinstance(region, tuple):
-                x, y, w, h = (int(v) for v in region)
+                if len(region) != 4:
+                    raise InvalidInput(f"box for marker {name} must be (x, y, w, h), got {region!r}")
+                x, y, w, h = (limits.integer(f"box {k} of marker {name}", v, -limits.MAX_SIZE) for k, v in zip("xywh", region, strict=True))
+                # the part of the box inside the frame (a box outside it selects nothing)
+                x0, y0, x1, y1 = max(x, 0), max(y, 0), min(x + max(w, 0), width), min(y + max(h, 0), height)
+                if x0 >= x1 or y0 >= y1:
+                    raise InvalidInput(f"box {region!r} of marker {name} lies outside the {width}x{height} frame")
                 mask = np.zeros(rgb.shape[:2], bool)
-                mask[max(y, 0):y + h, max(x, 0):x + w] = True
+                mask[y0:y1, x0:x1] = True
             else:
-                mask = np.asarray(region, bool)
+                mask = limits.array(f"region mask for {name}", region, np.bool_)
                 if mask.shape != rgb.shape[:2]:
                     raise InvalidInput(f"region mask for {name} has shape {mask.shape}, frame {rgb.shape[:2]}")
             px = hsv[mask]
