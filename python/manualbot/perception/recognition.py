@@ -256,9 +256,9 @@ def recognize_cluster(
     ``parallel``) tune the search. A cluster too small for normals gives an ``"unknown"``
     detection with score 0.
     """
+    params = _search_params(k, rolls, refine, per_label, min_view_angle, accept, inlier_distance, search)
     if len(db) == 0:
         raise InvalidInput("the object database is empty")
-    params = _search_params(k, rolls, refine, per_label, min_view_angle, accept, inlier_distance, search)
     min_score = limits.real("min_score", min_score)
     pts = limits.array("points", points, np.float32)
     if pts.size % 3:
@@ -318,6 +318,7 @@ def recognize(
         raise InvalidInput(f"db must be an ObjectDatabase, got {type(db).__name__}")
     if search is not None and not isinstance(search, dict):
         raise InvalidParameter(f"search must be a dict of recognition settings, got {type(search).__name__}")
+    _search_params(k, 4, 3, 3, 0.0, 0.9, 0.008, search or {})  # settings fail before the frame is segmented
     s = db.settings
     threshold = limits.real("plane_threshold", segment_kwargs.pop("plane_threshold", 0.01), positive=True)
     frame = segment_frame(cloud, voxel_size=s.voxel_size, normal_radius=s.normal_radius, plane_threshold=threshold,
@@ -344,9 +345,9 @@ def recognize_frame(
     """Recognises the clusters of an already segmented :class:`~manualbot.perception.Frame` (one
     Rust call for all of them; ``plane_distance``: how far from the frame's support plane model
     points are not expected in a cluster, metres). See :func:`recognize_cluster`."""
+    params = _search_params(k, rolls, refine, per_label, min_view_angle, accept, inlier_distance, search)
     if len(db) == 0:
         raise InvalidInput("the object database is empty")
-    params = _search_params(k, rolls, refine, per_label, min_view_angle, accept, inlier_distance, search)
     min_score = limits.real("min_score", min_score)
     plane_distance = limits.real("plane_distance", plane_distance, nonnegative=True)
     kept, queries = [], []
