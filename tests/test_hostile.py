@@ -425,6 +425,17 @@ def test_mesh_files_that_lie(tmp_path: Path) -> None:
 
 
 def test_a_panic_becomes_internal_error() -> None:
-    # no public entry point is known to panic any more; the guard is checked through the
-    # crate-level hook that every binding shares
-    assert issubclass(InternalError, RuntimeError) and issubclass(InternalError, ManualbotError)
+    with pytest.raises(InternalError, match="boom"):
+        _core._test_panic("boom")
+
+
+def test_devices_and_folders_are_not_read_forever(tmp_path: Path) -> None:
+    for reader in (P.read_pcd, P.read_ply):
+        with pytest.raises(FileFormatError):
+            reader("/dev/zero")
+        with pytest.raises(FileFormatError):
+            reader(tmp_path)
+    with pytest.raises(LibraryFormatError):
+        PrimitiveLibrary.load("/dev/zero")
+    with pytest.raises(FileFormatError):
+        M.read_mesh("/dev/zero")

@@ -23,6 +23,8 @@ MAX_SCAN_RAYS               2**26        views × width × height of one virtual
 MAX_HYPOTHESES              100          k, per_label, per_object, refine of recognition
 MAX_RECOGNITION_POINTS      100 000      rank/coarse/fine points of recognition
 MAX_RECOGNITION_ITERATIONS  1000         coarse/fine ICP iterations of recognition
+MAX_CLOUD_FILE_BYTES        1 GiB        one PCD or PLY file (a regular file: never a device)
+MAX_DECODED_BYTES           512 MiB      decompressed records of one binary_compressed PCD
 MAX_URDF_BYTES              16 MiB       one URDF text
 MAX_URDF_DEPTH              64           element nesting of a URDF
 MAX_MESH_SEGMENTS           4096         segments around a generated primitive mesh
@@ -65,6 +67,8 @@ MAX_SCAN_RAYS = 1 << 26
 MAX_HYPOTHESES = 100
 MAX_RECOGNITION_POINTS = 100_000
 MAX_RECOGNITION_ITERATIONS = 1000
+MAX_CLOUD_FILE_BYTES = 1 << 30
+MAX_DECODED_BYTES = 1 << 29
 MAX_URDF_BYTES = 16 << 20
 MAX_URDF_DEPTH = 64
 MAX_MESH_SEGMENTS = 4096
@@ -310,7 +314,7 @@ def _read_npy(fh: Any, size: int, where: str, error: type[FileFormatError]) -> n
 __all__ = [
     "MAX_DMP_DIMS", "MAX_BASIS", "MAX_ROLLOUT_VALUES", "MAX_OBSTACLES", "MAX_NEIGHBOURS",
     "MAX_RANSAC_ITERATIONS", "MAX_ICP_ITERATIONS", "MAX_VIEWS", "MAX_SCAN_RAYS", "MAX_HYPOTHESES",
-    "MAX_RECOGNITION_POINTS", "MAX_RECOGNITION_ITERATIONS", "MAX_URDF_BYTES", "MAX_URDF_DEPTH",
+    "MAX_RECOGNITION_POINTS", "MAX_RECOGNITION_ITERATIONS", "MAX_CLOUD_FILE_BYTES", "MAX_DECODED_BYTES", "MAX_URDF_BYTES", "MAX_URDF_DEPTH",
     "MAX_MESH_SEGMENTS", "MAX_MESH_FACES", "MAX_MESH_BYTES", "MAX_JSON_BYTES", "MAX_CSV_BYTES", "MAX_JSON_DEPTH", "MAX_ARCHIVE_MEMBERS",
     "MAX_MEMBER_BYTES", "MAX_ARCHIVE_BYTES", "MAX_U64", "MAX_SIZE",
     "integer", "count", "real", "optional_real", "array", "read_bytes", "json_depth", "parse_json", "read_json", "read_npz",

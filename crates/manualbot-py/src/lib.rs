@@ -22,7 +22,15 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     recognize::register(m)?;
     ik::register(m)?;
     m.add_function(wrap_pyfunction!(limits, m)?)?;
+    m.add_function(wrap_pyfunction!(_test_panic, m)?)?;
     Ok(())
+}
+
+/// Panics with `message` inside the guard every binding runs in (tests check that a panic
+/// reaches Python as `manualbot.errors.InternalError`, not as an abort or `PanicException`).
+#[pyfunction]
+fn _test_panic(py: Python<'_>, message: &str) -> PyResult<()> {
+    errors::guard(|| py.detach(|| panic!("{message}")))
 }
 
 /// The crates' size limits by name (`manualbot.limits` documents the same numbers; a test
@@ -43,6 +51,8 @@ fn limits() -> std::collections::HashMap<&'static str, f64> {
         ("MAX_HYPOTHESES", pc::MAX_HYPOTHESES as f64),
         ("MAX_RECOGNITION_POINTS", pc::MAX_RECOGNITION_POINTS as f64),
         ("MAX_RECOGNITION_ITERATIONS", pc::MAX_RECOGNITION_ITERATIONS as f64),
+        ("MAX_CLOUD_FILE_BYTES", pc::MAX_CLOUD_FILE_BYTES as f64),
+        ("MAX_DECODED_BYTES", pc::MAX_DECODED_BYTES as f64),
         ("MAX_URDF_BYTES", ::ik::limits::MAX_URDF_BYTES as f64),
         ("MAX_URDF_DEPTH", ::ik::limits::MAX_URDF_DEPTH as f64),
     ]

@@ -51,7 +51,7 @@ fn fmt_err(path: &str, location: impl Into<String>, message: impl Into<String>) 
 pub fn read_pcd(path: impl AsRef<Path>) -> Result<PointCloud> {
     let p = path.as_ref();
     let name = p.display().to_string();
-    let bytes = std::fs::read(p).map_err(|source| Error::Io { path: name.clone(), source })?;
+    let bytes = crate::limits::read_cloud_file(p)?;
     parse_pcd(&bytes, &name)
 }
 
@@ -196,6 +196,9 @@ pub fn parse_pcd(bytes: &[u8], name: &str) -> Result<PointCloud> {
             if body.len() - 8 < csize {
                 return Err(fmt_err(name, format!("byte offset {}", pos), format!("compressed size {csize} but only {} bytes follow", body.len() - 8)));
             }
+            if need > crate::limits::MAX_DECODED_BYTES {
+                return Err(fmt_err(name, format!("byte offset {}", pos + 4), format!("uncompressed size {need} is over the limit of {} bytes", crate::limits::MAX_DECODED_BYTES)));
+            }
             if need > csize.saturating_mul(90).saturating_add(64) {
                 return Err(fmt_err(name, format!("byte offset {}", pos + 4), format!("uncompressed size {need} is impossible for {csize} bytes of LZF data")));
             }
@@ -205,7 +208,7 @@ pub fn parse_pcd(bytes: &[u8], name: &str) -> Result<PointCloud> {
                 })?
             };
             // field-major -> point-major
-            let mut aos = vec![0u8; need];
+            let mut aos = crate::limits::zeroed(need, name, "decompressed records")?;
             let mut base = 0usize;
             for f in &layout {
                 let fb = f.size * f.count;
@@ -229,7 +232,7 @@ fn parse_ascii_body(body: &[u8], base: usize, layout: &[Field], record: usize, n
     if n.saturating_mul(values_per_point.saturating_mul(2)) > body.len() + 1 {
         return Err(fmt_err(name, format!("byte offset {}", base + body.len()), format!("{} bytes of ASCII data cannot hold the {n} points the header declares", body.len())));
     }
-    let mut out = vec![0u8; n * record];
+    let mut out = crate::limits::zeroed(n.saturating_mul(record), name, "ASCII records")?;
     let mut lines = text.lines().filter(|l| !l.trim().is_empty());
     for i in 0..n {
         let Some(line) = lines.next() else {

@@ -98,7 +98,7 @@ fn fmt_err(path: &str, location: impl Into<String>, message: impl Into<String>) 
 pub fn read_ply(path: impl AsRef<Path>) -> Result<PointCloud> {
     let p = path.as_ref();
     let name = p.display().to_string();
-    let bytes = std::fs::read(p).map_err(|source| Error::Io { path: name.clone(), source })?;
+    let bytes = crate::limits::read_cloud_file(p)?;
     parse_ply(&bytes, &name)
 }
 

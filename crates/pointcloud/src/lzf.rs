@@ -4,7 +4,8 @@
 ///
 /// On malformed data returns the byte offset (within `input`) where decoding failed and why.
 pub fn decompress(input: &[u8], expected: usize) -> Result<Vec<u8>, (usize, String)> {
-    let mut out: Vec<u8> = Vec::with_capacity(expected);
+    let mut out: Vec<u8> = Vec::new();
+    out.try_reserve_exact(expected).map_err(|_| (0, format!("cannot allocate the declared {expected} bytes")))?;
     let mut i = 0usize;
     while i < input.len() {
         let ctrl = input[i] as usize;
