@@ -44,6 +44,7 @@ from __future__ import annotations
 import json
 import math
 import numbers
+import tokenize
 import zipfile
 import zlib
 from collections.abc import Iterable
@@ -172,18 +173,18 @@ def array(name: str, value: object, dtype: Any, ndim: int | None = None, finite:
 # -- files ----------------------------------------------------------------------------------
 
 
-def read_bytes(path: str | PathLike[str], limit: int, what: str = "file") -> bytes:
+def read_bytes(path: str | PathLike[str], limit: int, what: str = "file", error: type[FileFormatError] = FileFormatError) -> bytes:
     """The bytes of a regular file of at most ``limit`` bytes (a device, FIFO or directory is a
     ``FileFormatError``; a missing file stays ``FileNotFoundError``)."""
     p = Path(path)
     if p.is_dir():
-        raise FileFormatError(f"{p}: is a directory, expected a {what}")
+        raise error(f"{p}: is a directory, expected a {what}")
     if p.exists() and not p.is_file():
-        raise FileFormatError(f"{p}: not a regular file")
+        raise error(f"{p}: not a regular file")
     with p.open("rb") as fh:
         data = fh.read(limit + 1)
     if len(data) > limit:
-        raise FileFormatError(f"{p}: larger than the limit of {limit} bytes for a {what}")
+        raise error(f"{p}: larger than the limit of {limit} bytes for a {what}")
     return data
 
 
@@ -230,7 +231,7 @@ def parse_json(text: str, source: str, error: type[FileFormatError] = FileFormat
 def read_json(path: str | PathLike[str], error: type[FileFormatError] = FileFormatError) -> Any:
     """A JSON file, read through :func:`read_bytes` and :func:`parse_json`."""
     p = Path(path)
-    data = read_bytes(p, MAX_JSON_BYTES, "JSON file")
+    data = read_bytes(p, MAX_JSON_BYTES, "JSON file", error)
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError:
@@ -288,13 +289,18 @@ def read_npz(
 
 def _read_npy(fh: Any, size: int, where: str, error: type[FileFormatError]) -> np.ndarray:
     """One ``.npy`` member whose header promises no more data than the member holds."""
-    version = np.lib.format.read_magic(fh)
-    if version == (1, 0):
-        shape, fortran, dtype = np.lib.format.read_array_header_1_0(fh)
-    elif version in ((2, 0), (3, 0)):
-        shape, fortran, dtype = np.lib.format.read_array_header_2_0(fh)
-    else:
-        raise error(f"{where}: unsupported .npy version {version}")
+    try:
+        version = np.lib.format.read_magic(fh)
+        if version == (1, 0):
+            shape, fortran, dtype = np.lib.format.read_array_header_1_0(fh)
+        elif version in ((2, 0), (3, 0)):
+            shape, fortran, dtype = np.lib.format.read_array_header_2_0(fh)
+        else:
+            raise error(f"{where}: unsupported .npy version {version}")
+    except (ValueError, SyntaxError, TypeError, KeyError, tokenize.TokenError, MemoryError, RecursionError) as err:
+        if isinstance(err, FileFormatError):
+            raise
+        raise error(f"{where}: bad .npy header ({type(err).__name__}: {err})") from None
     if dtype.hasobject:
         raise error(f"{where}: holds Python objects (pickles are never loaded)")
     n = math.prod(shape)
