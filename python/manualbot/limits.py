@@ -303,6 +303,8 @@ def _read_npy(fh: Any, size: int, where: str, error: type[FileFormatError]) -> n
         raise error(f"{where}: bad .npy header ({type(err).__name__}: {err})") from None
     if dtype.hasobject:
         raise error(f"{where}: holds Python objects (pickles are never loaded)")
+    if not all(isinstance(d, int) and d >= 0 for d in shape):
+        raise error(f"{where}: bad array shape {shape}")
     n = math.prod(shape)
     if n * dtype.itemsize > size:
         raise error(f"{where}: header promises {shape} x {dtype} but the member holds {size} bytes")

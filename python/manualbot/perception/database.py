@@ -21,7 +21,7 @@ from typing import Literal
 import numpy as np
 
 from manualbot import _core, atomicio, limits
-from manualbot.errors import InvalidInput, InvalidParameter, LibraryFormatError
+from manualbot.errors import InvalidInput, InvalidParameter, LibraryFormatError, NotFound
 
 from .features import IcpTarget, estimate_normals, voxel_down_sample
 from .features import crh as _crh
@@ -67,7 +67,10 @@ def describe_view(points: np.ndarray, settings: DescriptorSettings, normals: np.
     Returns a dict of ``points`` (voxels), ``normals``, ``vfh`` ``(308,)``, ``crh`` ``(90,)`` and
     ``centroid`` ``(3,)``. Raises :class:`InvalidInput` when the view sees (almost) nothing.
     """
-    pts = np.asarray(points, dtype=np.float32).reshape(-1, 3)
+    pts = limits.array("points", points, np.float32)
+    if pts.size % 3:
+        raise InvalidInput(f"points must have shape (N, 3), got {pts.shape}")
+    pts = pts.reshape(-1, 3)
     pts = pts[np.isfinite(pts).all(axis=1)]
     if len(pts) == 0:
         raise InvalidInput("the view sees nothing (no finite points)")
@@ -75,7 +78,10 @@ def describe_view(points: np.ndarray, settings: DescriptorSettings, normals: np.
         vox = voxel_down_sample(pts, settings.voxel_size)
         nrm, _ = estimate_normals(vox, radius=settings.normal_radius)
     else:
-        vox, nrm = pts, np.asarray(normals, dtype=np.float32).reshape(-1, 3)
+        vox, nrm = pts, limits.array("normals", normals, np.float32)
+        if nrm.size % 3:
+            raise InvalidInput(f"normals must have shape (N, 3), got {nrm.shape}")
+        nrm = nrm.reshape(-1, 3)
         if len(nrm) != len(vox):
             raise InvalidInput(f"{len(nrm)} normals for {len(vox)} points")
     ok = np.isfinite(nrm).all(axis=1)
@@ -122,6 +128,8 @@ class ObjectDatabase:
     def icp_target(self, label: str) -> IcpTarget:
         """The surface model of ``label`` prepared for ICP (kd-tree built once, rebuilt only
         when the model is replaced)."""
+        if label not in self.models:
+            raise NotFound(f"no surface model for {label!r}; the database has {sorted(self.models)}")
         points, normals = self.models[label]
         cached = self._icp_targets.get(label)
         if cached is None or cached[0] is not points:
@@ -177,10 +185,12 @@ class ObjectDatabase:
         ``view_pose`` is ``T_object_camera`` (default identity: the object frame is this view's
         camera frame). With ``normals`` the points are taken as already voxelized.
         """
-        if not label:
-            raise InvalidInput("label must be a non-empty string")
+        if not isinstance(label, str) or not label:
+            raise InvalidInput(f"label must be a non-empty string, got {label!r}")
         d = describe_view(points, self.settings, normals)
-        T = np.eye(4) if view_pose is None else np.asarray(view_pose, dtype=np.float64).reshape(4, 4)
+        T = np.eye(4) if view_pose is None else limits.array("view_pose", view_pose, np.float64)
+        if T.shape != (4, 4):
+            raise InvalidInput(f"view_pose must be a (4, 4) transform, got shape {T.shape}")
         if not np.all(np.isfinite(T)) or not np.allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-6):
             raise InvalidInput("view_pose must be a rigid 4x4 transform")
         self.labels.append(str(label))
@@ -253,10 +263,10 @@ class ObjectDatabase:
             raise InvalidParameter(f"metric must be chi_squared, l1, l2 or hellinger, got {metric!r}")
         if len(self) == 0:
             raise InvalidInput("the database is empty")
-        q = np.ascontiguousarray(np.asarray(vfh, dtype=np.float32).reshape(-1))
+        q = limits.array("vfh", vfh, np.float32).reshape(-1)
         if q.shape != (self.vfh.shape[1],):
             raise InvalidInput(f"vfh must have {self.vfh.shape[1]} bins, got {q.shape}")
-        return self.histogram_index(metric).knn(q, int(k))
+        return self.histogram_index(metric).knn(q, limits.count("k", k, limits.MAX_SIZE))
 
     def histogram_index(self, metric: Metric = "chi_squared") -> _core.HistogramIndex:
         """The kd-tree over the views' VFHs for ``metric`` (built on first use, rebuilt when
