@@ -31,6 +31,10 @@ impl Default for ClusterParams {
     }
 }
 
+/// Most points beyond the hash grid's exact range (2^30 tolerances from the origin) that
+/// region growing takes (each is compared with all the others).
+const MAX_FAR_POINTS: usize = 4096;
+
 /// Clusters `points`; returns index lists into `points`, largest first.
 pub fn euclidean_clusters(points: &[Point], params: &ClusterParams) -> Result<Vec<Vec<u32>>> {
     check_positive("tolerance", params.tolerance)?;
@@ -250,6 +254,17 @@ fn collect(n: usize, comp: &[u32], params: &ClusterParams) -> Vec<Vec<u32>> {
 fn region_growing(points: &[Point], params: &ClusterParams) -> Result<Vec<Vec<u32>>> {
     let tol = params.tolerance as f32;
     let r2 = (params.tolerance * params.tolerance) as f32;
+    // the hash grid clamps cells beyond 2^30 tolerances into its border cells: correct (every
+    // pair is still tested by distance) but quadratic in the points out there, so many of them
+    // are refused rather than searched for hours
+    let inv = 1.0 / tol;
+    let far = points.iter().filter(|p| crate::is_finite(p) && p.iter().any(|&v| !((v * inv).abs() < (1u32 << 30) as f32))).count();
+    if far > MAX_FAR_POINTS {
+        return Err(Error::InvalidParameter(format!(
+            "{far} points lie more than 2^30 tolerances ({:.3e} m) from the origin; at most {MAX_FAR_POINTS} are clustered",
+            f64::from(tol) * f64::from(1u32 << 30)
+        )));
+    }
     let grid = Grid::new(points, tol);
     let mut visited = vec![false; points.len()];
     let mut clusters: Vec<Vec<u32>> = Vec::new();
