@@ -201,12 +201,12 @@ def test_many_obstacles_are_refused_and_divergence_reported() -> None:
     with pytest.raises(InvalidParameter, match="limit"):
         dmp.rollout(obstacles=np.random.default_rng(4).random((100_000, 3)))
     obstacles = np.linspace([0.001, 0, -0.001], [1.001, 2, 2.999], 1000)
-    try:
-        traj = dmp.rollout(obstacles=obstacles, gamma=1e9)
-    except InvalidParameter as err:
-        assert "diverged" in str(err)
-    else:
-        assert np.abs(traj.y).max() < 1e3
+    with pytest.raises(InvalidParameter, match="diverged"):
+        dmp.rollout(obstacles=obstacles, gamma=1e9)
+    with pytest.raises(InvalidParameter, match="diverged"):
+        dmp.start_execution(obstacles=obstacles, gamma=1e9).run(0.01, 100)
+    # the same obstacles with the standard gain steer without blowing up
+    assert np.abs(dmp.rollout(obstacles=obstacles).y).max() < 10
 
 
 def test_calibrate_box_outside_the_image_is_refused() -> None:

@@ -79,11 +79,9 @@ mod tests {
         let mut avoid = ObstacleAvoidance::new(obstacles);
         avoid.gamma = 1e9;
         let opts = RolloutOptions { obstacles: Some(avoid), ..Default::default() };
-        match dmp.rollout(&opts) {
-            Err(Error::InvalidParameter(m)) => assert!(m.contains("diverged"), "{m}"),
-            Ok(t) => assert!(t.y.iter().all(|v| v.abs() < 1e3), "undetected divergence: {:e}", t.y.iter().fold(0.0_f64, |m, v| m.max(v.abs()))),
-            Err(e) => panic!("{e}"),
-        }
+        assert!(matches!(dmp.rollout(&opts), Err(Error::InvalidParameter(m)) if m.contains("diverged")));
+        let mut exec = dmp.start_execution(&opts).unwrap();
+        assert!((0..100).map(|_| exec.step(0.01)).any(|r| matches!(r, Err(Error::InvalidParameter(_)))));
         // a gentle coupling still rolls out
         let opts = RolloutOptions { obstacles: Some(ObstacleAvoidance::new(vec![[0.5, 1.0, 1.4]])), ..Default::default() };
         assert!(dmp.rollout(&opts).is_ok());
