@@ -27,10 +27,11 @@ Poses are ``T_camera_object`` (4x4, metres); with ``T_robot_camera`` also ``T_ro
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
-from manualbot import limits
+from manualbot import atomicio, limits
 from manualbot.errors import InvalidInput, InvalidParameter
 
 from .cloud import PointCloud
@@ -394,6 +395,7 @@ def plot_matches(detections: list[Detection], db: ObjectDatabase, path: str | No
         bottom.legend(fontsize=6)
     fig.tight_layout()
     if path is not None:
-        fig.savefig(path, dpi=110)
+        with atomicio.atomic_path(path, suffix=Path(path).suffix) as tmp:  # savefig picks the format by suffix
+            fig.savefig(tmp, dpi=110)
         plt.close(fig)
     return fig
