@@ -378,3 +378,40 @@ def test_unmutated_seeds_load(tmp_path: Path, name: str) -> None:
     p = tmp_path / f"seed_{name}"
     p.write_bytes(data)
     load(p)
+
+
+# -- entry points: the rest of the surface ----------------------------------------------------
+
+_CART = CartesianDMP(8).fit(np.linspace(0, 1, 40), np.stack([np.linspace(0, 1, 40)] * 3, axis=1), np.tile([1.0, 0, 0, 0], (40, 1)))
+
+
+@FUZZ
+@given(arrays(cols=7, max_rows=6), arrays(cols=4, max_rows=8), SCALAR)
+def test_entry_points_kinematics_batch(Q: object, T: object, tol: object) -> None:
+    Ts = T.reshape(-1, 4, 4) if isinstance(T, np.ndarray) and T.size % 16 == 0 else T
+    _call(lambda: _ARM.fk_batch(Q))
+    _call(lambda: _ARM.ik_batch(Ts))
+    _call(lambda: _ARM.thesis_branches(T))
+    _call(lambda: _ARM.link_frames(Q[0] if isinstance(Q, np.ndarray) and len(Q) else Q))
+    _call(lambda: _ARM.within_limits(Q[0] if isinstance(Q, np.ndarray) and len(Q) else Q, tol))  # type: ignore[arg-type]
+
+
+@FUZZ
+@given(st.one_of(st.none(), arrays(cols=None, max_rows=5)), st.lists(st.one_of(st.none(), SCALAR), max_size=3), SCALAR, SCALAR)
+def test_entry_points_sequences(start: object, taus: list, dt: object, q: object) -> None:
+    s = start.reshape(-1) if isinstance(start, np.ndarray) else start
+    _call(lambda: __import__("manualbot.dmp", fromlist=["DMPSequence"]).DMPSequence([_DMP, _DMP]).rollout(s, taus=taus, dt=dt if isinstance(dt, float) and dt > 1e-3 else 0.01))
+    _call(lambda: _CART.rollout(start=s, q_goal=s, tau=q if isinstance(q, float) and 0.01 < q < 50 else None))
+
+
+@FUZZ
+@given(arrays(max_rows=30), arrays(cols=4, max_rows=5), arrays(cols=None, max_rows=100), SCALAR)
+def test_entry_points_recognition_parts(points: object, pose: object, hist: object, radius: object) -> None:
+    from manualbot.perception import recognition as R
+
+    _call(lambda: R.crh_rolls(hist, hist))
+    _call(lambda: R.model_coverage(points, pose, points, radius=radius))  # type: ignore[arg-type]
+    _call(lambda: M.Mesh(points, points).transformed(pose))  # type: ignore[arg-type]
+    _call(lambda: M.look_at(hist, points))  # type: ignore[arg-type]
+    db = ObjectDatabase()
+    _call(lambda: db.add_view("x", points, view_pose=pose))  # type: ignore[arg-type]

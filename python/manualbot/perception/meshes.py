@@ -62,7 +62,9 @@ class Mesh:
 
     def transformed(self, T: np.ndarray) -> Mesh:
         """The mesh moved by the 4x4 transform ``T`` (new frame <- mesh frame)."""
-        T = np.asarray(T, dtype=np.float64).reshape(4, 4)
+        T = limits.array("T", T, np.float64, finite=True)
+        if T.shape != (4, 4):
+            raise InvalidInput(f"T must be a (4, 4) transform, got shape {T.shape}")
         return Mesh(self.vertices @ T[:3, :3].T + T[:3, 3], self.faces.copy(), self.name)
 
     def area(self) -> float:
@@ -424,8 +426,13 @@ def look_at(eye: np.ndarray, target: np.ndarray) -> np.ndarray:
     """Camera pose ``T_world_camera`` (4x4, metres) at ``eye`` looking at ``target``: optical
     frame (z forward, x right, y down), image "up" towards world +z. ``eye`` above ``target``
     but not straight above it (the horizontal direction would be undefined)."""
-    eye = np.asarray(eye, dtype=np.float64)
-    z = np.asarray(target, dtype=np.float64) - eye
+    eye, target = (limits.array(name, v, np.float64, ndim=1, finite=True) for name, v in (("eye", eye), ("target", target)))
+    if eye.shape != (3,) or target.shape != (3,):
+        raise InvalidInput(f"eye and target must be 3-D points, got {eye.shape} and {target.shape}")
+    z = target - eye
+    x = np.cross(z, [0.0, 0.0, 1.0])
+    if not (np.linalg.norm(z) > 0 and np.linalg.norm(x) > 1e-12 * np.linalg.norm(z)):
+        raise InvalidInput("look_at needs an eye apart from the target and not straight above or below it")
     z /= np.linalg.norm(z)
     x = np.cross(z, [0.0, 0.0, 1.0])
     x /= np.linalg.norm(x)

@@ -109,7 +109,11 @@ def _spectrum(h: np.ndarray) -> np.ndarray:
 def crh_rolls(scene_crh: np.ndarray, view_crh: np.ndarray, n: int = 2) -> np.ndarray:
     """Roll angles (radians, about the view ray) that best turn a view's CRH into the scene's:
     the ``n`` highest peaks of their circular cross-correlation (4° resolution)."""
-    corr = np.fft.irfft(_spectrum(scene_crh) * np.conj(_spectrum(view_crh)), 90)
+    n = limits.count("n", n, 90)
+    scene, view = (limits.array(name, h, np.float64, ndim=1, finite=True) for name, h in (("scene_crh", scene_crh), ("view_crh", view_crh)))
+    if scene.shape != (90,) or view.shape != (90,):
+        raise InvalidInput(f"CRHs must have 90 bins, got {scene.shape} and {view.shape}")
+    corr = np.fft.irfft(_spectrum(scene) * np.conj(_spectrum(view)), 90)
     peaks = np.flatnonzero((corr >= np.roll(corr, 1)) & (corr >= np.roll(corr, -1)))
     peaks = peaks[np.argsort(-corr[peaks], kind="stable")][:n]
     return np.radians(peaks * 4.0)
@@ -156,10 +160,23 @@ def model_coverage(
     unexplained. Model points closer than ``plane_distance`` to ``plane`` (``[a, b, c, d]``,
     the support plane the segmentation removed) are not counted.
     """
-    P = (np.asarray(model_points, np.float64) @ pose[:3, :3].T + pose[:3, 3]).astype(np.float32)
+    pose = _transform("pose", pose)
+    radius = limits.real("radius", radius, positive=True)
+    focal, bins = limits.real("focal", focal, positive=True), limits.real("bin_pixels", bin_pixels, positive=True)
+    depth_tolerance = limits.real("depth_tolerance", depth_tolerance, nonnegative=True)
+    plane_distance = limits.real("plane_distance", plane_distance, nonnegative=True)
+    pl = _plane(plane)
+    model = limits.array("model_points", model_points, np.float64, finite=True)
+    cluster = limits.array("cluster_points", cluster_points, np.float32)
+    if model.ndim != 2 or model.shape[1] != 3 or cluster.ndim != 2 or cluster.shape[1] != 3:
+        raise InvalidInput(f"model and cluster points must have shape (N, 3), got {model.shape} and {cluster.shape}")
+    bin_pixels = bins
+    with np.errstate(over="ignore", invalid="ignore"):
+        P = (model @ pose[:3, :3].T + pose[:3, 3]).astype(np.float32)
+    P = P[np.isfinite(P).all(axis=1)]
     P = P[P[:, 2] > 1e-3]
-    if plane is not None and np.isfinite(plane).all() and plane_distance > 0:
-        P = P[np.abs(P @ np.asarray(plane[:3], np.float32) + np.float32(plane[3])) > plane_distance]
+    if pl is not None and plane_distance > 0:
+        P = P[np.abs(P @ np.asarray(pl[:3], np.float32) + np.float32(pl[3])) > plane_distance]
     if len(P) == 0:
         return 0.0
     u = np.floor(focal * P[:, 0] / P[:, 2] / bin_pixels).astype(np.int64)
@@ -171,7 +188,7 @@ def model_coverage(
     zmin = np.empty(len(P), np.float32)
     zmin[order] = P[order[first], 2][np.cumsum(first) - 1]
     visible = np.ascontiguousarray(P[P[:, 2] <= zmin + depth_tolerance])
-    nrm, _ = estimate_normals(visible, radius=radius, surface=np.asarray(cluster_points, np.float32))
+    nrm, _ = estimate_normals(visible, radius=radius, surface=cluster)
     return float(np.isfinite(nrm[:, 0]).mean())
 
 
@@ -183,7 +200,7 @@ def _detection(r: dict | None, db: ObjectDatabase, pts: np.ndarray, cluster: int
     lab = list(db.models)[r["object"]]
     pose = np.asarray(r["pose"], dtype=np.float64)
     score = float(r["score"])
-    pose_robot = None if T_robot_camera is None else np.asarray(T_robot_camera, dtype=np.float64).reshape(4, 4) @ pose
+    pose_robot = None if T_robot_camera is None else _transform("T_robot_camera", T_robot_camera) @ pose
     return Detection(lab if score >= min_score else UNKNOWN, pose, score, cluster, float(r["rmse"]), lab, int(r["view"]),
                      float(r["distance"]), pose_robot, pts, np.zeros(0, np.int64) if indices is None else indices,
                      float(r["fitness"]), float(r["coverage"]), int(r["hypotheses"]), int(r["icp_runs"]))
@@ -287,6 +304,14 @@ def recognize_cluster(
 
 def _f32(a: np.ndarray, name: str = "histogram") -> np.ndarray:
     return limits.array(name, a, np.float32).reshape(-1)
+
+
+def _transform(name: str, T: object) -> np.ndarray:
+    """A finite (4, 4) transform."""
+    a = limits.array(name, T, np.float64, finite=True)
+    if a.shape != (4, 4):
+        raise InvalidInput(f"{name} must be a (4, 4) transform, got shape {a.shape}")
+    return a
 
 
 def _plane(plane: np.ndarray | None) -> list[float] | None:
