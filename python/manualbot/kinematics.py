@@ -397,6 +397,7 @@ class Arm:
     def within_limits(self, q: ArrayLike, tol: float = 1e-9) -> bool:
         """True when every joint of ``q`` lies within its limits (+- ``tol``)."""
         a = self._q(q)
+        tol = limits.real("tol", tol, nonnegative=True)
         lo, hi = self._limits
         return bool(np.all(a >= lo - tol) and np.all(a <= hi + tol))
 
