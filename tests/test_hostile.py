@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from manualbot import _core, atomicio, limits
+from manualbot import _core, limits
 from manualbot import perception as P
 from manualbot.dmp import DMP, PrimitiveLibrary
 from manualbot.errors import (
@@ -346,7 +346,6 @@ def test_two_library_writers_do_not_collide(tmp_path: Path) -> None:
         t.join()
     assert not errors, errors
     assert [f.name for f in tmp_path.iterdir()] == ["lib.json"]
-    assert atomicio.write_text  # the one writer every file goes through
 
 
 # -- threads -----------------------------------------------------------------------------------
