@@ -31,9 +31,17 @@ impl Default for ClusterParams {
     }
 }
 
+/// Most points beyond the hash grid's exact range (2^30 tolerances from the origin) that
+/// region growing takes (each is compared with all the others).
+const MAX_FAR_POINTS: usize = 4096;
+
 /// Clusters `points`; returns index lists into `points`, largest first.
 pub fn euclidean_clusters(points: &[Point], params: &ClusterParams) -> Result<Vec<Vec<u32>>> {
     check_positive("tolerance", params.tolerance)?;
+    let t2 = (params.tolerance * params.tolerance) as f32;
+    if !(t2.is_normal() && (params.tolerance as f32).is_normal()) {
+        return Err(Error::InvalidParameter(format!("tolerance {} m is outside the float32 range of the points", params.tolerance)));
+    }
     if params.max_size < params.min_size {
         return Err(Error::InvalidParameter(format!("max_size {} < min_size {}", params.max_size, params.min_size)));
     }
@@ -58,11 +66,18 @@ fn cell_components(points: &[Point], tolerance: f64) -> Option<Vec<u32>> {
     let r2 = (tolerance * tolerance) as f32;
     let edge = (tolerance / 3f64.sqrt() * (1.0 - 1e-4)) as f32;
     let inv = 1.0 / edge;
+    if !(inv.is_finite() && r2 > 0.0 && r2.is_finite()) {
+        return None; // a tolerance at the ends of the float32 range: no exact cell keys
+    }
     let mut lo = [i64::MAX; 3];
     let mut hi = [i64::MIN; 3];
     let coord = |p: &Point| [floor_i64(p[0] * inv), floor_i64(p[1] * inv), floor_i64(p[2] * inv)];
     let mut any = false;
     for p in points.iter().filter(|p| crate::is_finite(p)) {
+        // a coordinate too far for an exact i64 cell (it would saturate and merge cells)
+        if p.iter().any(|&v| !(f64::from(v * inv).abs() < crate::limits::MAX_CELL_COORDINATE)) {
+            return None;
+        }
         let c = coord(p);
         for d in 0..3 {
             lo[d] = lo[d].min(c[d]);
@@ -73,8 +88,10 @@ fn cell_components(points: &[Point], tolerance: f64) -> Option<Vec<u32>> {
     if !any {
         return Some(vec![u32::MAX; points.len()]);
     }
+    // |coordinates| < 2^61, so the spans fit in i64 and the product in u128 (< 2^189 would
+    // not: checked)
     let dims = [hi[0] - lo[0] + 1, hi[1] - lo[1] + 1, hi[2] - lo[2] + 1];
-    let total = dims[0] as u128 * dims[1] as u128 * dims[2] as u128;
+    let total = (dims[0] as u128).checked_mul(dims[1] as u128).and_then(|t| t.checked_mul(dims[2] as u128))?;
     if total > 1u128 << 48 {
         return None;
     }
@@ -237,6 +254,17 @@ fn collect(n: usize, comp: &[u32], params: &ClusterParams) -> Vec<Vec<u32>> {
 fn region_growing(points: &[Point], params: &ClusterParams) -> Result<Vec<Vec<u32>>> {
     let tol = params.tolerance as f32;
     let r2 = (params.tolerance * params.tolerance) as f32;
+    // the hash grid clamps cells beyond 2^30 tolerances into its border cells: correct (every
+    // pair is still tested by distance) but quadratic in the points out there, so many of them
+    // are refused rather than searched for hours
+    let inv = 1.0 / tol;
+    let far = points.iter().filter(|p| crate::is_finite(p) && p.iter().any(|&v| !((v * inv).abs() < (1u32 << 30) as f32))).count();
+    if far > MAX_FAR_POINTS {
+        return Err(Error::InvalidParameter(format!(
+            "{far} points lie more than 2^30 tolerances ({:.3e} m) from the origin; at most {MAX_FAR_POINTS} are clustered",
+            f64::from(tol) * f64::from(1u32 << 30)
+        )));
+    }
     let grid = Grid::new(points, tol);
     let mut visited = vec![false; points.len()];
     let mut clusters: Vec<Vec<u32>> = Vec::new();
@@ -304,5 +332,20 @@ mod tests {
         a2.sort_by(|x, y| y.len().cmp(&x.len()).then(x[0].cmp(&y[0])));
         assert_eq!(a2, b);
         assert!(a.len() > 5);
+    }
+
+    #[test]
+    fn extreme_coordinates_neither_panic_nor_merge() {
+        // from issue 16: a divide by zero on wrapped cell spans, and far points merged
+        let pts: Vec<Point> = vec![[0.0, 0.0, 0.0], [1e30, -1e30, 1e38]];
+        let c = euclidean_clusters(&pts, &ClusterParams { tolerance: 0.02, min_size: 1, max_size: usize::MAX }).unwrap();
+        assert_eq!(c, vec![vec![0], vec![1]]);
+        let far: Vec<Point> = vec![[1e30, 0.0, 0.0], [2e30, 0.0, 0.0], [f32::MAX, -f32::MAX, 0.0], [1e30, 0.0, 0.0]];
+        let mut c = euclidean_clusters(&far, &ClusterParams { tolerance: 0.02, min_size: 1, max_size: usize::MAX }).unwrap();
+        c.sort();
+        assert_eq!(c, vec![vec![0, 3], vec![1], vec![2]]);
+        for tolerance in [1e-300, 1e300] {
+            assert!(euclidean_clusters(&pts, &ClusterParams { tolerance, min_size: 1, max_size: 10 }).is_err());
+        }
     }
 }

@@ -175,6 +175,7 @@ fn segment_plane_model(points: &[Point], params: &PlaneParams, cone: Option<([f6
     if params.max_iterations == 0 {
         return Err(Error::InvalidParameter("max_iterations must be >= 1".into()));
     }
+    crate::limits::check_count("max_iterations", params.max_iterations, crate::limits::MAX_RANSAC_ITERATIONS)?;
     if !(params.probability > 0.0 && params.probability < 1.0) {
         return Err(Error::InvalidParameter(format!("probability must be in (0, 1), got {}", params.probability)));
     }

@@ -20,8 +20,8 @@ from typing import Literal
 
 import numpy as np
 
-from manualbot import _core
-from manualbot.errors import InvalidInput, InvalidParameter, LibraryFormatError
+from manualbot import _core, atomicio, limits
+from manualbot.errors import InvalidInput, InvalidParameter, LibraryFormatError, NotFound
 
 from .features import IcpTarget, estimate_normals, voxel_down_sample
 from .features import crh as _crh
@@ -52,6 +52,14 @@ class DescriptorSettings:
     vfh_size_component: bool = False
     model_voxel: float = 0.004
 
+    def __post_init__(self) -> None:
+        # checked here so a settings file with "abc" or NaN fails on load, not mid-recognition
+        for name in ("voxel_size", "normal_radius", "model_voxel"):
+            object.__setattr__(self, name, limits.real(name, getattr(self, name), positive=True))
+        if not isinstance(self.vfh_size_component, bool | np.bool_):
+            raise InvalidParameter(f"vfh_size_component must be true or false, got {self.vfh_size_component!r}")
+        object.__setattr__(self, "vfh_size_component", bool(self.vfh_size_component))
+
 
 def describe_view(points: np.ndarray, settings: DescriptorSettings, normals: np.ndarray | None = None) -> dict:
     """Voxel grid → normals → VFH and CRH of one view in its camera frame (sensor at the origin).
@@ -59,7 +67,10 @@ def describe_view(points: np.ndarray, settings: DescriptorSettings, normals: np.
     Returns a dict of ``points`` (voxels), ``normals``, ``vfh`` ``(308,)``, ``crh`` ``(90,)`` and
     ``centroid`` ``(3,)``. Raises :class:`InvalidInput` when the view sees (almost) nothing.
     """
-    pts = np.asarray(points, dtype=np.float32).reshape(-1, 3)
+    pts = limits.array("points", points, np.float32)
+    if pts.size % 3:
+        raise InvalidInput(f"points must have shape (N, 3), got {pts.shape}")
+    pts = pts.reshape(-1, 3)
     pts = pts[np.isfinite(pts).all(axis=1)]
     if len(pts) == 0:
         raise InvalidInput("the view sees nothing (no finite points)")
@@ -67,7 +78,10 @@ def describe_view(points: np.ndarray, settings: DescriptorSettings, normals: np.
         vox = voxel_down_sample(pts, settings.voxel_size)
         nrm, _ = estimate_normals(vox, radius=settings.normal_radius)
     else:
-        vox, nrm = pts, np.asarray(normals, dtype=np.float32).reshape(-1, 3)
+        vox, nrm = pts, limits.array("normals", normals, np.float32)
+        if nrm.size % 3:
+            raise InvalidInput(f"normals must have shape (N, 3), got {nrm.shape}")
+        nrm = nrm.reshape(-1, 3)
         if len(nrm) != len(vox):
             raise InvalidInput(f"{len(nrm)} normals for {len(vox)} points")
     ok = np.isfinite(nrm).all(axis=1)
@@ -114,6 +128,8 @@ class ObjectDatabase:
     def icp_target(self, label: str) -> IcpTarget:
         """The surface model of ``label`` prepared for ICP (kd-tree built once, rebuilt only
         when the model is replaced)."""
+        if label not in self.models:
+            raise NotFound(f"no surface model for {label!r}; the database has {sorted(self.models)}")
         points, normals = self.models[label]
         cached = self._icp_targets.get(label)
         if cached is None or cached[0] is not points:
@@ -169,10 +185,12 @@ class ObjectDatabase:
         ``view_pose`` is ``T_object_camera`` (default identity: the object frame is this view's
         camera frame). With ``normals`` the points are taken as already voxelized.
         """
-        if not label:
-            raise InvalidInput("label must be a non-empty string")
+        if not isinstance(label, str) or not label:
+            raise InvalidInput(f"label must be a non-empty string, got {label!r}")
         d = describe_view(points, self.settings, normals)
-        T = np.eye(4) if view_pose is None else np.asarray(view_pose, dtype=np.float64).reshape(4, 4)
+        T = np.eye(4) if view_pose is None else limits.array("view_pose", view_pose, np.float64)
+        if T.shape != (4, 4):
+            raise InvalidInput(f"view_pose must be a (4, 4) transform, got shape {T.shape}")
         if not np.all(np.isfinite(T)) or not np.allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-6):
             raise InvalidInput("view_pose must be a rigid 4x4 transform")
         self.labels.append(str(label))
@@ -245,10 +263,10 @@ class ObjectDatabase:
             raise InvalidParameter(f"metric must be chi_squared, l1, l2 or hellinger, got {metric!r}")
         if len(self) == 0:
             raise InvalidInput("the database is empty")
-        q = np.ascontiguousarray(np.asarray(vfh, dtype=np.float32).reshape(-1))
+        q = limits.array("vfh", vfh, np.float32).reshape(-1)
         if q.shape != (self.vfh.shape[1],):
             raise InvalidInput(f"vfh must have {self.vfh.shape[1]} bins, got {q.shape}")
-        return self.histogram_index(metric).knn(q, int(k))
+        return self.histogram_index(metric).knn(q, limits.count("k", k, limits.MAX_SIZE))
 
     def histogram_index(self, metric: Metric = "chi_squared") -> _core.HistogramIndex:
         """The kd-tree over the views' VFHs for ``metric`` (built on first use, rebuilt when
@@ -270,7 +288,7 @@ class ObjectDatabase:
             arrays[f"model_points_{i}"], arrays[f"model_normals_{i}"] = p, n
         buf = io.BytesIO()
         np.savez_compressed(buf, **arrays)
-        Path(path).write_bytes(buf.getvalue())
+        atomicio.write_bytes(path, buf.getvalue())
 
     @classmethod
     def load(cls, path: str | PathLike[str], settings: DescriptorSettings | None = None) -> ObjectDatabase:
@@ -280,36 +298,71 @@ class ObjectDatabase:
         version, or built with other descriptor settings than ``settings`` (when given).
         """
         p = Path(path)
-        try:
-            with np.load(io.BytesIO(p.read_bytes()), allow_pickle=False) as z:
-                meta = json.loads(bytes(z["meta"]).decode())
-                arrays = {k: z[k] for k in z.files}
-        except FileNotFoundError:
-            raise
-        except Exception as e:  # noqa: BLE001 - any decoding failure is a format error
-            raise LibraryFormatError(f"{p}: not an object database ({type(e).__name__}: {e})") from e
-        if meta.get("format") != "manualbot-object-db":
-            raise LibraryFormatError(f"{p}: not an object database")
-        if meta.get("version") != FORMAT_VERSION:
-            raise LibraryFormatError(f"{p}: database version {meta.get('version')}, this manualbot reads version {FORMAT_VERSION}")
+        meta = _read_meta(p)
+        n = len(meta["labels"])
+        names = [f"{kind}_{i}" for i in range(len(meta["objects"])) for kind in ("model_points", "model_normals")]
+        arrays = limits.read_npz(p, ["vfh", "crh", "centroids", "view_poses", *names], error=LibraryFormatError)
         try:
             stored = DescriptorSettings(**meta["settings"])
-        except TypeError as e:
-            raise LibraryFormatError(f"{p}: unknown descriptor settings {meta['settings']}") from e
+        except (TypeError, InvalidParameter) as e:
+            raise LibraryFormatError(f"{p}: bad descriptor settings {meta['settings']}: {e}") from None
         if settings is not None and settings != stored:
             raise LibraryFormatError(f"{p}: built with descriptor settings {stored}, expected {settings}")
         db = cls(stored)
         db.labels = list(meta["labels"])
-        db.vfh, db.crh = arrays["vfh"].astype(np.float32), arrays["crh"].astype(np.float32)
-        db.centroids, db.view_poses = arrays["centroids"], arrays["view_poses"]
-        n = len(db.labels)
-        if not (len(db.vfh) == len(db.crh) == len(db.centroids) == len(db.view_poses) == n):
-            raise LibraryFormatError(f"{p}: inconsistent number of views")
+        db.vfh = _member(p, arrays, "vfh", (n, 308), np.float32, histogram=True)
+        db.crh = _member(p, arrays, "crh", (n, 90), np.float32)
+        db.centroids = _member(p, arrays, "centroids", (n, 3), np.float64)
+        db.view_poses = _member(p, arrays, "view_poses", (n, 4, 4), np.float64)
+        for i, T in enumerate(db.view_poses):
+            if not np.allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-4) or not np.allclose(T[3], [0, 0, 0, 1]):
+                raise LibraryFormatError(f"{p}: view_poses[{i}] is not a rigid transform")
         for i, k in enumerate(meta["objects"]):
-            db.models[k] = (arrays[f"model_points_{i}"], arrays[f"model_normals_{i}"])
-            db._model_parts[k] = [arrays[f"model_points_{i}"]]
+            pts = _member(p, arrays, f"model_points_{i}", (-1, 3), np.float32)
+            nrm = _member(p, arrays, f"model_normals_{i}", (len(pts), 3), np.float32)
+            db.models[k] = (pts, nrm)
+            db._model_parts[k] = [pts]
         return db
 
+
+def _read_meta(p: Path) -> dict:
+    """The JSON ``meta`` member of a database file, its fields checked for type."""
+    raw = limits.read_npz(p, ["meta"], error=LibraryFormatError)["meta"]
+    if raw.dtype != np.uint8 or raw.ndim != 1:
+        raise LibraryFormatError(f"{p}: not an object database (meta is not a byte string)")
+    try:
+        meta = limits.parse_json(raw.tobytes().decode("utf-8"), f"{p}: meta", LibraryFormatError)
+    except UnicodeDecodeError:
+        raise LibraryFormatError(f"{p}: not an object database (meta is not UTF-8)") from None
+    if not isinstance(meta, dict) or meta.get("format") != "manualbot-object-db":
+        raise LibraryFormatError(f"{p}: not an object database")
+    if meta.get("version") != FORMAT_VERSION:
+        raise LibraryFormatError(f"{p}: database version {meta.get('version')!r}, this manualbot reads version {FORMAT_VERSION}")
+    for field_name, kind in (("labels", list), ("objects", list), ("settings", dict)):
+        if not isinstance(meta.get(field_name), kind):
+            raise LibraryFormatError(f"{p}: meta field {field_name!r} must be a {kind.__name__}, got {type(meta.get(field_name)).__name__}")
+    for field_name in ("labels", "objects"):
+        if not all(isinstance(v, str) and v for v in meta[field_name]):
+            raise LibraryFormatError(f"{p}: meta field {field_name!r} must hold non-empty strings")
+    if len(set(meta["objects"])) != len(meta["objects"]):
+        raise LibraryFormatError(f"{p}: meta field 'objects' names an object twice")
+    if len(meta["objects"]) > limits.MAX_ARCHIVE_MEMBERS:
+        raise LibraryFormatError(f"{p}: {len(meta['objects'])} objects, over the limit of {limits.MAX_ARCHIVE_MEMBERS}")
+    return meta
+
+
+def _member(p: Path, arrays: dict[str, np.ndarray], name: str, shape: tuple[int, ...], dtype: type, histogram: bool = False) -> np.ndarray:
+    """Archive member ``name`` checked for shape (-1: any), numeric dtype and finiteness."""
+    a = arrays[name]
+    if a.dtype.kind not in "iuf" or a.ndim != len(shape) or any(want not in (-1, got) for want, got in zip(shape, a.shape, strict=True)):
+        raise LibraryFormatError(f"{p}: member {name!r} has shape {a.shape} and dtype {a.dtype}, expected {shape} numbers")
+    with np.errstate(over="ignore"):
+        a = np.ascontiguousarray(a, dtype=dtype)
+    if not np.isfinite(a).all():
+        raise LibraryFormatError(f"{p}: member {name!r} holds NaN or infinite values")
+    if histogram and (a < 0).any():
+        raise LibraryFormatError(f"{p}: member {name!r} holds negative histogram bins")
+    return a
 
 def _build_one(label: str, mesh: Mesh | str, views: int, settings: DescriptorSettings, seed: int, kwargs: dict) -> ObjectDatabase:
     m = read_mesh(mesh) if isinstance(mesh, str | Path) else mesh

@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from manualbot import limits
 from manualbot.errors import InvalidInput, InvalidParameter
 
 from .cloud import PointCloud
@@ -113,7 +114,11 @@ def _spectrum(h: np.ndarray) -> np.ndarray:
 def crh_rolls(scene_crh: np.ndarray, view_crh: np.ndarray, n: int = 2) -> np.ndarray:
     """Roll angles (radians, about the view ray) that best turn a view's CRH into the scene's:
     the ``n`` highest peaks of their circular cross-correlation (4° resolution)."""
-    corr = np.fft.irfft(_spectrum(scene_crh) * np.conj(_spectrum(view_crh)), 90)
+    n = limits.count("n", n, 90)
+    scene, view = (limits.array(name, h, np.float64, ndim=1, finite=True) for name, h in (("scene_crh", scene_crh), ("view_crh", view_crh)))
+    if scene.shape != (90,) or view.shape != (90,):
+        raise InvalidInput(f"CRHs must have 90 bins, got {scene.shape} and {view.shape}")
+    corr = np.fft.irfft(_spectrum(scene) * np.conj(_spectrum(view)), 90)
     peaks = np.flatnonzero((corr >= np.roll(corr, 1)) & (corr >= np.roll(corr, -1)))
     peaks = peaks[np.argsort(-corr[peaks], kind="stable")][:n]
     return np.radians(peaks * 4.0)
@@ -160,10 +165,23 @@ def model_coverage(
     unexplained. Model points closer than ``plane_distance`` to ``plane`` (``[a, b, c, d]``,
     the support plane the segmentation removed) are not counted.
     """
-    P = (np.asarray(model_points, np.float64) @ pose[:3, :3].T + pose[:3, 3]).astype(np.float32)
+    pose = _transform("pose", pose)
+    radius = limits.real("radius", radius, positive=True)
+    focal, bins = limits.real("focal", focal, positive=True), limits.real("bin_pixels", bin_pixels, positive=True)
+    depth_tolerance = limits.real("depth_tolerance", depth_tolerance, nonnegative=True)
+    plane_distance = limits.real("plane_distance", plane_distance, nonnegative=True)
+    pl = _plane(plane)
+    model = limits.array("model_points", model_points, np.float64, finite=True)
+    cluster = limits.array("cluster_points", cluster_points, np.float32)
+    if model.ndim != 2 or model.shape[1] != 3 or cluster.ndim != 2 or cluster.shape[1] != 3:
+        raise InvalidInput(f"model and cluster points must have shape (N, 3), got {model.shape} and {cluster.shape}")
+    bin_pixels = bins
+    with np.errstate(over="ignore", invalid="ignore"):
+        P = (model @ pose[:3, :3].T + pose[:3, 3]).astype(np.float32)
+    P = P[np.isfinite(P).all(axis=1)]
     P = P[P[:, 2] > 1e-3]
-    if plane is not None and np.isfinite(plane).all() and plane_distance > 0:
-        P = P[np.abs(P @ np.asarray(plane[:3], np.float32) + np.float32(plane[3])) > plane_distance]
+    if pl is not None and plane_distance > 0:
+        P = P[np.abs(P @ np.asarray(pl[:3], np.float32) + np.float32(pl[3])) > plane_distance]
     if len(P) == 0:
         return 0.0
     u = np.floor(focal * P[:, 0] / P[:, 2] / bin_pixels).astype(np.int64)
@@ -175,7 +193,7 @@ def model_coverage(
     zmin = np.empty(len(P), np.float32)
     zmin[order] = P[order[first], 2][np.cumsum(first) - 1]
     visible = np.ascontiguousarray(P[P[:, 2] <= zmin + depth_tolerance])
-    nrm, _ = estimate_normals(visible, radius=radius, surface=np.asarray(cluster_points, np.float32))
+    nrm, _ = estimate_normals(visible, radius=radius, surface=cluster)
     return float(np.isfinite(nrm[:, 0]).mean())
 
 
@@ -188,23 +206,42 @@ def _detection(r: dict | None, db: ObjectDatabase, pts: np.ndarray, cluster: int
     lab = model.split(VARIANT_SEPARATOR)[0]
     pose = np.asarray(r["pose"], dtype=np.float64)
     score = float(r["score"])
-    pose_robot = None if T_robot_camera is None else np.asarray(T_robot_camera, dtype=np.float64).reshape(4, 4) @ pose
+    pose_robot = None if T_robot_camera is None else _transform("T_robot_camera", T_robot_camera) @ pose
     return Detection(lab if score >= min_score else UNKNOWN, pose, score, cluster, float(r["rmse"]), lab, int(r["view"]),
                      float(r["distance"]), pose_robot, pts, np.zeros(0, np.int64) if indices is None else indices,
                      float(r["fitness"]), float(r["coverage"]), int(r["hypotheses"]), int(r["icp_runs"]), model)
 
 
+_COUNT_LIMITS = {
+    "k": limits.MAX_HYPOTHESES, "per_label": limits.MAX_HYPOTHESES, "refine": limits.MAX_HYPOTHESES,
+    "per_object": limits.MAX_HYPOTHESES, "rolls": 90, "rank_points": limits.MAX_RECOGNITION_POINTS,
+    "coarse_points": limits.MAX_RECOGNITION_POINTS, "fine_points": limits.MAX_RECOGNITION_POINTS,
+    "coarse_iterations": limits.MAX_RECOGNITION_ITERATIONS, "fine_iterations": limits.MAX_RECOGNITION_ITERATIONS,
+}
+_REALS = ("min_view_angle", "accept", "inlier_distance", "fine_tolerance", "coverage_radius", "focal", "bin_pixels",
+          "depth_tolerance")
+
+
 def _search_params(k: int, rolls: int, refine: int, per_label: int, min_view_angle: float, accept: float,
                    inlier_distance: float, search: dict) -> dict:
+    """The recognition settings checked for type and against :mod:`manualbot.limits`."""
     unknown = set(search) - {"rank_points", "coarse_points", "fine_points", "per_object", "coarse_iterations", "fine_iterations", "fine_tolerance",
                              "coverage_radius", "focal", "bin_pixels", "depth_tolerance", "parallel"}
     if unknown:
         raise InvalidParameter(f"unknown recognition parameters {sorted(unknown)}")
-    for name, v in (("k", k), ("rolls", rolls), ("refine", refine), ("per_label", per_label)):
-        if int(v) < 0:
-            raise InvalidParameter(f"{name} must be >= 0, got {v}")
-    return {"k": int(k), "rolls": int(rolls), "refine": int(refine), "per_label": int(per_label),
-            "min_view_angle": float(min_view_angle), "accept": float(accept), "inlier_distance": float(inlier_distance), **search}
+    given = {"k": k, "rolls": rolls, "refine": refine, "per_label": per_label, "min_view_angle": min_view_angle,
+             "accept": accept, "inlier_distance": inlier_distance, **search}
+    out: dict[str, object] = {}
+    for name, v in given.items():
+        if name in _COUNT_LIMITS:
+            out[name] = limits.count(name, v, _COUNT_LIMITS[name])
+        elif name in _REALS:
+            out[name] = limits.real(name, v)
+        elif not isinstance(v, bool | np.bool_):
+            raise InvalidParameter(f"parallel must be true or false, got {v!r}")
+        else:
+            out[name] = bool(v)
+    return out
 
 
 def recognize_cluster(
@@ -243,28 +280,54 @@ def recognize_cluster(
     ``parallel``) tune the search. A cluster too small for normals gives an ``"unknown"``
     detection with score 0.
     """
+    params = _search_params(k, rolls, refine, per_label, min_view_angle, accept, inlier_distance, search)
     if len(db) == 0:
         raise InvalidInput("the object database is empty")
-    params = _search_params(k, rolls, refine, per_label, min_view_angle, accept, inlier_distance, search)
-    pts = np.asarray(points, dtype=np.float32).reshape(-1, 3)
+    min_score = limits.real("min_score", min_score)
+    pts = limits.array("points", points, np.float32)
+    if pts.size % 3:
+        raise InvalidInput(f"points must have shape (N, 3), got {pts.shape}")
+    pts = pts.reshape(-1, 3)
     try:
         if vfh is None or crh is None or normals is None:
             d = describe_view(pts, db.settings, normals)
             pts, vfh, crh = d["points"], d["vfh"], d["crh"]
         else:
-            ok = np.isfinite(np.asarray(normals)).all(axis=1) & np.isfinite(pts).all(axis=1)
+            nrm = limits.array("normals", normals, np.float32)
+            if nrm.shape != pts.shape:
+                raise InvalidParameter(f"normals must have the shape of points {pts.shape}, got {nrm.shape}")
+            ok = np.isfinite(nrm).all(axis=1) & np.isfinite(pts).all(axis=1)
             pts = pts[ok]
             if len(pts) < 10:
                 raise InvalidInput("cluster too small")
     except InvalidInput:
         return Detection(UNKNOWN, np.full((4, 4), np.nan), 0.0, cluster, points=pts)
-    pl = None if plane is None or not np.isfinite(plane).all() else [float(v) for v in np.asarray(plane).reshape(4)]
-    (r,) = db.recognizer().recognize([(np.ascontiguousarray(pts), _f32(vfh), _f32(crh))], pl, float(plane_distance), **params)
+    pl = _plane(plane)
+    (r,) = db.recognizer().recognize([(np.ascontiguousarray(pts), _f32(vfh, "vfh"), _f32(crh, "crh"))], pl,
+                                     limits.real("plane_distance", plane_distance, nonnegative=True), **params)
     return _detection(r, db, pts, cluster, min_score, T_robot_camera)
 
 
-def _f32(a: np.ndarray) -> np.ndarray:
-    return np.ascontiguousarray(np.asarray(a, dtype=np.float32).reshape(-1))
+def _f32(a: np.ndarray, name: str = "histogram") -> np.ndarray:
+    return limits.array(name, a, np.float32).reshape(-1)
+
+
+def _transform(name: str, T: object) -> np.ndarray:
+    """A finite (4, 4) transform."""
+    a = limits.array(name, T, np.float64, finite=True)
+    if a.shape != (4, 4):
+        raise InvalidInput(f"{name} must be a (4, 4) transform, got shape {a.shape}")
+    return a
+
+
+def _plane(plane: np.ndarray | None) -> list[float] | None:
+    """A support plane ``[a, b, c, d]`` (None, or NaN for none)."""
+    if plane is None:
+        return None
+    pl = limits.array("plane", plane, np.float64).reshape(-1)
+    if pl.shape != (4,):
+        raise InvalidInput(f"plane must have 4 coefficients, got {pl.shape}")
+    return [float(v) for v in pl] if np.isfinite(pl).all() else None
 
 
 def recognize(
@@ -286,8 +349,13 @@ def recognize(
     Rust call, in parallel (see :func:`recognize_cluster`; ``search`` holds its tuning
     keywords). Returns one :class:`Detection` per cluster, in cluster order (largest first).
     """
+    if not isinstance(db, ObjectDatabase):
+        raise InvalidInput(f"db must be an ObjectDatabase, got {type(db).__name__}")
+    if search is not None and not isinstance(search, dict):
+        raise InvalidParameter(f"search must be a dict of recognition settings, got {type(search).__name__}")
+    _search_params(k, 4, 3, 3, 0.0, 0.9, 0.008, search or {})  # settings fail before the frame is segmented
     s = db.settings
-    threshold = float(segment_kwargs.pop("plane_threshold", 0.01))  # type: ignore[arg-type]
+    threshold = limits.real("plane_threshold", segment_kwargs.pop("plane_threshold", 0.01), positive=True)
     if gravity:
         if T_robot_camera is None:
             raise InvalidParameter("gravity=True needs T_robot_camera")
@@ -316,17 +384,19 @@ def recognize_frame(
     """Recognises the clusters of an already segmented :class:`~manualbot.perception.Frame` (one
     Rust call for all of them; ``plane_distance``: how far from the frame's support plane model
     points are not expected in a cluster, metres). See :func:`recognize_cluster`."""
+    params = _search_params(k, rolls, refine, per_label, min_view_angle, accept, inlier_distance, search)
     if len(db) == 0:
         raise InvalidInput("the object database is empty")
-    params = _search_params(k, rolls, refine, per_label, min_view_angle, accept, inlier_distance, search)
+    min_score = limits.real("min_score", min_score)
+    plane_distance = limits.real("plane_distance", plane_distance, nonnegative=True)
     kept, queries = [], []
     for c in frame.clusters:
         ok = np.isfinite(c.normals).all(axis=1) & np.isfinite(c.points).all(axis=1)
         pts = np.ascontiguousarray(c.points[ok], np.float32)
         kept.append(pts)
         queries.append((pts, _f32(c.vfh), _f32(c.crh)))
-    pl = None if not np.isfinite(frame.plane).all() else [float(v) for v in frame.plane]
-    out = db.recognizer().recognize(queries, pl, float(plane_distance), **params) if queries else []
+    pl = _plane(frame.plane)
+    out = db.recognizer().recognize(queries, pl, plane_distance, **params) if queries else []
     return [_detection(r if len(kept[i]) >= 10 else None, db, kept[i], i, min_score, T_robot_camera, np.asarray(c.indices))
             for i, (r, c) in enumerate(zip(out, frame.clusters, strict=True))]
 
@@ -363,5 +433,5 @@ def plot_matches(detections: list[Detection], db: ObjectDatabase, path: str | No
         bottom.tick_params(labelsize=6)
         bottom.legend(fontsize=6)
     if path is not None:
-        save_figure(fig, path)  # closed like before; the returned figure can still be saved again
+        save_figure(fig, path)  # atomic, exactly this name; closed like before
     return fig
