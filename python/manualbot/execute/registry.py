@@ -107,9 +107,16 @@ class Environment:
 
 
 class Skill(Protocol):
-    """One registered skill."""
+    """One registered skill: ``run`` carries a grounded plan step out; ``reach=False`` when a
+    MovingToPos already brought the hand to where the skill starts."""
 
-    def run(self, step: PlanStep, target: Grounding, env: Environment) -> sk.SkillResult: ...
+    def run(self, step: PlanStep, target: Grounding, env: Environment, reach: bool = True) -> sk.SkillResult: ...
+
+
+class LeadsIn(Skill, Protocol):
+    """A skill a MovingToPos can lead up to: the TCP pose it starts from."""
+
+    def pre_pose(self, step: PlanStep, target: Grounding, env: Environment) -> np.ndarray: ...
 
 
 def _grasp_skill(target: Grounding, env: Environment, reach: bool) -> sk.GraspingObject:
@@ -279,7 +286,7 @@ class Transporting:
 
 
 #: Plan skill name -> its implementation.
-SKILLS: dict[str, Grasping | Pressing | Releasing | Turning | Transporting] = {
+SKILLS: dict[str, Skill] = {
     "GraspingObject": Grasping(),
     "PressingButton": Pressing(),
     "ReleasingObject": Releasing(),
@@ -307,7 +314,9 @@ def run_steps(steps: list[PlanStep], env: Environment) -> list[tuple[PlanStep, s
             if nxt is None or nxt.skill not in REACH_MOTION or env.grounder.ground(nxt.target) != target:
                 raise ExecutionError(f"step {i + 1} MovingToPos {s.target!r}: no following skill on it gives the goal")
             impl = SKILLS[nxt.skill]
-            goal = impl.pre_pose(nxt, target, env)  # type: ignore[union-attr]
+            if not isinstance(impl, (Grasping, Pressing)):  # REACH_MOTION names only skills that lead in
+                raise ExecutionError(f"step {i + 1}: {nxt.skill} has no start pose to move to")
+            goal = impl.pre_pose(nxt, target, env)
             r = sk.FollowingTrajectory(REACH_MOTION[nxt.skill], goal, 2.5, target=f"{s.target} pre-{nxt.skill}").run(env.ctx)
             if r.ok and isinstance(impl, Grasping):
                 r = impl.prepare(nxt, target, env) or r
@@ -323,4 +332,4 @@ def run_steps(steps: list[PlanStep], env: Environment) -> list[tuple[PlanStep, s
     return done
 
 
-__all__ = ["PlanStep", "Environment", "Skill", "SKILLS", "REACH_MOTION", "run_steps"]
+__all__ = ["PlanStep", "Environment", "Skill", "LeadsIn", "SKILLS", "REACH_MOTION", "run_steps"]
