@@ -15,8 +15,10 @@ from manualbot.instructions.model import Event, Sentence, Step, TaskPlan
 from manualbot.instructions.conditions import attach_conditions, events_of
 from manualbot.instructions.rules import _Parsed, _steps_of
 
-MAX_CHARS = 2_000_000
-"""Default limit on the manual size (characters); larger input raises :class:`InvalidInput`."""
+MAX_CHARS = 1_000_000
+"""Default limit on the manual size (characters; a long real manual has ~200 000): larger input
+raises :class:`InvalidInput`. Memory grows about 0.55 GB per million characters, so the default
+keeps any accepted input under 1 GB."""
 
 MAX_CHARS_LIMIT = 100_000_000
 """Largest ``max_chars`` an Extractor accepts (at the worst case, ~60 µs a character, 1.5 h of parsing)."""
