@@ -177,8 +177,7 @@ BAD_INVOCATIONS: list = [
     ("trajectory {json} -o {dir}/t.csv", 1),
     ("trajectory {garbage} -o {dir}/t.csv", 1),
     ("db build {folder} -o {dir}/db.npz", 1),
-    pytest.param("db build {meshes} -o {dir}/db.npz", 1, marks=pytest.mark.xfail(
-        reason="read_mesh lets OverflowError through for a huge face index (issue 16)", strict=False)),
+    ("db build {meshes} -o {dir}/db.npz", 1),  # a huge face index
     ("db meshes {garbage}", 1),
 ]
 
