@@ -225,8 +225,10 @@ _REALS = ("min_view_angle", "accept", "inlier_distance", "fine_tolerance", "cove
 def _search_params(k: int, rolls: int, refine: int, per_label: int, min_view_angle: float, accept: float,
                    inlier_distance: float, search: dict) -> dict:
     """The recognition settings checked for type and against :mod:`manualbot.limits`."""
+    # the named settings may come in ``search`` too (it overrides them: recognize() passes it on)
     unknown = set(search) - {"rank_points", "coarse_points", "fine_points", "per_object", "coarse_iterations", "fine_iterations", "fine_tolerance",
-                             "coverage_radius", "focal", "bin_pixels", "depth_tolerance", "parallel"}
+                             "coverage_radius", "focal", "bin_pixels", "depth_tolerance", "parallel",
+                             "rolls", "refine", "per_label", "min_view_angle", "accept", "inlier_distance"}
     if unknown:
         raise InvalidParameter(f"unknown recognition parameters {sorted(unknown)}")
     given = {"k": k, "rolls": rolls, "refine": refine, "per_label": per_label, "min_view_angle": min_view_angle,
