@@ -86,7 +86,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from manualbot.errors import TaskFormatError
+from manualbot.errors import InvalidInput, TaskFormatError
 
 FORMAT = "manualbot.task/1"
 PART_KINDS: tuple[str, ...] = ("key", "button", "dial", "door", "lid", "lever", "spout", "container", "area")
@@ -779,8 +779,6 @@ def _resolve(name_or_path: str | Path) -> Path:
         return p
     if isinstance(name_or_path, str) and "/" not in name_or_path and name_or_path in task_names():
         return shipped_tasks_folder() / name_or_path
-    from manualbot.errors import InvalidInput
-
     raise InvalidInput(f"{str(name_or_path)!r} is neither a task folder nor a shipped task; shipped: {', '.join(task_names())}")
 
 

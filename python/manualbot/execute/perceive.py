@@ -22,6 +22,10 @@ from typing import Any
 import numpy as np
 
 from manualbot.errors import ExecutionError, InvalidInput
+from manualbot.perception import from_depth
+from manualbot.perception.database import build_database
+from manualbot.perception.meshes import box, can, read_mesh
+from manualbot.perception.recognition import recognize
 from manualbot.sim.scene import CameraInfo
 from manualbot.task_folder import ObjectSpec
 
@@ -82,9 +86,6 @@ class Detection:
 
 def object_database(obj: ObjectSpec, views: int = DB_VIEWS) -> ObjectModel:
     """The object's database (see the module doc), built in a fraction of a second."""
-    from manualbot.perception.database import build_database
-    from manualbot.perception.meshes import box, can, read_mesh
-
     s = obj.shape
     if s.type == "cylinder":
         mesh = can(radius=s.radius, height=s.height)
@@ -99,9 +100,6 @@ def object_database(obj: ObjectSpec, views: int = DB_VIEWS) -> ObjectModel:
 
 
 def _detections(depth: np.ndarray, camera: CameraInfo, depth_scale: float, db: Any) -> tuple[list[Any], dict[str, float]]:
-    from manualbot.perception import from_depth
-    from manualbot.perception.recognition import recognize
-
     if depth.shape != (camera.height, camera.width):
         raise InvalidInput(f"depth is {depth.shape}, the camera makes {(camera.height, camera.width)}")
     t0 = time.perf_counter()

@@ -25,9 +25,10 @@ from manualbot.execute.grounding import Grounder
 from manualbot.execute.learning import Knowledge, learn
 from manualbot.execute.registry import Environment, run_steps
 from manualbot.execute.stages import Progress, Stage, StageRecord, to_json
-from manualbot.execute.world_model import SceneModel
+from manualbot.execute.world_model import Frame, SceneModel
 from manualbot.sim.backend import SimBackend
 from manualbot.sim.ik import make_ik
+from manualbot.sim.report import write_report
 from manualbot.sim.runtime import SimWorld
 from manualbot.sim.scene import build_world, sample_placements
 from manualbot.sim.video import RunRecorder
@@ -132,8 +133,6 @@ def execute_once(knowledge: Knowledge, placements: dict[str, tuple[float, float,
             rgb, depth, cam = robot.capture()
             scene = SceneModel(spec, cam)
             env = Environment(spec, ctx, scene, knowledge.object_models, Grounder(spec), on_snapshot=snap)
-            from manualbot.execute.world_model import Frame
-
             poses = scene.locate(Frame(rgb, depth, cam))
             rec.source = "; ".join(f"{n} at ({p.pose[0]:.3f}, {p.pose[1]:.3f}) m, yaw {np.degrees(p.pose[2]):.1f} deg, "
                                    f"ICP fitness {p.fitness:.2f}" for n, p in poses.items())
@@ -220,8 +219,6 @@ def run_task(task: TaskSpec | str, seed: int = 0, out: str | Path | None = None,
                             video=None if out is None else Path(out) / "run.mp4")
     res.timings["total"] = time.perf_counter() - t0
     if out is not None:
-        from manualbot.sim.report import write_report
-
         t1 = time.perf_counter()
         res.report_dir = Path(out)
         write_report(res.report_dir, knowledge, res, art)

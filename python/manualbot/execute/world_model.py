@@ -30,7 +30,7 @@ import numpy as np
 import manualbot.sim  # noqa: F401  (GL back end for rendering the models)
 from manualbot import perception as P
 from manualbot.errors import ExecutionError
-from manualbot.sim.scene import CameraInfo, merge_appliance
+from manualbot.sim.scene import CameraInfo, appliance_radius, merge_appliance
 from manualbot.task_folder import ApplianceSpec, PartSpec, TaskSpec
 
 import mujoco
@@ -219,8 +219,6 @@ class SceneModel:
 
     def _locate_one(self, name: str, pts: np.ndarray, frame: Frame) -> AppliancePose:
         model = self.models[name]
-        from manualbot.sim.scene import appliance_radius
-
         belief = self.appliances[name]
         pose, joints = belief.pose, dict(belief.joints)
         radius = appliance_radius(model.spec) + 0.05

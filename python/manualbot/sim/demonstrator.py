@@ -22,11 +22,15 @@ from typing import Any
 
 import numpy as np
 
+import manualbot.sim  # noqa: F401  (picks the headless GL back end before mujoco loads)
 from manualbot.errors import InvalidInput, InvalidParameter, ModelNotFound
+from manualbot.sim.scene import build_world
 from manualbot.sim.sensor import NoiseModel, _NoisePool
 from manualbot.task_folder import TaskSpec, load_task
 from manualbot.tracking.hand import axis_angle_to_matrix, matrix_to_quaternion
 from manualbot.tracking.recording import Demonstration, GroundTruth, Intrinsics
+
+import mujoco
 
 FPS = 30.0
 MARKER_RADIUS = 0.012  # glove marker spheres [m]
@@ -276,13 +280,10 @@ def _do_turn(sc: _Script, scene: _Scene, part: Any, angle: float, rng: np.random
 
 def _script(world: Any, data: Any, rng: np.random.Generator, dt: float, open_angle: float | None) -> _Script:
     """The task folder's demonstration steps as one hand script."""
-    import mujoco
-
     spec = world.task
     scene = _Scene(world, {n: data.xpos[world.model.body(n).id].copy() for n in spec.objects},
                    {n: _site_pose(data, world.site_id(world.part_site(n))) for n in spec.parts},
                    {n: _hinge_fn(world, n) for n, p in spec.parts.items() if p.hinge is not None and p.joint is not None})
-    del mujoco
     sc = _Script(dt)
     first = spec.demonstration[0]
     p = scene.objects[first.target] if first.target in scene.objects else scene.sites[first.target][:3, 3]
@@ -313,8 +314,6 @@ def _site_pose(data: Any, sid: int) -> np.ndarray:
 
 def _hinge_fn(world: Any, part: str) -> Any:
     """A hinged part's site pose as a function of its opening angle (rad)."""
-    import mujoco
-
     model = world.model
     scratch = mujoco.MjData(model)
     adr = int(model.jnt_qposadr[world.joint_id(world.part_joint(part))])
@@ -369,11 +368,6 @@ def _capsule_pose(a: np.ndarray, b: np.ndarray, half: float, R_hand: np.ndarray)
 def _prepare(task: TaskSpec | str, seed: int, clutter: bool, placements: Mapping[str, tuple[float, float, float]] | None,
              fps: float, open_angle: float | None) -> tuple[Any, _Script, np.random.Generator]:
     """Build the scene with the glove and script the task (no rendering)."""
-    import manualbot.sim  # noqa: F401  (picks the headless GL back end before mujoco loads)
-    from manualbot.sim.scene import build_world
-
-    import mujoco
-
     spec = task if isinstance(task, TaskSpec) else load_task(task)
     if not spec.demonstration:
         raise InvalidInput(f"task {spec.name!r} declares no demonstration (task.json 'demonstration')")
@@ -436,8 +430,6 @@ def render_demo(task: TaskSpec | str, seed: int = 0, clutter: bool = True, noise
         with ``truth`` (marker centres, segments, sub-actions) and ``meta`` (task, seed, noise).
     """
     world, script, rng = _prepare(task, seed, clutter, placements, fps, open_angle)
-    import mujoco
-
     model = world.model
     # sensor frames: no shadows, no multisampling (a Kinect image has neither; 3x faster)
     model.light_castshadow[:] = 0
