@@ -32,7 +32,7 @@ import cv2
 import numpy as np
 
 from manualbot.tracking import Demonstration, GloveTracker, default_colors
-from manualbot.tracking.synth import render_demo
+from manualbot.sim.demonstrator import render_demo
 
 
 def colour_only_frame(rgb: np.ndarray, depth: np.ndarray, demo: Demonstration,

@@ -13,6 +13,7 @@ pytest.importorskip("mujoco")
 pytest.importorskip("spacy")
 
 from manualbot import execute  # noqa: E402
+from manualbot.sim import trials  # noqa: E402
 from manualbot.cli import main  # noqa: E402
 from manualbot.errors import InvalidInput  # noqa: E402
 
@@ -26,7 +27,7 @@ def knowledge_no_demo():
 
 def test_run_task_end_to_end_with_demonstration_writes_report(tmp_path) -> None:
     """The full chain with the synthetic demonstration: DMPs drive the reaches, report complete."""
-    res = execute.run_task("dispensing-water", seed=3, out=tmp_path / "rep")
+    res = trials.run_task("dispensing-water", seed=3, out=tmp_path / "rep")
     assert res.success, (res.failure, {k: v.detail for k, v in res.checks.items()})
     stages = {s.name: s.status for s in res.stages}
     for name in ("instructions", "plan", "demonstration", "tracking", "segmentation", "learning", "perception", "execution", "verification"):
@@ -60,7 +61,7 @@ def test_run_task_end_to_end_with_demonstration_writes_report(tmp_path) -> None:
 
 
 def test_execute_once_checks_the_result(knowledge_no_demo) -> None:
-    res, _ = execute.execute_once(knowledge_no_demo, execute.trial_placements(knowledge_no_demo.task, 11), seed=11)
+    res, _ = trials.execute_once(knowledge_no_demo, trials.trial_placements(knowledge_no_demo.task, 11), seed=11)
     assert res.success, res.failure
     c = res.checks
     assert c["cup_under_spout"].value < 0.01 and c["water_in_cup"].value > 100
@@ -72,25 +73,25 @@ def test_bad_inputs_stop_with_a_reason(knowledge_no_demo) -> None:
 
     k0 = knowledge_no_demo
     # a manual without any usable action
-    res = execute.run_task("dispensing-water", manual="The pot keeps water hot for hours.", demonstration=False)
+    res = trials.run_task("dispensing-water", manual="The pot keeps water hot for hours.", demonstration=False)
     assert not res.success and "no usable action" in res.failure
     # a cup the camera cannot see (behind the microwave, out of view)
-    res, _ = execute.execute_once(k0, {"cup": (1.15, -0.85, 0.0)}, seed=1)
+    res, _ = trials.execute_once(k0, {"cup": (1.15, -0.85, 0.0)}, seed=1)
     assert not res.success and "not visible" in res.failure
     # a cup of another colour is not taken for the cup
     other = dataclasses.replace(k0.object_models["cup"], rgb=np.array([255.0, 0.0, 255.0]))
     k = execute.Knowledge(**{**k0.__dict__, "object_models": {"cup": other}})
-    res, _ = execute.execute_once(k, execute.trial_placements(k0.task, 1), seed=1)
+    res, _ = trials.execute_once(k, trials.trial_placements(k0.task, 1), seed=1)
     assert not res.success and "not visible" in res.failure
     # a cup too close to the arm's base to be grasped
-    res, _ = execute.execute_once(k0, {"cup": (0.40, -0.20, 0.0)}, seed=1)
+    res, _ = trials.execute_once(k0, {"cup": (0.40, -0.20, 0.0)}, seed=1)
     assert not res.success and "unreachable" in res.failure.lower()
     assert "perception" in {s.name for s in res.stages}
     # a cup pose off the table
-    res, _ = execute.execute_once(k0, {"cup": (5.0, 0.0, 0.0)}, seed=1)
+    res, _ = trials.execute_once(k0, {"cup": (5.0, 0.0, 0.0)}, seed=1)
     assert not res.success and "off the table" in res.failure
     with pytest.raises(InvalidInput, match="neither a task folder nor a shipped task"):
-        execute.run_task("make-coffee")
+        trials.run_task("make-coffee")
 
 
 def test_cli_run_and_eval(tmp_path, capsys) -> None:
@@ -106,7 +107,7 @@ def test_cli_run_and_eval(tmp_path, capsys) -> None:
 def test_microwave_door_opened() -> None:
     """Thesis Exp. 3, 'Push the button and open the door': the button unlatches the door, the
     hand grasps the handle and follows the hinge's arc; success = door opened >= 80 deg."""
-    res = execute.run_task("open-microwave-door", seed=1, demonstration=False)
+    res = trials.run_task("open-microwave-door", seed=1, demonstration=False)
     assert res.success, res.failure
     assert res.checks["button_pressed"].ok and res.checks["door_opened"].value >= 80.0
     assert [s.skill for s in res.skills if s.skill in ("PressingButton", "GraspingObject", "RotatingObject", "ReleasingObject")] == [
@@ -116,7 +117,7 @@ def test_microwave_door_opened() -> None:
 def test_cooking_food_plan_runs_as_far_as_the_scene_goes() -> None:
     """Text 2's whole plan: the door is opened, then the run stops at the food the scene lacks,
     naming what the scene has."""
-    res = execute.run_task("cooking-food", seed=2, demonstration=False)
+    res = trials.run_task("cooking-food", seed=2, demonstration=False)
     assert not res.success and "'food' matches no part or object" in res.failure and "executed 6 of" in res.failure
     assert "part door_button" in res.failure and res.checks["door_opened"].ok
 
@@ -125,8 +126,8 @@ def test_eval_on_a_local_ray_cluster() -> None:
     """`manualbot eval --ray local`: the trial chunks run as Ray tasks on a local cluster that the
     evaluation starts itself, with the same results as in-process trials."""
     pytest.importorskip("ray", reason="ray is not installed (pip install 'manualbot[distributed]')")
-    on_ray = execute.evaluate("dispensing-water", trials=2, seed=5, jobs=2, demonstration=False, ray_address="local")
-    local = execute.evaluate("dispensing-water", trials=2, seed=5, jobs=1, demonstration=False)
+    on_ray = trials.evaluate("dispensing-water", trials=2, seed=5, jobs=2, demonstration=False, ray_address="local")
+    local = trials.evaluate("dispensing-water", trials=2, seed=5, jobs=1, demonstration=False)
     assert on_ray.trials == 2 and on_ray.successes == local.successes == 2
 
 
@@ -142,7 +143,7 @@ def test_perception_recognises_the_cup_and_its_pose(knowledge_no_demo) -> None:
     cup = knowledge_no_demo.task.objects["cup"]
     assert len(model.db) > 10 and model.db.objects == ["cup"]
     for seed in (2, 4):
-        w = build_world(knowledge_no_demo.task, execute.trial_placements(knowledge_no_demo.task, seed), with_arm=True, clutter=True, seed=seed)
+        w = build_world(knowledge_no_demo.task, trials.trial_placements(knowledge_no_demo.task, seed), with_arm=True, clutter=True, seed=seed)
         with SimWorld(w) as s:
             s.step(50)
             rgb, depth, cam = SimBackend(s, seed=seed).capture()  # Kinect-like noise

@@ -86,7 +86,7 @@ def layout_problems(fig: Figure) -> list[str]:
 def hand_trajectory(noise: float = 0.0, seed: int = 0):  # noqa: ANN201 - HandTrajectory
     """The synthetic dispensing-water demonstration's ground-truth hand path (no rendering)."""
     from manualbot.tracking import HandTrajectory
-    from manualbot.tracking.synth import demo_truth
+    from manualbot.sim.demonstrator import demo_truth
 
     t, truth = demo_truth("dispensing-water", seed=seed)
     rng = np.random.default_rng(seed)

@@ -21,7 +21,7 @@ from manualbot.segmentation import Segment, learn_library
 from manualbot.sim.scene import sample_placements
 from manualbot.task_folder import load_task
 from manualbot.tracking.hand import HandTrajectory, smooth
-from manualbot.tracking.synth import demo_truth
+from manualbot.sim.demonstrator import demo_truth
 
 TASKS = ("dispensing-water", "open-microwave-door")
 

@@ -15,7 +15,7 @@ from manualbot.segmentation import segment_data, segment_task
 from manualbot.sim.scene import sample_placements
 from manualbot.task_folder import load_task
 from manualbot.tracking.hand import HandTrajectory, smooth
-from manualbot.tracking.synth import demo_truth
+from manualbot.sim.demonstrator import demo_truth
 
 
 def _noisy(seed: int, placements: dict[str, tuple[float, float, float]] | None = None, stretch: float = 1.0,

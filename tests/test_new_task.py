@@ -20,6 +20,7 @@ pytest.importorskip("mujoco")
 pytest.importorskip("spacy")
 
 from manualbot import execute  # noqa: E402
+from manualbot.sim import trials  # noqa: E402
 from manualbot.errors import ExecutionError, TaskFormatError  # noqa: E402
 from manualbot.task_folder import load_task  # noqa: E402
 
@@ -111,7 +112,7 @@ def test_a_new_task_folder_runs_end_to_end(tmp_path) -> None:
 
     folder = write_folder(tmp_path / "bread-bin")
     render_demo(str(folder), seed=2).save(tmp_path / "recording")
-    res = execute.run_task(str(folder), seed=2, recording=tmp_path / "recording")
+    res = trials.run_task(str(folder), seed=2, recording=tmp_path / "recording")
     assert res.success, (res.failure, {k: c.detail for k, c in res.checks.items()})
     stages = {s.name: s.status for s in res.stages}
     assert "demonstration" not in stages  # nothing rendered: the recording was given
@@ -161,7 +162,7 @@ def test_bad_task_folders_name_the_file_and_the_field(tmp_path) -> None:
 def test_a_manual_whose_objects_cannot_be_grounded_stops_with_the_candidates(tmp_path) -> None:
     folder = write_folder(tmp_path / "bread-bin", manual="1. Open the lid.\n2. Press the toaster lever.\n")
     out = tmp_path / "report"
-    res = execute.run_task(str(folder), seed=1, demonstration=False, out=out)
+    res = trials.run_task(str(folder), seed=1, demonstration=False, out=out)
     assert not res.success
     assert "'toaster lever' matches no part or object" in res.failure and "part start" in res.failure
     assert json.loads((out / "summary.json").read_text())["success"] is False
@@ -196,12 +197,14 @@ def test_the_robot_side_never_reaches_the_simulator(tmp_path) -> None:
     from manualbot.sim.runtime import SimWorld
     from manualbot.sim.scene import build_world
 
-    robot_side = ["grounding.py", "registry.py", "world_model.py", "perceive.py", "skills.py"]
+    pkg = Path(ex_pkg.__file__).parent
+    robot_side = sorted(pkg.glob("*.py")) + sorted((pkg.parent / "tracking").glob("*.py"))
     for f in robot_side:
-        tree = ast.parse((Path(ex_pkg.__file__).parent / f).read_text())
+        tree = ast.parse(f.read_text())
         mods = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)} | {
             a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
-        assert not mods & {"manualbot.sim.runtime", "manualbot.sim.verify", "manualbot.sim.demonstrator"}, (f, mods)
+        assert not mods & {"manualbot.sim.runtime", "manualbot.sim.verify", "manualbot.sim.demonstrator", "manualbot.sim.trials",
+                           "manualbot.sim.report", "manualbot.sim"}, (f.name, mods)
 
     class RealRobot(RobotBackend):
         """Forwards exactly the RobotBackend methods; no way to the simulator behind it."""
@@ -226,7 +229,7 @@ def test_the_robot_side_never_reaches_the_simulator(tmp_path) -> None:
 
     k = execute.learn("dispensing-water", seed=0, demonstration=False)
     spec = k.task
-    world = build_world(spec, execute.trial_placements(spec, 5), with_arm=True, clutter=True, seed=5)
+    world = build_world(spec, trials.trial_placements(spec, 5), with_arm=True, clutter=True, seed=5)
     sim = SimWorld(world)
     inner = SimBackend(sim, log_every=0, seed=5)
     ik = make_ik(world)

@@ -21,7 +21,7 @@ from manualbot.segmentation import (
     segment_task,
 )
 from manualbot.tracking.hand import HandTrajectory, smooth
-from manualbot.tracking.synth import demo_truth
+from manualbot.sim.demonstrator import demo_truth
 
 
 def _noisy(task: str, seed: int, sigma: float = 1e-3) -> tuple[HandTrajectory, list[dict]]:

@@ -15,13 +15,13 @@ import numpy as np
 import pytest
 
 from manualbot.errors import FileFormatError, InvalidDemonstration, InvalidInput, InvalidParameter
+from manualbot.sim.demonstrator import render_demo
 from manualbot.tracking import (
     Demonstration,
     GloveTracker,
     HandTrajectory,
     Intrinsics,
     TrackerConfig,
-    render_demo,
 )
 from manualbot.tracking.hand import (
     axis_angle_to_matrix,

@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 
 from manualbot.errors import FileFormatError, InvalidDemonstration, InvalidInput, ManualbotError
-from manualbot.tracking import Demonstration, GloveTracker, HandTrajectory, render_demo
+from manualbot.sim.demonstrator import render_demo
+from manualbot.tracking import Demonstration, GloveTracker, HandTrajectory
 from manualbot.tracking.formats import load_recording
 from manualbot.tracking.rosbag import IMAGE, load_bag, write_bag
 

@@ -16,7 +16,7 @@ from manualbot.commands.common import (
 )
 
 if TYPE_CHECKING:
-    from manualbot.execute import RunResult
+    from manualbot.sim.trials import RunResult
 
 
 MAX_TRIALS = 1_000_000
@@ -101,7 +101,7 @@ def register_demo(subparsers: argparse._SubParsersAction) -> None:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    from manualbot.execute import run_task
+    from manualbot.sim.trials import run_task
     from manualbot.learn import learn_and_replay
     from manualbot.reference_motion import reach_demonstration
 
@@ -131,7 +131,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from manualbot.execute import run_task
+    from manualbot.sim.trials import run_task
 
     with progress_bar(args, None, args.task, "step") as bar:
         res = run_task(args.task, seed=args.seed, out=args.out, progress=status(bar),
@@ -156,7 +156,7 @@ def print_run_result(task: str, seed: int, res: RunResult) -> None:
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
-    from manualbot.execute import evaluate
+    from manualbot.sim.trials import evaluate
 
     ray = connect_ray(args.ray) if args.ray is not None else None
     try:

@@ -1,7 +1,8 @@
 """The executor: a task folder's manual + a demonstration + perception -> skills -> robot.
 
-``run_task(TASK, seed=0, out=None) -> RunResult`` runs the whole chain on a task folder (a path,
-or a shipped task's name: :func:`manualbot.task_folder.task_names`) in the MuJoCo simulation:
+The robot side of the chain. :func:`manualbot.sim.trials.run_task` runs it on a task folder (a
+path, or a shipped task's name: :func:`manualbot.task_folder.task_names`) in the MuJoCo
+simulation, which is the world side and the only code that reads simulator state:
 
 1. **instructions**: the folder's manual -> ``TaskPlan`` (``manualbot.instructions``);
 2. **plan**: ``TaskPlan`` -> ``SkillPlan`` with the inferred pick-ups (``manualbot.plan``), every
@@ -15,22 +16,19 @@ or a shipped task's name: :func:`manualbot.task_folder.task_names`) in the MuJoC
    motions DMP rollouts to the perceived goals -> IK -> joint trajectory -> robot backend;
 9. **verification**: the task folder's checks on the simulator's state (world side).
 
-Stages 1-6 are :func:`learn` (once); 7-9 are :func:`execute_once` (per trial; :func:`evaluate`).
+Stages 1-6 are :func:`learn` (once); 7-9 are ``manualbot.sim.trials.execute_once`` (per trial;
+``manualbot.sim.trials.evaluate``).
 A stage that fails on its input stops the run with the reason in ``summary.json``.
 """
 
 from __future__ import annotations
 
-from manualbot.execute.evaluation import EvalResult, evaluate
 from manualbot.execute.grounding import Grounder, Grounding
 from manualbot.execute.learning import Knowledge, learn, primitives_from_library
 from manualbot.execute.registry import SKILLS, PlanStep
-from manualbot.execute.running import RunResult, execute_once, run_task, trial_placements
 from manualbot.execute.stages import StageRecord, print_progress, to_json
-from manualbot.sim.verify import Check, verify
 
 __all__ = [
-    "RunResult", "EvalResult", "Check", "StageRecord", "Knowledge", "PlanStep", "Grounder", "Grounding", "SKILLS",
-    "run_task", "evaluate", "learn", "execute_once", "verify", "trial_placements", "primitives_from_library",
+    "StageRecord", "Knowledge", "PlanStep", "Grounder", "Grounding", "SKILLS", "learn", "primitives_from_library",
     "print_progress", "to_json",
 ]

@@ -68,15 +68,17 @@ def primitives_from_library(lib: PrimitiveLibrary) -> dict[str, DMP]:
 
 
 def learn(task: TaskSpec | str, seed: int = 0, progress: Progress | None = None, *, demonstration: bool = True,
-          manual: str | None = None, recording: Demonstration | None = None) -> Knowledge:
+          manual: str | None = None, recording: Demonstration | None = None,
+          stages: list[StageRecord] | None = None) -> Knowledge:
     """Stages 1-6 on a task folder (or a shipped task's name).
 
-    ``manual``: the manual's text (default: the folder's manual). ``recording``: a recorded
-    demonstration to learn from (default: rendered by the world-side demonstrator).
-    ``demonstration=False`` skips learning motions (they are then minimum jerk).
+    ``manual``: the manual's text (default: the folder's manual). ``recording``: the recorded
+    demonstration to learn from (RGB-D frames, intrinsics, camera pose: all the robot gets of
+    it). ``demonstration=False`` skips learning motions (they are then minimum jerk).
+    ``stages``: records of what came before (the recording's making), kept in front.
     """
     spec = task if isinstance(task, TaskSpec) else load_task(task)
-    k = Knowledge(spec, seed)
+    k = Knowledge(spec, seed, stages=list(stages or []))
     st = k.stages
     grounder = Grounder(spec)
     with Stage("instructions", st, progress) as rec:
@@ -130,15 +132,10 @@ def _learn_from_demonstration(k: Knowledge, recording: Demonstration | None, pro
     st = k.stages
     demo = recording
     if demo is None:
-        with Stage("demonstration", st, progress) as rec:
-            from manualbot.sim.demonstrator import render_demo  # the world side renders the person
-
-            demo = render_demo(k.task, seed=k.seed, clutter=True, noise=True)
-            rec.source = f"synthetic gloved-hand demonstration, {len(demo.t)} RGB-D frames"
-        if st[-1].status != "ok":
-            k.failure = st[-1].message
-            return
-    assert demo is not None
+        with Stage("demonstration", st, progress):
+            raise ExecutionError("no demonstration recording was given (pass recording=, or demonstration=False)")
+        k.failure = st[-1].message
+        return
     k.demonstration_frames = int(len(demo.t))
     with Stage("tracking", st, progress) as rec:
         k.hand = GloveTracker(demo.intrinsics, demo.T_robot_camera).track(demo)

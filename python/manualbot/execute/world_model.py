@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-import manualbot.sim  # noqa: F401  (GL back end for rendering the models)
+import manualbot.gl  # noqa: F401  (GL back end for rendering the models)
 from manualbot import perception as P
 from manualbot.errors import ExecutionError
 from manualbot.sim.scene import CameraInfo, appliance_radius, merge_appliance

@@ -1,9 +1,6 @@
 """The world side: the MuJoCo simulation of a task folder, its robot backend, the demonstrator, the verifier.
 
-Importing this package picks a headless OpenGL back end for MuJoCo's offscreen renderer when
-``MUJOCO_GL`` is not already set: EGL (Debian ``libegl1`` + ``libgl1-mesa-dri``, software
-llvmpipe) if its library loads, else OSMesa (``libosmesa6``). Set ``MUJOCO_GL`` yourself to
-override (``egl``, ``osmesa`` or ``glfw``).
+Importing this package picks a headless OpenGL back end (:mod:`manualbot.gl`).
 
 Modules:
 
@@ -22,27 +19,4 @@ backend and camera frames.
 
 from __future__ import annotations
 
-import ctypes.util
-import os
-
-
-def _pick_gl_backend() -> None:
-    if os.environ.get("MUJOCO_GL"):
-        return
-    for backend, lib in (("egl", "EGL"), ("osmesa", "OSMesa")):
-        path = ctypes.util.find_library(lib)
-        if path is None:
-            continue
-        try:
-            ctypes.CDLL(path)
-        except OSError:
-            continue
-        os.environ["MUJOCO_GL"] = backend
-        if backend == "osmesa":
-            os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
-        else:
-            os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
-        return
-
-
-_pick_gl_backend()
+import manualbot.gl  # noqa: F401  (headless GL back end, before mujoco loads)

@@ -1,4 +1,4 @@
-"""The run report folder written by ``manualbot.execute.run_task(..., out=DIR)``.
+"""The run report folder written by ``manualbot.sim.trials.run_task(..., out=DIR)``.
 
 Files:
 

@@ -5,9 +5,7 @@
 - :mod:`~manualbot.tracking.tracker`: :class:`GloveTracker` (OpenCV) -> :class:`HandTrajectory`.
 - :mod:`~manualbot.tracking.hand`: the thesis's hand frame, axis-angle, finger distance, CSV.
 
-The synthetic demonstrator is world side, :mod:`manualbot.sim.demonstrator`; ``render_demo`` and
-``demo_truth`` are still importable from here (loaded on first use, so the tracker never imports
-the simulator).
+The synthetic demonstrator is world side: :mod:`manualbot.sim.demonstrator`.
 """
 
 from __future__ import annotations
@@ -19,15 +17,8 @@ from manualbot.tracking.tracker import ColorRange, GloveTracker, Markers, Tracke
 
 
 
-def __getattr__(name: str) -> object:
-    if name in ("render_demo", "demo_truth"):
-        from manualbot.sim import demonstrator
-
-        return getattr(demonstrator, name)
-    raise AttributeError(f"module 'manualbot.tracking' has no attribute {name!r}")
-
 
 __all__ = [
     "ColorRange", "Demonstration", "GloveTracker", "GroundTruth", "HandTrajectory", "Intrinsics",
-    "Markers", "TrackerConfig", "default_colors", "demo_truth", "load_recording", "render_demo",
+    "Markers", "TrackerConfig", "default_colors", "load_recording",
 ]
