@@ -11,7 +11,7 @@ import pytest
 
 from manualbot.cli import main
 from manualbot.errors import FileFormatError, InvalidInput
-from manualbot.sim.trajectory import JointTrajectory
+from manualbot.robot.trajectory import JointTrajectory
 
 JOINTS = ("arm_1_joint", "arm_2_joint", "arm_3_joint")
 

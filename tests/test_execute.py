@@ -54,7 +54,7 @@ def test_run_task_end_to_end_with_demonstration_writes_report(tmp_path) -> None:
     ok, first = video.read()
     video.release()
     assert ok and first.shape == (240, 320, 3) and frames >= 6 * 20  # >= 20 s of the run at 6 fps
-    from manualbot.sim.trajectory import JointTrajectory
+    from manualbot.robot.trajectory import JointTrajectory
 
     tr = JointTrajectory.from_csv(rep / "trajectory.csv")
     assert tr.q.shape[1] == 7 and tr.duration > 10

@@ -192,19 +192,21 @@ def test_the_robot_side_never_reaches_the_simulator(tmp_path) -> None:
     from manualbot.execute.grounding import Grounder
     from manualbot.execute.registry import Environment, run_steps
     from manualbot.execute.world_model import SceneModel
-    from manualbot.sim.backend import RobotBackend, SimBackend
+    from manualbot.robot.backend import RobotBackend
+    from manualbot.sim.backend import SimBackend
     from manualbot.sim.ik import make_ik
     from manualbot.sim.runtime import SimWorld
     from manualbot.sim.scene import build_world
 
     pkg = Path(ex_pkg.__file__).parent
-    robot_side = sorted(pkg.glob("*.py")) + sorted((pkg.parent / "tracking").glob("*.py"))
+    # the robot side and what it shares with the world side import nothing of the simulator
+    robot_side = [f for d in ("execute", "tracking", "robot") for f in sorted((pkg.parent / d).glob("*.py"))]
+    robot_side += [pkg.parent / "appliance_model.py", pkg.parent / "task_folder.py"]
     for f in robot_side:
         tree = ast.parse(f.read_text())
-        mods = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)} | {
+        mods = {n.module or "" for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)} | {
             a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
-        assert not mods & {"manualbot.sim.runtime", "manualbot.sim.verify", "manualbot.sim.demonstrator", "manualbot.sim.trials",
-                           "manualbot.sim.report", "manualbot.sim"}, (f.name, mods)
+        assert not {m for m in mods if m == "manualbot.sim" or m.startswith("manualbot.sim.")}, (f.name, mods)
 
     class RealRobot(RobotBackend):
         """Forwards exactly the RobotBackend methods; no way to the simulator behind it."""

@@ -298,7 +298,7 @@ def test_mujoco_ik_reaches_and_rejects(arm_world) -> None:
 
 def test_trajectory_csv_json_roundtrip(tmp_path) -> None:
     from manualbot.errors import FileFormatError
-    from manualbot.sim.trajectory import JointTrajectory
+    from manualbot.robot.trajectory import JointTrajectory
 
     names = tuple(f"j{i}" for i in range(7))
     t = np.linspace(0, 2, 51)
@@ -360,7 +360,7 @@ def test_project_ik_agrees_with_simulation(arm_world) -> None:
     """The scene's arm is generated from manualbot.kinematics: FK agrees to 1e-9 and IK solves land."""
     kin = pytest.importorskip("manualbot.kinematics")
     from manualbot.sim.ik import KinematicsIK
-    from manualbot.sim.scene import TCP_OFFSET
+    from manualbot.robot.gripper import TCP_OFFSET
     from manualbot.execute.skills import pose, side_rotation
 
     ik = KinematicsIK(arm_world, kin.Arm.lwa3(tool_length=TCP_OFFSET))

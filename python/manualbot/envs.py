@@ -26,7 +26,8 @@ import numpy as np
 from manualbot.errors import InvalidParameter, ModelNotFound
 from manualbot.sim.backend import SimBackend
 from manualbot.sim.runtime import SimWorld
-from manualbot.sim.scene import FINGER_STROKE, build_world, sample_placements
+from manualbot.robot.gripper import FINGER_STROKE
+from manualbot.sim.scene import build_world, sample_placements
 from manualbot.sim.verify import verify
 from manualbot.task_folder import TaskSpec, load_task
 

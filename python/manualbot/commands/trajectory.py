@@ -37,7 +37,7 @@ def _format_of(path: Path, explicit: str | None) -> str:
 
 
 def run_trajectory(args: argparse.Namespace) -> int:
-    from manualbot.sim.trajectory import JointTrajectory
+    from manualbot.robot.trajectory import JointTrajectory
 
     if not args.input.exists():
         raise FileNotFoundError(f"{args.input}: no such trajectory file or bag folder")

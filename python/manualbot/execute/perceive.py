@@ -26,7 +26,7 @@ from manualbot.perception import from_depth
 from manualbot.perception.database import build_database
 from manualbot.perception.meshes import box, can, read_mesh
 from manualbot.perception.recognition import recognize
-from manualbot.sim.scene import CameraInfo
+from manualbot.robot.camera import CameraInfo
 from manualbot.task_folder import ObjectSpec
 
 #: Views per database object; the Kinect looks down on the table (elevations 0.35..1.45 rad).

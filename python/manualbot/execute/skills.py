@@ -1,4 +1,4 @@
-"""Primitive skills (thesis Sec. 3.5) on any :class:`~manualbot.sim.backend.RobotBackend`.
+"""Primitive skills (thesis Sec. 3.5) on any :class:`~manualbot.robot.backend.RobotBackend`.
 
 Every skill is a small dataclass with ``run(ctx) -> SkillResult``. Motion is planned as a
 Cartesian TCP path (positions from a :class:`MotionSource`: a learned DMP when the library holds
@@ -29,10 +29,10 @@ import numpy as np
 
 from manualbot.dmp import DMP
 from manualbot.errors import ExecutionError, InvalidInput, Unreachable
-from manualbot.sim.backend import RobotBackend
-from manualbot.sim.ik import IKSolver
-from manualbot.sim.scene import FINGERTIP_OFFSET, TCP_OFFSET
-from manualbot.sim.trajectory import JointTrajectory
+from manualbot.robot.backend import RobotBackend
+from manualbot.robot.ik import IKSolver
+from manualbot.robot.gripper import FINGERTIP_OFFSET, TCP_OFFSET
+from manualbot.robot.trajectory import JointTrajectory
 
 import mujoco
 

@@ -30,7 +30,8 @@ import numpy as np
 import manualbot.gl  # noqa: F401  (GL back end for rendering the models)
 from manualbot import perception as P
 from manualbot.errors import ExecutionError
-from manualbot.sim.scene import CameraInfo, appliance_radius, merge_appliance
+from manualbot.robot.camera import CameraInfo
+from manualbot.appliance_model import appliance_radius, merge_appliance
 from manualbot.task_folder import ApplianceSpec, PartSpec, TaskSpec
 
 import mujoco

@@ -1,84 +1,23 @@
-"""Robot backends: the interface skills drive, and its MuJoCo implementation.
-
-:class:`RobotBackend` is what every primitive skill needs of a robot: joint positions, the TCP
-pose, following a joint trajectory, the gripper, waiting, and an RGB-D frame from its camera.
-:class:`SimBackend` implements it on a :class:`~manualbot.sim.runtime.SimWorld`; a real-arm
-driver implements the same methods (a joint trajectory exports to CSV/JSON for an external
-controller, see :mod:`manualbot.sim.trajectory`).
+"""The simulated robot: :class:`SimBackend` implements :class:`manualbot.robot.backend.RobotBackend`
+(the interface every skill drives) on a :class:`~manualbot.sim.runtime.SimWorld`, with the
+camera's sensor noise added in :meth:`SimBackend.capture`.
 
 Units: metres, radians, seconds; poses are world-frame 4x4 matrices.
 """
 
 from __future__ import annotations
 
-from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from manualbot.errors import ExecutionError, InvalidInput
+from manualbot.robot.backend import FollowResult, RobotBackend
+from manualbot.robot.camera import CameraInfo
+from manualbot.robot.trajectory import JointTrajectory
 from manualbot.sim.runtime import SimWorld
-from manualbot.sim.scene import CameraInfo, FINGER_STROKE
 from manualbot.sim.sensor import NoiseModel
-from manualbot.sim.trajectory import JointTrajectory
-
-
-@dataclass
-class FollowResult:
-    """How well a trajectory was followed: max and final joint tracking error (rad)."""
-
-    max_error: float
-    final_error: float
-    duration: float
-
-
-class RobotBackend(ABC):
-    """The robot interface primitive skills are written against.
-
-    ``joint_names`` are the arm's joints in command order; ``T_world_base`` is the arm base's
-    calibrated pose in the world (table) frame, 4x4, metres."""
-
-    joint_names: tuple[str, ...]
-    T_world_base: np.ndarray
-
-    @abstractmethod
-    def joint_positions(self) -> np.ndarray:
-        """Measured joint angles (rad)."""
-
-    @abstractmethod
-    def tcp_pose(self) -> np.ndarray:
-        """Measured world-frame 4x4 pose of the TCP (grasp centre)."""
-
-    @abstractmethod
-    def follow(self, traj: JointTrajectory, settle: float = 0.3) -> FollowResult:
-        """Play ``traj`` (blocking), then hold its last point for ``settle`` seconds."""
-
-    @abstractmethod
-    def set_gripper(self, opening: float, timeout: float = 1.0) -> float:
-        """Command each finger to ``opening`` metres from the centre line (0 = closed); wait
-        until the fingers stop (or ``timeout`` s) and return the measured opening (m)."""
-
-    @abstractmethod
-    def gripper_opening(self) -> float:
-        """Measured finger opening (m per finger)."""
-
-    @abstractmethod
-    def wait(self, seconds: float) -> None:
-        """Hold the current command for ``seconds``."""
-
-    @abstractmethod
-    def capture(self) -> tuple[np.ndarray, np.ndarray, CameraInfo]:
-        """An RGB (uint8 HxWx3) and depth (float32 HxW, metres) frame and the camera model."""
-
-    @property
-    @abstractmethod
-    def time(self) -> float:
-        """Robot clock (s)."""
-
-    @property
-    def gripper_max(self) -> float:
-        return FINGER_STROKE
 
 
 @dataclass

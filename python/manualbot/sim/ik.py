@@ -17,39 +17,17 @@ between the fingers) and return joint angles (rad) in the order of ``World.arm_j
 from __future__ import annotations
 
 import math
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
 import manualbot.sim  # noqa: F401
 from manualbot.errors import InvalidInput, Unreachable
-from manualbot.sim.scene import TCP_OFFSET, World
+from manualbot.robot.gripper import TCP_OFFSET
+from manualbot.robot.ik import IKSolver
+from manualbot.sim.scene import World
 
 import mujoco
-
-
-class IKSolver(Protocol):
-    """Maps world-frame TCP poses to joint angles."""
-
-    name: str
-
-    def ik_path(self, Ts: np.ndarray, q_start: np.ndarray) -> np.ndarray:
-        """(N, 4, 4) TCP poses -> (N, n) joint angles, continuous from ``q_start``.
-
-        Raises ``Unreachable`` when a pose cannot be reached within the joint limits.
-        """
-        ...
-
-    def fk(self, q: np.ndarray) -> np.ndarray:
-        """World-frame TCP pose (4x4) at joint angles ``q``."""
-        ...
-
-    def solve_pose(self, T: np.ndarray, q_ref: np.ndarray) -> np.ndarray:
-        """One TCP pose -> joint angles near ``q_ref`` (no continuity requirement).
-
-        Raises ``Unreachable`` when the pose cannot be reached within the joint limits.
-        """
-        ...
 
 
 def _check_poses(Ts: np.ndarray) -> np.ndarray:
@@ -234,4 +212,4 @@ def make_ik(world: World, prefer: str = "kinematics") -> IKSolver:
     return MujocoIK(world)
 
 
-__all__ = ["IKSolver", "MujocoIK", "KinematicsIK", "make_ik", "rot_error"]
+__all__ = ["MujocoIK", "KinematicsIK", "make_ik", "rot_error"]

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from manualbot.atomicio import write_text
-from manualbot.sim.trajectory import JointTrajectory
+from manualbot.robot.trajectory import JointTrajectory
 
 
 def _plt() -> Any:

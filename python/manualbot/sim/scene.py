@@ -49,8 +49,11 @@ from typing import Any, Protocol
 import numpy as np
 
 import manualbot.sim  # noqa: F401  (selects the headless GL back end before mujoco loads)
+from manualbot.appliance_model import appliance_footprint, appliance_radius, merge_appliance
 from manualbot.errors import InvalidInput, InvalidParameter
-from manualbot.task_folder import ApplianceSpec, ObjectSpec, PartSpec, TaskSpec, load_task
+from manualbot.robot.camera import CameraInfo
+from manualbot.robot.gripper import FINGER_HALF, FINGER_LENGTH, FINGER_STROKE, FINGERTIP_OFFSET, PALM_LENGTH, TCP_OFFSET
+from manualbot.task_folder import ObjectSpec, PartSpec, TaskSpec, load_task
 
 import mujoco
 
@@ -67,12 +70,6 @@ CAMERA_POS = (0.45, -0.05, 1.25)
 CAMERA_TARGET = (0.80, -0.05, 0.0)
 
 # Gripper (Taiyo ESG1-like parallel fingers) in the flange frame: z = approach direction.
-PALM_LENGTH = 0.05
-FINGER_LENGTH = 0.07
-FINGER_HALF = (0.012, 0.006, FINGER_LENGTH / 2)  # (x width, y thickness, z length)
-FINGER_STROKE = 0.055  # each finger: 0 = closed on the centre line, 0.055 = open
-TCP_OFFSET = PALM_LENGTH + 0.045  # flange -> grasp centre along z (palm face 4.5 cm behind)
-FINGERTIP_OFFSET = PALM_LENGTH + FINGER_LENGTH  # flange -> finger tips along z
 
 # Link visuals/collision radii and masses of the LWA3 (metres, kg; lwa3.urdf).
 ARM_RADII = (0.06, 0.06, 0.055, 0.05, 0.045, 0.04, 0.035)
@@ -154,42 +151,6 @@ def chain_from_arm(arm: Any) -> ArmChain:
         names = tuple(getattr(j, "name", f"arm_{i + 1}_joint") for i, j in enumerate(recs))
         T_flange = np.asarray(getattr(arm, "T_flange", np.eye(4)), dtype=float)
     return ArmChain(names, origins, axes, lower, upper, T_flange)
-
-
-@dataclass(frozen=True)
-class CameraInfo:
-    """A pinhole RGB-D camera of the scene (OpenCV optical frame, pixels, metres)."""
-
-    name: str
-    width: int
-    height: int
-    fx: float
-    fy: float
-    cx: float
-    cy: float
-    T_world_camera: np.ndarray  # (4, 4), optical frame: x right, y down, z forward
-
-    @property
-    def K(self) -> np.ndarray:
-        """3x3 intrinsic matrix."""
-        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
-
-    @property
-    def fovy_deg(self) -> float:
-        """Vertical field of view in degrees (MuJoCo's camera parameter)."""
-        return math.degrees(2.0 * math.atan(self.height / (2.0 * self.fy)))
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready intrinsics (the demonstration-recording convention)."""
-        return {
-            "width": self.width,
-            "height": self.height,
-            "fx": self.fx,
-            "fy": self.fy,
-            "cx": self.cx,
-            "cy": self.cy,
-            "T_world_camera": self.T_world_camera.tolist(),
-        }
 
 
 @dataclass
@@ -591,66 +552,6 @@ def build_world(
 
 # ---- appliances and objects from the task folder -----------------------------------------------
 
-#: MJCF attributes that refer to another element by name (prefixed along with the names).
-_REFERENCES = ("material", "mesh", "texture", "hfield", "joint", "joint1", "joint2", "body1", "body2", "site", "geom1",
-               "geom2", "tendon", "tendon1", "tendon2", "body", "target", "class", "childclass", "objname")
-
-
-def merge_appliance(root: ET.Element, app: ApplianceSpec, pose: tuple[float, float, float]) -> None:
-    """Copy an appliance model into the scene at ``pose`` (x, y, yaw on the table), prefixing
-    every name (and every reference to one) with ``"<appliance>/"``."""
-    model = ET.fromstring(app.model_xml)
-    prefix = f"{app.name}/"
-    defined = {el.get("name") for el in model.iter() if el.get("name")}
-    for el in model.iter():
-        if el.get("name"):
-            el.set("name", prefix + el.get("name", ""))
-        for attr in _REFERENCES:
-            v = el.get(attr)
-            if v is not None and v in defined:
-                el.set(attr, prefix + v)
-        if el.get("file") is not None:  # meshes load from the task folder, never elsewhere
-            el.set("file", str((app.model_path.parent / el.get("file", "")).resolve()))
-    x, y, yaw = pose
-    wb = root.find("worldbody")
-    assert wb is not None
-    frame = _sub(wb, "body", name=prefix.rstrip("/"), pos=(x, y, 0.0), quat=(math.cos(yaw / 2), 0, 0, math.sin(yaw / 2)))
-    for body in model.findall("worldbody/body"):
-        frame.append(body)
-    for section in ("asset", "contact", "equality", "actuator", "sensor", "tendon", "default"):
-        src = model.find(section)
-        if src is None:
-            continue
-        dst = root.find(section)
-        if dst is None:
-            dst = _sub(root, section)
-        for child in list(src):
-            dst.append(child)
-
-
-def appliance_footprint(app: ApplianceSpec) -> tuple[float, float, float, float]:
-    """The appliance's footprint on the table in its model frame, (x0, x1, y0, y1) m: the
-    bounding rectangle of its geoms (boxes by their half sizes, round geoms by their radius)."""
-    x0 = y0 = math.inf
-    x1 = y1 = -math.inf
-    for body, off in _bodies_with_offsets(ET.fromstring(app.model_xml).find("worldbody")):
-        for g in body.findall("geom"):
-            pos = np.fromstring(g.get("pos", "0 0 0"), sep=" ") + off
-            size = np.fromstring(g.get("size", "0"), sep=" ")
-            if g.get("type", "sphere") == "box" and len(size) >= 2:
-                ex, ey = float(size[0]), float(size[1])
-            else:
-                ex = ey = float(size[0]) if len(size) else 0.0
-            x0, x1, y0, y1 = min(x0, pos[0] - ex), max(x1, pos[0] + ex), min(y0, pos[1] - ey), max(y1, pos[1] + ey)
-    return (0.0, 0.0, 0.0, 0.0) if x0 > x1 else (float(x0), float(x1), float(y0), float(y1))
-
-
-def appliance_radius(app: ApplianceSpec) -> float:
-    """Radius of a circle about the model origin that covers the appliance's footprint (m)."""
-    x0, x1, y0, y1 = appliance_footprint(app)
-    return max(math.hypot(x, y) for x in (x0, x1) for y in (y0, y1))
-
-
 def _corners(rect: tuple[float, float, float, float], pose: tuple[float, float, float]) -> np.ndarray:
     x0, x1, y0, y1 = rect
     c, s = math.cos(pose[2]), math.sin(pose[2])
@@ -668,18 +569,6 @@ def _rectangles_overlap(a: np.ndarray, b: np.ndarray, gap: float) -> bool:
             if pa.max() + gap <= pb.min() or pb.max() + gap <= pa.min():
                 return False
     return True
-
-
-def _bodies_with_offsets(parent: ET.Element | None, off: np.ndarray | None = None) -> list[tuple[ET.Element, np.ndarray]]:
-    if parent is None:
-        return []
-    off = np.zeros(3) if off is None else off
-    out = []
-    for b in parent.findall("body"):
-        o = off + np.fromstring(b.get("pos", "0 0 0"), sep=" ")
-        out.append((b, o))
-        out += _bodies_with_offsets(b, o)
-    return out
 
 
 def _loose_object(root: ET.Element, wb: ET.Element, obj: ObjectSpec, pose: tuple[float, float, float]) -> None:
