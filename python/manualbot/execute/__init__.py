@@ -24,11 +24,11 @@ A stage that fails on its input stops the run with the reason in ``summary.json`
 from __future__ import annotations
 
 from manualbot.execute.grounding import Grounder, Grounding
-from manualbot.execute.learning import Knowledge, learn, primitives_from_library
+from manualbot.execute.learning import Knowledge, learn
 from manualbot.execute.registry import SKILLS, PlanStep
 from manualbot.execute.stages import StageRecord, print_progress, to_json
 
 __all__ = [
-    "StageRecord", "Knowledge", "PlanStep", "Grounder", "Grounding", "SKILLS", "learn", "primitives_from_library",
+    "StageRecord", "Knowledge", "PlanStep", "Grounder", "Grounding", "SKILLS", "learn",
     "print_progress", "to_json",
 ]

@@ -13,9 +13,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from manualbot.dmp import DMP, PrimitiveLibrary
+from manualbot.dmp import PrimitiveLibrary
 from manualbot.errors import ExecutionError
+from manualbot.execute.demo_scene import learn_motions, perceive_demonstration
 from manualbot.execute.grounding import Grounder
+from manualbot.execute.motions import LearnedMotion
 from manualbot.execute.perceive import ObjectModel, object_database
 from manualbot.execute.registry import PlanStep
 from manualbot.execute.stages import Progress, Stage, StageRecord
@@ -42,7 +44,7 @@ class Knowledge:
     hand: HandTrajectory | None = None
     segmentation: Segmentation | None = None
     library: PrimitiveLibrary | None = None
-    primitives: dict[str, DMP] = field(default_factory=dict)
+    motions: dict[str, LearnedMotion] = field(default_factory=dict)
     object_models: dict[str, ObjectModel] = field(default_factory=dict)
     stages: list[StageRecord] = field(default_factory=list)
     failure: str = ""
@@ -50,21 +52,6 @@ class Knowledge:
     @property
     def ok(self) -> bool:
         return not self.failure
-
-
-def primitives_from_library(lib: PrimitiveLibrary) -> dict[str, DMP]:
-    """Motion key (``"reach:pick"``, ``"transport:place"``, ``"reach:press"``, ...) -> DMP, the
-    first segment of each (label, sub-action) in demonstration order."""
-    prims: dict[str, DMP] = {}
-    for name in lib.labels:
-        meta = lib.meta(name)
-        dmp = lib.get(name)
-        if not isinstance(dmp, DMP):
-            continue
-        label = str(meta.get("label", ""))
-        prims.setdefault(f"{label}:{meta.get('sub_action') or ''}", dmp)
-        prims.setdefault(f"{label}:", dmp)
-    return prims
 
 
 def learn(task: TaskSpec | str, seed: int = 0, progress: Progress | None = None, *, demonstration: bool = True,
@@ -125,7 +112,25 @@ def learn(task: TaskSpec | str, seed: int = 0, progress: Progress | None = None,
         rec.source = "; ".join(f"{n}: {len(m.db)} virtual scans of its model" for n, m in k.object_models.items()) or "no loose object"
     if st[-1].status != "ok":
         k.failure = st[-1].message
+        return k
+    if recording is not None and k.library is not None:
+        _learn_motions_in_target_frames(k, recording, progress)
     return k
+
+
+def _learn_motions_in_target_frames(k: Knowledge, recording: Demonstration, progress: Progress | None) -> None:
+    """Each segment's DMP in the frame of what it acts on, found in the demonstration's scene."""
+    assert k.library is not None and k.hand is not None and k.segmentation is not None
+    with Stage("motion-frames", k.stages, progress) as rec:
+        cands, notes = perceive_demonstration(k.task, recording, k.object_models)
+        k.motions = learn_motions(k.library, k.hand, k.segmentation.segments, cands)
+        frames = sorted({f"{key} -> {m.frame.kind}{' ' + m.frame.name if m.frame.name else ''}" for key, m in k.motions.items()
+                         if not key.endswith(":")})
+        rec.source = f"demonstration scene: {len(cands)} targets seen; " + "; ".join(frames)
+        if notes:
+            rec.source += "; not seen (world frame): " + " | ".join(notes)
+    if k.stages[-1].status != "ok":
+        k.failure = k.stages[-1].message
 
 
 def _learn_from_demonstration(k: Knowledge, recording: Demonstration | None, progress: Progress | None) -> None:
@@ -153,10 +158,9 @@ def _learn_from_demonstration(k: Knowledge, recording: Demonstration | None, pro
         return
     with Stage("learning", st, progress) as rec:
         k.library = learn_library(k.hand, k.segmentation)
-        k.primitives = primitives_from_library(k.library)
         rec.source = f"PrimitiveLibrary with {len(k.library.labels)} DMPs: {k.library.labels}"
     if st[-1].status != "ok":
         k.failure = st[-1].message
 
 
-__all__ = ["Knowledge", "learn", "primitives_from_library"]
+__all__ = ["Knowledge", "learn"]

@@ -24,6 +24,7 @@ import numpy as np
 from manualbot.errors import ExecutionError, Unreachable
 from manualbot.execute import skills as sk
 from manualbot.execute.grounding import Grounder, Grounding
+from manualbot.execute.motions import hinge_frame, object_frame
 from manualbot.execute.perceive import Detection, ObjectModel, locate_object
 from manualbot.execute.world_model import Frame, SceneModel
 from manualbot.task_folder import ObjectSpec, PartSpec, TaskSpec
@@ -97,6 +98,13 @@ class Environment:
             raise ExecutionError(f"{g.target!r} is the part {g.name}, not a loose object")
         return self.task.objects[g.name]
 
+    def frame_of(self, g: Grounding) -> np.ndarray:
+        """The 4x4 world frame, as perceived now, that motions on ``g`` were learned in: a part's
+        site frame, or an object's frame at its grasp point (see :mod:`.motions`)."""
+        if g.kind == "part":
+            return self.scene.part_pose(g.name)
+        return object_frame(self.grasp_point(g.name))
+
     def grasp_point(self, name: str) -> np.ndarray:
         """World position of an object's grasp point (on its axis, at its grasp height)."""
         if name not in self.detections:
@@ -123,14 +131,15 @@ def _grasp_skill(target: Grounding, env: Environment, reach: bool) -> sk.Graspin
     if target.kind == "object":
         o = env.obj(target)
         return sk.GraspingObject(target.name, env.grasp_point(target.name), o.grasp.radius, R=env.grasp_R.get(target.name),
-                                 reach=reach, from_above=o.grasp.approach == "top")
+                                 reach=reach, from_above=o.grasp.approach == "top", frame=env.frame_of(target))
     p = env.part(target)
     if p.grasp is None:
         raise ExecutionError(f"the {target.name} declares no grasp (task.json parts.{target.name}.grasp)")
     T = env.scene.part_pose(target.name)
     a = T[:3, 0]  # "front": along the site's +x, into the face it looks out of
     R = sk.side_rotation(math.atan2(a[1], a[0]))
-    return sk.GraspingObject(target.name, T[:3, 3], p.grasp.radius, R=R, from_above=False, lift=0.0, pregrasp=0.08, reach=reach)
+    return sk.GraspingObject(target.name, T[:3, 3], p.grasp.radius, R=R, from_above=False, lift=0.0, pregrasp=0.08, reach=reach,
+                             frame=T)
 
 
 def _press_skill(target: Grounding, env: Environment, reach: bool) -> sk.PressingButton:
@@ -141,7 +150,8 @@ def _press_skill(target: Grounding, env: Environment, reach: bool) -> sk.Pressin
     d = T[:3, :3] @ np.asarray(p.press.axis)
     held = f"{target.name} (held)"
     snap = (lambda: env.on_snapshot(held)) if env.on_snapshot is not None and p.press.hold > 1.0 else None  # noqa: E731
-    return sk.PressingButton(target.name, T[:3, 3], d, depth=p.press.depth, hold=p.press.hold, reach=reach, while_held=snap)
+    return sk.PressingButton(target.name, T[:3, 3], d, depth=p.press.depth, hold=p.press.hold, reach=reach, while_held=snap,
+                             frame=T)
 
 
 def _hinged_sequence(target: Grounding, env: Environment, g: sk.GraspingObject, R: np.ndarray) -> np.ndarray:
@@ -246,13 +256,14 @@ class Turning:
             raise ExecutionError(f"the {target.name} has no hinge to turn about")
         hinge = env.scene.part_pose(target.name, site=p.hinge.site)
         axis = hinge[:3, :3] @ np.asarray(p.hinge.axis)
+        H = hinge_frame(hinge[:3, 3], axis, env.ctx.robot.tcp_pose()[:3, 3] - hinge[:3, 3])
         closing = step.action.split(" ")[0].lower() in ("close", "shut", "lower", "push")
         goal = 0.0 if closing else p.hinge.open_angle
         angle = goal - env.scene.joint(target.name)
         saved = env.ctx.joint_space_fallback
         env.ctx.joint_space_fallback = False  # the hand must follow the arc, never a joint-space detour
         try:
-            return sk.RotatingObject(target.name, hinge[:3, 3], axis, angle, duration=4.0).run(env.ctx)
+            return sk.RotatingObject(target.name, H, angle, duration=4.0).run(env.ctx)
         finally:
             env.ctx.joint_space_fallback = saved
 
@@ -278,7 +289,8 @@ class Transporting:
         place = np.array([site[0], site[1], h + PLACE_CLEARANCE])
         R = sk.side_rotation(0.0)  # carried facing away from the robot (the orientation the evaluations measured)
         pre = place - 0.08 * R[:, 2] + np.array([0, 0, 0.02])
-        r = sk.FollowingTrajectory("transport:place", sk.pose(R, pre), 2.5, target=f"{step.target} to {step.destination}").run(env.ctx)
+        r = sk.FollowingTrajectory("transport:place", sk.pose(R, pre), 2.5, target=f"{step.target} to {step.destination}",
+                                   frame=env.frame_of(dest)).run(env.ctx)
         if r.ok:
             r2 = sk.MovingToPos(sk.pose(R, place), 1.2, target=f"{step.target} set down").run(env.ctx)
             r = r if r2.ok else r2
@@ -317,7 +329,9 @@ def run_steps(steps: list[PlanStep], env: Environment) -> list[tuple[PlanStep, s
             if not isinstance(impl, (Grasping, Pressing)):  # REACH_MOTION names only skills that lead in
                 raise ExecutionError(f"step {i + 1}: {nxt.skill} has no start pose to move to")
             goal = impl.pre_pose(nxt, target, env)
-            r = sk.FollowingTrajectory(REACH_MOTION[nxt.skill], goal, 2.5, target=f"{s.target} pre-{nxt.skill}").run(env.ctx)
+            grip = env.ctx.robot.gripper_max if isinstance(impl, Grasping) else 0.0  # open to grasp, closed to press
+            r = sk.FollowingTrajectory(REACH_MOTION[nxt.skill], goal, 2.5, target=f"{s.target} pre-{nxt.skill}",
+                                       frame=env.frame_of(target), grip=grip).run(env.ctx)
             if r.ok and isinstance(impl, Grasping):
                 r = impl.prepare(nxt, target, env) or r
         elif s.skill in SKILLS:

@@ -1,9 +1,10 @@
 """Primitive skills (thesis Sec. 3.5) on any :class:`~manualbot.robot.backend.RobotBackend`.
 
 Every skill is a small dataclass with ``run(ctx) -> SkillResult``. Motion is planned as a
-Cartesian TCP path (positions from a :class:`MotionSource`: a learned DMP when the library holds
-one for the motion's label, else a minimum-jerk profile), converted to joint angles by the
-context's IK solver and followed by the backend.
+Cartesian TCP path (from a :class:`~manualbot.execute.motions.MotionSource`: a learned DMP in the
+frame of what it acts on when the library holds one for the motion's label, else a minimum-jerk
+profile), converted to joint angles by the context's IK solver and followed by the backend, the
+gripper command along with it.
 
 - :class:`FollowingTrajectory`: DMP rollout from the current TCP to a goal -> IK -> joint
   trajectory -> robot.
@@ -13,7 +14,8 @@ context's IK solver and followed by the backend.
 - :class:`ReleasingObject`: open the fingers and withdraw along the approach direction.
 - :class:`PressingButton`: close the fingers, approach a key face, push it in by ``depth``, hold
   for ``hold`` seconds, withdraw.
-- :class:`RotatingObject`: move the grasped object on an arc about a pivot axis (door hinge).
+- :class:`RotatingObject`: turn a held hinged part about its hinge (the demonstrated swing in the
+  hinge's frame, or an arc).
 
 Frames: world; the TCP is the grasp centre between the fingers; the tool's z axis is the approach
 direction and its y axis the finger motion direction. Units: metres, radians, seconds.
@@ -23,74 +25,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
-from manualbot.dmp import DMP
 from manualbot.errors import ExecutionError, InvalidInput, Unreachable
+from manualbot.execute.motions import DmpMotion, MinJerkMotion, MotionPlan, MotionSource, min_jerk, pose, slerp_rotations
 from manualbot.robot.backend import RobotBackend
 from manualbot.robot.ik import IKSolver
 from manualbot.robot.gripper import FINGERTIP_OFFSET, TCP_OFFSET
 from manualbot.robot.trajectory import JointTrajectory
-
-import mujoco
-
-
-# ---- motion sources -------------------------------------------------------------------------
-
-
-class MotionSource(Protocol):
-    """Generates a TCP position path for a labelled motion."""
-
-    def path(self, label: str, start: np.ndarray, goal: np.ndarray, duration: float, dt: float) -> tuple[np.ndarray, str]:
-        """(N, 3) positions from ``start`` to ``goal`` (inclusive) sampled every ``dt`` seconds,
-        and the name of what generated them (``"dmp:<label>"`` or ``"min-jerk"``)."""
-        ...
-
-
-def min_jerk(start: np.ndarray, goal: np.ndarray, n: int) -> np.ndarray:
-    """(n, d) minimum-jerk interpolation from ``start`` to ``goal`` (rest to rest)."""
-    s = np.linspace(0.0, 1.0, n)
-    b = 10 * s**3 - 15 * s**4 + 6 * s**5
-    return np.asarray(start, float)[None] + b[:, None] * (np.asarray(goal, float) - np.asarray(start, float))[None]
-
-
-class MinJerkMotion:
-    """Straight-line minimum-jerk paths (no learned shape)."""
-
-    def path(self, label: str, start: np.ndarray, goal: np.ndarray, duration: float, dt: float) -> tuple[np.ndarray, str]:
-        n = max(2, int(round(duration / dt)) + 1)
-        return min_jerk(start, goal, n), "min-jerk"
-
-
-class DmpMotion:
-    """Paths from learned DMPs, generalised to a new start and goal.
-
-    ``primitives`` maps a motion key (``"reach:pick"``, ``"transport:place"``, ``"reach:press"``)
-    to a fitted :class:`~manualbot.dmp.DMP` whose first three dimensions are the hand position
-    (m); the other dimensions start and end as demonstrated. Keys without a DMP fall back to
-    minimum jerk.
-    """
-
-    def __init__(self, primitives: dict[str, DMP]) -> None:
-        self.primitives = dict(primitives)
-        self.fallback = MinJerkMotion()
-
-    def path(self, label: str, start: np.ndarray, goal: np.ndarray, duration: float, dt: float) -> tuple[np.ndarray, str]:
-        dmp = self.primitives.get(label)
-        if dmp is None:
-            return self.fallback.path(label, start, goal, duration, dt)
-        s = np.asarray(dmp.start, float).copy()
-        g = np.asarray(dmp.goal, float).copy()
-        s[:3], g[:3] = start, goal
-        # a 30 % tail lets the DMP settle on the goal (it converges asymptotically)
-        traj = dmp.rollout(start=s, goal=g, tau=float(duration), dt=float(dt), tail=0.3 * float(duration))
-        y = np.asarray(traj.y, dtype=float)[:, :3]
-        if len(y) < 2 or not np.all(np.isfinite(y)):
-            return self.fallback.path(label, start, goal, duration, dt)
-        y[0], y[-1] = start, goal  # exact ends (the rollout converges to the goal)
-        return y, f"dmp:{label}"
 
 
 # ---- pose helpers ---------------------------------------------------------------------------
@@ -102,33 +46,6 @@ def side_rotation(yaw: float = 0.0) -> np.ndarray:
     z = np.array([math.cos(yaw), math.sin(yaw), 0.0])
     y = np.array([-math.sin(yaw), math.cos(yaw), 0.0])
     return np.column_stack([np.cross(y, z), y, z])
-
-
-def pose(R: np.ndarray, p: np.ndarray) -> np.ndarray:
-    T = np.eye(4)
-    T[:3, :3], T[:3, 3] = R, p
-    return T
-
-
-def slerp_rotations(R0: np.ndarray, R1: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """(N, 3, 3) rotations from R0 to R1 at fractions ``s`` (N,)."""
-    q0, q1 = np.zeros(4), np.zeros(4)
-    mujoco.mju_mat2Quat(q0, np.ascontiguousarray(R0).ravel())
-    mujoco.mju_mat2Quat(q1, np.ascontiguousarray(R1).ravel())
-    if np.dot(q0, q1) < 0:
-        q1 = -q1
-    dot = float(np.clip(np.dot(q0, q1), -1.0, 1.0))
-    theta = math.acos(dot)
-    if theta < 1e-6:
-        qs = np.repeat(q0[None], len(s), axis=0)
-    else:
-        qs = (np.sin((1 - s) * theta)[:, None] * q0 + np.sin(s * theta)[:, None] * q1) / math.sin(theta)
-    w, x, y, z = qs.T
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
-        np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
-        np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
-    ], axis=1)
 
 
 # ---- results and context --------------------------------------------------------------------
@@ -170,7 +87,7 @@ class SkillContext:
 
 
 def _plan_and_follow(ctx: SkillContext, name: str, target: str, positions: np.ndarray, rotations: np.ndarray, motion: str,
-                     details: dict[str, Any] | None = None) -> SkillResult:
+                     details: dict[str, Any] | None = None, gripper: np.ndarray | None = None) -> SkillResult:
     robot = ctx.robot
     t0 = robot.time
     Ts = np.zeros((len(positions), 4, 4))
@@ -192,7 +109,7 @@ def _plan_and_follow(ctx: SkillContext, name: str, target: str, positions: np.nd
         q = min_jerk(q_now, q_goal, len(Ts))
         motion = f"{motion}+joint-space (Cartesian path unreachable: {err})"
     t = np.arange(len(q)) * ctx.path_dt
-    traj = JointTrajectory(t, q, tuple(robot.joint_names), label=f"{name}:{target}")
+    traj = JointTrajectory(t, q, tuple(robot.joint_names), label=f"{name}:{target}", gripper=gripper)
     try:
         fr = robot.follow(traj)
     except ExecutionError as err:
@@ -212,21 +129,28 @@ def _record(ctx: SkillContext, r: SkillResult) -> SkillResult:
 
 @dataclass
 class FollowingTrajectory:
-    """Follow a learned motion (DMP labelled ``label``) from the current TCP to ``goal`` (4x4)."""
+    """Follow a learned motion (labelled ``label``) from the current TCP to ``goal`` (4x4).
+
+    ``frame``: the 4x4 world pose, as perceived now, of what the motion acts on (the motion was
+    learned in its frame); ``grip``: the gripper opening to end with (m per finger), reached on
+    the way with the demonstrated timing of the fingers."""
 
     label: str
     goal: np.ndarray
     duration: float = 2.5
     target: str = ""
+    frame: np.ndarray | None = None
+    grip: float | None = None
 
     def run(self, ctx: SkillContext) -> SkillResult:
         if self.duration <= 0:
             raise InvalidInput("duration must be positive")
         T0 = ctx.robot.tcp_pose()
-        pos, motion = ctx.motion.path(self.label, T0[:3, 3], self.goal[:3, 3], self.duration, ctx.path_dt)
-        s = np.linspace(0, 1, len(pos))
-        R = slerp_rotations(T0[:3, :3], self.goal[:3, :3], 10 * s**3 - 15 * s**4 + 6 * s**5)
-        return _record(ctx, _plan_and_follow(ctx, "FollowingTrajectory", self.target or self.label, pos, R, motion, {"label": self.label}))
+        grip = None if self.grip is None else (ctx.robot.gripper_opening(), float(self.grip))
+        m = ctx.motion.plan(self.label, T0, np.asarray(self.goal, float), self.duration, ctx.path_dt, self.frame, grip)
+        details = {"label": self.label}
+        return _record(ctx, _plan_and_follow(ctx, "FollowingTrajectory", self.target or self.label, m.positions, m.rotations,
+                                             m.source, details, m.gripper))
 
 
 @dataclass
@@ -296,6 +220,7 @@ class GraspingObject:
     yaw_offsets_deg: tuple[float, ...] = (0.0, 15.0, -15.0, 30.0, -30.0, 45.0, -45.0)
     from_above: bool = True
     reach: bool = True  # False: the hand is already at the pre-grasp pose (a MovingToPos did it)
+    frame: np.ndarray | None = None  # the target's frame now (the reach was learned in its frame)
 
     def _pregrasp_position(self, R: np.ndarray) -> np.ndarray:
         p = np.asarray(self.position, float)
@@ -337,10 +262,12 @@ class GraspingObject:
             return _record(ctx, SkillResult("GraspingObject", self.target, False, f"unreachable: {err}", t0, robot.time))
         a = R[:, 2]
         pre = pose(R, self._pregrasp_position(R))
-        robot.set_gripper(robot.gripper_max, timeout=0.5)
         steps: list[FollowingTrajectory | MovingToPos] = []
-        if self.reach:
-            steps.append(FollowingTrajectory(self.reach_label, pre, self.reach_duration, target=f"{self.target} pre-grasp"))
+        if self.reach:  # the fingers open on the way, as the demonstrated hand did
+            steps.append(FollowingTrajectory(self.reach_label, pre, self.reach_duration, target=f"{self.target} pre-grasp",
+                                             frame=self.frame, grip=robot.gripper_max))
+        else:
+            robot.set_gripper(robot.gripper_max, timeout=0.5)
         steps.append(MovingToPos(pose(R, np.asarray(self.position, float)), 1.2, target=f"{self.target} approach"))
         for s in steps:
             r = s.run(ctx)
@@ -416,6 +343,7 @@ class PressingButton:
     reach_duration: float = 2.5
     reach: bool = True  # False: the hand is already at the pre-press pose (a MovingToPos did it)
     while_held: Any = None  # optional callback f() run once mid-hold (e.g. a snapshot)
+    frame: np.ndarray | None = None  # the key's frame now (the reach was learned in its frame)
 
     def _frames(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         d = np.asarray(self.direction, float)
@@ -435,10 +363,11 @@ class PressingButton:
         d, R, tip_to_tcp, face = self._frames()
         pre = self.pre_pose()
         pushed = pose(R, face + self.depth * d - tip_to_tcp)
-        robot.set_gripper(0.0, timeout=0.5)
-        if self.reach:
-            r = FollowingTrajectory(self.reach_label, pre, self.reach_duration, target=f"{self.target} pre-press").run(ctx)
+        if self.reach:  # the fingers close on the way, as the demonstrated hand did
+            r = FollowingTrajectory(self.reach_label, pre, self.reach_duration, target=f"{self.target} pre-press", frame=self.frame,
+                                    grip=0.0).run(ctx)
         else:
+            robot.set_gripper(0.0, timeout=0.5)
             r = MovingToPos(pre, 0.6, target=f"{self.target} pre-press").run(ctx)
         if not r.ok:
             return _record(ctx, SkillResult("PressingButton", self.target, False, f"{r.target}: {r.reason}", t0, robot.time))
@@ -462,32 +391,24 @@ class PressingButton:
 
 @dataclass
 class RotatingObject:
-    """Move the TCP (and what it holds) on an arc: rotate by ``angle`` rad about the axis
-    ``axis`` through ``pivot`` (world frame), e.g. a door about its hinge."""
+    """Turn the held part (and the TCP with it) by ``angle`` rad about its hinge: ``hinge`` is the
+    hinge's 4x4 world frame as perceived now (z = the axis). The swing learned in the part's hinge
+    frame is replayed with its goal angle moved to ``angle``; without one, a circular arc.
+    ``target``: the part's name."""
 
     target: str
-    pivot: np.ndarray
-    axis: np.ndarray
+    hinge: np.ndarray
     angle: float
     duration: float = 3.0
 
     def run(self, ctx: SkillContext) -> SkillResult:
-        T0 = ctx.robot.tcp_pose()
-        k = np.asarray(self.axis, float)
-        k /= np.linalg.norm(k)
-        n = max(2, int(round(self.duration / ctx.path_dt)) + 1)
-        s = np.linspace(0, 1, n)
-        th = self.angle * (10 * s**3 - 15 * s**4 + 6 * s**5)
-        K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-        Rs = np.eye(3)[None] + np.sin(th)[:, None, None] * K[None] + (1 - np.cos(th))[:, None, None] * (K @ K)[None]
-        r0 = T0[:3, 3] - np.asarray(self.pivot, float)
-        pos = np.asarray(self.pivot, float)[None] + Rs @ r0
-        R = Rs @ T0[:3, :3]
-        return _record(ctx, _plan_and_follow(ctx, "RotatingObject", self.target, pos, R, "arc", {"angle_rad": self.angle}))
+        m = ctx.motion.swing(self.target, np.asarray(self.hinge, float), ctx.robot.tcp_pose(), self.angle, self.duration, ctx.path_dt)
+        return _record(ctx, _plan_and_follow(ctx, "RotatingObject", self.target, m.positions, m.rotations, m.source,
+                                             {"angle_rad": self.angle}))
 
 
 __all__ = [
-    "MotionSource", "MinJerkMotion", "DmpMotion", "min_jerk", "side_rotation", "pose", "slerp_rotations",
+    "MotionSource", "MotionPlan", "MinJerkMotion", "DmpMotion", "min_jerk", "side_rotation", "pose", "slerp_rotations",
     "SkillResult", "SkillContext", "FollowingTrajectory", "MovingToPos", "MovingToConfiguration", "GraspingObject", "ReleasingObject",
     "PressingButton", "RotatingObject",
 ]

@@ -48,7 +48,9 @@ class RobotBackend(ABC):
 
     @abstractmethod
     def follow(self, traj: JointTrajectory, settle: float = 0.3) -> FollowResult:
-        """Play ``traj`` (blocking), then hold its last point for ``settle`` seconds."""
+        """Play ``traj`` (blocking), then hold its last point for ``settle`` seconds. When the
+        trajectory carries a gripper command (``traj.gripper``, m per finger, NaN = unchanged),
+        the fingers are commanded along with the joints."""
 
     @abstractmethod
     def set_gripper(self, opening: float, timeout: float = 1.0) -> float:

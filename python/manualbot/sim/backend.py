@@ -123,9 +123,17 @@ class SimBackend(RobotBackend):
         q_des = traj.sample(ts)
         qd_des = np.gradient(q_des, dt, axis=0) if n > 2 else np.zeros_like(q_des)
         cmd = q_des + self._ff * qd_des
+        grip = None
+        if traj.gripper is not None and np.any(np.isfinite(traj.gripper)):
+            g = np.asarray(traj.gripper, float)
+            held = np.maximum.accumulate(np.where(np.isfinite(g), np.arange(len(g)), 0))  # NaN = the last command stands
+            g = np.clip(np.where(np.isfinite(g[held]), g[held], self.gripper_opening()), 0.0, self.gripper_max)
+            grip = np.interp(ts, traj.t, g)
         errs = np.empty(n)
         for i in range(n):
             self._q_cmd = q_des[i]
+            if grip is not None:
+                self.sim.data.ctrl[self.sim.grip_act] = grip[i]
             self._step(cmd[i])
             errs[i] = float(np.max(np.abs(self.sim.data.qpos[self.sim.arm_qadr] - q_des[i])))
         self._q_cmd = traj.q[-1].copy()

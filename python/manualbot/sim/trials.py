@@ -114,10 +114,11 @@ def execute_once(knowledge: Knowledge, placements: dict[str, tuple[float, float,
     recorder = RunRecorder(sim, video) if video is not None else None
     robot = SimBackend(sim, log_every=10 if record or recorder else 0, seed=seed, on_step=recorder)
     ik = make_ik(world)
-    motion = sk.DmpMotion(knowledge.primitives) if knowledge.primitives else sk.MinJerkMotion()
+    motion = sk.DmpMotion(knowledge.motions) if knowledge.motions else sk.MinJerkMotion()
     res.sources = {
         "ik": ik.name,
-        "motion": "DMP library (learned from the demonstration)" if knowledge.primitives else "minimum jerk (no DMP library)",
+        "motion": ("DMP library learned from the demonstration, each motion in the frame of what it acts on" if knowledge.motions
+                   else "minimum jerk (no DMP library)"),
         "perception": "appliances: their models rendered and aligned by ICP; objects: VFH matching, CRH + ICP, colour",
     }
     ctx = sk.SkillContext(robot, ik, motion)
