@@ -108,20 +108,17 @@ def segment_target(seg: Segment, tips: np.ndarray, cands: list[Candidate]) -> Ta
 
 
 def learn_motions(lib: PrimitiveLibrary, hand: HandTrajectory, segments: list[Segment], cands: list[Candidate],
-                  n_basis: int = 50) -> dict[str, LearnedMotion]:
-    """Motion key (``"<label>:<sub-action>"`` and ``"<label>:"``, the first segment of each in
-    demonstration order) -> the segment's DMP in its target's frame."""
+                  n_basis: int = 50) -> dict[str, list[LearnedMotion]]:
+    """Motion key (``"<label>:<sub-action>"`` and ``"<label>:"``) -> every segment of that kind
+    in demonstration order, each a DMP in its target's frame."""
     tips = 0.5 * (hand.I + hand.T)
-    motions: dict[str, LearnedMotion] = {}
+    motions: dict[str, list[LearnedMotion]] = {}
     for name, seg in zip(lib.labels, segments, strict=True):
         meta = lib.meta(name)
-        keys = (f"{meta.get('label', '')}:{meta.get('sub_action') or ''}", f"{meta.get('label', '')}:")
-        if all(k in motions for k in keys):
-            continue
         t, Y = segment_data(hand, seg)
         m = LearnedMotion.fit(t, Y, segment_target(seg, tips, cands), name, n_basis=n_basis)
-        for k in keys:
-            motions.setdefault(k, m)
+        for k in (f"{meta.get('label', '')}:{meta.get('sub_action') or ''}", f"{meta.get('label', '')}:"):
+            motions.setdefault(k, []).append(m)
     return motions
 
 

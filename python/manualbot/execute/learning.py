@@ -44,7 +44,7 @@ class Knowledge:
     hand: HandTrajectory | None = None
     segmentation: Segmentation | None = None
     library: PrimitiveLibrary | None = None
-    motions: dict[str, LearnedMotion] = field(default_factory=dict)
+    motions: dict[str, list[LearnedMotion]] = field(default_factory=dict)
     object_models: dict[str, ObjectModel] = field(default_factory=dict)
     stages: list[StageRecord] = field(default_factory=list)
     failure: str = ""
@@ -52,6 +52,15 @@ class Knowledge:
     @property
     def ok(self) -> bool:
         return not self.failure
+
+    def motions_in_order(self) -> list[LearnedMotion]:
+        """Every learned segment once, in demonstration order."""
+        seen: dict[str, LearnedMotion] = {}
+        for k, ms in self.motions.items():
+            if k.endswith(":"):
+                for m in ms:
+                    seen.setdefault(m.label, m)
+        return [seen[n] for n in sorted(seen)]
 
 
 def learn(task: TaskSpec | str, seed: int = 0, progress: Progress | None = None, *, demonstration: bool = True,
@@ -124,8 +133,7 @@ def _learn_motions_in_target_frames(k: Knowledge, recording: Demonstration, prog
     with Stage("motion-frames", k.stages, progress) as rec:
         cands, notes = perceive_demonstration(k.task, recording, k.object_models)
         k.motions = learn_motions(k.library, k.hand, k.segmentation.segments, cands)
-        frames = sorted({f"{key} -> {m.frame.kind}{' ' + m.frame.name if m.frame.name else ''}" for key, m in k.motions.items()
-                         if not key.endswith(":")})
+        frames = [f"{m.label} -> {m.frame.kind}{' ' + m.frame.name if m.frame.name else ''}" for m in k.motions_in_order()]
         rec.source = f"demonstration scene: {len(cands)} targets seen; " + "; ".join(frames)
         if notes:
             rec.source += "; not seen (world frame): " + " | ".join(notes)

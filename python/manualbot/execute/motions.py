@@ -17,10 +17,13 @@ rolls the DMP out between them and maps the result back, so the demonstrated sha
 with the target. All eight dimensions are used:
 
 - position: the DMP between the new start and goal;
-- orientation: the demonstrated wrist turning ``D(t) = X^T R_h(0)^T R_h(t) X`` (hand frame mapped
-  to the tool by :data:`~manualbot.robot.gripper.HAND_TO_TOOL`) is applied from the robot's start
-  orientation, and the rest of the way to the goal orientation is blended in with the same
-  minimum-jerk profile as a plain move, so the path starts and ends exactly where the skill needs;
+- orientation: the robot turns from its start orientation to the one the skill needs at the goal
+  along the shortest rotation, **with the demonstrated timing of the hand's turn**: the fraction
+  of its start-to-end rotation the hand had made at each instant (the hand frame is mapped to the
+  tool by :data:`~manualbot.robot.gripper.HAND_TO_TOOL`). The hand's wobble about that rotation is
+  not replayed: in the bread-bin test's demonstration the wrist is 10-23 deg off it mid-reach,
+  and replaying that put the gripper into the appliance on the way to the Start key (a hand and
+  a gripper do not share a shape);
 - finger distance: the demonstrated opening/closing profile sets the timing of the gripper
   command between the opening the skill starts with and the one it needs at the goal.
 
@@ -38,10 +41,11 @@ import numpy as np
 from manualbot.dmp import DMP
 from manualbot.errors import InvalidInput
 from manualbot.robot.gripper import HAND_TO_TOOL
-from manualbot.tracking.hand import axis_angle_to_matrix, matrix_to_quaternion, quaternion_to_axis_angle
+from manualbot.tracking.hand import axis_angle_to_matrix, matrix_to_quaternion, quaternion_to_axis_angle, rotation_angle_between
 
 FRAME_KINDS = ("world", "object", "part", "hinge")
 FINGER_PROFILE_MIN = 0.005  # m of finger-distance change below which a segment has no profile
+TURN_PROFILE_MIN = math.radians(5.0)  # hand rotation below which a segment has no turn profile
 
 
 def min_jerk_profile(n: int) -> np.ndarray:
@@ -198,10 +202,11 @@ class MotionSource(Protocol):
     """Generates TCP paths for labelled motions."""
 
     def plan(self, label: str, T0: np.ndarray, T1: np.ndarray, duration: float, dt: float, frame: np.ndarray | None = None,
-             grip: tuple[float, float] | None = None) -> MotionPlan:
+             grip: tuple[float, float] | None = None, target: str = "", kind: str = "") -> MotionPlan:
         """A path from TCP pose ``T0`` to ``T1`` (4x4, world) sampled every ``dt`` s over about
         ``duration`` s. ``frame``: the 4x4 world pose of the motion's target now (its learned
-        frame's counterpart); ``grip``: gripper opening at the start and at the goal (m)."""
+        frame's counterpart); ``grip``: gripper opening at the start and at the goal (m);
+        ``target``/``kind``: what the motion acts on (a part or object name; ``part``/``object``)."""
         ...
 
     def swing(self, part: str, hinge: np.ndarray, T0: np.ndarray, angle: float, duration: float, dt: float) -> MotionPlan:
@@ -229,7 +234,7 @@ class MinJerkMotion:
     """Straight minimum-jerk paths and circular swings (no learned shape)."""
 
     def plan(self, label: str, T0: np.ndarray, T1: np.ndarray, duration: float, dt: float, frame: np.ndarray | None = None,
-             grip: tuple[float, float] | None = None) -> MotionPlan:
+             grip: tuple[float, float] | None = None, target: str = "", kind: str = "") -> MotionPlan:
         return _plain(T0, T1, max(2, int(round(duration / dt)) + 1), grip, "min-jerk")
 
     def swing(self, part: str, hinge: np.ndarray, T0: np.ndarray, angle: float, duration: float, dt: float) -> MotionPlan:
@@ -241,16 +246,28 @@ class MinJerkMotion:
 class DmpMotion:
     """Paths from learned motions (see the module doc); keys without one fall back to
     :class:`MinJerkMotion`. ``motions`` maps a motion key (``"reach:pick"``,
-    ``"transport:place"``, ``"reach:press"``, ...) to its :class:`LearnedMotion`."""
+    ``"transport:place"``, ``"reach:press"``, ...; ``"<label>:"`` for any sub-action) to the
+    demonstrated segments of that kind, in demonstration order."""
 
-    def __init__(self, motions: dict[str, LearnedMotion]) -> None:
-        self.motions = dict(motions)
+    def __init__(self, motions: dict[str, list[LearnedMotion]]) -> None:
+        self.motions = {k: list(v) for k, v in motions.items()}
         self.fallback = MinJerkMotion()
 
+    def select(self, label: str, target: str = "", kind: str = "") -> LearnedMotion | None:
+        """The segment for ``label`` that acted on ``target`` in the demonstration, else one that
+        acted on a thing of the same ``kind`` (``object``/``part``), else the first."""
+        ms = [m for m in self.motions.get(label, []) if m.frame.kind != "hinge"]
+        for ok in (lambda m: bool(target) and m.frame.name == target, lambda m: bool(kind) and m.frame.kind == kind,
+                   lambda m: True):
+            found = [m for m in ms if ok(m)]
+            if found:
+                return found[0]
+        return None
+
     def plan(self, label: str, T0: np.ndarray, T1: np.ndarray, duration: float, dt: float, frame: np.ndarray | None = None,
-             grip: tuple[float, float] | None = None) -> MotionPlan:
-        m = self.motions.get(label)
-        if m is None or m.frame.kind == "hinge":
+             grip: tuple[float, float] | None = None, target: str = "", kind: str = "") -> MotionPlan:
+        m = self.select(label, target, kind)
+        if m is None:
             return self.fallback.plan(label, T0, T1, duration, dt, frame, grip)
         # the frame the motion was learned in, as it stands now (the world frame if unknown)
         F = np.asarray(frame, float) if frame is not None and m.frame.kind != "world" else np.eye(4)
@@ -264,13 +281,22 @@ class DmpMotion:
         pos[0], pos[-1] = T0[:3, 3], T1[:3, 3]  # exact ends (the rollout settles on the goal)
         n = len(pos)
         b = min_jerk_profile(n)
-        # the demonstrated wrist turning, in the tool frame, from the robot's own start
-        Rh = axis_angle_to_matrix(Y[:, 3:6], Y[:, 6])
-        X = HAND_TO_TOOL
-        D = X.T[None] @ Rh[0].T[None] @ Rh @ X[None]
-        rest = slerp_rotations(np.eye(3), D[-1].T @ T0[:3, :3].T @ T1[:3, :3], b)
-        rot = T0[:3, :3][None] @ D @ rest
-        return MotionPlan(pos, rot, self._gripper(Y[:, 7], b, grip), f"dmp:{label}")
+        # the robot's start-to-goal rotation, timed as the demonstrated hand turned
+        rot = slerp_rotations(T0[:3, :3], T1[:3, :3], self._turn_progress(axis_angle_to_matrix(Y[:, 3:6], Y[:, 6]), b))
+        src = f"dmp:{label}" + (f" ({m.label}, learned on the {m.frame.name})" if m.frame.name else f" ({m.label})")
+        return MotionPlan(pos, rot, self._gripper(Y[:, 7], b, grip), src)
+
+    @staticmethod
+    def _turn_progress(Rh: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """(N,) fraction of the hand's start-to-end rotation made at each sample (monotone, 0 to
+        1); ``b`` when the hand turned less than :data:`TURN_PROFILE_MIN`."""
+        Rt = HAND_TO_TOOL.T[None] @ Rh @ HAND_TO_TOOL[None]  # the tool's orientations
+        total = float(rotation_angle_between(Rt[0], Rt[-1]))
+        if total < TURN_PROFILE_MIN:
+            return b
+        p = np.maximum.accumulate(np.clip(rotation_angle_between(Rt[0][None], Rt) / total, 0.0, 1.0))
+        p[-1] = 1.0
+        return p
 
     @staticmethod
     def _gripper(L: np.ndarray, b: np.ndarray, grip: tuple[float, float] | None) -> np.ndarray | None:
@@ -284,7 +310,10 @@ class DmpMotion:
         return g0 + frac * (g1 - g0)
 
     def swing(self, part: str, hinge: np.ndarray, T0: np.ndarray, angle: float, duration: float, dt: float) -> MotionPlan:
-        found = [(k, m) for k, m in self.motions.items() if m.frame.kind == "hinge" and m.frame.name == part]
+        # a swing of this part demonstrated in the same direction (a DMP pushed the other way
+        # would first turn the part the wrong way)
+        found = [(k, m) for k, ms in self.motions.items() for m in ms if m.frame.kind == "hinge" and m.frame.name == part
+                 and (m.dmp.goal[0] - m.dmp.start[0]) * angle > 0]
         if not found:
             return self.fallback.swing(part, hinge, T0, angle, duration, dt)
         key, m = found[0]
@@ -301,7 +330,7 @@ class DmpMotion:
         th[-1] = angle
         # the handle is held rigidly: the hand turns with the part, on the circle it allows
         pos, rot = _arc(hinge, T0, th)
-        return MotionPlan(pos, rot, None, f"dmp:{key} (hinge frame, goal angle {math.degrees(angle):.0f} deg)")
+        return MotionPlan(pos, rot, None, f"dmp:{key} ({m.label}, hinge frame, goal angle {math.degrees(angle):.0f} deg)")
 
 
 __all__ = [

@@ -139,7 +139,7 @@ def _grasp_skill(target: Grounding, env: Environment, reach: bool) -> sk.Graspin
     a = T[:3, 0]  # "front": along the site's +x, into the face it looks out of
     R = sk.side_rotation(math.atan2(a[1], a[0]))
     return sk.GraspingObject(target.name, T[:3, 3], p.grasp.radius, R=R, from_above=False, lift=0.0, pregrasp=0.08, reach=reach,
-                             frame=T)
+                             frame=T, kind="part")
 
 
 def _press_skill(target: Grounding, env: Environment, reach: bool) -> sk.PressingButton:
@@ -290,7 +290,7 @@ class Transporting:
         R = sk.side_rotation(0.0)  # carried facing away from the robot (the orientation the evaluations measured)
         pre = place - 0.08 * R[:, 2] + np.array([0, 0, 0.02])
         r = sk.FollowingTrajectory("transport:place", sk.pose(R, pre), 2.5, target=f"{step.target} to {step.destination}",
-                                   frame=env.frame_of(dest)).run(env.ctx)
+                                   frame=env.frame_of(dest), acts_on=dest.name, kind=dest.kind).run(env.ctx)
         if r.ok:
             r2 = sk.MovingToPos(sk.pose(R, place), 1.2, target=f"{step.target} set down").run(env.ctx)
             r = r if r2.ok else r2
@@ -331,7 +331,7 @@ def run_steps(steps: list[PlanStep], env: Environment) -> list[tuple[PlanStep, s
             goal = impl.pre_pose(nxt, target, env)
             grip = env.ctx.robot.gripper_max if isinstance(impl, Grasping) else 0.0  # open to grasp, closed to press
             r = sk.FollowingTrajectory(REACH_MOTION[nxt.skill], goal, 2.5, target=f"{s.target} pre-{nxt.skill}",
-                                       frame=env.frame_of(target), grip=grip).run(env.ctx)
+                                       frame=env.frame_of(target), grip=grip, acts_on=target.name, kind=target.kind).run(env.ctx)
             if r.ok and isinstance(impl, Grasping):
                 r = impl.prepare(nxt, target, env) or r
         elif s.skill in SKILLS:

@@ -131,9 +131,10 @@ def _record(ctx: SkillContext, r: SkillResult) -> SkillResult:
 class FollowingTrajectory:
     """Follow a learned motion (labelled ``label``) from the current TCP to ``goal`` (4x4).
 
-    ``frame``: the 4x4 world pose, as perceived now, of what the motion acts on (the motion was
-    learned in its frame); ``grip``: the gripper opening to end with (m per finger), reached on
-    the way with the demonstrated timing of the fingers."""
+    ``acts_on``/``kind``: the part or object the motion acts on (``"part"``/``"object"``): the
+    demonstrated segment on it is preferred; ``frame``: its 4x4 world pose as perceived now (the
+    motion was learned in its frame); ``grip``: the gripper opening to end with (m per finger),
+    reached on the way with the demonstrated timing of the fingers."""
 
     label: str
     goal: np.ndarray
@@ -141,13 +142,16 @@ class FollowingTrajectory:
     target: str = ""
     frame: np.ndarray | None = None
     grip: float | None = None
+    acts_on: str = ""
+    kind: str = ""
 
     def run(self, ctx: SkillContext) -> SkillResult:
         if self.duration <= 0:
             raise InvalidInput("duration must be positive")
         T0 = ctx.robot.tcp_pose()
         grip = None if self.grip is None else (ctx.robot.gripper_opening(), float(self.grip))
-        m = ctx.motion.plan(self.label, T0, np.asarray(self.goal, float), self.duration, ctx.path_dt, self.frame, grip)
+        m = ctx.motion.plan(self.label, T0, np.asarray(self.goal, float), self.duration, ctx.path_dt, self.frame, grip,
+                            target=self.acts_on, kind=self.kind)
         details = {"label": self.label}
         return _record(ctx, _plan_and_follow(ctx, "FollowingTrajectory", self.target or self.label, m.positions, m.rotations,
                                              m.source, details, m.gripper))
@@ -221,6 +225,7 @@ class GraspingObject:
     from_above: bool = True
     reach: bool = True  # False: the hand is already at the pre-grasp pose (a MovingToPos did it)
     frame: np.ndarray | None = None  # the target's frame now (the reach was learned in its frame)
+    kind: str = "object"  # what is grasped: a loose "object" or an appliance "part" (a handle)
 
     def _pregrasp_position(self, R: np.ndarray) -> np.ndarray:
         p = np.asarray(self.position, float)
@@ -265,7 +270,7 @@ class GraspingObject:
         steps: list[FollowingTrajectory | MovingToPos] = []
         if self.reach:  # the fingers open on the way, as the demonstrated hand did
             steps.append(FollowingTrajectory(self.reach_label, pre, self.reach_duration, target=f"{self.target} pre-grasp",
-                                             frame=self.frame, grip=robot.gripper_max))
+                                             frame=self.frame, grip=robot.gripper_max, acts_on=self.target, kind=self.kind))
         else:
             robot.set_gripper(robot.gripper_max, timeout=0.5)
         steps.append(MovingToPos(pose(R, np.asarray(self.position, float)), 1.2, target=f"{self.target} approach"))
@@ -365,7 +370,7 @@ class PressingButton:
         pushed = pose(R, face + self.depth * d - tip_to_tcp)
         if self.reach:  # the fingers close on the way, as the demonstrated hand did
             r = FollowingTrajectory(self.reach_label, pre, self.reach_duration, target=f"{self.target} pre-press", frame=self.frame,
-                                    grip=0.0).run(ctx)
+                                    grip=0.0, acts_on=self.target, kind="part").run(ctx)
         else:
             robot.set_gripper(0.0, timeout=0.5)
             r = MovingToPos(pre, 0.6, target=f"{self.target} pre-press").run(ctx)
