@@ -49,8 +49,12 @@ def test_cylindrical_coordinates_round_trip() -> None:
     np.testing.assert_allclose(from_cylindrical(to_cylindrical(p)), p, atol=1e-12)
     H = hinge_frame(np.zeros(3), np.array([0.0, 0.0, 2.0]), np.array([1.0, 1.0, 5.0]))
     np.testing.assert_allclose(H[:3, :3].T @ H[:3, :3], np.eye(3), atol=1e-12)
+    # a knob: the handle sits on the axis, any normal direction will do
+    K = hinge_frame(np.zeros(3), np.array([1.0, 0.0, 0.0]), np.array([1e-5, 0.0, 0.0]))
+    np.testing.assert_allclose(K[:3, :3].T @ K[:3, :3], np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(K[:3, 2], [1.0, 0.0, 0.0])
     with pytest.raises(InvalidInput):
-        hinge_frame(np.zeros(3), np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, 1.0]))
+        hinge_frame(np.zeros(3), np.zeros(3), np.array([1.0, 0.0, 0.0]))
 
 
 def test_replay_turns_and_moves_with_the_target() -> None:
@@ -138,6 +142,9 @@ def test_swing_is_extended_to_the_needed_angle_on_the_circle() -> None:
     assert plan.source.startswith("dmp:transport:place")
     local = (plan.positions - H[:3, 3]) @ H[:3, :3]
     c = to_cylindrical(local)
+    # the hand's turn (read from its orientation) is the handle's angle about the hinge
+    cyl = to_cylindrical((Y[:, :3] - H[:3, 3]) @ H[:3, :3])
+    np.testing.assert_allclose(segment_in_frame(Y, TargetFrame("hinge", "door", H))[:, 0], cyl[:, 0] - cyl[0, 0], atol=1e-9)
     np.testing.assert_allclose(c[:, 1], 0.3, atol=1e-9)  # held on the circle the handle allows
     assert c[-1, 0] - c[0, 0] == pytest.approx(math.radians(80.0), abs=1e-9)
     assert np.all(np.diff(c[:, 0]) > -1e-3)  # it never turns back (0.06 deg of settling wiggle)

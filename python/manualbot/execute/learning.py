@@ -23,7 +23,7 @@ from manualbot.execute.registry import PlanStep
 from manualbot.execute.stages import Progress, Stage, StageRecord
 from manualbot.instructions import Extractor, TaskPlan
 from manualbot.plan import SkillPlan, plan as make_plan
-from manualbot.segmentation import Segmentation, learn_library, segment_task
+from manualbot.segmentation import Segment, Segmentation, learn_library, segment_task
 from manualbot.task_folder import TaskSpec, load_task
 from manualbot.tracking.hand import HandTrajectory
 from manualbot.tracking.recording import Demonstration
@@ -44,6 +44,7 @@ class Knowledge:
     hand: HandTrajectory | None = None
     segmentation: Segmentation | None = None
     library: PrimitiveLibrary | None = None
+    learned_segments: list[Segment] = field(default_factory=list)  # the segments in the library, in order
     motions: dict[str, list[LearnedMotion]] = field(default_factory=dict)
     object_models: dict[str, ObjectModel] = field(default_factory=dict)
     stages: list[StageRecord] = field(default_factory=list)
@@ -132,7 +133,7 @@ def _learn_motions_in_target_frames(k: Knowledge, recording: Demonstration, prog
     assert k.library is not None and k.hand is not None and k.segmentation is not None
     with Stage("motion-frames", k.stages, progress) as rec:
         cands, notes = perceive_demonstration(k.task, recording, k.object_models)
-        k.motions = learn_motions(k.library, k.hand, k.segmentation.segments, cands)
+        k.motions = learn_motions(k.library, k.hand, k.learned_segments, cands)
         frames = [f"{m.label} -> {m.frame.kind}{' ' + m.frame.name if m.frame.name else ''}" for m in k.motions_in_order()]
         rec.source = f"demonstration scene: {len(cands)} targets seen; " + "; ".join(frames)
         if notes:
@@ -165,8 +166,16 @@ def _learn_from_demonstration(k: Knowledge, recording: Demonstration | None, pro
         k.failure = st[-1].message
         return
     with Stage("learning", st, progress) as rec:
-        k.library = learn_library(k.hand, k.segmentation)
+        # a segment the camera lost the hand in (inside an appliance, behind a door) is not
+        # learned: its motion falls back to minimum jerk
+        k.learned_segments = [g for g in k.segmentation.segments if bool(np.all(k.hand.valid[g.start:g.end + 1]))]
+        if not k.learned_segments:
+            raise ExecutionError("the hand was lost in every segment of the demonstration")
+        k.library = learn_library(k.hand, k.learned_segments)
         rec.source = f"PrimitiveLibrary with {len(k.library.labels)} DMPs: {k.library.labels}"
+        lost = [f"{g.label} frames {g.start}-{g.end}" for g in k.segmentation.segments if g not in k.learned_segments]
+        if lost:
+            rec.source += f"; not learned (hand lost in them): {', '.join(lost)}"
     if st[-1].status != "ok":
         k.failure = st[-1].message
 

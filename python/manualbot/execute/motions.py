@@ -7,9 +7,10 @@ distance) **in the frame of the target the hand acts on** in the demonstration
 - ``object``: a loose object, frame at the object with x pointing horizontally away from the
   robot (the object's own yaw is not observable: the objects are turned at random);
 - ``part``: an appliance part, its site's frame as the perceived model poses it;
-- ``hinge``: a hinged part the hand swings, in **cylindrical coordinates about the hinge axis**
-  (angle about the axis, radius, height along it), so a demonstrated opening extends to another
-  angle by changing the DMP's goal (thesis Exp. 3) and stays on the circle the handle allows;
+- ``hinge``: a hinged part the hand turns (a door, a lid, a knob), about the hinge axis: the
+  hand's turn about it, its distance from it and its height along it, so a demonstrated opening
+  extends to another angle by changing the DMP's goal (thesis Exp. 3); the replayed hand stays
+  on the circle the held handle allows;
 - ``world``: nothing was near the hand (the plain world frame).
 
 Replay (:class:`DmpMotion`) expresses the robot's start and goal in the target's frame *now*,
@@ -136,12 +137,19 @@ def object_frame(position: np.ndarray) -> np.ndarray:
     return pose(np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]), np.asarray(position, float))
 
 
-def hinge_frame(origin: np.ndarray, axis: np.ndarray, reference: np.ndarray) -> np.ndarray:
-    """4x4 frame on a hinge: z = ``axis``, x = the component of ``reference`` normal to it."""
-    z = np.asarray(axis, float) / np.linalg.norm(axis)
-    x = np.asarray(reference, float) - float(np.dot(reference, z)) * z
-    if np.linalg.norm(x) < 1e-9:
-        raise InvalidInput("the hinge reference direction lies along the hinge axis")
+def hinge_frame(origin: np.ndarray, axis: np.ndarray, reference: np.ndarray | None = None) -> np.ndarray:
+    """4x4 frame on a hinge: z = ``axis``, x = the component of ``reference`` normal to it (a
+    door's handle direction). A knob's handle lies on its axis: with no usable ``reference`` (under
+    1 mm off the axis) x is the normal direction closest to world z, else to world x."""
+    z = np.asarray(axis, float)
+    if not np.all(np.isfinite(z)) or np.linalg.norm(z) < 1e-12:
+        raise InvalidInput(f"the hinge axis must be a finite non-zero vector, got {axis}")
+    z = z / np.linalg.norm(z)
+    refs = [] if reference is None else [(np.asarray(reference, float), 1e-3)]
+    for ref, least in refs + [(np.array([0.0, 0.0, 1.0]), 1e-6), (np.array([1.0, 0.0, 0.0]), 1e-6)]:
+        x = ref - float(np.dot(ref, z)) * z
+        if np.linalg.norm(x) > least:
+            break
     x /= np.linalg.norm(x)
     return pose(np.column_stack([x, np.cross(z, x), z]), np.asarray(origin, float))
 
@@ -157,9 +165,20 @@ def from_cylindrical(c: np.ndarray) -> np.ndarray:
     return np.column_stack([c[:, 1] * np.cos(c[:, 0]), c[:, 1] * np.sin(c[:, 0]), c[:, 2]])
 
 
+def turn_about(R_rel: np.ndarray) -> np.ndarray:
+    """(N,) unwrapped angle [rad] the rotations ``R_rel`` (N, 3, 3), in a hinge frame, have turned
+    about its z axis since the first (the twist of ``R_rel[k] R_rel[0]^T``): for a hand holding a
+    door handle or a knob, the part's angle."""
+    q = matrix_to_quaternion(R_rel @ np.transpose(R_rel[:1], (0, 2, 1)))
+    return np.unwrap(2.0 * np.arctan2(q[:, 3], q[:, 0]))
+
+
 def segment_in_frame(Y: np.ndarray, frame: TargetFrame) -> np.ndarray:
     """(N, 8) thesis state (world position, axis-angle, finger distance) -> the same state in
-    ``frame`` (cylindrical position for a hinge frame)."""
+    ``frame``. In a hinge frame the position becomes (the hand's turn about the axis since the
+    segment's start [rad], its distance from the axis [m], its height along it [m]): the turn is
+    read from the hand's orientation, which turns with a held handle exactly, also where the
+    hand sits on the axis (a knob)."""
     Y = np.asarray(Y, float)
     if Y.ndim != 2 or Y.shape[1] != 8:
         raise InvalidInput(f"segment state must be (N, 8), got {Y.shape}")
@@ -167,8 +186,10 @@ def segment_in_frame(Y: np.ndarray, frame: TargetFrame) -> np.ndarray:
     p = (Y[:, :3] - o) @ R  # R^T (p - o) per row
     Rh = R.T[None] @ axis_angle_to_matrix(Y[:, 3:6], Y[:, 6])
     axis, angle = matrix_to_axis_angle(Rh)
-    pos = to_cylindrical(p) if frame.kind == "hinge" else p
-    return np.column_stack([pos, axis, angle, Y[:, 7]])
+    if frame.kind == "hinge":
+        c = to_cylindrical(p)
+        p = np.column_stack([turn_about(Rh), c[:, 1], c[:, 2]])
+    return np.column_stack([p, axis, angle, Y[:, 7]])
 
 
 @dataclass
@@ -317,16 +338,13 @@ class DmpMotion:
         if not found:
             return self.fallback.swing(part, hinge, T0, angle, duration, dt)
         key, m = found[0]
-        # the demonstrated swing in the hinge's cylindrical coordinates, its goal angle moved to
-        # the one needed now (thesis Exp. 3); radius and height stay where the held handle is
-        c0 = to_cylindrical(((T0[:3, 3] - hinge[:3, 3]) @ hinge[:3, :3])[None])[0]
+        # the demonstrated turn, its goal angle moved to the one needed now (thesis Exp. 3)
         s, g = m.dmp.start.copy(), m.dmp.goal.copy()
-        s[:3] = c0
-        g[:3] = (c0[0] + angle, c0[1], c0[2])
+        s[0], g[0] = 0.0, angle
         Y = np.asarray(m.dmp.rollout(start=s, goal=g, tau=float(duration), dt=float(dt)).y, float)
         if len(Y) < 2 or not np.all(np.isfinite(Y)):
             return self.fallback.swing(part, hinge, T0, angle, duration, dt)
-        th = Y[:, 0] - c0[0]
+        th = Y[:, 0].copy()
         th[-1] = angle
         # the handle is held rigidly: the hand turns with the part, on the circle it allows
         pos, rot = _arc(hinge, T0, th)
@@ -335,6 +353,6 @@ class DmpMotion:
 
 __all__ = [
     "FRAME_KINDS", "TargetFrame", "LearnedMotion", "MotionPlan", "MotionSource", "MinJerkMotion", "DmpMotion", "object_frame",
-    "hinge_frame", "segment_in_frame", "to_cylindrical", "from_cylindrical", "min_jerk", "min_jerk_profile", "slerp_rotations",
+    "hinge_frame", "turn_about", "segment_in_frame", "to_cylindrical", "from_cylindrical", "min_jerk", "min_jerk_profile", "slerp_rotations",
     "quaternion_to_matrix", "matrix_to_axis_angle", "rotation_about", "pose",
 ]

@@ -30,6 +30,8 @@ from manualbot.execute.world_model import Frame, SceneModel
 from manualbot.task_folder import ObjectSpec, PartSpec, TaskSpec
 
 PLACE_CLEARANCE = 0.004  # m above the table when an object is set down (it drops the rest)
+PART_GRASP_CLEARANCE = 0.02  # m each finger stays clear of a handle or knob before closing on it
+PART_PREGRASP = 0.05  # m the hand stands off a handle or knob before approaching it (the fingers are open only a little)
 
 
 @dataclass(frozen=True)
@@ -138,8 +140,9 @@ def _grasp_skill(target: Grounding, env: Environment, reach: bool) -> sk.Graspin
     T = env.scene.part_pose(target.name)
     a = T[:3, 0]  # "front": along the site's +x, into the face it looks out of
     R = sk.side_rotation(math.atan2(a[1], a[0]))
-    return sk.GraspingObject(target.name, T[:3, 3], p.grasp.radius, R=R, from_above=False, lift=0.0, pregrasp=0.08, reach=reach,
-                             frame=T, kind="part")
+    # a handle or knob sits among other parts: the fingers open only as far as it needs
+    return sk.GraspingObject(target.name, T[:3, 3], p.grasp.radius, R=R, from_above=False, lift=0.0, pregrasp=PART_PREGRASP,
+                             reach=reach, frame=T, kind="part", open_to=p.grasp.radius + PART_GRASP_CLEARANCE)
 
 
 def _press_skill(target: Grounding, env: Environment, reach: bool) -> sk.PressingButton:
@@ -329,7 +332,7 @@ def run_steps(steps: list[PlanStep], env: Environment) -> list[tuple[PlanStep, s
             if not isinstance(impl, (Grasping, Pressing)):  # REACH_MOTION names only skills that lead in
                 raise ExecutionError(f"step {i + 1}: {nxt.skill} has no start pose to move to")
             goal = impl.pre_pose(nxt, target, env)
-            grip = env.ctx.robot.gripper_max if isinstance(impl, Grasping) else 0.0  # open to grasp, closed to press
+            grip = _grasp_skill(target, env, False).opening(env.ctx) if isinstance(impl, Grasping) else 0.0  # open to grasp, closed to press
             r = sk.FollowingTrajectory(REACH_MOTION[nxt.skill], goal, 2.5, target=f"{s.target} pre-{nxt.skill}",
                                        frame=env.frame_of(target), grip=grip, acts_on=target.name, kind=target.kind).run(env.ctx)
             if r.ok and isinstance(impl, Grasping):

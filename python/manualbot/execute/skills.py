@@ -148,13 +148,14 @@ class FollowingTrajectory:
     def run(self, ctx: SkillContext) -> SkillResult:
         if self.duration <= 0:
             raise InvalidInput("duration must be positive")
-        T0 = ctx.robot.tcp_pose()
+        T0, T1 = ctx.robot.tcp_pose(), np.asarray(self.goal, float)
         grip = None if self.grip is None else (ctx.robot.gripper_opening(), float(self.grip))
-        m = ctx.motion.plan(self.label, T0, np.asarray(self.goal, float), self.duration, ctx.path_dt, self.frame, grip,
-                            target=self.acts_on, kind=self.kind)
-        details = {"label": self.label}
+        details: dict[str, Any] = {"label": self.label}
+        m = ctx.motion.plan(self.label, T0, T1, self.duration, ctx.path_dt, self.frame, grip, target=self.acts_on, kind=self.kind)
         return _record(ctx, _plan_and_follow(ctx, "FollowingTrajectory", self.target or self.label, m.positions, m.rotations,
                                              m.source, details, m.gripper))
+
+
 
 
 @dataclass
@@ -226,12 +227,18 @@ class GraspingObject:
     reach: bool = True  # False: the hand is already at the pre-grasp pose (a MovingToPos did it)
     frame: np.ndarray | None = None  # the target's frame now (the reach was learned in its frame)
     kind: str = "object"  # what is grasped: a loose "object" or an appliance "part" (a handle)
+    open_to: float | None = None  # finger opening before closing (m per finger); None: fully open
 
     def _pregrasp_position(self, R: np.ndarray) -> np.ndarray:
         p = np.asarray(self.position, float)
         if self.from_above:  # open fingers straddle the object: descend onto it vertically
             return p + np.array([0.0, 0.0, self.pregrasp])
         return p - self.pregrasp * R[:, 2]
+
+    def opening(self, ctx: SkillContext) -> float:
+        """The finger opening (m per finger) the approach is made with."""
+        mx = ctx.robot.gripper_max
+        return mx if self.open_to is None else min(self.open_to, mx)
 
     def approach_rotation(self, ctx: SkillContext) -> np.ndarray:
         """The side-approach orientation to use: ``R`` if given, else the heading closest to
@@ -268,11 +275,12 @@ class GraspingObject:
         a = R[:, 2]
         pre = pose(R, self._pregrasp_position(R))
         steps: list[FollowingTrajectory | MovingToPos] = []
+        wide = self.opening(ctx)
         if self.reach:  # the fingers open on the way, as the demonstrated hand did
             steps.append(FollowingTrajectory(self.reach_label, pre, self.reach_duration, target=f"{self.target} pre-grasp",
-                                             frame=self.frame, grip=robot.gripper_max, acts_on=self.target, kind=self.kind))
+                                             frame=self.frame, grip=wide, acts_on=self.target, kind=self.kind))
         else:
-            robot.set_gripper(robot.gripper_max, timeout=0.5)
+            robot.set_gripper(wide, timeout=0.5)
         steps.append(MovingToPos(pose(R, np.asarray(self.position, float)), 1.2, target=f"{self.target} approach"))
         for s in steps:
             r = s.run(ctx)
