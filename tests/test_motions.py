@@ -153,3 +153,20 @@ def test_swing_is_extended_to_the_needed_angle_on_the_circle() -> None:
     back = DmpMotion({"transport:place": [m]}).swing("door", H, T0, -math.radians(30.0), 2.0, 0.04)
     assert back.source == "arc"
     assert DmpMotion({"transport:place": [m]}).swing("lid", H, T0, 0.5, 2.0, 0.04).source == "arc"
+
+
+def test_the_segment_demonstrated_on_the_same_target_is_chosen() -> None:
+    """A library with a reach to the lid (a part) and one to the cup (an object): a reach to the
+    cup replays the cup's, a reach to another object the object's, a reach to a part the part's."""
+    t, Y = _demo()
+    lid = LearnedMotion.fit(t, Y, TargetFrame("part", "lid", pose(np.eye(3), Y[-1, :3])), "00-reach")
+    cup = LearnedMotion.fit(t, Y, TargetFrame("object", "cup", object_frame(Y[-1, :3])), "05-reach")
+    motion = DmpMotion({"reach:pick": [lid, cup]})
+    assert motion.select("reach:pick", "cup", "object") is cup
+    assert motion.select("reach:pick", "mug", "object") is cup
+    assert motion.select("reach:pick", "door", "part") is lid
+    assert motion.select("reach:pick") is lid
+    assert motion.select("press:press") is None
+    T0, T1 = pose(np.eye(3), Y[0, :3]), pose(np.eye(3), Y[-1, :3])
+    assert "05-reach, learned on the cup" in motion.plan("reach:pick", T0, T1, 2.0, 0.04, target="cup", kind="object").source
+    assert motion.plan("press:press", T0, T1, 2.0, 0.04).source == "min-jerk"
