@@ -129,6 +129,23 @@ def add_plot(p: argparse.ArgumentParser, help_text: str, *, const: str | None = 
         p.add_argument("--plot", type=Path, metavar="PATH", nargs="?", const=Path(const), help=help_text)
 
 
+def add_rerun(p: argparse.ArgumentParser, what: str) -> None:
+    """``--rerun PATH``: a rerun recording (.rrd) of ``what`` (the ``viz`` extra)."""
+    p.add_argument("--rerun", type=Path, metavar="PATH", help=f"write a rerun recording (.rrd) of {what} to PATH "
+                   "(open it with `rerun PATH`; needs manualbot[viz])")
+
+
+def rerun_target(path: Path | None) -> Path | None:
+    """Check a ``--rerun`` path and the extra before any work is done."""
+    if path is None:
+        return None
+    from manualbot.viz_rerun import rerun_module
+
+    output_file(path, "rerun recording")
+    rerun_module()
+    return path
+
+
 def add_verbosity(p: argparse.ArgumentParser, *, top_level: bool) -> None:
     """``-v/--verbose`` (repeatable) and ``-q/--quiet``, accepted before or after the subcommand."""
     default = 0 if top_level else argparse.SUPPRESS

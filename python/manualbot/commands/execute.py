@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from manualbot.commands.common import (
-    add_json, add_out, add_seed, connect_ray, fraction, int_range, print_json, progress_bar, status,
+    add_json, add_out, add_rerun, add_seed, connect_ray, fraction, int_range, print_json, progress_bar, rerun_target, status,
 )
 
 if TYPE_CHECKING:
@@ -45,6 +45,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     run.add_argument("--demo", metavar="RECORDING", type=Path,
                      help="learn from this recorded demonstration (folder, .npz, video folder or ROS bag) instead of a rendered one")
     add_json(run, "summary.json")
+    add_rerun(run, "the run: camera frame, cloud, clusters, detections, hand path, planned TCP paths, arm and joints over time")
     run.set_defaults(run=cmd_run)
 
     ev = subparsers.add_parser(
@@ -97,6 +98,7 @@ def register_demo(subparsers: argparse._SubParsersAction) -> None:
     add_out(demo, "report folder (default manualbot-report/)", default=Path("manualbot-report"))
     add_seed(demo, "seed of the placements and the demonstration")
     add_json(demo, "the run's summary and the DMP replay errors")
+    add_rerun(demo, "the run (as for 'manualbot run --rerun')")
     demo.set_defaults(run=cmd_demo)
 
 
@@ -108,7 +110,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     if not args.json:
         print("manualbot demo: 'dispensing water' from the thermos-pot manual and a demonstration, in simulation", file=sys.stderr)
     with progress_bar(args, None, "demo", "step") as bar:
-        res = run_task("dispensing-water", seed=args.seed, out=args.out, progress=status(bar))
+        res = run_task("dispensing-water", seed=args.seed, out=args.out, progress=status(bar), rerun=rerun_target(args.rerun))
         reach = reach_demonstration()
         status(bar)("DMP replay of the embedded reach")
         report = learn_and_replay(reach.t, reach.Y, reach.columns, args.out / "dmp", units=reach.units)
@@ -122,6 +124,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
             "figures": str(args.out / "dmp")}})
         return 0 if res.success else 1
     print_run_result("dispensing-water", args.seed, res)
+    if args.rerun is not None:
+        print(f"  rerun recording: {args.rerun}")
     print(f"DMP replay of the embedded reach ({len(reach.t)} samples, 8-D): reproduction RMSE "
           f"{report.reproduction_rmse * mm:.4f} mm, moved goals reached within {max(report.shifted_goal_errors) * mm:.4f} mm, "
           f"online goal change {report.goal_change_error * mm:.3f} mm from the new goal at "
@@ -133,13 +137,16 @@ def cmd_demo(args: argparse.Namespace) -> int:
 def cmd_run(args: argparse.Namespace) -> int:
     from manualbot.sim.trials import run_task
 
+    rerun = rerun_target(args.rerun)
     with progress_bar(args, None, args.task, "step") as bar:
         res = run_task(args.task, seed=args.seed, out=args.out, progress=status(bar),
-                       demonstration=not args.no_demonstration, recording=args.demo)
+                       demonstration=not args.no_demonstration, recording=args.demo, rerun=rerun)
     if args.json:
         print_json(res.to_dict(), indent=2)
     else:
         print_run_result(args.task, args.seed, res)
+        if rerun is not None:
+            print(f"  rerun recording: {rerun}")
     return 0 if res.success else 1
 
 

@@ -8,9 +8,11 @@ from pathlib import Path
 import numpy as np
 
 from manualbot.commands.common import (
-    add_json, add_plot, input_file, int_range, output_file, positive_float, print_json, progress_bar, status,
+    add_json, add_plot, add_rerun, input_file, int_range, output_file, positive_float, print_json, progress_bar, rerun_target,
+    status,
 )
 from manualbot.errors import InvalidInput
+from manualbot.viz_rerun import record_frame
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -22,6 +24,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("cloud", type=Path, help="frame to segment (.pcd or .ply, metres, camera frame)")
     add_json(p)
     add_plot(p, "write a PNG of the clusters over the frame and their VFHs to PATH")
+    add_rerun(p, "the frame: its points, the plane's points and the clusters")
     p.add_argument("--voxel-size", type=positive_float, default=0.005, help="voxel edge, m (default 0.005)")
     p.add_argument("--plane-threshold", type=positive_float, default=0.01, help="table-plane inlier distance, m (default 0.01)")
     p.add_argument("--cluster-tolerance", type=positive_float, default=0.02, help="clustering gap, m (default 0.02)")
@@ -71,6 +74,7 @@ def run_perceive(args: argparse.Namespace) -> int:
     input_file(args.cloud, "point-cloud file")
     if args.plot is not None:
         output_file(args.plot, "PNG")
+    rerun_target(args.rerun)
     suffix = args.cloud.suffix.lower()
     if suffix == ".pcd":
         cloud = P.read_pcd(args.cloud)
@@ -90,6 +94,9 @@ def run_perceive(args: argparse.Namespace) -> int:
 
             status(bar)(f"drawing {args.plot}")
             plot_frame(cloud, frame.clusters, path=args.plot)
+        if args.rerun is not None:
+            status(bar)(f"recording {args.rerun}")
+            record_frame(args.rerun, cloud, frame.clusters, plane=frame.plane, plane_threshold=args.plane_threshold)
     if args.json:
         out = {
             "file": str(args.cloud),
@@ -119,4 +126,6 @@ def run_perceive(args: argparse.Namespace) -> int:
     print("time: " + ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in t.items()))
     if args.plot is not None:
         print(f"plot: {args.plot}")
+    if args.rerun is not None:
+        print(f"rerun recording: {args.rerun}")
     return 0

@@ -10,12 +10,14 @@ from pathlib import Path
 import numpy as np
 
 from manualbot.commands.common import (
-    add_json, add_out, add_plot, add_seed, connect_ray, counter, float_range, input_file, int_range, log,
-    output_file, positive_float, print_json, progress_bar, status,
+    add_json, add_out, add_plot, add_rerun, add_seed, connect_ray, counter, float_range, input_file, int_range, log,
+    output_file, positive_float, print_json, progress_bar, rerun_target, status,
 )
 from manualbot.commands.perceive import add_scene_flags, scene_kwargs
 from manualbot.errors import InvalidInput
+from manualbot.perception.recognition import UNKNOWN
 from manualbot.tracking.hand import matrix_to_quaternion
+from manualbot.viz_rerun import PosedObject, record_frame
 
 MAX_VIEWS = 100_000
 
@@ -69,6 +71,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     r.add_argument("--xyzw", action="store_true",
                    help="with --json: each detection's quaternion in ROS / tf order x y z w (default w x y z)")
     add_plot(r, "write a PNG of the best matches to PATH")
+    add_rerun(r, "the frame: its points, the clusters with their labels and the posed objects")
     add_scene_flags(r)
     r.set_defaults(run=run_recognize)
 
@@ -164,6 +167,7 @@ def run_recognize(args: argparse.Namespace) -> int:
     input_file(args.db, "object-database file")
     if args.plot is not None:
         output_file(args.plot, "PNG")
+    rerun_target(args.rerun)
     suffix = args.cloud.suffix.lower()
     if suffix not in (".pcd", ".ply"):
         raise InvalidInput(f"{args.cloud}: expected a .pcd or .ply file")
@@ -179,6 +183,9 @@ def run_recognize(args: argparse.Namespace) -> int:
     dt = time.perf_counter() - t0
     if args.plot is not None:
         plot_matches(dets, db, str(args.plot))
+    if args.rerun is not None:
+        record_frame(args.rerun, cloud, dets, labels=[f"{d.label} {d.score:.2f}" for d in dets],
+                     detections=[PosedObject.around(d.label, d.pose, d.points, d.score) for d in dets if d.label != UNKNOWN])
     if args.json:
         order = "xyzw" if args.xyzw else "wxyz"
         print_json({"file": str(args.cloud), "database": str(args.db), "seconds": round(dt, 4),

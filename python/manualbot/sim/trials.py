@@ -33,6 +33,7 @@ from manualbot.sim.backend import SimBackend
 from manualbot.sim.demonstrator import render_demo
 from manualbot.sim.ik import make_ik
 from manualbot.sim.report import write_report
+from manualbot.sim.rerun_run import record_run
 from manualbot.sim.runtime import SimWorld
 from manualbot.sim.scene import build_world, sample_placements
 from manualbot.sim.video import RunRecorder
@@ -40,6 +41,7 @@ from manualbot.sim.verify import Check, verify
 from manualbot.task_folder import TaskSpec, load_task
 from manualbot.tracking.formats import load_recording
 from manualbot.tracking.recording import Demonstration
+from manualbot.viz_rerun import rerun_module
 
 
 @dataclass
@@ -172,6 +174,7 @@ def execute_once(knowledge: Knowledge, placements: dict[str, tuple[float, float,
             res.perception = env.perception_log
             if record and env.detections:
                 art["detection"] = next(iter(env.detections.values()))
+                art["detections"] = dict(env.detections)
         res.appliance = sim.state.to_dict()
         res.skills = list(ctx.results)
         if recorder is not None:
@@ -181,6 +184,7 @@ def execute_once(knowledge: Knowledge, placements: dict[str, tuple[float, float,
             art["trajectories"] = [r.trajectory for r in ctx.results if r.trajectory is not None]
             art["cartesian"] = [(r.motion, r.cartesian) for r in ctx.results if r.cartesian is not None]
             art["joint_names"] = world.arm_joints
+            art["arm"] = (world.T_world_base, world.chain)
             art["dt"] = sim.dt
         sim.close()
     res.timings = {s.name: s.seconds for s in st}
@@ -216,12 +220,14 @@ def trial_placements(task: TaskSpec, seed: int) -> dict[str, tuple[float, float,
 
 def run_task(task: TaskSpec | str, seed: int = 0, out: str | Path | None = None, *, progress: Progress | None = None,
              placements: dict[str, tuple[float, float, float]] | None = None, demonstration: bool = True,
-             manual: str | None = None, recording: str | Path | Demonstration | None = None) -> RunResult:
+             manual: str | None = None, recording: str | Path | Demonstration | None = None,
+             rerun: str | Path | None = None) -> RunResult:
     """Run a task folder (a path or a shipped task's name) end to end with the things placed at
     ``placements`` (default: drawn from ``seed``) and the folder's manual (or ``manual`` text),
     learning from ``recording`` (a recorded demonstration: folder, NPZ, video folder or ROS bag;
     default: one rendered by the world-side demonstrator); write the report to ``out`` when
-    given. Never raises for a failing stage: ``RunResult.failure`` says why."""
+    given, and a rerun recording of the run to ``rerun`` (``.rrd``, :func:`manualbot.sim.rerun_run.record_run`;
+    needs the ``viz`` extra). Never raises for a failing stage: ``RunResult.failure`` says why."""
     spec = task if isinstance(task, TaskSpec) else load_task(task)
     t0 = time.perf_counter()
     demo = load_recording(recording) if isinstance(recording, (str, Path)) else recording
@@ -235,7 +241,9 @@ def run_task(task: TaskSpec | str, seed: int = 0, out: str | Path | None = None,
     poses = placements if placements is not None else trial_placements(spec, seed)
     if out is not None:
         Path(out).mkdir(parents=True, exist_ok=True)
-    res, art = execute_once(knowledge, poses, seed, record=out is not None, progress=progress,
+    if rerun is not None:
+        rerun_module()  # a missing extra fails before the run, not after it
+    res, art = execute_once(knowledge, poses, seed, record=out is not None or rerun is not None, progress=progress,
                             video=None if out is None else Path(out) / "run.mp4")
     res.timings["total"] = time.perf_counter() - t0
     if out is not None:
@@ -244,6 +252,8 @@ def run_task(task: TaskSpec | str, seed: int = 0, out: str | Path | None = None,
         write_report(res.report_dir, knowledge, res, art)
         res.timings["report"] = time.perf_counter() - t1
         write_text(res.report_dir / "summary.json", to_json(res.to_dict()))
+    if rerun is not None:
+        record_run(rerun, knowledge, res, art)
     return res
 
 
