@@ -64,9 +64,11 @@ class RerunRecording:
     """A rerun recording stream written to ``path`` (``.rrd``); the file appears under its name,
     complete, when the recording is closed without error (a context manager closes it).
 
-    ``stream`` is the ``rerun.RecordingStream`` for logging anything else."""
+    ``stream`` is the ``rerun.RecordingStream`` for logging anything else; ``camera_frame``: the
+    ``world`` entity is a camera's optical frame (x right, y down, z forward), not z up."""
 
-    def __init__(self, path: str | os.PathLike[str], application_id: str = "manualbot", recording_id: str | None = None) -> None:
+    def __init__(self, path: str | os.PathLike[str], application_id: str = "manualbot", recording_id: str | None = None,
+                 camera_frame: bool = False) -> None:
         self.rr = rerun_module()
         self.path = Path(path)
         if self.path.is_dir():
@@ -77,7 +79,9 @@ class RerunRecording:
         self._tmp = self._atomic.__enter__()
         self.stream = self.rr.RecordingStream(application_id, recording_id=recording_id)
         self.stream.save(self._tmp)
-        self.stream.log("world", self.rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        # the world is z up; a bare camera frame is x right, y down, z forward (RDF)
+        view = self.rr.ViewCoordinates.RDF if camera_frame else self.rr.ViewCoordinates.RIGHT_HAND_Z_UP
+        self.stream.log("world", view, static=True)
 
     def set_time(self, timeline: str, seconds: float) -> None:
         self.stream.set_time(timeline, duration=float(seconds))
@@ -318,7 +322,7 @@ def record_frame(path: str | os.PathLike[str], cloud: Any, clusters: Sequence[An
     """The rerun recording of one point-cloud frame (camera frame, m): the cloud (with its
     colours when it has them), the plane's points, the clusters with ``labels`` and the posed
     ``detections`` (``manualbot perceive/recognize --rerun``)."""
-    with RerunRecording(path) as rec:
+    with RerunRecording(path, camera_frame=True) as rec:
         pts = np.asarray(cloud.points)
         log_cloud(rec, "world/cloud", pts, cloud.colors)
         log_segmentation(rec, "world/perception", pts, clusters, labels, plane, plane_threshold)
