@@ -1,5 +1,5 @@
-"""Every figure of manualbot.plots, tracking.plots and perception.plots, rendered on realistic data
-and inspected: each text (titles, axis labels, tick labels, legends) lies inside the canvas, and
+"""Every figure manualbot writes (manualbot.plots, tracking.plots, perception.plots, recognize's
+matches and the run report's figures of sim.report), rendered on realistic data and inspected: each text (titles, axis labels, tick labels, legends) lies inside the canvas, and
 each visible 2-D or 3-D axis names its unit as ``[unit]``."""
 
 from __future__ import annotations
@@ -32,7 +32,8 @@ def captured(monkeypatch: pytest.MonkeyPatch) -> list[Figure]:
         return original(fig, path, dpi=dpi, close=False)
 
     monkeypatch.setattr(figure_module, "save_figure", keep)
-    for module in ("manualbot.plots.dmp", "manualbot.tracking.plots", "manualbot.perception.plots"):
+    for module in ("manualbot.plots.dmp", "manualbot.tracking.plots", "manualbot.perception.plots",
+                   "manualbot.sim.report"):
         monkeypatch.setattr(f"{module}.save_figure", keep)
     yield figures
     for fig in figures:
@@ -190,3 +191,42 @@ def test_recognition_figure(tmp_path: Path) -> None:
     fig = plot_matches(dets, db, str(tmp_path / "matches"))
     assert layout_problems(fig) == []
     assert (tmp_path / "matches").stat().st_size > 10_000
+
+
+def test_run_report_figures(tmp_path: Path, captured: list[Figure]) -> None:
+    """The report of a real run (simulated, minimum-jerk motions) with the demonstration's
+    ground-truth hand path and its segmentation: joints, segmentation, TCP paths, perception, strip."""
+    from manualbot.execute.learning import learn
+    from manualbot.segmentation import segment_task
+    from manualbot.sim.report import write_report
+    from manualbot.sim.trials import execute_once
+    from manualbot.task_folder import load_task
+
+    knowledge = learn(load_task("dispensing-water"), 0, None, demonstration=False)
+    hand, _ = hand_trajectory()
+    knowledge.hand, knowledge.segmentation = hand, segment_task(hand)
+    res, art = execute_once(knowledge, None, 0, record=True)
+    assert res.success, res.failure
+    write_report(tmp_path, knowledge, res, art)
+    names = ["fig_joints.png", "fig_demo_segmentation.png", "fig_dmp_paths.png", "fig_perception.png", "strip.png"]
+    assert len(captured) == len(names)
+    for fig in captured:
+        assert layout_problems(fig) == [], fig.get_suptitle() or fig.axes[0].get_title()
+    for name in names:
+        assert (tmp_path / name).stat().st_size > 10_000, name
+    assert not list(tmp_path.glob(".*.tmp*"))  # written atomically, no temporaries left
+
+
+# The modules that draw figures, and the test above that renders each one's.
+FIGURE_MODULES = {"plots/dmp.py": "test_dmp_figures", "tracking/plots.py": "test_tracking_figures",
+                  "perception/plots.py": "test_perception_figures", "perception/recognition.py": "test_recognition_figure",
+                  "sim/report.py": "test_run_report_figures"}
+
+
+def test_every_figure_module_is_rendered_here() -> None:
+    """A module that makes a figure (matplotlib, or the project's new_figure) must be listed above."""
+    package = Path(__file__).resolve().parents[1] / "python" / "manualbot"
+    drawing = {str(p.relative_to(package)) for p in package.rglob("*.py")
+               if p.name != "figure.py" and any(s in p.read_text() for s in ("new_figure(", "plt.figure(", "plt.subplots(", ".savefig("))}
+    assert drawing == set(FIGURE_MODULES)
+    assert all(name in globals() for name in FIGURE_MODULES.values())

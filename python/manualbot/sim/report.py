@@ -30,16 +30,8 @@ from typing import Any
 import numpy as np
 
 from manualbot.atomicio import write_text
+from manualbot.plots.figure import new_figure, save_figure
 from manualbot.sim.trajectory import JointTrajectory
-
-
-def _plt() -> Any:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def write_report(out: Path, knowledge: Any, result: Any, art: dict[str, Any]) -> None:
@@ -99,55 +91,54 @@ def _joint_log_csv(path: Path, log: dict[str, np.ndarray], names: tuple[str, ...
 
 
 def _fig_joints(path: Path, log: dict[str, np.ndarray], result: Any) -> None:
-    plt = _plt()
-    fig, ax = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
+    fig = new_figure((10, 7))
+    ax = fig.subplots(2, 1, sharex=True)
     t = log["t"]
     for j in range(log["q"].shape[1]):
         (line,) = ax[0].plot(t, log["q"][:, j], lw=1.2, label=f"joint {j + 1}")
         ax[0].plot(t, log["q_des"][:, j], "--", lw=0.8, color=line.get_color())
-    ax[0].set_ylabel("joint angle [rad] (solid measured, dashed commanded)")
+    ax[0].set_ylabel("joint angle [rad]")
+    ax[0].set_title("joint angles: solid measured, dashed commanded", fontsize=9)
     ax[0].legend(ncol=7, fontsize=7, loc="upper center")
     for k, lab in enumerate("xyz"):
         ax[1].plot(t, log["tcp"][:, k], label=f"TCP {lab}")
     ax[1].plot(t, log["gripper"], label="finger opening")
+    top = ax[1].get_xaxis_transform()  # x in data (s), y in axes fractions: labels stay inside
     for s in result.skills:
         if s.skill in ("GraspingObject", "ReleasingObject", "PressingButton"):
             ax[1].axvspan(s.t_start, s.t_end, alpha=0.08, color="k")
-            ax[1].text(s.t_start, ax[1].get_ylim()[1] * 0.95, s.skill.replace("Object", "").replace("Button", ""), fontsize=7)
+            ax[1].text(s.t_start, 0.97, s.skill.replace("Object", "").replace("Button", ""), fontsize=7, va="top",
+                       transform=top, clip_on=True)
     ax[1].set_xlabel("time [s]")
-    ax[1].set_ylabel("[m]")
-    ax[1].legend(fontsize=7)
+    ax[1].set_ylabel("TCP position, finger opening [m]")
+    ax[1].legend(fontsize=7, loc="lower right")
     fig.suptitle(f"{result.task}: joint trajectories and TCP ({'success' if result.success else 'failed'})")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def _fig_segmentation(path: Path, seg: Any) -> None:
-    plt = _plt()
-    fig, ax = plt.subplots(2, 1, figsize=(10, 5), sharex=True)
+    fig = new_figure((10, 5))
+    ax = fig.subplots(2, 1, sharex=True)
     t = np.asarray(seg.t)
     ax[0].plot(t, np.asarray(seg.finger_distance) * 1000, color="tab:blue")
     ax[0].set_ylabel("finger distance L [mm]")
     ax[1].plot(t, np.asarray(seg.msv), color="tab:red")
     ax[1].set_ylabel("MSV [m²/s²]")
     ax[1].set_xlabel("time [s]")
+    top = ax[0].get_xaxis_transform()
     for s in seg.segments:
         for a in ax:
             a.axvline(t[s.start], color="k", lw=0.5, alpha=0.5)
-        ax[0].text(t[s.start], ax[0].get_ylim()[1] * 0.9, s.label, fontsize=7, rotation=90, va="top")
+        ax[0].text(t[s.start], 0.95, s.label, fontsize=7, rotation=90, va="top", transform=top, clip_on=True)
     fig.suptitle("demonstration: finger distance and mean squared velocity with segment boundaries")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def _fig_paths(path: Path, k: Any, cartesian: list[tuple[str, np.ndarray]]) -> None:
-    plt = _plt()
-    fig = plt.figure(figsize=(9, 7))
+    fig = new_figure((9, 7))
     ax = fig.add_subplot(111, projection="3d")
     hand = k.hand
-    if hand is not None and hasattr(hand, "position"):
+    if hand is not None:
         p = np.asarray(hand.position)
         ok = np.all(np.isfinite(p), axis=1)
         ax.plot(p[ok, 0], p[ok, 1], p[ok, 2], color="0.6", lw=1, label="demonstrated hand (B)")
@@ -160,17 +151,16 @@ def _fig_paths(path: Path, k: Any, cartesian: list[tuple[str, np.ndarray]]) -> N
         ax.plot(xyz[:, 0], xyz[:, 1], xyz[:, 2], color=col, lw=1.5, label=lab)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.set_zlabel("z [m]")
-    ax.legend(fontsize=8)
+    ax.set_zlabel("z [m]", labelpad=6)
+    ax.legend(fontsize=8, loc="upper left")
     ax.set_title("demonstration vs generated TCP paths (world frame)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    ax.set_box_aspect(None, zoom=0.85)  # room for the z label inside the canvas
+    save_figure(fig, path)
 
 
 def _fig_perception(path: Path, rgb: np.ndarray, depth: np.ndarray, scale: float, det: Any, cam: Any) -> None:
-    plt = _plt()
-    fig, ax = plt.subplots(1, 2, figsize=(12, 4.6))
+    fig = new_figure((12, 4.6))
+    ax = fig.subplots(1, 2)
     ax[0].imshow(rgb)
     idx = np.asarray(det.pixel_indices)
     if idx.size:
@@ -180,31 +170,27 @@ def _fig_perception(path: Path, rgb: np.ndarray, depth: np.ndarray, scale: float
     pc = np.linalg.inv(cam.T_world_camera) @ p
     uc, vc = cam.fx * pc[0] / pc[2] + cam.cx, cam.fy * pc[1] / pc[2] + cam.cy
     ax[0].plot(uc, vc, "r+", ms=14, mew=2)
-    ax[0].set_title(f"recognised object: score {det.score:.2f}, {det.candidates} alike of {det.clusters} clusters")
+    ax[0].set_title(f"recognised object: score {det.score:.2f},\n{det.candidates} alike of {det.clusters} clusters", fontsize=10)
     im = ax[1].imshow(np.asarray(depth, float) * scale, cmap="viridis")
     fig.colorbar(im, ax=ax[1], label="depth [m]")
-    ax[1].set_title("Kinect depth (with sensor noise)")
+    ax[1].set_title("Kinect depth (with sensor noise)", fontsize=10)
     for a in ax:
         a.axis("off")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def _strip(path: Path, snaps: list[tuple[str, np.ndarray]]) -> None:
-    plt = _plt()
     n = len(snaps)
     cols = min(5, n)
     rows = (n + cols - 1) // cols
-    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.6 * rows), squeeze=False)
+    fig = new_figure((3.2 * cols, 2.6 * rows))
+    axes = fig.subplots(rows, cols, squeeze=False)
     for a in axes.ravel():
         a.axis("off")
     for a, (label, img) in zip(axes.ravel(), snaps, strict=False):
         a.imshow(img)
         a.set_title(label, fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    save_figure(fig, path, dpi=100)
 
 
 __all__ = ["write_report"]
