@@ -77,8 +77,12 @@ class RerunRecording:
             self.path.parent.mkdir(parents=True, exist_ok=True)
         self._atomic = atomic_path(self.path, suffix=".rrd")
         self._tmp = self._atomic.__enter__()
-        self.stream = self.rr.RecordingStream(application_id, recording_id=recording_id)
-        self.stream.save(self._tmp)
+        try:
+            self.stream = self.rr.RecordingStream(application_id, recording_id=recording_id)
+            self.stream.save(self._tmp)
+        except BaseException as err:  # no temporary left behind
+            self._atomic.__exit__(type(err), err, err.__traceback__)
+            raise
         # the world is z up; a bare camera frame is x right, y down, z forward (RDF)
         view = self.rr.ViewCoordinates.RDF if camera_frame else self.rr.ViewCoordinates.RIGHT_HAND_Z_UP
         self.stream.log("world", view, static=True)
