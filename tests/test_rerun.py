@@ -43,8 +43,9 @@ def read_rrd(path: Path) -> dict[str, dict[str, list]]:
                 col = col.cast(pa.int64())
             cols.setdefault(name, []).extend(col.to_pylist())
     for cols in out.values():
-        if "sim_time" in cols:  # chunks may arrive out of order: sort rows by time
-            order = np.argsort(cols["sim_time"], kind="stable")
+        timeline = next((t for t in ("sim_time", "demo_time") if t in cols), None)
+        if timeline is not None and len({len(v) for v in cols.values()}) == 1:  # chunks may come out of order: sort by time
+            order = np.argsort(cols[timeline], kind="stable")
             for name in cols:
                 cols[name] = [cols[name][i] for i in order]
     return out
@@ -190,3 +191,25 @@ def test_failed_recording_leaves_no_file(tmp_path: Path) -> None:
     with pytest.raises(InvalidInput, match="must be"), RerunRecording(tmp_path / "x.rrd") as rec:
         log_cloud(rec, "world/cloud", np.zeros((5, 2)))
     assert not list(tmp_path.iterdir())
+
+
+def test_track_records_the_demonstration(tmp_path: Path) -> None:
+    """`track --rerun`: every colour frame over demo_time, the first frame's cloud, the tracked
+    hand next to the rendered demonstration's ground truth."""
+    _rerun()
+    r = subprocess.run([PY, "-m", "manualbot", "-q", "synth-demo", "dispensing-water", "-o", str(tmp_path / "d.npz"), "--frames", "40"],
+                       capture_output=True, text=True, cwd=tmp_path, timeout=600)
+    assert r.returncode == 0, r.stderr
+    r = subprocess.run([PY, "-m", "manualbot", "track", str(tmp_path / "d.npz"), "-o", str(tmp_path / "h.csv"), "--json",
+                        "--rerun", str(tmp_path / "d.rrd")], capture_output=True, text=True, cwd=tmp_path, timeout=600)
+    assert r.returncode == 0, r.stderr
+    summary = json.loads(r.stdout)
+    data = read_rrd(tmp_path / "d.rrd")
+    assert len(data["/world/camera/image"]["EncodedImage:blob"]) == summary["frames"] == 40
+    assert len(data["/world/camera/cloud"]["Points3D:positions"][0]) > 100_000
+    hand, truth = data["/world/demonstration/hand/markers"], data["/world/demonstration/truth/markers"]
+    assert len(hand["demo_time"]) == 40 - summary["lost"] and len(truth["demo_time"]) == 40
+    # at the frames the hand was found, marker B is within a centimetre of the truth
+    at = {t: np.asarray(p[0]) for t, p in zip(truth["demo_time"], truth["Points3D:positions"], strict=True)}
+    gaps = [np.linalg.norm(np.asarray(p[0]) - at[t]) for t, p in zip(hand["demo_time"], hand["Points3D:positions"], strict=True)]
+    assert len(gaps) >= 30 and np.median(gaps) < 0.01

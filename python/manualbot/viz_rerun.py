@@ -133,15 +133,15 @@ def log_cloud(rec: RerunRecording, entity: str, points: np.ndarray, colors: np.n
     return int(keep.sum())
 
 
-def log_camera(rec: RerunRecording, entity: str, rgb: np.ndarray, depth: np.ndarray, camera: Any, depth_scale: float = 1.0,
-               static: bool = True) -> int:
-    """The robot's RGB-D frame: the camera's pose (``camera.T_world_camera``), its pinhole
-    (``fx, fy, cx, cy, width, height``), the images and the frame's coloured cloud. Returns the
-    number of cloud points."""
+def log_camera(rec: RerunRecording, entity: str, rgb: np.ndarray, depth: np.ndarray, camera: Any, T_world_camera: np.ndarray,
+               depth_scale: float = 1.0, static: bool = True) -> int:
+    """An RGB-D frame: the camera's pose ``T_world_camera`` (4x4, optical frame), its pinhole
+    (``camera``: ``fx, fy, cx, cy, width, height`` in pixels), the images, depth in metres
+    (raw x ``depth_scale``) and the frame's coloured cloud. Returns the number of cloud points."""
     rr = rec.rr
     if rgb.shape[:2] != depth.shape or depth.shape != (camera.height, camera.width):
         raise InvalidInput(f"rgb {rgb.shape[:2]} and depth {depth.shape} do not match the camera's {camera.height}x{camera.width}")
-    T = np.asarray(camera.T_world_camera, float)
+    T = np.asarray(T_world_camera, float)
     rec.stream.log(entity, rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]), static=static)
     K = np.array([[camera.fx, 0.0, camera.cx], [0.0, camera.fy, camera.cy], [0.0, 0.0, 1.0]])
     rec.stream.log(f"{entity}/image", rr.Pinhole(image_from_camera=K, resolution=[camera.width, camera.height],
@@ -151,6 +151,27 @@ def log_camera(rec: RerunRecording, entity: str, rgb: np.ndarray, depth: np.ndar
     rec.stream.log(f"{entity}/image/depth", rr.DepthImage(metres, meter=1.0), static=static)
     cloud = from_depth(np.asarray(depth, np.float32), camera.fx, camera.fy, camera.cx, camera.cy, depth_scale=depth_scale)
     return log_cloud(rec, f"{entity}/cloud", cloud.points, rgb.reshape(-1, rgb.shape[-1]), static=static)
+
+
+def record_demonstration(path: str | os.PathLike[str], demo: Any, hand: Any, truth: Any | None = None,
+                         jpeg_quality: int = 75) -> Path:
+    """The rerun recording of a tracked demonstration (``manualbot track --rerun``): its first
+    RGB-D frame as a camera in the robot frame (``demo.T_robot_camera``; depth in mm) with its
+    cloud, every colour frame (JPEG) over ``demo_time``, the tracked hand (``hand``) and, when
+    given, the ground truth ``truth`` (a hand trajectory) beside it."""
+    if not 1 <= jpeg_quality <= 100:
+        raise InvalidInput(f"jpeg_quality must be 1..100, got {jpeg_quality}")
+    with RerunRecording(path) as rec:
+        rr = rec.rr
+        if len(demo):
+            log_camera(rec, "world/camera", demo.rgb[0], demo.depth[0], demo.intrinsics, demo.T_robot_camera, depth_scale=0.001)
+        for k in range(len(demo)):
+            rec.set_time(DEMO_TIME, demo.t[k])
+            rec.stream.log("world/camera/image", rr.Image(np.ascontiguousarray(demo.rgb[k][:, :, :3])).compress(jpeg_quality))
+        log_hand(rec, "world/demonstration/hand", hand)
+        if truth is not None:
+            log_hand(rec, "world/demonstration/truth", truth, colour_path=(150, 150, 150), series="truth_finger_distance")
+    return Path(path)
 
 
 def _transform_points(T: np.ndarray | None, p: np.ndarray) -> np.ndarray:
@@ -219,15 +240,17 @@ def log_detections(rec: RerunRecording, entity: str, objects: Sequence[PosedObje
     return len(objects)
 
 
-def log_hand(rec: RerunRecording, entity: str, hand: Any) -> int:
+def log_hand(rec: RerunRecording, entity: str, hand: Any, colour_path: tuple[int, int, int] = (240, 200, 0),
+             series: str = "finger_distance") -> int:
     """A tracked hand (``t`` s; ``B``, ``I``, ``T`` (N, 3) m, NaN where lost): the whole path of B
-    (static), and the three markers and the finger distance over ``demo_time``. Returns frames."""
+    (static), and the three markers and the finger distance (``demonstration/<series>``, m) over
+    ``demo_time``. Returns frames."""
     rr = rec.rr
     t = np.asarray(hand.t, float)
     markers = {"B": np.asarray(hand.B, float), "I": np.asarray(hand.I, float), "T": np.asarray(hand.T, float)}
     path = markers["B"][np.all(np.isfinite(markers["B"]), axis=1)]
     if len(path) >= 2:
-        rec.stream.log(f"{entity}/path", rr.LineStrips3D([path], colors=[240, 200, 0], radii=0.002, labels="hand B"), static=True)
+        rec.stream.log(f"{entity}/path", rr.LineStrips3D([path], colors=colour_path, radii=0.002, labels="hand B"), static=True)
     colours = {"B": [240, 200, 0], "I": [0, 90, 255], "T": [230, 20, 20]}
     n = len(t)
     pts = np.stack([markers[m] for m in "BIT"], axis=1)  # (N, 3 markers, 3)
@@ -241,7 +264,7 @@ def log_hand(rec: RerunRecording, entity: str, hand: Any) -> int:
                                         colors=np.tile(np.array([colours[m] for m in "BIT"], np.uint8), (len(idx), 1))).partition([3] * len(idx)),
         )
         L = np.linalg.norm(markers["I"] - markers["T"], axis=1)
-        rec.stream.send_columns("demonstration/finger_distance", indexes=[rr.TimeColumn(DEMO_TIME, duration=t[idx])],
+        rec.stream.send_columns(f"demonstration/{series}", indexes=[rr.TimeColumn(DEMO_TIME, duration=t[idx])],
                                 columns=rr.Scalars.columns(scalars=L[idx]))
     return n
 
@@ -335,4 +358,4 @@ def record_frame(path: str | os.PathLike[str], cloud: Any, clusters: Sequence[An
 
 
 __all__ = ["RerunRecording", "PosedObject", "rerun_module", "log_cloud", "log_camera", "log_segmentation", "log_detections",
-           "log_hand", "log_plan_paths", "log_robot", "arm_frames", "record_frame", "RUN_TIME", "DEMO_TIME"]
+           "log_hand", "log_plan_paths", "log_robot", "arm_frames", "record_frame", "record_demonstration", "RUN_TIME", "DEMO_TIME"]

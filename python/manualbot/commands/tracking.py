@@ -7,9 +7,10 @@ import time
 from pathlib import Path
 
 from manualbot.commands.common import (
-    add_json, add_out, add_plot, add_seed, counter, float_range, input_file, int_range, log, odd_int, output_file,
-    print_json, progress_bar, status,
+    add_json, add_out, add_plot, add_rerun, add_seed, counter, float_range, input_file, int_range, log, odd_int, output_file,
+    print_json, progress_bar, rerun_target, status,
 )
+from manualbot.viz_rerun import record_demonstration
 
 # Bare ``track --plot`` (the older switch) writes next to the CSV under this name.
 TRACK_PLOT_DEFAULT = "<out>_3d.png"
@@ -37,6 +38,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--robot-frame", default="base_link", help="bags: /tf_static frame of the robot (camera pose)")
     p.add_argument("--camera-pose", type=Path, help="bags: JSON file with the 4x4 T_robot_camera (overrides /tf_static)")
     add_json(p, "the tracking summary (frames, gaps, errors against ground truth)")
+    add_rerun(p, "the demonstration: its first RGB-D frame, every colour frame and the tracked hand (and the truth) over time")
     p.set_defaults(run=_track)
 
     s = subparsers.add_parser("segment", help="segment hand CSVs into reach/grasp/... and sub-actions",
@@ -78,6 +80,7 @@ def _track(args: argparse.Namespace) -> int:
     if args.plot is not None:
         png = args.out.with_name(args.out.stem + "_3d.png") if str(args.plot) == TRACK_PLOT_DEFAULT else args.plot
         output_file(png, "PNG")
+    rerun_target(args.rerun)
     pose = None if args.camera_pose is None else read_json_file(args.camera_pose)
     demo = load_recording(args.demo, color_topic=args.color_topic, depth_topic=args.depth_topic,
                           info_topic=args.info_topic, T_robot_camera=pose, robot_frame=args.robot_frame)
@@ -98,6 +101,8 @@ def _track(args: argparse.Namespace) -> int:
         err = marker_errors(traj, truth)
     if png is not None:
         plot_trajectory_3d(traj, png, truth)
+    if args.rerun is not None:
+        record_demonstration(args.rerun, demo, traj, truth)
     if args.json:
         print_json({"demo": str(args.demo), "csv": str(args.out), "plot": png, "frames": len(demo), "seconds": dt,
                     "interpolated": int(traj.interpolated.sum()), "lost": int((~traj.valid).sum()),
@@ -114,6 +119,8 @@ def _track(args: argparse.Namespace) -> int:
     print(f"wrote {args.out}")
     if png is not None:
         print(f"wrote {png}")
+    if args.rerun is not None:
+        print(f"wrote {args.rerun}")
     return 0
 
 

@@ -45,7 +45,7 @@ def record_run(path: str | os.PathLike[str], knowledge: Knowledge, result: RunRe
         frame = art.get("perception_frame")
         if frame is not None:
             rgb, depth, cam = frame
-            log_camera(rec, "world/camera", rgb, depth, cam)
+            log_camera(rec, "world/camera", rgb, depth, cam, cam.T_world_camera)
             cloud = from_depth(np.asarray(depth, np.float32), cam.fx, cam.fy, cam.cx, cam.cy, depth_scale=1.0)
             for name, model in knowledge.object_models.items():
                 dets = recognize(cloud, model.db, T_robot_camera=cam.T_world_camera, min_score=MIN_SCORE, **SEGMENT)
