@@ -187,6 +187,8 @@ def log_segmentation(rec: RerunRecording, entity: str, cloud_points: np.ndarray,
     their ``labels``, and the cloud's points within ``plane_threshold`` of ``plane`` ``[a, b, c, d]``
     as ``plane``; ``T`` maps that frame to the world. Returns the number of clusters."""
     rr = rec.rr
+    if labels is not None and len(labels) != len(clusters):
+        raise InvalidInput(f"{len(labels)} labels for {len(clusters)} clusters")
     if plane is not None and np.all(np.isfinite(plane)):
         p = _points(cloud_points, "cloud")
         ok = np.all(np.isfinite(p), axis=1)
@@ -196,6 +198,8 @@ def log_segmentation(rec: RerunRecording, entity: str, cloud_points: np.ndarray,
                        static=static)
     for k, c in enumerate(clusters):
         pts = _transform_points(T, _points(c.points, f"cluster {k}"))
+        if not len(pts):
+            continue
         label = labels[k] if labels is not None else f"cluster {k}"
         colour = PALETTE[k % len(PALETTE)]
         rec.stream.log(f"{entity}/cluster_{k:02d}", rr.Points3D(pts, colors=colour, radii=0.003), static=static)
