@@ -26,6 +26,7 @@ import numpy as np
 from tqdm import tqdm
 
 from manualbot.errors import FileFormatError, InvalidInput, InvalidParameter, ModelNotFound
+from manualbot.viz_rerun import rerun_module
 
 LOGGER_NAME = "manualbot"
 log = logging.getLogger(LOGGER_NAME)
@@ -139,8 +140,6 @@ def rerun_target(path: Path | None) -> Path | None:
     """Check a ``--rerun`` path and the extra before any work is done."""
     if path is None:
         return None
-    from manualbot.viz_rerun import rerun_module
-
     output_file(path, "rerun recording")
     rerun_module()
     return path
