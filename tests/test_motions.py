@@ -170,3 +170,18 @@ def test_the_segment_demonstrated_on_the_same_target_is_chosen() -> None:
     T0, T1 = pose(np.eye(3), Y[0, :3]), pose(np.eye(3), Y[-1, :3])
     assert "05-reach, learned on the cup" in motion.plan("reach:pick", T0, T1, 2.0, 0.04, target="cup", kind="object").source
     assert motion.plan("press:press", T0, T1, 2.0, 0.04).source == "min-jerk"
+
+
+def test_segments_the_camera_lost_the_hand_in_are_not_learned() -> None:
+    from manualbot.execute.learning import learnable_segments
+    from manualbot.segmentation import Segment
+    from manualbot.tracking.hand import HandTrajectory
+
+    n = 60
+    t = np.arange(n) / 30.0
+    B = np.column_stack([np.linspace(0.3, 0.6, n), np.zeros(n), np.full(n, 0.2)])
+    I, T = B + [0.06, 0.02, 0.0], B + [0.06, -0.02, 0.0]
+    B[25:28] = np.nan  # the hand behind a door for three frames
+    hand = HandTrajectory(t, B, I, T)
+    segs = [Segment("reach", 0, 20), Segment("grasp", 21, 30), Segment("transport", 31, 59)]
+    assert learnable_segments(hand, segs) == [segs[0], segs[2]]

@@ -64,6 +64,12 @@ class Knowledge:
         return [seen[n] for n in sorted(seen)]
 
 
+def learnable_segments(hand: HandTrajectory, segments: list[Segment]) -> list[Segment]:
+    """The segments the hand was tracked through from end to end. One the camera lost the hand in
+    (inside an appliance, behind a door) is not learned: its motion falls back to minimum jerk."""
+    return [g for g in segments if bool(np.all(hand.valid[g.start:g.end + 1]))]
+
+
 def learn(task: TaskSpec | str, seed: int = 0, progress: Progress | None = None, *, demonstration: bool = True,
           manual: str | None = None, recording: Demonstration | None = None,
           stages: list[StageRecord] | None = None) -> Knowledge:
@@ -166,9 +172,7 @@ def _learn_from_demonstration(k: Knowledge, recording: Demonstration | None, pro
         k.failure = st[-1].message
         return
     with Stage("learning", st, progress) as rec:
-        # a segment the camera lost the hand in (inside an appliance, behind a door) is not
-        # learned: its motion falls back to minimum jerk
-        k.learned_segments = [g for g in k.segmentation.segments if bool(np.all(k.hand.valid[g.start:g.end + 1]))]
+        k.learned_segments = learnable_segments(k.hand, k.segmentation.segments)
         if not k.learned_segments:
             raise ExecutionError("the hand was lost in every segment of the demonstration")
         k.library = learn_library(k.hand, k.learned_segments)
@@ -180,4 +184,4 @@ def _learn_from_demonstration(k: Knowledge, recording: Demonstration | None, pro
         k.failure = st[-1].message
 
 
-__all__ = ["Knowledge", "learn"]
+__all__ = ["Knowledge", "learn", "learnable_segments"]
