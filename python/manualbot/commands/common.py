@@ -121,6 +121,25 @@ def add_seed(p: argparse.ArgumentParser, help_text: str, default: int = 0) -> No
     p.add_argument("--seed", type=seed_int, default=default, help=f"{help_text} (0 <= SEED < 2**63; default {default})")
 
 
+def add_human_demo(p: argparse.ArgumentParser) -> None:
+    """``--human-demo`` and ``--demo-appliance-shift M``: the human-like demonstrator in its own layout."""
+    p.add_argument("--human-demo", action="store_true",
+                   help="render the demonstration with a human-like demonstrator (its style drawn from the seed: "
+                        "uneven speed, curved paths, pauses, overshoot, tremor, wrist turning) in a layout of its own")
+    p.add_argument("--demo-appliance-shift", type=float_range(0.0, 0.2), default=0.03, metavar="M",
+                   help="with --human-demo: the demonstrator's appliances stand up to M metres (and M/0.03 x 5 deg) "
+                        "from where the folder puts them, 0..0.2 (default 0.03)")
+
+
+def human_demo(args: argparse.Namespace) -> Any:
+    """The :class:`~manualbot.sim.trials.HumanDemo` the flags of :func:`add_human_demo` ask for, or None."""
+    from manualbot.sim.trials import HumanDemo
+
+    if not args.human_demo:
+        return None
+    return HumanDemo(args.demo_appliance_shift, min(45.0, 5.0 * args.demo_appliance_shift / 0.03))
+
+
 def add_plot(p: argparse.ArgumentParser, help_text: str, *, const: str | None = None) -> None:
     """``--plot PATH``. ``const`` lets the older bare switch ``--plot`` pick a default path."""
     if const is None:

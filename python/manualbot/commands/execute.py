@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from manualbot.commands.common import (
-    add_json, add_out, add_seed, connect_ray, fraction, int_range, print_json, progress_bar, status,
+    add_human_demo, add_json, add_out, add_seed, connect_ray, fraction, human_demo, int_range, print_json, progress_bar, status,
 )
 
 if TYPE_CHECKING:
@@ -44,6 +44,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     run.add_argument("--no-demonstration", action="store_true", help="skip the demonstration (minimum-jerk motions instead of DMPs)")
     run.add_argument("--demo", metavar="RECORDING", type=Path,
                      help="learn from this recorded demonstration (folder, .npz, video folder or ROS bag) instead of a rendered one")
+    add_human_demo(run)
     add_json(run, "summary.json")
     run.set_defaults(run=cmd_run)
 
@@ -59,6 +60,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     help=f"worker processes, 1..{MAX_JOBS} (default: CPU count, {os.cpu_count() or 1} here)")
     ev.add_argument("--no-demonstration", action="store_true", help="skip the demonstration (minimum-jerk motions)")
     ev.add_argument("--demo", metavar="RECORDING", type=Path, help="learn from this recorded demonstration instead of a rendered one")
+    add_human_demo(ev)
     ev.add_argument("--ray", metavar="ADDRESS",
                     help="run the worker chunks on Ray: 'local' starts one on this machine, 'auto' or HOST:PORT joins "
                          "a running cluster (an unreachable one is an error); needs manualbot[distributed]")
@@ -135,7 +137,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     with progress_bar(args, None, args.task, "step") as bar:
         res = run_task(args.task, seed=args.seed, out=args.out, progress=status(bar),
-                       demonstration=not args.no_demonstration, recording=args.demo)
+                       demonstration=not args.no_demonstration, recording=args.demo, human=human_demo(args))
     if args.json:
         print_json(res.to_dict(), indent=2)
     else:
@@ -162,7 +164,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
     try:
         with progress_bar(args, None, f"eval {args.task}", "step") as bar:
             ev = evaluate(args.task, trials=args.trials, seed=args.seed, jobs=args.jobs, progress=status(bar),
-                          demonstration=not args.no_demonstration, ray_address=args.ray, recording=args.demo)
+                          demonstration=not args.no_demonstration, ray_address=args.ray, recording=args.demo,
+                          human=human_demo(args))
     finally:
         if ray is not None:
             ray.shutdown()

@@ -7,8 +7,8 @@ import time
 from pathlib import Path
 
 from manualbot.commands.common import (
-    add_json, add_out, add_plot, add_seed, counter, float_range, input_file, int_range, log, odd_int, output_file,
-    print_json, progress_bar, status,
+    add_human_demo, add_json, add_out, add_plot, add_seed, counter, float_range, input_file, int_range, log, odd_int, output_file,
+    human_demo, print_json, progress_bar, status,
 )
 
 # Bare ``track --plot`` (the older switch) writes next to the CSV under this name.
@@ -63,6 +63,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     d.add_argument("--no-clutter", action="store_true", help="leave out the look-alike objects")
     d.add_argument("--no-noise", action="store_true", help="clean frames (no Kinect-like noise)")
     d.add_argument("--frames", type=int_range(1, MAX_FRAMES), help="render only the first N frames")
+    add_human_demo(d)
     add_json(d, "a summary (frames, seconds, ground-truth segments)")
     d.set_defaults(run=_synth)
 
@@ -190,11 +191,18 @@ def _segment(args: argparse.Namespace) -> int:
 
 def _synth(args: argparse.Namespace) -> int:
     from manualbot.sim.demonstrator import render_demo
+    from manualbot.sim.human_motion import HumanStyle
+    from manualbot.sim.trials import demo_placements
+    from manualbot.task_folder import load_task
 
+    human = human_demo(args)
+    spec = load_task(args.task)
+    layout = None if human is None else demo_placements(spec, args.seed, human.appliance_shift_m, human.appliance_yaw_deg)
     t0 = time.perf_counter()
     with progress_bar(args, args.frames, f"render {args.task}", "frame") as bar:
-        demo = render_demo(args.task, seed=args.seed, clutter=not args.no_clutter, noise=not args.no_noise,
-                           max_frames=args.frames, progress=counter(bar))
+        demo = render_demo(spec, seed=args.seed, clutter=not args.no_clutter, noise=not args.no_noise,
+                           max_frames=args.frames, progress=counter(bar), placements=layout,
+                           style=None if human is None else HumanStyle.draw(args.seed))
         bar.set_postfix_str(f"writing {args.out}")
         log.info(f"writing {len(demo)} frames to {args.out}")
         demo.save(args.out)

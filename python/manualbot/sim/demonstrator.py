@@ -24,6 +24,7 @@ import numpy as np
 
 import manualbot.sim  # noqa: F401  (picks the headless GL back end before mujoco loads)
 from manualbot.errors import InvalidInput, InvalidParameter, ModelNotFound
+from manualbot.sim.human_motion import HumanMotion, HumanStyle
 from manualbot.sim.scene import build_world
 from manualbot.sim.sensor import NoiseModel, _NoisePool
 from manualbot.task_folder import TaskSpec, load_task
@@ -61,6 +62,7 @@ class _Script:
     phases: list[dict[str, Any]] = field(default_factory=list)
     state: _State | None = None
     holding: str | None = None
+    human: HumanMotion | None = None  # a person's way of moving (None: minimum jerk)
 
     @property
     def n(self) -> int:
@@ -74,11 +76,11 @@ class _Script:
         ``hinge_path = (part, f)`` moves a hinged part with the hand: ``f(angle) -> (B, R)``.
         """
         assert self.state is not None
-        k = max(int(round(duration / self.dt)), 1)
+        k = self.human.frames(label, duration) if self.human else max(int(round(duration / self.dt)), 1)
         s0 = self.state
         start = self.n
         tau = np.arange(1, k + 1) / k
-        s = 10 * tau**3 - 15 * tau**4 + 6 * tau**5
+        s = self.human.profile(label, k) if self.human else 10 * tau**3 - 15 * tau**4 + 6 * tau**5
         q0, q1 = matrix_to_quaternion(s0.R[None])[0], matrix_to_quaternion(target.R[None])[0]
         names = set(s0.joints) | set(target.joints)
         joints = {j: s0.joints.get(j, 0.0) + (target.joints.get(j, 0.0) - s0.joints.get(j, 0.0)) * s for j in names}
@@ -93,6 +95,8 @@ class _Script:
         else:
             B = ((1 - s) ** 2)[:, None] * s0.B + (2 * (1 - s) * s)[:, None] * via + (s**2)[:, None] * target.B
             R = _quat_to_matrix(_slerp(q0, q1, s))
+        if self.human is not None:
+            B, R = self.human.shape(label, s0.B, np.asarray(B), np.asarray(R), s, free=hinge_path is None)
         self.B.extend(B)
         self.R.extend(R)
         self.L.extend(s0.L + (target.L - s0.L) * s)
@@ -278,13 +282,14 @@ def _do_turn(sc: _Script, scene: _Scene, part: Any, angle: float, rng: np.random
     sc.hold(0.5)
 
 
-def _script(world: Any, data: Any, rng: np.random.Generator, dt: float, open_angle: float | None) -> _Script:
+def _script(world: Any, data: Any, rng: np.random.Generator, dt: float, open_angle: float | None,
+            human: HumanMotion | None = None) -> _Script:
     """The task folder's demonstration steps as one hand script."""
     spec = world.task
     scene = _Scene(world, {n: data.xpos[world.model.body(n).id].copy() for n in spec.objects},
                    {n: _site_pose(data, world.site_id(world.part_site(n))) for n in spec.parts},
                    {n: _hinge_fn(world, n) for n, p in spec.parts.items() if p.hinge is not None and p.joint is not None})
-    sc = _Script(dt)
+    sc = _Script(dt, human=human)
     first = spec.demonstration[0]
     p = scene.objects[first.target] if first.target in scene.objects else scene.sites[first.target][:3, 3]
     # the hand starts at rest beside what it will act on first: in front of an object, up and
@@ -366,7 +371,7 @@ def _capsule_pose(a: np.ndarray, b: np.ndarray, half: float, R_hand: np.ndarray)
 
 
 def _prepare(task: TaskSpec | str, seed: int, clutter: bool, placements: Mapping[str, tuple[float, float, float]] | None,
-             fps: float, open_angle: float | None) -> tuple[Any, _Script, np.random.Generator]:
+             fps: float, open_angle: float | None, style: HumanStyle | None = None) -> tuple[Any, _Script, np.random.Generator]:
     """Build the scene with the glove and script the task (no rendering)."""
     spec = task if isinstance(task, TaskSpec) else load_task(task)
     if not spec.demonstration:
@@ -378,7 +383,11 @@ def _prepare(task: TaskSpec | str, seed: int, clutter: bool, placements: Mapping
     world = build_world(spec, placements, with_arm=False, clutter=clutter, seed=seed, extra_bodies=bodies, extra_assets=assets)
     data = mujoco.MjData(world.model)
     mujoco.mj_forward(world.model, data)
-    return world, _script(world, data, rng, 1.0 / fps, open_angle), rng
+    human = None if style is None else HumanMotion(style, 1.0 / fps)
+    script = _script(world, data, rng, 1.0 / fps, open_angle, human)
+    if human is not None:  # one continuous tremor over the whole demonstration
+        script.B, script.L = human.tremble(script.B, script.L)
+    return world, script, rng
 
 
 def _truth(script: _Script, n: int) -> GroundTruth:
@@ -399,10 +408,10 @@ def _truth(script: _Script, n: int) -> GroundTruth:
 
 def demo_truth(task: TaskSpec | str, seed: int = 0, *, fps: float = FPS,
                placements: Mapping[str, tuple[float, float, float]] | None = None,
-               open_angle: float | None = None) -> tuple[np.ndarray, GroundTruth]:
+               open_angle: float | None = None, style: HumanStyle | None = None) -> tuple[np.ndarray, GroundTruth]:
     """Time stamps [s] and ground truth of :func:`render_demo` with the same arguments, without
     rendering a frame (cheap: for segmentation and DMP tests)."""
-    _, script, _ = _prepare(task, seed, False, placements, fps, open_angle)
+    _, script, _ = _prepare(task, seed, False, placements, fps, open_angle, style)
     return np.arange(script.n) / fps, _truth(script, script.n)
 
 
@@ -410,7 +419,7 @@ def render_demo(task: TaskSpec | str, seed: int = 0, clutter: bool = True, noise
                 *, fps: float = FPS, noise_model: NoiseModel | None = None,
                 placements: Mapping[str, tuple[float, float, float]] | None = None,
                 max_frames: int | None = None, open_angle: float | None = None,
-                progress: Callable[[int, int], None] | None = None) -> Demonstration:
+                progress: Callable[[int, int], None] | None = None, style: HumanStyle | None = None) -> Demonstration:
     """Render the task folder's demonstration (its ``demonstration`` steps) with ground truth.
 
     Args:
@@ -424,12 +433,14 @@ def render_demo(task: TaskSpec | str, seed: int = 0, clutter: bool = True, noise
         max_frames: render only the first frames (for quick tests); ground truth is cut alike.
         open_angle: how far hinged parts are opened [rad] (default: each step's ``angle_deg``).
         progress: called as ``progress(done, total)`` after each rendered frame.
+        style: a person's way of moving (:class:`~manualbot.sim.human_motion.HumanStyle`, e.g.
+            ``HumanStyle.draw(seed)``); None: the scripted minimum-jerk motion.
 
     Returns:
         A :class:`Demonstration` in the robot frame (``T_robot_camera`` = the scene camera's pose)
         with ``truth`` (marker centres, segments, sub-actions) and ``meta`` (task, seed, noise).
     """
-    world, script, rng = _prepare(task, seed, clutter, placements, fps, open_angle)
+    world, script, rng = _prepare(task, seed, clutter, placements, fps, open_angle, style)
     model = world.model
     # sensor frames: no shadows, no multisampling (a Kinect image has neither; 3x faster)
     model.light_castshadow[:] = 0
@@ -513,7 +524,8 @@ def render_demo(task: TaskSpec | str, seed: int = 0, clutter: bool = True, noise
     truth = _truth(script, n)
     meta = {"task": spec.name, "seed": seed, "clutter": clutter, "noise": noise, "fps": fps, "synthetic": True,
             "marker_radius": MARKER_RADIUS, "noise_model": nm.__dict__ if noise else None,
-            "clutter_objects": list(world.clutter)}
+            "clutter_objects": list(world.clutter), "style": None if style is None else style.to_dict(),
+            "placements": {k: list(v) for k, v in world.placements.items()}}
     return Demonstration(rgb, depth, np.arange(n) * dt, intr, cam.T_world_camera.copy(), truth, meta)
 
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +31,7 @@ from manualbot.execute.stages import Progress, Stage, StageRecord, to_json
 from manualbot.execute.world_model import Frame, SceneModel
 from manualbot.sim.backend import SimBackend
 from manualbot.sim.demonstrator import render_demo
+from manualbot.sim.human_motion import HumanStyle
 from manualbot.sim.ik import make_ik
 from manualbot.sim.report import write_report
 from manualbot.sim.runtime import SimWorld
@@ -198,13 +199,48 @@ def _belief_errors(sim: SimWorld, scene: SceneModel, env: Environment | None) ->
     return out
 
 
-def rendered_demonstration(spec: TaskSpec, seed: int, stages: list[StageRecord], progress: Progress | None = None) -> Demonstration | None:
+@dataclass(frozen=True)
+class HumanDemo:
+    """The human-like demonstrator in a layout of its own: its style of moving is
+    ``HumanStyle.draw(seed)``, the appliances and objects stand where :func:`demo_placements`
+    puts them (never where the robot's trial finds them)."""
+
+    appliance_shift_m: float = 0.03  # appliances with no range of their own move up to this in x and y
+    appliance_yaw_deg: float = 5.0  # ... and turn up to this
+
+    def __post_init__(self) -> None:
+        if not (0.0 <= self.appliance_shift_m <= 0.2 and 0.0 <= self.appliance_yaw_deg <= 45.0):
+            raise InvalidParameter(f"HumanDemo: appliance_shift_m must be in [0, 0.2] m and appliance_yaw_deg in [0, 45], "
+                                   f"got {self.appliance_shift_m}, {self.appliance_yaw_deg}")
+
+
+def demo_placements(task: TaskSpec, seed: int, appliance_shift_m: float = 0.0,
+                    appliance_yaw_deg: float = 0.0) -> dict[str, tuple[float, float, float]]:
+    """The demonstrator's own layout for ``seed``: every appliance and object drawn within its
+    folder range from a random stream no trial uses; an appliance whose folder range is smaller
+    than ``appliance_shift_m`` / ``appliance_yaw_deg`` is drawn within those instead (a person's
+    kitchen is not the robot's)."""
+    yaw = np.radians(appliance_yaw_deg)
+    wide = {n: replace(a, placement=replace(a.placement, xy_range=max(a.placement.xy_range, appliance_shift_m),
+                                            yaw_range=max(a.placement.yaw_range, yaw))) for n, a in task.appliances.items()}
+    return sample_placements(replace(task, appliances=wide), np.random.default_rng([seed, 0x64656D6F]))
+
+
+def rendered_demonstration(spec: TaskSpec, seed: int, stages: list[StageRecord], progress: Progress | None = None,
+                           human: HumanDemo | None = None) -> Demonstration | None:
     """The world-side demonstrator performs the task (its own script, clutter, sensor noise):
-    the recording the robot learns from. The stage is recorded in ``stages``; None when it fails."""
+    the recording the robot learns from; with ``human`` a human-like one in its own layout.
+    The stage is recorded in ``stages``; None when it fails."""
     demo = None
     with Stage("demonstration", stages, progress) as rec:
-        demo = render_demo(spec, seed=seed, clutter=True, noise=True)
-        rec.source = f"synthetic gloved-hand demonstration, {len(demo.t)} RGB-D frames"
+        if human is None:
+            demo = render_demo(spec, seed=seed, clutter=True, noise=True)
+            rec.source = f"synthetic gloved-hand demonstration, {len(demo.t)} RGB-D frames"
+        else:
+            layout = demo_placements(spec, seed, human.appliance_shift_m, human.appliance_yaw_deg)
+            demo = render_demo(spec, seed=seed, clutter=True, noise=True, placements=layout, style=HumanStyle.draw(seed))
+            rec.source = (f"human-like gloved-hand demonstration in its own layout, {len(demo.t)} RGB-D frames; layout "
+                          + ", ".join(f"{n} ({x:.3f}, {y:.3f}, {np.degrees(w):.0f} deg)" for n, (x, y, w) in layout.items()))
     return demo if stages[-1].status == "ok" else None
 
 
@@ -216,18 +252,20 @@ def trial_placements(task: TaskSpec, seed: int) -> dict[str, tuple[float, float,
 
 def run_task(task: TaskSpec | str, seed: int = 0, out: str | Path | None = None, *, progress: Progress | None = None,
              placements: dict[str, tuple[float, float, float]] | None = None, demonstration: bool = True,
-             manual: str | None = None, recording: str | Path | Demonstration | None = None) -> RunResult:
+             manual: str | None = None, recording: str | Path | Demonstration | None = None,
+             human: HumanDemo | None = None) -> RunResult:
     """Run a task folder (a path or a shipped task's name) end to end with the things placed at
     ``placements`` (default: drawn from ``seed``) and the folder's manual (or ``manual`` text),
     learning from ``recording`` (a recorded demonstration: folder, NPZ, video folder or ROS bag;
-    default: one rendered by the world-side demonstrator); write the report to ``out`` when
+    default: one rendered by the world-side demonstrator, human-like in its own layout with
+    ``human``); write the report to ``out`` when
     given. Never raises for a failing stage: ``RunResult.failure`` says why."""
     spec = task if isinstance(task, TaskSpec) else load_task(task)
     t0 = time.perf_counter()
     demo = load_recording(recording) if isinstance(recording, (str, Path)) else recording
     before: list[StageRecord] = []
     if demonstration and demo is None:
-        demo = rendered_demonstration(spec, seed, before, progress)
+        demo = rendered_demonstration(spec, seed, before, progress, human)
     knowledge = learn(spec, seed, progress, demonstration=demonstration and demo is not None, manual=manual, recording=demo,
                       stages=before)
     if demonstration and demo is None:
@@ -298,13 +336,13 @@ def _trial_summary(res: RunResult, trial: int) -> dict[str, Any]:
 
 
 def _run_chunk(task: str, seed: int, trials: list[int], demonstration: bool,
-               recording: str | None = None) -> tuple[list[dict[str, Any]], dict[str, float]]:
+               recording: str | None = None, human: HumanDemo | None = None) -> tuple[list[dict[str, Any]], dict[str, float]]:
     t0 = time.perf_counter()
     spec = load_task(task)
     demo = None if recording is None else load_recording(recording)
     before: list[StageRecord] = []
     if demonstration and demo is None:
-        demo = rendered_demonstration(spec, seed, before)
+        demo = rendered_demonstration(spec, seed, before, human=human)
     k = learn(spec, seed, None, demonstration=demonstration and demo is not None, recording=demo, stages=before)
     if demonstration and demo is None:
         k.failure = before[-1].message
@@ -319,13 +357,13 @@ def _run_chunk(task: str, seed: int, trials: list[int], demonstration: bool,
 
 def evaluate(task: TaskSpec | str, trials: int = 100, seed: int = 0, jobs: int | None = None,
              progress: Progress | None = None, demonstration: bool = True, ray_address: str | None = None,
-             recording: str | Path | None = None) -> EvalResult:
+             recording: str | Path | None = None, human: HumanDemo | None = None) -> EvalResult:
     """Run ``trials`` executions with every appliance and object placed at random within its
     task-folder range (trial i uses seed ``seed * 100003 + i + 1``), learning once per worker;
     ``jobs`` worker processes (default: CPU count, 1 = in this process). With ``ray_address``
     (``"auto"`` for a running cluster, ``"local"`` for a local one; needs the ``ray`` extra) the
     chunks run as Ray tasks instead. ``recording``: learn from this recorded demonstration
-    (path) instead of a rendered one."""
+    (path) instead of a rendered one; ``human``: render a human-like one in its own layout."""
     spec = task if isinstance(task, TaskSpec) else load_task(task)
     folder = str(spec.folder)
     rec = None if recording is None else str(Path(recording).resolve())
@@ -339,15 +377,15 @@ def evaluate(task: TaskSpec | str, trials: int = 100, seed: int = 0, jobs: int |
     rows: list[dict[str, Any]] = []
     learn_s: list[float] = []
     if ray_address is not None:
-        for r, tm in _run_on_ray(ray_address, folder, seed, chunks, demonstration, rec):
+        for r, tm in _run_on_ray(ray_address, folder, seed, chunks, demonstration, rec, human):
             rows.extend(r)
             learn_s.append(tm["learn"])
     elif jobs == 1:
-        r, tm = _run_chunk(folder, seed, chunks[0], demonstration, rec)
+        r, tm = _run_chunk(folder, seed, chunks[0], demonstration, rec, human)
         rows, learn_s = r, [tm["learn"]]
     else:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
-            futs = [pool.submit(_run_chunk, folder, seed, c, demonstration, rec) for c in chunks]
+            futs = [pool.submit(_run_chunk, folder, seed, c, demonstration, rec, human) for c in chunks]
             for f in futs:
                 r, tm = f.result()
                 rows.extend(r)
@@ -365,7 +403,7 @@ def evaluate(task: TaskSpec | str, trials: int = 100, seed: int = 0, jobs: int |
 
 
 def _run_on_ray(address: str, task: str, seed: int, chunks: list[list[int]], demonstration: bool,
-                recording: str | None) -> list[Any]:
+                recording: str | None, human: HumanDemo | None = None) -> list[Any]:
     try:
         import ray
     except ImportError as err:
@@ -375,11 +413,11 @@ def _run_on_ray(address: str, task: str, seed: int, chunks: list[list[int]], dem
         ray.init(address=None if address == "local" else address, include_dashboard=False, log_to_driver=False)
     try:
         remote = ray.remote(_run_chunk)
-        return list(ray.get([remote.remote(str(Path(task)), seed, c, demonstration, recording) for c in chunks]))
+        return list(ray.get([remote.remote(str(Path(task)), seed, c, demonstration, recording, human) for c in chunks]))
     finally:
         # Leave the process as we found it: a cluster connection we opened is closed again.
         if started_here:
             ray.shutdown()
 
 
-__all__ = ["RunResult", "EvalResult", "execute_once", "run_task", "trial_placements", "evaluate"]
+__all__ = ["RunResult", "EvalResult", "HumanDemo", "execute_once", "run_task", "trial_placements", "demo_placements", "evaluate"]
