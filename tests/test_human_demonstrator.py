@@ -233,3 +233,19 @@ def test_learning_sees_only_the_recording(human_door_demo: Demonstration, tmp_pa
     assert sorted(child["dmps"]) == sorted(k.library.labels)
     for name, w in child["dmps"].items():
         assert np.allclose(w, k.library.get(name).weights, rtol=0, atol=1e-9), name
+
+
+def test_synth_demo_renders_the_human_like_demonstrator_from_the_command_line(tmp_path: Path, capsys) -> None:
+    from manualbot.cli import main
+    from manualbot.tracking.formats import load_recording
+
+    out = tmp_path / "human.npz"
+    assert main(["synth-demo", "open-microwave-door", "-o", str(out), "--frames", "3", "--seed", "4", "--human-demo",
+                 "--demo-appliance-shift", "0.05", "--json"]) == 0
+    capsys.readouterr()
+    d = load_recording(out)
+    assert len(d) == 3 and d.meta["style"] == HumanStyle.draw(4).to_dict()
+    spec = load_task("open-microwave-door")
+    assert d.meta["placements"] == {k: list(v) for k, v in demo_placements(spec, 4, 0.05, 5.0 * 0.05 / 0.03).items()}
+    with pytest.raises(SystemExit):
+        main(["synth-demo", "open-microwave-door", "-o", str(out), "--human-demo", "--demo-appliance-shift", "0.5"])

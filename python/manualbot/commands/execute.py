@@ -45,6 +45,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     run.add_argument("--demo", metavar="RECORDING", type=Path,
                      help="learn from this recorded demonstration (folder, .npz, video folder or ROS bag) instead of a rendered one")
     add_human_demo(run)
+    run.add_argument("--push", metavar="OBJECT", help="the world pushes this object 3-8 cm while the arm is on its way to it")
     add_json(run, "summary.json")
     run.set_defaults(run=cmd_run)
 
@@ -61,6 +62,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     ev.add_argument("--no-demonstration", action="store_true", help="skip the demonstration (minimum-jerk motions)")
     ev.add_argument("--demo", metavar="RECORDING", type=Path, help="learn from this recorded demonstration instead of a rendered one")
     add_human_demo(ev)
+    ev.add_argument("--push", metavar="OBJECT", help="in every trial the world pushes this object 3-8 cm while the arm is on its way")
     ev.add_argument("--ray", metavar="ADDRESS",
                     help="run the worker chunks on Ray: 'local' starts one on this machine, 'auto' or HOST:PORT joins "
                          "a running cluster (an unreachable one is an error); needs manualbot[distributed]")
@@ -137,7 +139,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     with progress_bar(args, None, args.task, "step") as bar:
         res = run_task(args.task, seed=args.seed, out=args.out, progress=status(bar),
-                       demonstration=not args.no_demonstration, recording=args.demo, human=human_demo(args))
+                       demonstration=not args.no_demonstration, recording=args.demo, human=human_demo(args), push=args.push)
     if args.json:
         print_json(res.to_dict(), indent=2)
     else:
@@ -165,7 +167,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
         with progress_bar(args, None, f"eval {args.task}", "step") as bar:
             ev = evaluate(args.task, trials=args.trials, seed=args.seed, jobs=args.jobs, progress=status(bar),
                           demonstration=not args.no_demonstration, ray_address=args.ray, recording=args.demo,
-                          human=human_demo(args))
+                          human=human_demo(args), push=args.push)
     finally:
         if ray is not None:
             ray.shutdown()

@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Protocol
 
 import numpy as np
@@ -24,6 +25,7 @@ import numpy as np
 from manualbot.errors import ExecutionError, Unreachable
 from manualbot.execute import skills as sk
 from manualbot.execute.grounding import Grounder, Grounding
+from manualbot.execute.online_reach import reach_for
 from manualbot.execute.perceive import Detection, ObjectModel, locate_object
 from manualbot.execute.world_model import Frame, SceneModel
 from manualbot.task_folder import ObjectSpec, PartSpec, TaskSpec
@@ -317,7 +319,7 @@ def run_steps(steps: list[PlanStep], env: Environment) -> list[tuple[PlanStep, s
             if not isinstance(impl, (Grasping, Pressing)):  # REACH_MOTION names only skills that lead in
                 raise ExecutionError(f"step {i + 1}: {nxt.skill} has no start pose to move to")
             goal = impl.pre_pose(nxt, target, env)
-            r = sk.FollowingTrajectory(REACH_MOTION[nxt.skill], goal, 2.5, target=f"{s.target} pre-{nxt.skill}").run(env.ctx)
+            r = reach_for(env, target, REACH_MOTION[nxt.skill], goal, partial(impl.pre_pose, nxt, target, env), f"{s.target} pre-{nxt.skill}").run(env.ctx)
             if r.ok and isinstance(impl, Grasping):
                 r = impl.prepare(nxt, target, env) or r
         elif s.skill in SKILLS:

@@ -31,6 +31,7 @@ from manualbot.execute.stages import Progress, Stage, StageRecord, to_json
 from manualbot.execute.world_model import Frame, SceneModel
 from manualbot.sim.backend import SimBackend
 from manualbot.sim.demonstrator import render_demo
+from manualbot.sim.disturbance import chain, draw_push
 from manualbot.sim.human_motion import HumanStyle
 from manualbot.sim.ik import make_ik
 from manualbot.sim.report import write_report
@@ -65,6 +66,7 @@ class RunResult:
     perception: list[dict[str, Any]] = field(default_factory=list)
     appliance: dict[str, Any] = field(default_factory=dict)
     sources: dict[str, str] = field(default_factory=dict)
+    push: dict[str, Any] | None = None  # the world-side disturbance, when there was one
 
     @property
     def errors(self) -> list[str]:
@@ -84,6 +86,7 @@ class RunResult:
             "perception": self.perception,
             "appliance": self.appliance,
             "skills": [s.to_dict() for s in self.skills],
+            "push": self.push,
         }
 
 
@@ -92,11 +95,14 @@ class _Stop(Exception):
 
 
 def execute_once(knowledge: Knowledge, placements: dict[str, tuple[float, float, float]] | None, seed: int = 0, *,
-                 record: bool = False, progress: Progress | None = None, video: Path | None = None) -> tuple[RunResult, dict[str, Any]]:
+                 record: bool = False, progress: Progress | None = None, video: Path | None = None,
+                 push: str | None = None) -> tuple[RunResult, dict[str, Any]]:
     """Stages 7-9 in a fresh world at ``placements`` (default nominal): the robot perceives and
     executes, then the verifier checks. Returns the result and, with ``record``, the artefacts
     for a report (trajectories, joint log, snapshots, the perception frame); with ``video`` an
-    MP4 of the run from the overview camera is written there."""
+    MP4 of the run from the overview camera is written there. ``push``: an object the world
+    pushes 3-8 cm while the arm is on its way (:func:`~manualbot.sim.disturbance.draw_push`,
+    drawn from ``seed``); the robot only sees it in its camera frames."""
     spec = knowledge.task
     res = RunResult(spec.name, seed, False)
     res.stages = list(knowledge.stages)
@@ -111,9 +117,17 @@ def execute_once(knowledge: Knowledge, placements: dict[str, tuple[float, float,
         res.failure = res.stages[-1].message
         return res, art
     res.placements = dict(world.placements)
+    pusher = None
+    if push is not None:
+        try:
+            pusher = draw_push(world, push, np.random.default_rng([seed, 0x70757368]))
+        except ManualbotError as err:
+            res.failure = f"push: {type(err).__name__}: {err}"
+            return res, art
     sim = SimWorld(world)
     recorder = RunRecorder(sim, video) if video is not None else None
-    robot = SimBackend(sim, log_every=10 if record or recorder else 0, seed=seed, on_step=recorder)
+    log_every = 5 if pusher is not None else 10 if record or recorder else 0
+    robot = SimBackend(sim, log_every=log_every, seed=seed, on_step=chain(pusher, recorder))
     ik = make_ik(world)
     motion = sk.DmpMotion(knowledge.primitives) if knowledge.primitives else sk.MinJerkMotion()
     res.sources = {
@@ -175,6 +189,7 @@ def execute_once(knowledge: Knowledge, placements: dict[str, tuple[float, float,
                 art["detection"] = next(iter(env.detections.values()))
         res.appliance = sim.state.to_dict()
         res.skills = list(ctx.results)
+        res.push = None if pusher is None else pusher.to_dict()
         if recorder is not None:
             art["video"] = recorder.close()
         if record:
@@ -253,13 +268,14 @@ def trial_placements(task: TaskSpec, seed: int) -> dict[str, tuple[float, float,
 def run_task(task: TaskSpec | str, seed: int = 0, out: str | Path | None = None, *, progress: Progress | None = None,
              placements: dict[str, tuple[float, float, float]] | None = None, demonstration: bool = True,
              manual: str | None = None, recording: str | Path | Demonstration | None = None,
-             human: HumanDemo | None = None) -> RunResult:
+             human: HumanDemo | None = None, push: str | None = None) -> RunResult:
     """Run a task folder (a path or a shipped task's name) end to end with the things placed at
     ``placements`` (default: drawn from ``seed``) and the folder's manual (or ``manual`` text),
     learning from ``recording`` (a recorded demonstration: folder, NPZ, video folder or ROS bag;
     default: one rendered by the world-side demonstrator, human-like in its own layout with
     ``human``); write the report to ``out`` when
-    given. Never raises for a failing stage: ``RunResult.failure`` says why."""
+    given; ``push``: an object the world pushes while the arm is on its way (see
+    :func:`execute_once`). Never raises for a failing stage: ``RunResult.failure`` says why."""
     spec = task if isinstance(task, TaskSpec) else load_task(task)
     t0 = time.perf_counter()
     demo = load_recording(recording) if isinstance(recording, (str, Path)) else recording
@@ -274,7 +290,7 @@ def run_task(task: TaskSpec | str, seed: int = 0, out: str | Path | None = None,
     if out is not None:
         Path(out).mkdir(parents=True, exist_ok=True)
     res, art = execute_once(knowledge, poses, seed, record=out is not None, progress=progress,
-                            video=None if out is None else Path(out) / "run.mp4")
+                            video=None if out is None else Path(out) / "run.mp4", push=push)
     res.timings["total"] = time.perf_counter() - t0
     if out is not None:
         t1 = time.perf_counter()
@@ -318,6 +334,11 @@ class EvalResult:
              "success_rate": self.success_rate, "median_part_error_m": self.median("part_error_m"),
              "median_object_error_m": self.median("object_error_m"), "median_placement_error_m": self.median("placement_error_m"),
              "failures": self.failures, "failure_reasons": reasons, "timings_s": {k: round(v, 3) for k, v in self.timings.items()}}
+        online = [o for r in self.results for o in r.get("online_reach", [])]
+        if online:
+            d["online_reach"] = {"reaches": len(online), "goal_changes": sum(o["goal_changes"] for o in online),
+                                 "min_perception_hz": min(o["perception_hz"] for o in online),
+                                 "max_peak_acceleration_ratio": max(o["peak_acceleration_ratio"] for o in online)}
         if with_results:
             d["results"] = self.results
         return d
@@ -332,11 +353,13 @@ def _trial_summary(res: RunResult, trial: int) -> dict[str, Any]:
             "part_error_m": float(np.median(parts)) if parts else None,
             "object_error_m": float(np.median(objs)) if objs else None,
             "placement_error_m": float(max(dist)) if dist else None,
-            "seconds": sum(s.seconds for s in res.stages if s.name in ("perception", "execution", "verification"))}
+            "seconds": sum(s.seconds for s in res.stages if s.name in ("perception", "execution", "verification")),
+            "push": res.push, "online_reach": [s.details for s in res.skills if s.skill == "OnlineReach"]}
 
 
 def _run_chunk(task: str, seed: int, trials: list[int], demonstration: bool,
-               recording: str | None = None, human: HumanDemo | None = None) -> tuple[list[dict[str, Any]], dict[str, float]]:
+               recording: str | None = None, human: HumanDemo | None = None,
+               push: str | None = None) -> tuple[list[dict[str, Any]], dict[str, float]]:
     t0 = time.perf_counter()
     spec = load_task(task)
     demo = None if recording is None else load_recording(recording)
@@ -350,20 +373,21 @@ def _run_chunk(task: str, seed: int, trials: list[int], demonstration: bool,
     out = []
     for i in trials:
         s = seed * 100003 + i + 1
-        res, _ = execute_once(k, trial_placements(spec, s), s)
+        res, _ = execute_once(k, trial_placements(spec, s), s, push=push)
         out.append(_trial_summary(res, i))
     return out, {"learn": t_learn, "trials": time.perf_counter() - t0 - t_learn}
 
 
 def evaluate(task: TaskSpec | str, trials: int = 100, seed: int = 0, jobs: int | None = None,
              progress: Progress | None = None, demonstration: bool = True, ray_address: str | None = None,
-             recording: str | Path | None = None, human: HumanDemo | None = None) -> EvalResult:
+             recording: str | Path | None = None, human: HumanDemo | None = None, push: str | None = None) -> EvalResult:
     """Run ``trials`` executions with every appliance and object placed at random within its
     task-folder range (trial i uses seed ``seed * 100003 + i + 1``), learning once per worker;
     ``jobs`` worker processes (default: CPU count, 1 = in this process). With ``ray_address``
     (``"auto"`` for a running cluster, ``"local"`` for a local one; needs the ``ray`` extra) the
     chunks run as Ray tasks instead. ``recording``: learn from this recorded demonstration
-    (path) instead of a rendered one; ``human``: render a human-like one in its own layout."""
+    (path) instead of a rendered one; ``human``: render a human-like one in its own layout;
+    ``push``: in every trial the world pushes this object while the arm is on its way."""
     spec = task if isinstance(task, TaskSpec) else load_task(task)
     folder = str(spec.folder)
     rec = None if recording is None else str(Path(recording).resolve())
@@ -377,15 +401,15 @@ def evaluate(task: TaskSpec | str, trials: int = 100, seed: int = 0, jobs: int |
     rows: list[dict[str, Any]] = []
     learn_s: list[float] = []
     if ray_address is not None:
-        for r, tm in _run_on_ray(ray_address, folder, seed, chunks, demonstration, rec, human):
+        for r, tm in _run_on_ray(ray_address, folder, seed, chunks, demonstration, rec, human, push):
             rows.extend(r)
             learn_s.append(tm["learn"])
     elif jobs == 1:
-        r, tm = _run_chunk(folder, seed, chunks[0], demonstration, rec, human)
+        r, tm = _run_chunk(folder, seed, chunks[0], demonstration, rec, human, push)
         rows, learn_s = r, [tm["learn"]]
     else:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
-            futs = [pool.submit(_run_chunk, folder, seed, c, demonstration, rec, human) for c in chunks]
+            futs = [pool.submit(_run_chunk, folder, seed, c, demonstration, rec, human, push) for c in chunks]
             for f in futs:
                 r, tm = f.result()
                 rows.extend(r)
@@ -403,7 +427,7 @@ def evaluate(task: TaskSpec | str, trials: int = 100, seed: int = 0, jobs: int |
 
 
 def _run_on_ray(address: str, task: str, seed: int, chunks: list[list[int]], demonstration: bool,
-                recording: str | None, human: HumanDemo | None = None) -> list[Any]:
+                recording: str | None, human: HumanDemo | None = None, push: str | None = None) -> list[Any]:
     try:
         import ray
     except ImportError as err:
@@ -413,7 +437,7 @@ def _run_on_ray(address: str, task: str, seed: int, chunks: list[list[int]], dem
         ray.init(address=None if address == "local" else address, include_dashboard=False, log_to_driver=False)
     try:
         remote = ray.remote(_run_chunk)
-        return list(ray.get([remote.remote(str(Path(task)), seed, c, demonstration, recording, human) for c in chunks]))
+        return list(ray.get([remote.remote(str(Path(task)), seed, c, demonstration, recording, human, push) for c in chunks]))
     finally:
         # Leave the process as we found it: a cluster connection we opened is closed again.
         if started_here:

@@ -1,0 +1,97 @@
+"""Adapting while moving: the world pushes the cup while the arm reaches for it; the robot sees
+it move in its camera frames (>= 5 Hz), steers the running DMP to the new goal and still does
+the task, without accelerating harder than 1.5 x the planned reach."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import manualbot.sim  # noqa: F401  (picks the headless GL back end before mujoco loads)
+
+pytest.importorskip("mujoco")
+pytest.importorskip("spacy")
+
+from manualbot.errors import InvalidInput, InvalidParameter  # noqa: E402
+from manualbot.execute.learning import learn, primitives_from_library  # noqa: E402
+from manualbot.execute.online_reach import OnlineReach, peak_acceleration  # noqa: E402
+from manualbot.segmentation import learn_library, segment_task  # noqa: E402
+from manualbot.sim.demonstrator import demo_truth  # noqa: E402
+from manualbot.sim.disturbance import ObjectPush, draw_push  # noqa: E402
+from manualbot.sim.scene import build_world  # noqa: E402
+from manualbot.sim.trials import execute_once, trial_placements  # noqa: E402
+from manualbot.task_folder import load_task  # noqa: E402
+from manualbot.tracking.hand import HandTrajectory  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def knowledge():
+    """The plan and object models from the manual; the DMPs from the demonstrator's hand truth
+    (the same library tracking gives, without rendering the frames)."""
+    k = learn("dispensing-water", seed=0, demonstration=False)
+    t, g = demo_truth("dispensing-water", seed=0)
+    hand = HandTrajectory(t, g.B, g.I, g.T)
+    k.library = learn_library(hand, segment_task(hand))
+    k.primitives = primitives_from_library(k.library)
+    return k
+
+
+def test_the_reach_follows_a_pushed_cup(knowledge) -> None:
+    spec = knowledge.task
+    for trial in range(3):
+        seed = 9000 + trial
+        res, _ = execute_once(knowledge, trial_placements(spec, seed), seed, push="cup")
+        assert res.push is not None and res.push["moved_m"] == pytest.approx(res.push["distance_m"])
+        assert 0.03 <= res.push["distance_m"] <= 0.08
+        reach = [s for s in res.skills if s.skill == "OnlineReach"]
+        assert reach, [s.skill for s in res.skills]
+        first = reach[0].details
+        assert reach[0].t_start < res.push["start_time_s"] < reach[0].t_end  # pushed while the arm was on its way
+        assert first["goal_changes"] >= 1 and first["perception_hz"] >= 5.0 - 1e-9
+        assert first["peak_acceleration_ratio"] <= 1.5
+        assert res.success, (seed, res.failure, {k: c.detail for k, c in res.checks.items()})
+        # the robot saw where the cup went (the world's push, measured in its camera frames)
+        x, y, _ = res.placements["cup"]
+        h = math.radians(res.push["heading_deg"])
+        pushed = np.array([x, y]) + res.push["distance_m"] * np.array([math.cos(h), math.sin(h)])
+        assert np.linalg.norm(np.asarray(first["last_seen_m"])[:2] - pushed) < 0.01
+
+
+def test_pushes_stay_on_the_table_and_clear_of_the_appliances() -> None:
+    spec = load_task("dispensing-water")
+    world = build_world(spec, trial_placements(spec, 3), with_arm=False, clutter=False)
+    rng = np.random.default_rng(0)
+    pushes = [draw_push(world, "cup", rng) for _ in range(50)]
+    assert all(0.03 <= p.distance <= 0.08 and 0.3 <= p.delay <= 1.0 for p in pushes)
+    assert np.ptp([p.heading for p in pushes]) > 3.0
+    with pytest.raises(InvalidInput, match="cannot push 'plate'"):
+        draw_push(world, "plate", rng)
+    with pytest.raises(InvalidParameter, match="push"):
+        ObjectPush("cup", distance=0.5, heading=0.0, delay=0.1)
+
+
+def test_online_reach_checks_its_settings() -> None:
+    with pytest.raises(InvalidParameter, match="rate_hz"):
+        OnlineReach("reach:pick", "cup", None, lambda: np.eye(4), {}, rate_hz=2.0)  # type: ignore[arg-type]
+    with pytest.raises(InvalidParameter, match="min_change"):
+        OnlineReach("reach:pick", "cup", None, lambda: np.eye(4), {}, min_change=0.5)  # type: ignore[arg-type]
+    t = np.linspace(0, 1, 101)[:, None]
+    assert peak_acceleration(0.5 * t**2 * np.ones((1, 3)), 0.01) == pytest.approx(math.sqrt(3), rel=1e-6)
+
+
+def test_eval_pushes_from_the_command_line(capsys) -> None:
+    import json
+
+    from manualbot.cli import main
+
+    rc = main(["eval", "dispensing-water", "--trials", "1", "--jobs", "1", "--no-demonstration", "--push", "cup",
+               "--json", "--per-trial", "--min-rate", "0"])
+    out = json.loads(capsys.readouterr().out)
+    assert rc == 0
+    push = out["results"][0]["push"]
+    assert push["object"] == "cup" and 0.03 <= push["moved_m"] <= 0.08
+    assert main(["eval", "dispensing-water", "--trials", "1", "--no-demonstration", "--push", "plate", "--json",
+                 "--min-rate", "1"]) == 1
+    assert "cannot push 'plate'" in json.loads(capsys.readouterr().out)["failures"][0]["reason"]
