@@ -9,7 +9,8 @@ commanded joints. A sighting is used one period after its frame was taken (perce
 Sightings farther than ``max_jump`` from the last one are ignored (the arm in front of the
 object, a look-alike), so is an object that is not visible: the last goal stands. After
 ``freeze_after`` of the reach's duration the goal stays (the hand is over the object and hides
-it); the skill that follows (the grasp) re-perceives anyway.
+it); the skill that follows (the grasp) re-perceives anyway. When IK cannot follow the steered path,
+the rest of the reach is the planned one to the latest goal (which may move in joint space).
 
 The sightings update the robot's belief (``detections``), which the next skill uses.
 """
@@ -138,10 +139,12 @@ class OnlineReach:
             Ts[:, :3, :3], Ts[:, :3, 3] = R, np.array(chunk)
             try:
                 q = ctx.ik.ik_path(Ts, q_prev)
-            except Unreachable as err:
-                return _recorded(ctx, sk.SkillResult("OnlineReach", self.target, False, f"unreachable: {err}", t_start, robot.time,
-                                                     max_err, f"dmp-online:{self.label}", self._details(changes, path, planned, dt),
-                                                     cartesian=np.array(path)))
+            except Unreachable as err:  # the rest as a planned reach (it may move in joint space)
+                details = {**self._details(changes, path, planned, dt), "handed_over": f"unreachable: {err}"}
+                _recorded(ctx, sk.SkillResult("OnlineReach", self.target, max_err < ctx.max_tracking_error, "", t_start,
+                                              robot.time, max_err, f"dmp-online:{self.label}", details, cartesian=np.array(path)))
+                rest = max(0.5, self.duration - (robot.time - t_start))
+                return sk.FollowingTrajectory(self.label, G, rest, target=self.target).run(ctx)
             traj = JointTrajectory(np.arange(len(q) + 1) * dt, np.vstack([q_prev, q]), tuple(robot.joint_names),
                                    label=f"OnlineReach:{self.target}")
             fr = robot.follow(traj, settle=0.0)
