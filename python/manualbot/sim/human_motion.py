@@ -196,7 +196,7 @@ class HumanMotion:
         """The move's hand positions B (k, 3) and frames R (k, 3, 3), started from B0 along path
         fractions ``s``, bent as this person moves: a sideways and upward bulge, overshoot and
         correction on arriving, the wrist turning. ``free=False`` (the hand drives a part, e.g.
-        a door's handle) leaves the path alone. The last frame is unchanged."""
+        a hinged part's grip) leaves the path alone. The last frame is unchanged."""
         if not free or label not in MOVING_LABELS or len(B) < 3:
             return B, R
         st, rng = self.style, self.rng
