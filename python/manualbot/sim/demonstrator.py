@@ -96,7 +96,7 @@ class _Script:
             B = ((1 - s) ** 2)[:, None] * s0.B + (2 * (1 - s) * s)[:, None] * via + (s**2)[:, None] * target.B
             R = _quat_to_matrix(_slerp(q0, q1, s))
         if self.human is not None:
-            B, R = self.human.shape(label, s0.B, np.asarray(B), np.asarray(R), s, free=hinge_path is None)
+            B, R = self.human.shape(label, s0.B, np.asarray(B), np.asarray(R), s, hinge_path is None, sub_action)
         self.B.extend(B)
         self.R.extend(R)
         self.L.extend(s0.L + (target.L - s0.L) * s)

@@ -12,8 +12,8 @@ person in their own way. :class:`HumanStyle` is one person's way of moving, draw
 - **pauses**: the rests between moves are longer or shorter than scripted and vary per pause;
 - **curved, asymmetric approaches**: the path bulges sideways (always to the person's side, with
   a per-move size) and upwards, the bulge's peak off the middle (an off-line via-point);
-- **overshoot and correction**: on arriving at a target the hand passes it by a few millimetres
-  and comes back;
+- **overshoot and correction**: on arriving at an object or a place the hand passes it by a few
+  millimetres and comes back (not at a key: a finger would press it early);
 - **wrist turning**: the hand rolls about the forearm during a move and is back on arrival;
 - **tremor**: band-limited noise (8-12 Hz by default), 1-2 mm RMS, on the whole recording.
 
@@ -33,6 +33,7 @@ from manualbot.errors import InvalidParameter
 
 MOVING_LABELS = ("reach", "transport", "withdraw")  # the free hand travels between places
 ARRIVING_LABELS = ("reach", "transport")  # ends at a target: overshoot and correction
+OVERSHOOT_SUB_ACTIONS = (None, "pick", "place")  # a small target to touch (a key) is approached carefully
 _BELL_SHARPNESS = 7.0  # a + b of the beta velocity profile (minimum jerk's width is close to it)
 _HESITATION_WIDTH = 0.06  # of a move's duration
 _OVERSHOOT_FROM = 0.5  # the overshoot-and-return happens in the move's second half
@@ -192,11 +193,12 @@ class HumanMotion:
         return bell_profile(k, peak, hes)
 
     def shape(self, label: str, B0: np.ndarray, B: np.ndarray, R: np.ndarray, s: np.ndarray,
-              free: bool = True) -> tuple[np.ndarray, np.ndarray]:
+              free: bool = True, sub_action: str | None = None) -> tuple[np.ndarray, np.ndarray]:
         """The move's hand positions B (k, 3) and frames R (k, 3, 3), started from B0 along path
         fractions ``s``, bent as this person moves: a sideways and upward bulge, overshoot and
         correction on arriving, the wrist turning. ``free=False`` (the hand drives a part, e.g.
-        a hinged part's grip) leaves the path alone. The last frame is unchanged."""
+        a hinged part's grip) leaves the path alone; ``sub_action`` is the step the move belongs
+        to (no overshoot when it is a press). The last frame is unchanged."""
         if not free or label not in MOVING_LABELS or len(B) < 3:
             return B, R
         st, rng = self.style, self.rng
@@ -213,7 +215,7 @@ class HumanMotion:
         B = B + bulge[:, None] * offset[None, :]
         k = len(B)
         tau = np.arange(1, k + 1) / k
-        if label in ARRIVING_LABELS and st.overshoot > 0:
+        if label in ARRIVING_LABELS and sub_action in OVERSHOOT_SUB_ACTIONS and st.overshoot > 0:
             B = B + self._overshoot(B, B0, u, dist, tau, st.overshoot * rng.uniform(0.7, 1.3))[:, None] * u[None, :]
         roll = st.wrist_roll * rng.uniform(0.5, 1.0) * rng.choice([-1.0, 1.0]) * (0.3 if label == "transport" else 1.0)
         R = R @ _roll_about_z(roll * np.sin(math.pi * tau) ** 2)
