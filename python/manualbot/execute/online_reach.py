@@ -9,8 +9,9 @@ commanded joints. A sighting is used one period after its frame was taken (perce
 Sightings farther than ``max_jump`` from the last one are ignored (the arm in front of the
 object, a look-alike), so is an object that is not visible: the last goal stands. After
 ``freeze_after`` of the reach's duration the goal stays (the hand is over the object and hides
-it); the skill that follows (the grasp) re-perceives anyway. When IK cannot follow the steered path,
-the rest of the reach is the planned one to the latest goal (which may move in joint space).
+it); the skill that follows (the grasp) re-perceives anyway. When the unsteered reach is not one
+continuous joint path, the reach is the planned one (which moves in joint space); when IK cannot
+follow the steered path later, the rest is the planned reach to the latest goal.
 
 The sightings update the robot's belief (``detections``), which the next skill uses.
 """
@@ -115,6 +116,9 @@ class OnlineReach:
         start, goal = np.asarray(dmp.start, float).copy(), np.asarray(dmp.goal, float).copy()
         start[:3], goal[:3] = T0[:3, 3], G[:3, 3]
         planned = dmp.rollout(start=start, goal=goal, tau=self.duration, dt=dt, tail=0.0)
+        if not self._followable(ctx, np.asarray(planned.y, float)[:, :3], T0, G):
+            # not one continuous joint path even unsteered: the planned reach (it moves in joint space)
+            return sk.FollowingTrajectory(self.label, G, self.duration, target=self.target).run(ctx)
         ex = dmp.start_execution(start=start, goal=goal.copy(), tau=self.duration)
         per_chunk = max(1, int(round(1.0 / (self.rate_hz * dt))))
         n_max = int(round(self.duration * (1.0 + self.max_tail) / dt))
@@ -172,6 +176,17 @@ class OnlineReach:
         return _recorded(ctx, sk.SkillResult("OnlineReach", self.target, ok, reason, t_start, robot.time, max_err,
                                              f"dmp-online:{self.label}", self._details(changes, path, planned, dt),
                                              trajectory, np.array(path)))
+
+    def _followable(self, ctx: sk.SkillContext, positions: np.ndarray, T0: np.ndarray, G: np.ndarray) -> bool:
+        s = np.linspace(0.0, 1.0, len(positions))
+        Ts = np.repeat(np.eye(4)[None], len(positions), axis=0)
+        Ts[:, :3, :3] = sk.slerp_rotations(T0[:3, :3], G[:3, :3], 10 * s**3 - 15 * s**4 + 6 * s**5)
+        Ts[:, :3, 3] = positions
+        try:
+            ctx.ik.ik_path(Ts, ctx.robot.joint_positions())
+        except Unreachable:
+            return False
+        return True
 
     def _details(self, changes: int, path: list[np.ndarray], planned: Any, dt: float) -> dict[str, Any]:
         seen = [s for s in self.sightings if "position" in s]
