@@ -69,6 +69,17 @@ SKILLS: tuple[str, ...] = (
 )
 """The thesis's primitive skills."""
 
+INSERTING_OBJECT = "InsertingObject"
+POURING_OBJECT = "PouringObject"
+LIFTING_PART = "LiftingPart"
+PRESSING_AND_HOLDING = "PressingAndHolding"
+
+SUITE_SKILLS: tuple[str, ...] = (INSERTING_OBJECT, POURING_OBJECT, LIFTING_PART, PRESSING_AND_HOLDING)
+"""Skills beyond the thesis's six, planned only when ``kind_of`` says what the target is: a held
+object put into a ``slot`` is inserted; poured into a ``container`` part it is poured; a ``lid``
+lifted, raised or lowered is lifted (or lowered) about its hinge; a pressed ``lever`` is pressed
+down and held (it may latch)."""
+
 # Verb (with particle) -> family. Families are expanded by ``_Planner``.
 VERB_FAMILIES: dict[str, str] = {
     # pressing a control
@@ -124,7 +135,7 @@ _IRREGULAR = {"kept": "keep", "held": "hold", "put": "put", "set": "set", "taken
 
 
 PART_KINDS: tuple[str, ...] = ("key", "button", "dial", "door", "lid", "lever", "spout", "container",
-                               "area", "object")
+                               "area", "slot", "object")
 """Kinds a ``kind_of`` callback may return for a target phrase (None: unknown)."""
 
 KindOf = Callable[[str], "str | None"]
@@ -317,7 +328,7 @@ def _skill_from_dict(d: Any) -> Skill:
     for key in ("name", "target", "action", "destination", "reason"):
         if key in d and not isinstance(d[key], str):
             raise FileFormatError(f"skill plan skill.{key}: expected a string, got {type(d[key]).__name__}")
-    if d.get("name") not in SKILLS:
+    if d.get("name") not in SKILLS + SUITE_SKILLS:
         raise FileFormatError(f"unknown skill {d.get('name')!r}")
     index = d["step_index"]
     confidence = d.get("confidence", 1.0)
@@ -516,7 +527,11 @@ class _Planner:
         elif family == "manipulate" and a in ("lift", "raise", "pull") and head not in _ARTICULATED:
             family = "pick"
 
-        if family == "press":
+        known = self.kind_of is not None  # the suite skills need the scene's kinds
+        if family == "press" and known and self.kind(target) == "lever":
+            self.free_hand(k, a)
+            self.emit(PRESSING_AND_HOLDING, target, k, a)  # reaches the lever itself
+        elif family == "press":
             self.free_hand(k, a)
             self.emit(MOVING_TO_POS, target, k, a)
             self.emit(PRESSING_BUTTON, target, k, a)
@@ -536,14 +551,16 @@ class _Planner:
             if self.holding != target:
                 self.pick_up(target, k, a, inserted=True,
                              reason=f"'{a} {target}' needs the {target} in hand")
-            self.emit(FOLLOWING_TRAJECTORY, target, k, a, destination=dest)
+            into_slot = known and bool(dest) and self.kind(dest) == "slot"
+            self.emit(INSERTING_OBJECT if into_slot else FOLLOWING_TRAJECTORY, target, k, a, destination=dest)
             self.emit(RELEASING_OBJECT, target, k, a, destination=dest)
             self.holding = ""
         elif family == "manipulate":
             self.free_hand(k, a)
+            lid = known and a.split()[0] in ("lift", "raise", "lower") and self.kind(target) == "lid"
             self.emit(MOVING_TO_POS, target, k, a)
             self.emit(GRASPING_OBJECT, target, k, a)
-            self.emit(FOLLOWING_TRAJECTORY, target, k, a)
+            self.emit(LIFTING_PART if lid else FOLLOWING_TRAJECTORY, target, k, a)
             self.emit(RELEASING_OBJECT, target, k, a)
         elif family == "pour":
             vessel = self.holding
@@ -562,6 +579,10 @@ class _Planner:
                                               f"'{a}' needs a vessel in hand and the manual names none"))
                 return
             into = dest or (target if target != vessel else "")
+            if known and into and self.kind(into) == "container" and self.kind(vessel) == "object":
+                self.emit(POURING_OBJECT, vessel, k, a, destination=into)  # carries, tilts, holds, rights it
+                self.holding = vessel
+                return
             self.emit(FOLLOWING_TRAJECTORY, vessel, k, a, destination=into)
             self.emit(ROTATING_OBJECT, vessel, k, a, destination=into)
             self.emit(ROTATING_OBJECT, vessel, k, a, destination=into)
@@ -599,6 +620,7 @@ def plan(task_plan: TaskPlan, kind_of: KindOf | None = None) -> SkillPlan:
 __all__ = [
     "PART_KINDS",
     "SKILLS",
+    "SUITE_SKILLS",
     "SYNONYMS",
     "VERB_FAMILIES",
     "Skill",

@@ -89,11 +89,11 @@ from typing import Any
 from manualbot.errors import InvalidInput, TaskFormatError
 
 FORMAT = "manualbot.task/1"
-PART_KINDS: tuple[str, ...] = ("key", "button", "dial", "door", "lid", "lever", "spout", "container", "area")
+PART_KINDS: tuple[str, ...] = ("key", "button", "dial", "door", "lid", "lever", "spout", "container", "area", "slot")
 PRESSABLE: frozenset[str] = frozenset({"key", "button"})
 HINGED: frozenset[str] = frozenset({"door", "lid", "lever", "dial"})
 CHECK_TYPES: tuple[str, ...] = ("horizontal_distance", "upright", "presses", "state", "volume", "joint_angle", "inside")
-DEMO_ACTIONS: tuple[str, ...] = ("pick", "place", "press", "open", "close")
+DEMO_ACTIONS: tuple[str, ...] = ("pick", "place", "press", "open", "close", "insert", "pour", "lift", "lower", "hold")
 SHAPES: tuple[str, ...] = ("cylinder", "box", "mesh")
 MAX_TASK_JSON_BYTES = 1 << 20  # a task description is a page of JSON, not megabytes
 MAX_MODEL_BYTES = 8 << 20
@@ -168,6 +168,23 @@ class PlaceSpec:
 
 
 @dataclass(frozen=True)
+class InsertSpec:
+    """A slot: a held object goes in straight down (along world -z) until its base is ``depth``
+    below the slot's site (the opening's centre, m), is let go there and rests on the slot's floor."""
+
+    depth: float = 0.03
+
+
+@dataclass(frozen=True)
+class FillSpec:
+    """A fixed container's opening (at the part's site): liquid falling within ``radius`` (m) of
+    the site's vertical line goes in, up to ``capacity_ml``."""
+
+    capacity_ml: float
+    radius: float
+
+
+@dataclass(frozen=True)
 class PartSpec:
     """A named, typed part of an appliance (see module doc)."""
 
@@ -181,6 +198,13 @@ class PartSpec:
     grasp: GraspSpec | None = None
     hinge: HingeSpec | None = None
     place: PlaceSpec | None = None
+    insert: InsertSpec | None = None
+    fill: FillSpec | None = None
+
+    @property
+    def pressable(self) -> bool:
+        """A key, a button, or a lever that is pressed (it declares ``press`` instead of a hinge)."""
+        return self.press is not None and self.joint is not None
 
 
 @dataclass(frozen=True)
@@ -208,6 +232,7 @@ class ObjectSpec:
     placement: Placement
     grasp: GraspSpec
     capacity_ml: float | None = None  # a container: holds up to this volume
+    initial_ml: float = 0.0  # liquid in it at the start (a jug to pour from)
 
     @property
     def height(self) -> float:
@@ -258,13 +283,33 @@ class Flow:
 
 
 @dataclass(frozen=True)
+class Timer:
+    """When ``state`` has been true for ``after_s`` seconds, ``set`` states (a program ends, a
+    toaster pops)."""
+
+    state: str
+    after_s: float
+    set: dict[str, bool] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
 class Behaviour:
-    """What the appliance does (world side): states, press events, latches, flows."""
+    """What the appliance does (world side): states, press events, latches, flows, timers."""
 
     states: dict[str, bool] = field(default_factory=dict)
     on_press: tuple[PressEvent, ...] = ()
     latches: tuple[Latch, ...] = ()
     flows: tuple[Flow, ...] = ()
+    timers: tuple[Timer, ...] = ()
+
+
+@dataclass(frozen=True)
+class RobotSkip:
+    """A manual step the robot is not meant to do (plugging a cord into a wall outlet it cannot
+    reach): plan targets matching ``words`` are skipped with ``reason`` in the run's record."""
+
+    words: tuple[str, ...]
+    reason: str
 
 
 @dataclass(frozen=True)
@@ -284,6 +329,7 @@ class DemoStep:
     target: str
     at: str | None = None
     angle: float = math.radians(30.0)
+    seconds: float = 3.0  # pour: how long the vessel is held tilted
 
 
 @dataclass(frozen=True)
@@ -310,6 +356,7 @@ class TaskSpec:
     checks: dict[str, CheckSpec]
     demonstration: tuple[DemoStep, ...]
     scene: SceneSpec
+    skips: tuple[RobotSkip, ...] = ()
 
 
 # ---- loading -----------------------------------------------------------------------------------
@@ -471,7 +518,8 @@ def _grasp(r: _Reader, d: Any, where: str, default_radius: float | None = None) 
 def _part(r: _Reader, name: str, d: Any, appliances: dict[str, ApplianceSpec], models: dict[str, ET.Element]) -> PartSpec:
     where = f"parts.{name}"
     d = r.obj(d, where)
-    r.keys(d, where, {"appliance", "kind", "site", "joint", "words", "press", "grasp", "hinge", "place"}, {"kind", "site"})
+    r.keys(d, where, {"appliance", "kind", "site", "joint", "words", "press", "grasp", "hinge", "place", "insert", "fill"},
+           {"kind", "site"})
     app = r.text(d, "appliance", where, next(iter(appliances)) if len(appliances) == 1 else None)
     if app not in appliances:
         raise r.fail(f"{where}.appliance", f"unknown appliance {app!r}; known: {sorted(appliances)}")
@@ -498,8 +546,11 @@ def _part(r: _Reader, name: str, d: Any, appliances: dict[str, ApplianceSpec], m
             raise r.fail(f"{where}.hinge.site", f"no site {hs!r} in {appliances[app].model_path.name}")
         hinge = HingeSpec(hs, r.unit(r.vec(h, "axis", f"{where}.hinge", 3, (0.0, 0.0, 1.0)), f"{where}.hinge.axis"),
                           math.radians(r.num(h, "open_deg", f"{where}.hinge", 84.0, 1.0, 180.0)))
-    if kind in HINGED and kind != "dial" and (hinge is None or grasp is None or joint is None):
-        raise r.fail(where, f"a {kind} needs 'joint', 'grasp' and 'hinge'")
+    pressed_lever = kind == "lever" and "press" in d and hinge is None  # a lever pushed down along its slide
+    if pressed_lever and joint is None:
+        raise r.fail(where, "a pressed lever needs 'joint' (its slide)")
+    if kind in HINGED and kind != "dial" and not pressed_lever and (hinge is None or grasp is None or joint is None):
+        raise r.fail(where, f"a {kind} needs 'joint', 'grasp' and 'hinge' (or, for a lever pushed down, 'joint' and 'press')")
     place = None
     if "place" in d:
         p = r.obj(d["place"], f"{where}.place")
@@ -507,7 +558,22 @@ def _part(r: _Reader, name: str, d: Any, appliances: dict[str, ApplianceSpec], m
         place = PlaceSpec(r.vec(p, "offset", f"{where}.place", 3, (0.0, 0.0, 0.0)))  # type: ignore[arg-type]
     elif kind in ("spout", "area", "container"):
         place = PlaceSpec()
-    return PartSpec(name, app, kind, site, r.words(d, where) or (name.replace("_", " "),), joint, press, grasp, hinge, place)
+    insert = None
+    if "insert" in d or kind == "slot":
+        if kind != "slot":
+            raise r.fail(f"{where}.insert", f"only a slot takes 'insert', not a {kind}")
+        x = r.obj(d.get("insert", {}), f"{where}.insert")
+        r.keys(x, f"{where}.insert", {"depth_m"})
+        insert = InsertSpec(r.num(x, "depth_m", f"{where}.insert", 0.03, 0.0, 0.3))
+    fill = None
+    if "fill" in d:
+        if kind != "container":
+            raise r.fail(f"{where}.fill", f"only a container part takes 'fill', not a {kind}")
+        x = r.obj(d["fill"], f"{where}.fill")
+        r.keys(x, f"{where}.fill", {"capacity_ml", "radius_m"}, {"capacity_ml", "radius_m"})
+        fill = FillSpec(r.num(x, "capacity_ml", f"{where}.fill", None, 1.0, 1e5), r.num(x, "radius_m", f"{where}.fill", None, 0.005, 0.3))
+    return PartSpec(name, app, kind, site, r.words(d, where) or (name.replace("_", " "),), joint, press, grasp, hinge, place,
+                    insert, fill)
 
 
 def _shape(r: _Reader, folder: Path, d: Any, where: str) -> ShapeSpec:
@@ -537,15 +603,16 @@ def _object(r: _Reader, folder: Path, name: str, d: Any) -> ObjectSpec:
     rgba = r.vec(d, "rgba", where, 4, (0.8, 0.8, 0.8, 1.0))
     if not all(0.0 <= c <= 1.0 for c in rgba):
         raise r.fail(f"{where}.rgba", f"components must be in [0, 1], got {rgba}")
-    cap = None
+    cap, initial = None, 0.0
     if "container" in d:
         c = r.obj(d["container"], f"{where}.container")
-        r.keys(c, f"{where}.container", {"capacity_ml"}, {"capacity_ml"})
+        r.keys(c, f"{where}.container", {"capacity_ml", "initial_ml"}, {"capacity_ml"})
         cap = r.num(c, "capacity_ml", f"{where}.container", None, 1.0, 1e5)
+        initial = r.num(c, "initial_ml", f"{where}.container", 0.0, 0.0, cap)
     radius = shape.radius if shape.type == "cylinder" else 0.5 * min(shape.size[:2])
     grasp = _grasp(r, d.get("grasp", {}), f"{where}.grasp", default_radius=radius)
     return ObjectSpec(name, shape, rgba, r.num(d, "mass_kg", where, 0.15, 0.001, 5.0),  # type: ignore[arg-type]
-                      r.words(d, where) or (name.replace("_", " "),), _placement(r, d, where, "pose"), grasp, cap)
+                      r.words(d, where) or (name.replace("_", " "),), _placement(r, d, where, "pose"), grasp, cap, initial)
 
 
 def _condition(r: _Reader, d: Any, where: str, parts: dict[str, PartSpec], states: dict[str, bool]) -> Condition:
@@ -559,14 +626,14 @@ def _condition(r: _Reader, d: Any, where: str, parts: dict[str, PartSpec], state
     if not isinstance(held, list) or not all(isinstance(h, str) for h in held):
         raise r.fail(f"{where}.held", f"must be a list of part names, got {held!r}")
     for h in held:
-        if h not in parts or parts[h].kind not in PRESSABLE:
-            raise r.fail(f"{where}.held", f"{h!r} is not a key or button part")
+        if h not in parts or not parts[h].pressable:
+            raise r.fail(f"{where}.held", f"{h!r} is not a key, button or pressed lever part")
     return Condition(st, tuple(held))
 
 
 def _behaviour(r: _Reader, d: Any, parts: dict[str, PartSpec], models: dict[str, ET.Element]) -> Behaviour:
     d = r.obj(d, "behaviour")
-    r.keys(d, "behaviour", {"states", "on_press", "latches", "flows"})
+    r.keys(d, "behaviour", {"states", "on_press", "latches", "flows", "timers"})
     states = r.flag_map(d.get("states", {}), "behaviour.states")
 
     def items(key: str) -> list[tuple[str, dict[str, Any]]]:
@@ -611,7 +678,14 @@ def _behaviour(r: _Reader, d: Any, parts: dict[str, PartSpec], models: dict[str,
         r.keys(x, where, {"from", "rate_ml_s", "when"}, {"from", "rate_ml_s"})
         src = part_of(x, where, "from")
         flows.append(Flow(src, r.num(x, "rate_ml_s", where, None, 0.0, 1e4), _condition(r, x.get("when", {}), f"{where}.when", parts, states)))
-    return Behaviour(states, tuple(events), tuple(latches), tuple(flows))
+    timers = []
+    for where, x in items("timers"):
+        r.keys(x, where, {"state", "after_s", "set"}, {"state", "after_s", "set"})
+        st = r.flag_map(x["set"], f"{where}.set")
+        for k in st:
+            state_of(k, f"{where}.set.{k}")
+        timers.append(Timer(state_of(r.text(x, "state", where), f"{where}.state"), r.num(x, "after_s", where, None, 0.0, 3600.0), st))
+    return Behaviour(states, tuple(events), tuple(latches), tuple(flows), tuple(timers))
 
 
 _CHECK_FIELDS: dict[str, tuple[set[str], set[str]]] = {
@@ -619,9 +693,9 @@ _CHECK_FIELDS: dict[str, tuple[set[str], set[str]]] = {
     "upright": ({"object", "max_deg"}, {"object", "max_deg"}),
     "presses": ({"part", "min"}, {"part", "min"}),
     "state": ({"state", "equals"}, {"state", "equals"}),
-    "volume": ({"object", "min_ml"}, {"object", "min_ml"}),
+    "volume": ({"object", "part", "min_ml", "max_ml"}, {"min_ml"}),
     "joint_angle": ({"part", "min_deg", "max_deg"}, {"part"}),
-    "inside": ({"object", "part", "margin_m"}, {"object", "part"}),
+    "inside": ({"object", "part", "margin_m", "max_z_m"}, {"object", "part"}),
 }
 
 
@@ -645,15 +719,19 @@ def _checks(r: _Reader, d: Any, parts: dict[str, PartSpec], objects: dict[str, O
             raise r.fail(f"{where}.part", f"unknown part {params['part']!r}; known: {sorted(parts)}")
         if "state" in params and params["state"] not in states:
             raise r.fail(f"{where}.state", f"unknown state {params['state']!r}; declared: {sorted(states)}")
-        for k in ("max_m", "max_deg", "min", "min_ml", "min_deg", "margin_m"):
+        for k in ("max_m", "max_deg", "min", "min_ml", "max_ml", "min_deg", "margin_m", "max_z_m"):
             if k in params:
                 r.num(params, k, where)
         if t == "state" and not isinstance(params["equals"], bool):
             raise r.fail(f"{where}.equals", "must be true or false")
         if t == "joint_angle" and parts[params["part"]].joint is None:
             raise r.fail(f"{where}.part", f"{params['part']!r} has no joint")
-        if t == "volume" and objects[params["object"]].capacity_ml is None:
+        if t == "volume" and ("object" in params) == ("part" in params):
+            raise r.fail(where, "a volume check names exactly one of 'object' (a container object) and 'part' (a container part)")
+        if t == "volume" and "object" in params and objects[params["object"]].capacity_ml is None:
             raise r.fail(f"{where}.object", f"{params['object']!r} is not a container")
+        if t == "volume" and "part" in params and parts[params["part"]].fill is None:
+            raise r.fail(f"{where}.part", f"{params['part']!r} declares no 'fill' (it holds no liquid)")
         out[name] = CheckSpec(name, t, params)
     return out
 
@@ -665,11 +743,11 @@ def _demo(r: _Reader, d: Any, parts: dict[str, PartSpec], objects: dict[str, Obj
     for i, x in enumerate(d):
         where = f"demonstration[{i}]"
         x = r.obj(x, where)
-        r.keys(x, where, {"do", "object", "part", "at", "angle_deg"}, {"do"})
+        r.keys(x, where, {"do", "object", "part", "at", "angle_deg", "seconds_s"}, {"do"})
         do = r.text(x, "do", where)
         if do not in DEMO_ACTIONS:
             raise r.fail(f"{where}.do", f"unknown action {do!r}; known: {list(DEMO_ACTIONS)}")
-        if do in ("pick", "place"):
+        if do in ("pick", "place", "insert", "pour"):
             target = r.text(x, "object", where)
             if target not in objects:
                 raise r.fail(f"{where}.object", f"unknown object {target!r}; known: {sorted(objects)}")
@@ -677,15 +755,21 @@ def _demo(r: _Reader, d: Any, parts: dict[str, PartSpec], objects: dict[str, Obj
             target = r.text(x, "part", where)
             if target not in parts:
                 raise r.fail(f"{where}.part", f"unknown part {target!r}; known: {sorted(parts)}")
-            need = PRESSABLE if do == "press" else HINGED
-            if parts[target].kind not in need:
+            ok = parts[target].pressable if do in ("press", "hold") else (parts[target].kind in HINGED and parts[target].hinge is not None)
+            if not ok:
                 raise r.fail(f"{where}.part", f"cannot {do} a {parts[target].kind}")
         at = None
-        if do == "place":
+        if do in ("place", "insert", "pour"):
             at = r.text(x, "at", where)
-            if at not in parts or parts[at].place is None:
-                raise r.fail(f"{where}.at", f"{at!r} is not a part an object can be placed at")
-        out.append(DemoStep(do, target, at, math.radians(r.num(x, "angle_deg", where, 30.0, 1.0, 180.0))))
+            what = {"place": "a part an object can be placed at", "insert": "a slot", "pour": "a container part with 'fill'"}[do]
+            spec = parts.get(at)
+            fits = spec is not None and {"place": spec.place, "insert": spec.insert, "pour": spec.fill}[do] is not None
+            if not fits:
+                raise r.fail(f"{where}.at", f"{at!r} is not {what}")
+        if do == "pour" and objects[target].initial_ml <= 0.0:
+            raise r.fail(f"{where}.object", f"{target!r} holds no liquid to pour (objects.{target}.container.initial_ml)")
+        out.append(DemoStep(do, target, at, math.radians(r.num(x, "angle_deg", where, 30.0, 1.0, 180.0)),
+                            r.num(x, "seconds_s", where, 3.0, 0.1, 60.0)))
     return tuple(out)
 
 
@@ -727,7 +811,7 @@ def load_task(name_or_path: str | Path) -> TaskSpec:
         raise TaskFormatError(f"{file}: not valid JSON: {err}") from err
     d = r.obj(data, "top level")
     r.keys(d, "top level", {"format", "name", "description", "manual", "appliances", "parts", "objects", "behaviour",
-                            "checks", "demonstration", "scene"}, {"format", "name", "manual", "appliances", "checks"})
+                            "checks", "demonstration", "scene", "skips"}, {"format", "name", "manual", "appliances", "checks"})
     if d["format"] != FORMAT:
         raise r.fail("format", f"must be {FORMAT!r}, got {d['format']!r}")
     name = r.text(d, "name", "top level")
@@ -759,7 +843,22 @@ def load_task(name_or_path: str | Path) -> TaskSpec:
     checks = _checks(r, d["checks"], parts, objects, behaviour.states)
     demo = _demo(r, d["demonstration"], parts, objects) if "demonstration" in d else ()
     return TaskSpec(name, folder, str(d.get("description", "")), manual, apps, parts, objects, behaviour, checks, demo,
-                    _scene(r, d.get("scene", {})))
+                    _scene(r, d.get("scene", {})), _skips(r, d.get("skips", [])))
+
+
+def _skips(r: _Reader, d: Any) -> tuple[RobotSkip, ...]:
+    if not isinstance(d, list) or len(d) > MAX_ITEMS:
+        raise r.fail("skips", "must be a list of {\"words\": [...], \"reason\": \"...\"}")
+    out = []
+    for i, x in enumerate(d):
+        where = f"skips[{i}]"
+        x = r.obj(x, where)
+        r.keys(x, where, {"words", "reason"}, {"words", "reason"})
+        words = r.words(x, where)
+        if not words:
+            raise r.fail(f"{where}.words", "must name at least one word")
+        out.append(RobotSkip(words, r.text(x, "reason", where)))
+    return tuple(out)
 
 
 def shipped_tasks_folder() -> Path:
@@ -785,5 +884,5 @@ def _resolve(name_or_path: str | Path) -> Path:
 __all__ = [
     "FORMAT", "PART_KINDS", "CHECK_TYPES", "TaskSpec", "ApplianceSpec", "PartSpec", "ObjectSpec", "ShapeSpec", "Placement",
     "PressSpec", "GraspSpec", "HingeSpec", "PlaceSpec", "Behaviour", "PressEvent", "Latch", "Flow", "Condition", "CheckSpec",
-    "DemoStep", "SceneSpec", "load_task", "task_names", "shipped_tasks_folder",
+    "DemoStep", "SceneSpec", "load_task", "task_names", "shipped_tasks_folder", "InsertSpec", "FillSpec", "Timer", "RobotSkip",
 ]

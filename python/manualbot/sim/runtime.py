@@ -13,6 +13,12 @@ interpreted here, never code from the folder:
   held keys). The falling stream is the vertical line below the spout's site; the volume goes
   into the container object whose opening that line passes through (upright within 20 deg, rim
   below the spout), otherwise it is spilled. Volumes are kept in millilitres.
+- **pouring**: a container object holding liquid (``container.initial_ml``) keeps, when tilted
+  by ``theta``, what a tilted cylinder holds below its rim (``pi r^2 (h - r tan theta)`` while the
+  surface stays above the floor, ``pi r h^2 / (4 tan theta)`` after); the rest runs out at most
+  at ``POUR_MAX_ML_S`` from the rim's lowest point, straight down, into what is under it (a
+  container object, or a container part's ``fill`` opening), else it is spilled.
+- **timers**: when a state has been true for ``after_s``, the timer's ``set`` states apply.
 
 This is the world side: it may read everything. The robot side sees it only through
 :class:`~manualbot.sim.backend.SimBackend` (camera frames, joints, gripper).
@@ -29,7 +35,7 @@ import numpy as np
 import manualbot.sim  # noqa: F401  (GL back-end selection)
 from manualbot.errors import InvalidInput, ModelNotFound
 from manualbot.sim.scene import CONTAINER_WALL, KEY_PRESSED_FRACTION, World
-from manualbot.task_folder import PRESSABLE, Condition
+from manualbot.task_folder import Condition
 
 import mujoco
 
@@ -64,6 +70,23 @@ class ApplianceState:
         }
 
 
+POUR_MAX_ML_S = 120.0  # how fast liquid can leave a tilted vessel's rim (ml/s)
+
+
+def tilted_capacity_ml(radius: float, height: float, tilt: float) -> float:
+    """Volume (ml) a cylinder (inner ``radius``, ``height``, m) tilted by ``tilt`` rad holds below
+    its rim's lowest point (see module doc)."""
+    if tilt >= math.pi / 2:
+        return 0.0
+    t = math.tan(max(tilt, 0.0))
+    area = math.pi * radius**2
+    if t * 2 * radius <= height:
+        v = area * (height - radius * t)
+    else:
+        v = area * height**2 / (4 * radius * t)
+    return v * 1e6
+
+
 @dataclass(frozen=True)
 class _Key:
     qadr: int
@@ -80,7 +103,7 @@ class SimWorld:
         m, spec = self.model, world.task
         self._keys: dict[str, _Key] = {}
         for name, part in spec.parts.items():
-            if part.kind in PRESSABLE and part.joint is not None:
+            if part.pressable:
                 jid = world.joint_id(world.part_joint(name))
                 self._keys[name] = _Key(int(m.jnt_qposadr[jid]), float(m.jnt_range[jid, 1]))
         self._latches = []
@@ -93,6 +116,8 @@ class SimWorld:
         self._rims = {n: world.site_id(f"{n}/rim") for n in self._containers}
         self._liquid_geoms = {n: int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{n}/liquid")) for n in self._containers}
         self._liquid_pos0 = {n: m.geom_pos[g].copy() for n, g in self._liquid_geoms.items()}
+        self._fills = {n: (p, world.site_id(world.part_site(n))) for n, p in spec.parts.items() if p.fill is not None}
+        self._timer_since: list[float | None] = []
         self._renderers: dict[tuple[int, int], Any] = {}
         if world.has_arm:
             self.arm_qadr = np.array([m.jnt_qposadr[world.joint_id(j)] for j in world.arm_joints])
@@ -115,7 +140,8 @@ class SimWorld:
             self.data.ctrl[self.grip_act] = self.model.actuator_ctrlrange[self.grip_act, 1]
         b = self.world.task.behaviour
         self.state = ApplianceState(states=dict(b.states), keys={k: KeyState() for k in self._keys},
-                                    liquid_ml=dict.fromkeys(self._containers, 0.0))
+                                    liquid_ml={**{n: o.initial_ml for n, o in self._containers.items()}, **dict.fromkeys(self._fills, 0.0)})
+        self._timer_since = [None] * len(b.timers)
         for latch, eq, _ in self._latches:
             self.data.eq_active[eq] = 1 if self.state.states[latch.state] else 0
         mujoco.mj_forward(self.model, self.data)
@@ -187,6 +213,15 @@ class SimWorld:
                 self.data.eq_active[eq] = 1 if engaged else 0
                 if not engaged:
                     self.data.qvel[dof] = latch.pop_velocity
+        for i, timer in enumerate(b.timers):
+            if not st.states[timer.state]:
+                self._timer_since[i] = None
+            elif self._timer_since[i] is None:
+                self._timer_since[i] = self.time
+            elif self.time - (self._timer_since[i] or 0.0) >= timer.after_s:
+                st.states.update(timer.set)
+                self._timer_since[i] = None
+        self._pour()
         st.flowing = False
         for flow, site in self._flows:
             if not self._holds(flow.when):
@@ -194,18 +229,54 @@ class SimWorld:
             st.flowing = True
             st.flow_time += self.dt
             dv = flow.rate_ml_s * self.dt
-            target = self._container_under(site)
-            if target is None:
-                st.spilled_ml += dv
-                continue
-            cap = float(self._containers[target].capacity_ml or 0.0)
-            room = cap - st.liquid_ml[target]
-            st.liquid_ml[target] = min(cap, st.liquid_ml[target] + dv)
-            st.spilled_ml += max(0.0, dv - max(room, 0.0))
+            self._receive(self._container_under(self.data.site_xpos[site]), dv)
 
-    def _container_under(self, spout_site: int) -> str | None:
-        spout = self.data.site_xpos[spout_site]
+    def _receive(self, target: str | None, dv: float) -> None:
+        """``dv`` ml fall into ``target`` (a container object or part; None: the table)."""
+        st = self.state
+        if target is None:
+            st.spilled_ml += dv
+            return
+        if target in self._containers:
+            cap = float(self._containers[target].capacity_ml or 0.0)
+        else:
+            fill = self._fills[target][0].fill
+            assert fill is not None  # only parts with a fill are in _fills
+            cap = fill.capacity_ml
+        room = cap - st.liquid_ml[target]
+        st.liquid_ml[target] = min(cap, st.liquid_ml[target] + dv)
+        st.spilled_ml += max(0.0, dv - max(room, 0.0))
+
+    def _pour(self) -> None:
+        """Liquid running out of tilted container objects (see module doc)."""
+        st = self.state
         for name, obj in self._containers.items():
+            if st.liquid_ml[name] <= 0.0:
+                continue
+            sid = self._rims[name]
+            R = self.data.site_xmat[sid].reshape(3, 3)
+            n = R[:, 2]
+            tilt = math.acos(max(-1.0, min(1.0, float(n[2]))))
+            inner = obj.radius - CONTAINER_WALL
+            excess = st.liquid_ml[name] - tilted_capacity_ml(inner, obj.height - CONTAINER_WALL, tilt)
+            if excess <= 0.0:
+                continue
+            dv = min(excess, POUR_MAX_ML_S * self.dt)
+            st.liquid_ml[name] -= dv
+            down = np.array([0.0, 0.0, -1.0]) + n[2] * n  # -z without its component along the axis
+            lip = self.data.site_xpos[sid] + obj.radius * down / max(float(np.linalg.norm(down)), 1e-9)
+            self._receive(self._container_under(lip, exclude=name), dv)
+
+    def _container_under(self, spout: np.ndarray, exclude: str = "") -> str | None:
+        """The container object or part whose opening the vertical line below ``spout`` enters."""
+        for name, (part, sid) in self._fills.items():
+            site = self.data.site_xpos[sid]
+            assert part.fill is not None
+            if site[2] < spout[2] - 0.002 and math.hypot(spout[0] - site[0], spout[1] - site[1]) < part.fill.radius:
+                return name
+        for name, obj in self._containers.items():
+            if name == exclude:
+                continue
             sid = self._rims[name]
             rim = self.data.site_xpos[sid]
             R = self.data.site_xmat[sid].reshape(3, 3)

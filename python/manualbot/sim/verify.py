@@ -6,9 +6,11 @@ Each check is a declarative predicate of :data:`manualbot.task_folder.CHECK_TYPE
 - ``upright``: an object tilted at most ``max_deg`` and standing on the table;
 - ``presses``: a key or button pressed at least ``min`` times;
 - ``state``: an appliance state equals ``equals``;
-- ``volume``: a container object holds at least ``min_ml``;
+- ``volume``: a container object or a container part (its ``fill``) holds at least ``min_ml``
+  (and at most ``max_ml`` when given: filled to the level, not overfilled);
 - ``joint_angle``: a part's joint within [``min_deg``, ``max_deg``];
-- ``inside``: an object's centre within an area part's box (``margin_m``).
+- ``inside``: an object's centre within ``margin_m`` of a part site's vertical line (and, with
+  ``max_z_m``, at most that high above the table: sunk into a slot).
 """
 
 from __future__ import annotations
@@ -62,8 +64,10 @@ def _check(sim: SimWorld, c: CheckSpec) -> Check:
         v = st.states[p["state"]]
         return Check(v == p["equals"], float(v), f"== {p['equals']}", f"{p['state']} is {v}")
     if c.type == "volume":
-        ml = st.liquid_ml[p["object"]]
-        return Check(ml >= p["min_ml"], ml, f">= {p['min_ml']} ml", f"{ml:.0f} ml in the {p['object']}, {st.spilled_ml:.0f} ml spilled")
+        what = p.get("object") or p["part"]
+        ml = st.liquid_ml[what]
+        hi = float(p.get("max_ml", math.inf))
+        return Check(p["min_ml"] <= ml <= hi, ml, f"in [{p['min_ml']}, {hi}] ml", f"{ml:.0f} ml in the {what}, {st.spilled_ml:.0f} ml spilled")
     if c.type == "joint_angle":
         deg = math.degrees(sim.joint_position(p["part"]))
         lo, hi = float(p.get("min_deg", -math.inf)), float(p.get("max_deg", math.inf))
@@ -72,7 +76,10 @@ def _check(sim: SimWorld, c: CheckSpec) -> Check:
         obj, site = sim.object_pose(p["object"]), sim.part_pose(p["part"])
         d = float(np.linalg.norm(obj[:2, 3] - site[:2, 3]))
         margin = float(p.get("margin_m", 0.05))
-        return Check(d <= margin, d, f"<= {margin} m", f"{p['object']} {d * 1000:.1f} mm from the {p['part']} centre")
+        z = float(obj[2, 3])
+        z_max = float(p.get("max_z_m", math.inf))
+        return Check(d <= margin and z <= z_max, d, (f"centre <= {z_max} m high, " if "max_z_m" in p else "") + f"<= {margin} m",
+                     f"{p['object']} {d * 1000:.1f} mm from the {p['part']} centre, centre {z * 1000:.0f} mm high")
     raise AssertionError(f"unvalidated check type {c.type!r}")  # the loader rejects unknown types
 
 
