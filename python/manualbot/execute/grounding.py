@@ -39,6 +39,12 @@ def _tokens(text: str) -> list[str]:
     return [_singular(w) for w in words]
 
 
+def tokens(text: str) -> list[str]:
+    """The content words of ``text`` as grounding compares them (lower-cased, singular, articles
+    and generic adjectives dropped)."""
+    return _tokens(text)
+
+
 def _singular(w: str) -> str:
     if len(w) > 3 and w.endswith("ies"):
         return w[:-3] + "y"
@@ -108,4 +114,4 @@ class Grounder:
         return bool(t) and any(t <= set(w) for ws in self.appliance_words.values() for w in ws)
 
 
-__all__ = ["Grounder", "Grounding", "MIN_SCORE"]
+__all__ = ["Grounder", "Grounding", "MIN_SCORE", "tokens"]

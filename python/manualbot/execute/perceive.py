@@ -114,12 +114,21 @@ def _mean_colour(rgb: np.ndarray, idx: np.ndarray) -> np.ndarray:
     return flat[idx].astype(float).mean(axis=0) if len(idx) else np.zeros(3)
 
 
+def colour_distance(seen: np.ndarray, declared: np.ndarray) -> float:
+    """RGB distance (0..441) of a cluster's mean colour to an object's declared colour, after
+    scaling the declared colour to the brightness it is seen at (within [0.6, 1.8]): a face lit
+    from above looks brighter than its paint, a face turned away darker, with the same hue."""
+    ref = np.asarray(declared, float)
+    s = float(np.clip(np.dot(seen, ref) / max(float(np.dot(ref, ref)), 1e-9), 0.6, 1.8))
+    return float(np.linalg.norm(np.asarray(seen, float) - np.clip(s * ref, 0.0, 255.0)))
+
+
 def _centre(pose: np.ndarray, height: float) -> np.ndarray:
     return (pose @ np.array([0.0, 0.0, height / 2, 1.0]))[:3]
 
 
 def locate_object(rgb: np.ndarray, depth: np.ndarray, camera: CameraInfo, model: ObjectModel, depth_scale: float = 1.0,
-                  max_colour_distance: float = 90.0, near: np.ndarray | None = None, track_radius: float = 0.05) -> Detection:
+                  max_colour_distance: float = 50.0, near: np.ndarray | None = None, track_radius: float = 0.05) -> Detection:
     """Recognise the object among the frame's clusters and estimate its pose (see module doc).
 
     Args:
@@ -137,7 +146,7 @@ def locate_object(rgb: np.ndarray, depth: np.ndarray, camera: CameraInfo, model:
     if rgb.shape[:2] != depth.shape:
         raise InvalidInput(f"rgb {rgb.shape[:2]} and depth {depth.shape} are not aligned")
     dets, timings = _detections(depth, camera, depth_scale, model.db)
-    cands = [(float(np.linalg.norm(_mean_colour(rgb, d.indices) - model.rgb)), d) for d in dets if d.label == model.label]
+    cands = [(colour_distance(_mean_colour(rgb, d.indices), model.rgb), d) for d in dets if d.label == model.label]
     matching = [c for c in cands if c[0] <= max_colour_distance]
     if not matching:
         raise ExecutionError(

@@ -25,6 +25,7 @@ from manualbot.errors import ExecutionError, Unreachable
 from manualbot.execute import skills as sk
 from manualbot.execute.grounding import Grounder, Grounding
 from manualbot.execute.perceive import Detection, ObjectModel, locate_object
+from manualbot.execute.suite_skills import Inserting, LiftingPart, Pouring, PressingAndHolding, skipped
 from manualbot.execute.world_model import Frame, SceneModel
 from manualbot.task_folder import ObjectSpec, PartSpec, TaskSpec
 
@@ -292,6 +293,10 @@ SKILLS: dict[str, Skill] = {
     "ReleasingObject": Releasing(),
     "RotatingObject": Turning(),
     "FollowingTrajectory": Transporting(),
+    "InsertingObject": Inserting(),
+    "PouringObject": Pouring(),
+    "LiftingPart": LiftingPart(),
+    "PressingAndHolding": PressingAndHolding(),
 }
 
 #: The learned reach that leads up to a skill (a library motion key).
@@ -302,6 +307,11 @@ def run_steps(steps: list[PlanStep], env: Environment) -> list[tuple[PlanStep, s
     """Run grounded plan steps in order; stops at the first failure with an ExecutionError."""
     done: list[tuple[PlanStep, sk.SkillResult]] = []
     for i, s in enumerate(steps):
+        skip = skipped(s, env.task, env.ctx.robot.time)  # the task folder says the robot does not do this
+        if skip is not None:
+            done.append((s, skip))
+            env.ctx.results.append(skip)
+            continue
         try:
             target = env.grounder.ground(s.target)
         except ExecutionError as err:

@@ -278,6 +278,83 @@ def _do_turn(sc: _Script, scene: _Scene, part: Any, angle: float, rng: np.random
     sc.hold(0.5)
 
 
+def _do_insert(sc: _Script, scene: _Scene, obj: Any, at_part: str, rng: np.random.Generator) -> None:
+    """Carry the held object above a slot, lower it straight in, let go, withdraw."""
+    assert sc.state is not None
+    part = scene.world.task.parts[at_part]
+    site = scene.sites[at_part][:3, 3]
+    R = sc.state.R
+    fwd = R[:, 2] * np.array([1.0, 1.0, 0.0]) / max(np.linalg.norm(R[:2, 2]), 1e-9)
+    grasp_h = obj.grasp.height if obj.grasp.height is not None else 0.6 * obj.height
+    base = site[2] - part.insert.depth + 0.004
+    above = _state_at_M(np.array([site[0], site[1], site[2] + 0.03 + grasp_h + 0.053]), R, sc.state.L)
+    above.joints = dict(sc.state.joints)
+    sc.move("transport", 1.4, above, via=0.5 * (sc.state.B + above.B) + np.array([0, 0, 0.05]), sub_action="place")
+    sc.move("transport", 0.8, sc.at(above.B - np.array([0.0, 0.0, site[2] + 0.03 - base]), R, sc.state.L), sub_action="place")
+    sc.hold(0.3)
+    sc.move("release", 0.5, sc.at(sc.state.B, R, _L_OPEN), sub_action="place")
+    sc.holding = None
+    sc.hold(0.3)
+    sc.move("withdraw", 0.8, sc.at(sc.state.B - 0.10 * fwd + np.array([0, 0, 0.06]) + rng.uniform(-0.005, 0.005, 3), R, _L_OPEN),
+            sub_action="place")
+    sc.hold(0.3)
+    scene.objects[obj.name] = np.array([site[0], site[1], base + obj.height / 2])
+
+
+def _do_pour(sc: _Script, scene: _Scene, obj: Any, at_part: str, tilt: float, seconds: float, rng: np.random.Generator) -> None:
+    """Carry the held vessel beside a container's opening, tip it about the hand's forward axis
+    so its lip is over the opening, hold it, set it upright again."""
+    assert sc.state is not None
+    opening = scene.sites[at_part][:3, 3]
+    R = sc.state.R
+    z = R[:, 2]
+    up = np.array([0.0, 0.0, 1.0])
+    side = np.cross(z, up)
+    side /= np.linalg.norm(side)
+    grasp_h = obj.grasp.height if obj.grasp.height is not None else 0.6 * obj.height
+    lip = (obj.height - grasp_h - 0.053) * up + obj.radius * side  # from the finger-tip midpoint, upright
+    rot = axis_angle_to_matrix(z[None], np.array([tilt]))[0]
+    M = opening + np.array([0.0, 0.0, 0.07]) - rot @ lip
+    at = _state_at_M(M, R, sc.state.L)
+    at.joints = dict(sc.state.joints)
+    sc.move("transport", 1.6, at, via=0.5 * (sc.state.B + at.B) + np.array([0, 0, 0.08]), sub_action="place")
+    sc.hold(0.2)
+    sc.move("transport", 1.2, sc.at(at.B, rot @ R, sc.state.L), sub_action="place")
+    sc.hold(seconds)
+    sc.move("transport", 1.0, sc.at(at.B, R, sc.state.L), sub_action="place")
+    sc.hold(0.3)
+
+
+def _do_press_down(sc: _Script, scene: _Scene, part: Any, hold: float, rng: np.random.Generator) -> None:
+    """Push a part pressed from above (a lever) down with the index finger, hold, let it go."""
+    T = scene.sites[part.name]
+    fwd = _towards(T[:3, 3])
+    R = _tilt(_hand_frame(fwd), 0.0, -0.5)
+    I_touch = T[:3, 3] + np.array([0.0, 0.0, 0.012 + MARKER_RADIUS])
+    touch = _state_at_M(I_touch - 0.5 * _L_POINT * R[:, 1], R, _L_POINT)
+    touch.joints = dict(sc.state.joints) if sc.state else {}
+    sc.move("reach", 1.2, touch, sub_action="press")
+    sc.hold(0.3)
+    travel = 0.9 * scene.world.model.jnt_range[scene.world.joint_id(scene.world.part_joint(part.name)), 1]
+    pushed = sc.at(touch.B - np.array([0.0, 0.0, travel]), R, _L_POINT)
+    pushed.joints[part.name] = travel
+    sc.move("press", 0.4, pushed, sub_action="press")
+    sc.hold(max(0.2, min(hold, 2.0)))
+    back = sc.at(touch.B, R, _L_POINT)
+    latched = any(latch.part == part.name for latch in scene.world.task.behaviour.latches)
+    back.joints[part.name] = travel if latched else 0.0  # a latch keeps it down
+    sc.move("press", 0.3, back, sub_action="press")
+    sc.hold(0.3)
+    sc.move("withdraw", 0.9, sc.at(touch.B - 0.10 * fwd + np.array([0, -0.06, 0.06]) + rng.uniform(-0.005, 0.005, 3), R, 0.09),
+            sub_action="press")
+    sc.hold(0.4)
+
+
+def _pressed_down(part: Any, site: np.ndarray) -> bool:
+    d = site[:3, :3] @ np.asarray(part.press.axis)
+    return bool(d[2] < -0.7)
+
+
 def _script(world: Any, data: Any, rng: np.random.Generator, dt: float, open_angle: float | None) -> _Script:
     """The task folder's demonstration steps as one hand script."""
     spec = world.task
@@ -289,7 +366,7 @@ def _script(world: Any, data: Any, rng: np.random.Generator, dt: float, open_ang
     p = scene.objects[first.target] if first.target in scene.objects else scene.sites[first.target][:3, 3]
     # the hand starts at rest beside what it will act on first: in front of an object, up and
     # to the side of a handle (the person stands beside the swing of a door)
-    rest = np.array([p[0] - 0.16, p[1] + 0.30, p[2] + 0.10]) if first.do in ("open", "close") else np.array([p[0] - 0.30, p[1] + 0.06, 0.22])
+    rest = np.array([p[0] - 0.16, p[1] + 0.30, p[2] + 0.10]) if first.do in ("open", "close", "lift", "lower") else np.array([p[0] - 0.30, p[1] + 0.06, 0.22])
     sc.state = _state_at_M(rest + rng.uniform(-0.01, 0.01, 3), _tilt(_hand_frame(np.array([1.0, 0.0, 0.0])), 0.2, -0.3), 0.08)
     sc.hold(0.5)
     for step in spec.demonstration:
@@ -297,10 +374,16 @@ def _script(world: Any, data: Any, rng: np.random.Generator, dt: float, open_ang
             _do_pick(sc, scene, spec.objects[step.target], rng)
         elif step.do == "place":
             _do_place(sc, scene, spec.objects[step.target], step.at or "", rng)
-        elif step.do == "press":
+        elif step.do in ("press", "hold") and _pressed_down(spec.parts[step.target], scene.sites[step.target]):
+            _do_press_down(sc, scene, spec.parts[step.target], spec.parts[step.target].press.hold, rng)
+        elif step.do in ("press", "hold"):
             _do_press(sc, scene, spec.parts[step.target], rng)
-        else:  # open / close a hinged part
-            angle = (open_angle if open_angle is not None else step.angle) if step.do == "open" else 0.0
+        elif step.do == "insert":
+            _do_insert(sc, scene, spec.objects[step.target], step.at or "", rng)
+        elif step.do == "pour":
+            _do_pour(sc, scene, spec.objects[step.target], step.at or "", step.angle, step.seconds, rng)
+        else:  # open / close (lift / lower) a hinged part
+            angle = (open_angle if open_angle is not None else step.angle) if step.do in ("open", "lift") else 0.0
             _do_turn(sc, scene, spec.parts[step.target], angle, rng)
     return _merge_press(sc)
 

@@ -187,6 +187,15 @@ class SimWorld:
             self._behave()
         self._update_visuals()
 
+    def run_out_timers(self, limit: float = 30.0) -> float:
+        """Step until no declared timer is running (a program ends, a switch pops up), at most
+        ``limit`` s; returns the simulated seconds it took. The verifier checks the state the
+        appliance ends in, not one half-way through its program."""
+        t0 = self.time
+        while any(t is not None for t in self._timer_since) and self.time - t0 < limit:
+            self.step(25)
+        return self.time - t0
+
     def _holds(self, c: Condition) -> bool:
         st = self.state
         return all(st.states[k] == v for k, v in c.states.items()) and all(st.keys[h].pressed for h in c.held)

@@ -154,9 +154,11 @@ def execute_once(knowledge: Knowledge, placements: dict[str, tuple[float, float,
             res.checks = verify(sim)
             raise _Stop(st[-1].message)
         with Stage("verification", st, progress) as rec:
+            waited = sim.run_out_timers()  # the appliance finishes its program before it is checked
             res.checks = verify(sim)
             failed = [k for k, c in res.checks.items() if not c.ok]
-            rec.source = "all checks passed" if not failed else f"failed: {', '.join(failed)}"
+            rec.source = ("all checks passed" if not failed else f"failed: {', '.join(failed)}") + (
+                f" (after the appliance's timers ran out, {waited:.1f} s)" if waited > 0 else "")
             if failed:
                 raise ExecutionError("verification failed: " + "; ".join(f"{k} ({res.checks[k].detail})" for k in failed))
         res.success = st[-1].status == "ok"
