@@ -50,6 +50,7 @@ LID_TOLERANCE = math.radians(20.0)  # perceived lid angle within this of the goa
 LID_CLOSING_VERBS = frozenset({"lower", "close", "shut", "push"})
 EDGE_CONTACT = 0.015  # m: a downward press touches this far along the fingers from the grasp centre
 PRESS_STANDOFF = 0.04  # m before and after a press
+PRESS_HEADINGS_DEG = (0.0, 15.0, -15.0, 30.0, -30.0)  # tried in turn for a downward press, from radial
 
 
 def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:
@@ -223,11 +224,22 @@ class PressingAndHolding:
             pre = b.pre_pose()
             return pre, sk.pose(pre[:3, :3], pre[:3, 3] + (PRESS_STANDOFF + p.press.depth) * d), p.press.hold
         base = env.ctx.robot.T_world_base[:3, 3]
-        R = sk.side_rotation(math.atan2(face[1] - base[1], face[0] - base[0]))
-        # the contact is the fingers' lower (or upper) edge: the tool x axis points down
-        edge = FINGER_HALF[0] * np.sign(np.dot(R[:, 0], d)) * R[:, 0] + EDGE_CONTACT * R[:, 2]
-        pre = sk.pose(R, face - PRESS_STANDOFF * d - edge)
-        return pre, sk.pose(R, face + p.press.depth * d - edge), p.press.hold
+        radial = math.atan2(face[1] - base[1], face[0] - base[0])
+        ik, q = env.ctx.ik, env.ctx.robot.joint_positions()
+        problems = []
+        for off in PRESS_HEADINGS_DEG:  # the heading nearest radial from which the press is reachable
+            R = sk.side_rotation(radial + math.radians(off))
+            # the contact is the fingers' lower (or upper) edge: the tool x axis points down
+            edge = FINGER_HALF[0] * np.sign(np.dot(R[:, 0], d)) * R[:, 0] + EDGE_CONTACT * R[:, 2]
+            pre = sk.pose(R, face - PRESS_STANDOFF * d - edge)
+            pushed = sk.pose(R, face + p.press.depth * d - edge)
+            try:
+                ik.ik_path(np.stack([pre, pushed]), ik.solve_pose(pre, q))
+            except Unreachable as err:
+                problems.append(str(err))
+                continue
+            return pre, pushed, p.press.hold
+        raise Unreachable(f"no heading reaches the {target.name} to press it: {problems[0]}")
 
     def pre_pose(self, step: PlanStep, target: Grounding, env: Environment) -> np.ndarray:
         return self._poses(target, env)[0]
@@ -235,7 +247,10 @@ class PressingAndHolding:
     def run(self, step: PlanStep, target: Grounding, env: Environment, reach: bool = True) -> sk.SkillResult:
         robot = env.ctx.robot
         t0 = robot.time
-        pre, pushed, hold = self._poses(target, env)
+        try:
+            pre, pushed, hold = self._poses(target, env)
+        except Unreachable as err:
+            return sk.SkillResult("PressingAndHolding", target.name, False, f"unreachable: {err}", t0, robot.time)
         robot.set_gripper(0.0, timeout=0.5)
         r = (sk.FollowingTrajectory("reach:press", pre, 2.5, target=f"{target.name} pre-press") if reach
              else sk.MovingToPos(pre, 0.6, target=f"{target.name} pre-press")).run(env.ctx)
