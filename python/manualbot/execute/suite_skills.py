@@ -40,7 +40,7 @@ from manualbot.task_folder import TaskSpec
 if TYPE_CHECKING:
     from manualbot.execute.registry import Environment, PlanStep
 
-INSERT_CLEARANCE = 0.03  # m: the object's base this high above the slot's opening before it goes down
+INSERT_CLEARANCE = 0.02  # m: the object's base this high above the slot's opening before it goes down
 INSERT_RELEASE_GAP = 0.004  # m: let go this high above the slot's floor (it drops the rest)
 POUR_TILT = math.radians(80.0)  # how far the vessel is tipped to pour
 POUR_SECONDS = 3.0  # s held tipped
