@@ -83,13 +83,16 @@ class Inserting:
             raise ExecutionError(f"nothing can be inserted into the {dest.name} (a {slot.kind}; task.json parts.{dest.name}.insert)")
         T = env.scene.part_pose(dest.name)
         R = env.ctx.robot.tcp_pose()[:3, :3]
-        if o.shape.type != "cylinder":
+        heading = math.atan2(R[1, 2], R[0, 2])
+        if o.shape.type == "cylinder":
+            # round: any heading holds it alike; the radial one (from the arm's base) reaches furthest
+            base = env.ctx.robot.T_world_base[:3, 3]
+            turn = math.atan2(T[1, 3] - base[1], T[0, 3] - base[0]) - heading
+        else:
             # the fingers closed across the box's narrow side: its long side runs along the
             # approach; turn the hand about the vertical so it runs along the slot (x of the site)
-            heading = math.atan2(R[1, 2], R[0, 2])
-            slot_yaw = math.atan2(T[1, 0], T[0, 0])
-            turn = (slot_yaw - heading + math.pi / 2) % math.pi - math.pi / 2  # a box is the same turned by pi
-            R = _rotation(np.array([0.0, 0.0, 1.0]), turn) @ R
+            turn = (math.atan2(T[1, 0], T[0, 0]) - heading + math.pi / 2) % math.pi - math.pi / 2  # a box is the same turned by pi
+        R = _rotation(np.array([0.0, 0.0, 1.0]), turn) @ R
         h = o.grasp.height if o.grasp.height is not None else 0.6 * o.height
         return sk.pose(R, T[:3, 3] + np.array([0.0, 0.0, INSERT_CLEARANCE + h]))
 
