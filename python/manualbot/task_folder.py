@@ -182,6 +182,7 @@ class FillSpec:
 
     capacity_ml: float
     radius: float
+    through: str | None = None  # a hinged part (a lid) that must be open for liquid to get in
 
 
 @dataclass(frozen=True)
@@ -570,8 +571,9 @@ def _part(r: _Reader, name: str, d: Any, appliances: dict[str, ApplianceSpec], m
         if kind != "container":
             raise r.fail(f"{where}.fill", f"only a container part takes 'fill', not a {kind}")
         x = r.obj(d["fill"], f"{where}.fill")
-        r.keys(x, f"{where}.fill", {"capacity_ml", "radius_m"}, {"capacity_ml", "radius_m"})
-        fill = FillSpec(r.num(x, "capacity_ml", f"{where}.fill", None, 1.0, 1e5), r.num(x, "radius_m", f"{where}.fill", None, 0.005, 0.3))
+        r.keys(x, f"{where}.fill", {"capacity_ml", "radius_m", "through"}, {"capacity_ml", "radius_m"})
+        fill = FillSpec(r.num(x, "capacity_ml", f"{where}.fill", None, 1.0, 1e5), r.num(x, "radius_m", f"{where}.fill", None, 0.005, 0.3),
+                        r.text(x, "through", f"{where}.fill") if "through" in x else None)
     return PartSpec(name, app, kind, site, r.words(d, where) or (name.replace("_", " "),), joint, press, grasp, hinge, place,
                     insert, fill)
 
@@ -835,6 +837,10 @@ def load_task(name_or_path: str | Path) -> TaskSpec:
         apps[an] = ApplianceSpec(an, path, text, _placement(r, a, where), r.words(a, where))
         models[an] = root
     parts = {pn: _part(r, pn, p, apps, models) for pn, p in r.obj(d.get("parts", {}), "parts").items()}
+    for pn, p in parts.items():
+        via = p.fill.through if p.fill is not None else None
+        if via is not None and (via not in parts or parts[via].hinge is None):
+            raise r.fail(f"parts.{pn}.fill.through", f"{via!r} is not a hinged part (a lid or door) of the task")
     objects = {on: _object(r, folder, on, o) for on, o in r.obj(d.get("objects", {}), "objects").items()}
     clash = sorted(set(parts) & set(objects))
     if clash:

@@ -139,11 +139,23 @@ class Pouring:
         side /= np.linalg.norm(side)
         h = o.grasp.height if o.grasp.height is not None else 0.6 * o.height
         ik, q = env.ctx.ik, env.ctx.robot.joint_positions()
-        problems = []
-        for sign in (1.0, -1.0):
-            phi = sign * self.tilt
+        # the vessel stands beside the opening, on the side away from the appliance's hinged parts
+        # (an opened lid stands up on the other side)
+        app = env.task.parts[dest.name].appliance if dest.kind == "part" else ""
+        moving = [env.scene.part_pose(n, site=site)[:3, 3] for n, p in env.task.parts.items() if p.appliance == app and p.hinge is not None
+                  for site in (p.site, p.hinge.site)]
+
+        def start(sign: float) -> np.ndarray:
             lip = (o.height - h) * up + o.radius * sign * side  # from the grasp centre, upright
-            P0 = opening + np.array([0.0, 0.0, LIP_ABOVE]) - _rotation(a, phi) @ lip
+            return opening + np.array([0.0, 0.0, LIP_ABOVE]) - _rotation(a, sign * self.tilt) @ lip
+
+        def clearance(sign: float) -> float:
+            return min((float(np.linalg.norm((start(sign) - m)[:2])) for m in moving), default=0.0)
+
+        problems = []
+        for sign in sorted((1.0, -1.0), key=clearance, reverse=True):
+            phi = sign * self.tilt
+            P0 = start(sign)
             Ts = np.stack([sk.pose(_rotation(a, f * phi) @ R, P0) for f in np.linspace(0.0, 1.0, 9)])
             try:
                 ik.ik_path(Ts, ik.solve_pose(Ts[0], q))

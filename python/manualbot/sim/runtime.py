@@ -17,7 +17,8 @@ interpreted here, never code from the folder:
   by ``theta``, what a tilted cylinder holds below its rim (``pi r^2 (h - r tan theta)`` while the
   surface stays above the floor, ``pi r h^2 / (4 tan theta)`` after); the rest runs out at most
   at ``POUR_MAX_ML_S`` from the rim's lowest point, straight down, into what is under it (a
-  container object, or a container part's ``fill`` opening), else it is spilled.
+  container object, or a container part's ``fill`` opening, if the lid it is ``through`` is open
+  at least ``FILL_OPEN_ANGLE``), else it is spilled.
 - **timers**: when a state has been true for ``after_s``, the timer's ``set`` states apply.
 
 This is the world side: it may read everything. The robot side sees it only through
@@ -71,6 +72,7 @@ class ApplianceState:
 
 
 POUR_MAX_ML_S = 120.0  # how fast liquid can leave a tilted vessel's rim (ml/s)
+FILL_OPEN_ANGLE = math.radians(20.0)  # a fill's lid open at least this far lets liquid in
 
 
 def tilted_capacity_ml(radius: float, height: float, tilt: float) -> float:
@@ -281,6 +283,8 @@ class SimWorld:
         for name, (part, sid) in self._fills.items():
             site = self.data.site_xpos[sid]
             assert part.fill is not None
+            if part.fill.through is not None and self.joint_position(part.fill.through) < FILL_OPEN_ANGLE:
+                continue  # the lid is shut: the stream runs off it
             if site[2] < spout[2] - 0.002 and math.hypot(spout[0] - site[0], spout[1] - site[1]) < part.fill.radius:
                 return name
         for name, obj in self._containers.items():
