@@ -67,8 +67,14 @@ def _held(step: PlanStep, target: Grounding, env: Environment) -> None:
         raise ExecutionError(f"'{step.action} {step.target}' says where to, but the plan has no destination")
 
 
+def _done(env: Environment, r: sk.SkillResult) -> sk.SkillResult:
+    """Record a suite skill's outcome with the motions it made (the run's skill log)."""
+    env.ctx.results.append(r)
+    return r
+
+
 def _fail(name: str, target: str, r: sk.SkillResult, t0: float, env: Environment) -> sk.SkillResult:
-    return sk.SkillResult(name, target, False, f"{r.target}: {r.reason}", t0, env.ctx.robot.time)
+    return _done(env, sk.SkillResult(name, target, False, f"{r.target}: {r.reason}", t0, env.ctx.robot.time))
 
 
 class Inserting:
@@ -115,8 +121,8 @@ class Inserting:
             r = s.run(env.ctx)
             if not r.ok:
                 return _fail("InsertingObject", target.name, r, t0, env)
-        return sk.SkillResult("InsertingObject", target.name, True, "", t0, env.ctx.robot.time, motion=r.motion,
-                              details={"slot": dest.name, "depth_m": slot.insert.depth})
+        return _done(env, sk.SkillResult("InsertingObject", target.name, True, "", t0, env.ctx.robot.time, motion=r.motion,
+                              details={"slot": dest.name, "depth_m": slot.insert.depth}))
 
 
 class Pouring:
@@ -172,7 +178,7 @@ class Pouring:
         try:
             start, axis, phi = self._plan(step, target, env)
         except Unreachable as err:
-            return sk.SkillResult("PouringObject", target.name, False, f"unreachable: {err}", t0, robot.time)
+            return _done(env, sk.SkillResult("PouringObject", target.name, False, f"unreachable: {err}", t0, robot.time))
         T = robot.tcp_pose()
         high = start[2, 3] + POUR_CARRY_CLEARANCE
         over = sk.pose(start[:3, :3], np.array([start[0, 3], start[1, 3], high]))
@@ -188,8 +194,8 @@ class Pouring:
         r = sk.RotatingObject(target.name, start[:3, 3], axis, -phi, duration=1.5).run(env.ctx)
         if not r.ok:
             return _fail("PouringObject", target.name, r, t0, env)
-        return sk.SkillResult("PouringObject", target.name, True, "", t0, robot.time, motion="arc",
-                              details={"tilt_deg": math.degrees(phi), "held_s": self.seconds, "into": step.destination})
+        return _done(env, sk.SkillResult("PouringObject", target.name, True, "", t0, robot.time, motion="arc",
+                              details={"tilt_deg": math.degrees(phi), "held_s": self.seconds, "into": step.destination}))
 
 
 class LiftingPart:
@@ -218,8 +224,8 @@ class LiftingPart:
         seen = env.scene.joint(target.name)
         ok = abs(seen - goal) <= LID_TOLERANCE
         why = "" if ok else f"the {target.name} is seen at {math.degrees(seen):.0f} deg, not {math.degrees(goal):.0f} deg"
-        return sk.SkillResult("LiftingPart", target.name, ok, why, t0, robot.time, motion="arc",
-                              details={"goal_deg": math.degrees(goal), "perceived_deg": math.degrees(seen)})
+        return _done(env, sk.SkillResult("LiftingPart", target.name, ok, why, t0, robot.time, motion="arc",
+                              details={"goal_deg": math.degrees(goal), "perceived_deg": math.degrees(seen)}))
 
 
 class PressingAndHolding:
@@ -265,7 +271,7 @@ class PressingAndHolding:
         try:
             pre, pushed, hold = self._poses(target, env)
         except Unreachable as err:
-            return sk.SkillResult("PressingAndHolding", target.name, False, f"unreachable: {err}", t0, robot.time)
+            return _done(env, sk.SkillResult("PressingAndHolding", target.name, False, f"unreachable: {err}", t0, robot.time))
         robot.set_gripper(0.0, timeout=0.5)
         r = (sk.FollowingTrajectory("reach:press", pre, 2.5, target=f"{target.name} pre-press") if reach
              else sk.MovingToPos(pre, 0.6, target=f"{target.name} pre-press")).run(env.ctx)
@@ -281,8 +287,8 @@ class PressingAndHolding:
             env.ctx.max_tracking_error = saved
         r = sk.MovingToPos(pre, 0.8, target=f"{target.name} let go").run(env.ctx)
         travel = float(np.linalg.norm(reached - pre[:3, 3]) - PRESS_STANDOFF)
-        return sk.SkillResult("PressingAndHolding", target.name, r.ok, r.reason, t0, robot.time,
-                              details={"travel_past_face_m": travel, "hold_s": hold})
+        return _done(env, sk.SkillResult("PressingAndHolding", target.name, r.ok, r.reason, t0, robot.time,
+                              details={"travel_past_face_m": travel, "hold_s": hold}))
 
 
 def skip_reason(step: PlanStep, task: TaskSpec) -> str | None:

@@ -23,11 +23,12 @@
       <site name="fill_opening" pos="0 -0.025 0.185" size="0.005" rgba="0 0 1 0"/>
       <site name="lid_axis" pos="0 0.05 0.185" size="0.004"/>
       <body name="lid" pos="0 0.05 0.185">
-        <joint name="lid_hinge" type="hinge" axis="-1 0 0" range="0 1.5" damping="0.2" armature="0.005" frictionloss="1" solimpfriction="0.99 0.999 0.001" solreffriction="0.004 1"/>
+        <joint name="lid_hinge" type="hinge" axis="-1 0 0" range="0 1.5" damping="0.1" armature="0.005" frictionloss="0.3" solimpfriction="0.99 0.999 0.001" solreffriction="0.004 1"/>
         <geom name="lid_panel" type="box" size="0.05 0.05 0.004" pos="0 -0.05 0.004" material="lid" mass="0.08"/>
         <geom name="lid_post" type="box" size="0.0275 0.005 0.004" pos="-0.0775 -0.05 0.004" material="black"/>
-        <geom name="lid_bar" type="capsule" size="0.008 0.02" pos="-0.105 -0.05 -0.01" material="black"/>
-        <site name="lid_handle" pos="-0.105 -0.05 -0.012" size="0.004"/>
+        <geom name="lid_stem" type="capsule" size="0.004 0.01" pos="-0.105 -0.05 -0.008" material="black"/>
+        <geom name="lid_knob" type="sphere" size="0.011" pos="-0.105 -0.05 -0.026" material="black"/>
+        <site name="lid_handle" pos="-0.105 -0.05 -0.026" size="0.004"/>
       </body>
       <body name="switch_body" pos="-0.089 0.03 0.06">
         <joint name="switch_slide" type="slide" axis="0 0 -1" range="0 0.02" stiffness="200" springref="0" damping="3" armature="0.01"/>
