@@ -52,7 +52,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="success rate of a task over trials with its appliances and objects placed at random (the folder's ranges)",
         description="Learn once per worker process, then run TRIALS executions with random placements.",
     )
-    ev.add_argument("task", metavar="TASK", help="a task folder, or a shipped task's name (see 'manualbot tasks')")
+    ev.add_argument("task", metavar="TASK", nargs="?", help="a task folder, or a shipped task's name (see 'manualbot tasks')")
+    ev.add_argument("--all", action="store_true", help="evaluate every shipped task: a table row per task, written with a bar "
+                    "chart (suite.json, suite.png) into the report folder")
+    add_out(ev, "with --all: the report folder (default manualbot-suite/)")
     ev.add_argument("--trials", type=int_range(1, MAX_TRIALS), default=100, help=f"number of trials, 1..{MAX_TRIALS} (default 100)")
     add_seed(ev, "base seed; trial i uses seed*100003 + i + 1")
     ev.add_argument("--jobs", type=int_range(1, MAX_JOBS), default=None,
@@ -156,8 +159,15 @@ def print_run_result(task: str, seed: int, res: RunResult) -> None:
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
+    from manualbot.errors import InvalidInput
     from manualbot.sim.trials import evaluate
 
+    if args.all == (args.task is not None):
+        raise InvalidInput("name one TASK or give --all (every shipped task), not both and not neither")
+    if args.all:
+        return cmd_eval_all(args)
+    if args.out is not None:
+        raise InvalidInput("--out is for --all (a single task's evaluation prints its result; use --json)")
     ray = connect_ray(args.ray) if args.ray is not None else None
     try:
         with progress_bar(args, None, f"eval {args.task}", "step") as bar:
@@ -174,3 +184,31 @@ def cmd_eval(args: argparse.Namespace) -> int:
         for f in ev.failures:
             print(f"  trial {f['trial']} (seed {f['seed']}): {f['reason']}")
     return 0 if ev.success_rate >= args.min_rate else 1
+
+
+def cmd_eval_all(args: argparse.Namespace) -> int:
+    """``manualbot eval --all``: every shipped task, a table row each, suite.json + suite.png."""
+    from manualbot.sim.suite import evaluate_suite, suite_dict, suite_table, write_suite_report
+
+    from manualbot.errors import InvalidInput
+
+    if args.demo is not None:
+        raise InvalidInput("--demo is one task's recording; --all renders each task's own demonstration")
+    out = args.out or Path("manualbot-suite")
+    ray = connect_ray(args.ray) if args.ray is not None else None
+    settings = {"trials": args.trials, "seed": args.seed, "jobs": args.jobs, "demonstration": not args.no_demonstration,
+                "ray": args.ray}
+    try:
+        with progress_bar(args, None, "eval --all", "step") as bar:
+            rows = evaluate_suite(None, trials=args.trials, seed=args.seed, jobs=args.jobs, progress=status(bar),
+                                  demonstration=not args.no_demonstration, ray_address=args.ray)
+    finally:
+        if ray is not None:
+            ray.shutdown()
+    paths = write_suite_report(out, rows, settings, bar=args.min_rate)
+    if args.json:
+        print_json({**suite_dict(rows, settings), "report": {k: str(v) for k, v in paths.items()}})
+    else:
+        print(suite_table(rows))
+        print(f"report: {paths['json']}, {paths['chart']}")
+    return 0 if all(r.success_rate >= args.min_rate for r in rows) else 1

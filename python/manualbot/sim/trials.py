@@ -291,7 +291,9 @@ def _trial_summary(res: RunResult, trial: int) -> dict[str, Any]:
     parts = [v for k, v in res.located.items() if k.startswith("part:") and np.isfinite(v)]
     objs = [v for k, v in res.located.items() if k.startswith("object:") and np.isfinite(v)]
     dist = [c.value for c in res.checks.values() if c.limit.endswith(" m") and c.value is not None]
+    failed = [s.name for s in res.stages if s.status == "failed"]
     return {"trial": trial, "seed": res.seed, "success": res.success, "reason": res.failure,
+            "stage": failed[0] if failed else ("" if res.success else "unknown"),
             "placements": {k: list(v) for k, v in res.placements.items()},
             "part_error_m": float(np.median(parts)) if parts else None,
             "object_error_m": float(np.median(objs)) if objs else None,
@@ -300,7 +302,7 @@ def _trial_summary(res: RunResult, trial: int) -> dict[str, Any]:
 
 
 def _run_chunk(task: str, seed: int, trials: list[int], demonstration: bool,
-               recording: str | None = None) -> tuple[list[dict[str, Any]], dict[str, float]]:
+               recording: str | None = None, progress: Progress | None = None) -> tuple[list[dict[str, Any]], dict[str, float]]:
     t0 = time.perf_counter()
     spec = load_task(task)
     demo = None if recording is None else load_recording(recording)
@@ -316,6 +318,8 @@ def _run_chunk(task: str, seed: int, trials: list[int], demonstration: bool,
         s = seed * 100003 + i + 1
         res, _ = execute_once(k, trial_placements(spec, s), s)
         out.append(_trial_summary(res, i))
+        if progress:
+            progress(f"{spec.name} trial {i + 1}/{len(trials)}: {'success' if res.success else 'failed'}")
     return out, {"learn": t_learn, "trials": time.perf_counter() - t0 - t_learn}
 
 
@@ -345,7 +349,7 @@ def evaluate(task: TaskSpec | str, trials: int = 100, seed: int = 0, jobs: int |
             rows.extend(r)
             learn_s.append(tm["learn"])
     elif jobs == 1:
-        r, tm = _run_chunk(folder, seed, chunks[0], demonstration, rec)
+        r, tm = _run_chunk(folder, seed, chunks[0], demonstration, rec, progress)
         rows, learn_s = r, [tm["learn"]]
     else:
         with ProcessPoolExecutor(max_workers=jobs) as pool:

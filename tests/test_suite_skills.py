@@ -1,0 +1,321 @@
+"""The suite skills (InsertingObject, PouringObject, LiftingPart, PressingAndHolding) on a fake robot.
+
+The robot is a recorder: the fake IK writes each TCP pose into the "joint" vector (position and
+quaternion), the fake backend follows a trajectory by jumping to its last sample, so every
+commanded TCP pose can be read back and checked against the geometry the task folder declares.
+The belief about the appliances is the real robot-side model (the folder's MJCF posed at its
+nominal placement), so the part poses are what perception would hand the skills.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+mujoco = pytest.importorskip("mujoco")
+
+from manualbot.errors import ExecutionError, Unreachable  # noqa: E402
+from manualbot.execute import skills as sk  # noqa: E402
+from manualbot.execute import suite_skills as ss  # noqa: E402
+from manualbot.execute.grounding import Grounder  # noqa: E402
+from manualbot.execute.registry import SKILLS, Environment, PlanStep  # noqa: E402
+from manualbot.execute.world_model import SceneModel  # noqa: E402
+from manualbot.plan import SUITE_SKILLS  # noqa: E402
+from manualbot.robot.backend import FollowResult, RobotBackend  # noqa: E402
+from manualbot.robot.camera import CameraInfo  # noqa: E402
+from manualbot.robot.gripper import FINGER_HALF  # noqa: E402
+from manualbot.robot.trajectory import JointTrajectory  # noqa: E402
+from manualbot.task_folder import ShapeSpec, TaskSpec, load_task  # noqa: E402
+
+
+def encode(T: np.ndarray) -> np.ndarray:
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(T[:3, :3]).ravel())
+    return np.concatenate([T[:3, 3], q])
+
+
+def decode(v: np.ndarray) -> np.ndarray:
+    R = np.zeros(9)
+    q = np.asarray(v[3:7], float)
+    mujoco.mju_quat2Mat(R, q / np.linalg.norm(q))
+    return sk.pose(R.reshape(3, 3), np.asarray(v[:3], float))
+
+
+class FakeIK:
+    """Poses in, poses out (as 7-vectors); ``reject(T)`` marks poses as unreachable."""
+
+    name = "fake"
+
+    def __init__(self, reject=None) -> None:
+        self.reject = reject or (lambda T: False)
+
+    def _one(self, T: np.ndarray) -> np.ndarray:
+        if self.reject(T):
+            raise Unreachable(f"fake: pose at {np.round(T[:3, 3], 3)} rejected")
+        return encode(T)
+
+    def ik_path(self, Ts: np.ndarray, q_start: np.ndarray) -> np.ndarray:
+        return np.stack([self._one(T) for T in Ts])
+
+    def solve_pose(self, T: np.ndarray, q_ref: np.ndarray) -> np.ndarray:
+        return self._one(T)
+
+    def fk(self, q: np.ndarray) -> np.ndarray:
+        return decode(q)
+
+
+class FakeRobot(RobotBackend):
+    """Jumps to each trajectory's end; records every commanded TCP pose, wait and gripper command."""
+
+    def __init__(self, start: np.ndarray) -> None:
+        self.joint_names = tuple(f"j{i}" for i in range(7))
+        self.T_world_base = sk.pose(np.eye(3), np.array([0.0, 0.0, -0.2]))
+        self.q = encode(start)
+        self.poses: list[np.ndarray] = [start]
+        self.waits: list[float] = []
+        self.gripper: list[float] = []
+        self._t = 0.0
+
+    def joint_positions(self) -> np.ndarray:
+        return self.q.copy()
+
+    def tcp_pose(self) -> np.ndarray:
+        return decode(self.q)
+
+    def follow(self, traj: JointTrajectory, settle: float = 0.3) -> FollowResult:
+        self.poses.extend(decode(q) for q in traj.q)
+        self.q = np.asarray(traj.q[-1], float)
+        self._t += float(traj.t[-1]) + settle
+        return FollowResult(0.0, 0.0, float(traj.t[-1]))
+
+    def set_gripper(self, opening: float, timeout: float = 1.0) -> float:
+        self.gripper.append(opening)
+        return opening
+
+    def gripper_opening(self) -> float:
+        return self.gripper[-1] if self.gripper else self.gripper_max
+
+    def wait(self, seconds: float) -> None:
+        self.waits.append(seconds)
+        self._t += seconds
+
+    def capture(self):  # pragma: no cover - the skills under test never look
+        raise AssertionError("no camera in this test")
+
+    @property
+    def time(self) -> float:
+        return self._t
+
+
+CAMERA = CameraInfo("kinect", 640, 480, 525.0, 525.0, 319.5, 239.5, np.eye(4))
+
+
+def make_env(task: TaskSpec, start: np.ndarray, ik: FakeIK | None = None, joints: dict[str, float] | None = None,
+             holding: str | None = None) -> tuple[Environment, FakeRobot]:
+    robot = FakeRobot(start)
+    scene = SceneModel(task, CAMERA)
+    for n, a in scene.appliances.items():
+        a.joints.update({p: v for p, v in (joints or {}).items() if task.parts[p].appliance == n})
+    env = Environment(task, sk.SkillContext(robot, ik or FakeIK()), scene, {}, Grounder(task), holding=holding)
+    return env, robot
+
+
+def site(env: Environment, part: str, site_name: str | None = None) -> np.ndarray:
+    return env.scene.part_pose(part, site=site_name)
+
+
+def heading(T: np.ndarray) -> float:
+    return math.atan2(T[1, 2], T[0, 2])
+
+
+def test_the_suite_skills_are_registered_under_the_planned_names() -> None:
+    assert set(SUITE_SKILLS) <= set(SKILLS)
+    assert isinstance(SKILLS["InsertingObject"], ss.Inserting) and isinstance(SKILLS["PouringObject"], ss.Pouring)
+    assert isinstance(SKILLS["LiftingPart"], ss.LiftingPart) and isinstance(SKILLS["PressingAndHolding"], ss.PressingAndHolding)
+
+
+def test_inserting_lowers_the_held_object_straight_into_the_slot() -> None:
+    task = load_task("warming-a-bottle")
+    start = sk.pose(sk.side_rotation(0.4), np.array([0.55, 0.0, 0.20]))
+    env, robot = make_env(task, start, holding="bottle")
+    step = PlanStep("InsertingObject", "bottle", "warming chamber", action="insert")
+    g = env.grounder.ground("bottle")
+    r = ss.Inserting().run(step, g, env)
+    assert r.ok, r.reason
+    slot = site(env, "chamber")[:3, 3]
+    bottle = task.objects["bottle"]
+    end = robot.tcp_pose()
+    # the object's base ends the slot's depth below the opening (plus the release gap), on its axis
+    base_z = end[2, 3] - bottle.grasp.height
+    assert base_z == pytest.approx(slot[2] - task.parts["chamber"].insert.depth + ss.INSERT_RELEASE_GAP, abs=1e-6)
+    assert np.linalg.norm(end[:2, 3] - slot[:2]) < 1e-6
+    # the last stretch goes straight down: above the opening, then down, xy fixed
+    above = [T for T in robot.poses if np.linalg.norm(T[:2, 3] - slot[:2]) < 1e-6]
+    assert max(T[2, 3] for T in above) - bottle.grasp.height >= slot[2] + ss.INSERT_CLEARANCE - 1e-6
+    # a round object goes in with the radial heading (from the arm's base towards the slot)
+    assert heading(end) == pytest.approx(math.atan2(slot[1], slot[0]), abs=1e-6)
+    assert r.details["slot"] == "chamber"
+
+
+def test_inserting_turns_a_box_along_the_slot_and_refuses_what_is_not_a_slot() -> None:
+    task = load_task("warming-a-bottle")
+    box = dataclasses.replace(task.objects["bottle"], shape=ShapeSpec("box", size=(0.03, 0.09, 0.10)))
+    task = dataclasses.replace(task, objects={"bottle": box})
+    start = sk.pose(sk.side_rotation(0.1), np.array([0.55, 0.0, 0.20]))
+    env, robot = make_env(task, start, holding="bottle")
+    app = env.scene.appliances["bottle_warmer"]
+    app.pose = (app.pose[0], app.pose[1], 0.6)  # the warmer turned: its slot runs at 0.6 rad
+    r = ss.Inserting().run(PlanStep("InsertingObject", "bottle", "chamber", action="insert"), env.grounder.ground("bottle"), env)
+    assert r.ok, r.reason
+    d = (heading(robot.tcp_pose()) - 0.6) % math.pi
+    assert min(d, math.pi - d) < 1e-6  # the box's long side (along the approach) runs along the slot
+    with pytest.raises(ExecutionError, match="nothing can be inserted into the switch"):
+        ss.Inserting().run(PlanStep("InsertingObject", "bottle", "switch", action="insert"), env.grounder.ground("bottle"), env)
+    env.holding = None
+    with pytest.raises(ExecutionError, match="the hand holds nothing"):
+        ss.Inserting().run(PlanStep("InsertingObject", "bottle", "chamber", action="insert"), env.grounder.ground("bottle"), env)
+
+
+def _lip(T: np.ndarray, R0: np.ndarray, jug, up_sign: float) -> np.ndarray:
+    """The vessel's lowest rim point when the hand is at T (the vessel upright at R0)."""
+    Rrel = T[:3, :3] @ R0.T
+    axis = Rrel @ np.array([0.0, 0.0, 1.0])
+    rim = T[:3, 3] + (jug.height - jug.grasp.height) * axis
+    down = np.array([0.0, 0.0, -1.0]) + axis[2] * axis
+    return rim + jug.radius * down / np.linalg.norm(down)
+
+
+def test_pouring_tips_the_vessel_over_the_opening_away_from_the_open_lid() -> None:
+    task = load_task("boiling-water")
+    R0 = sk.side_rotation(0.0)
+    start = sk.pose(R0, np.array([0.58, -0.25, 0.14]))
+    env, robot = make_env(task, start, joints={"lid": math.radians(55)}, holding="jug")
+    step = PlanStep("PouringObject", "jug", "kettle", action="pour")
+    r = ss.Pouring().run(step, env.grounder.ground("jug"), env)
+    assert r.ok, r.reason
+    assert abs(r.details["tilt_deg"]) == pytest.approx(math.degrees(ss.POUR_TILT))
+    jug, inlet = task.objects["jug"], site(env, "inlet")[:3, 3]
+    tilts = [math.degrees(math.acos(np.clip((T[:3, :3] @ R0.T)[2, 2], -1, 1))) for T in robot.poses]
+    k = int(np.argmax(tilts))
+    assert tilts[k] == pytest.approx(math.degrees(ss.POUR_TILT), abs=0.5)
+    lip = _lip(robot.poses[k], R0, jug, 1.0)
+    assert np.linalg.norm(lip[:2] - inlet[:2]) < 0.003 and lip[2] == pytest.approx(inlet[2] + ss.LIP_ABOVE, abs=0.003)
+    # it stood on the side away from the lid (hinged on the kettle's +y side) and ends upright
+    lid = site(env, "lid", task.parts["lid"].hinge.site)[:3, 3]
+    assert np.linalg.norm(robot.poses[k][:2, 3] - lid[:2]) > np.linalg.norm(inlet[:2] - lid[:2])
+    assert np.allclose(robot.tcp_pose()[:3, :3], R0, atol=1e-6)
+    assert ss.POUR_SECONDS in robot.waits
+
+
+def test_pouring_takes_the_other_side_when_the_first_is_out_of_reach() -> None:
+    task = load_task("boiling-water")
+    R0 = sk.side_rotation(0.0)
+    start = sk.pose(R0, np.array([0.58, -0.25, 0.14]))
+    probe, _ = make_env(task, start, joints={"lid": math.radians(55)}, holding="jug")
+    inlet = site(probe, "inlet")[:3, 3]
+    # the arm cannot stand the vessel on the -y side of the opening
+    def near(T: np.ndarray) -> bool:
+        return bool(np.linalg.norm(T[:2, 3] - inlet[:2]) < 0.12 and T[2, 3] > 0.2)
+
+    env, robot = make_env(task, start, FakeIK(lambda T: near(T) and T[1, 3] < inlet[1] - 0.03), joints={"lid": math.radians(55)},
+                          holding="jug")
+    r = ss.Pouring().run(PlanStep("PouringObject", "jug", "kettle", action="pour"), env.grounder.ground("jug"), env)
+    assert r.ok, r.reason
+    tipped = [T for T in robot.poses if (T[:3, :3] @ R0.T)[2, 2] < math.cos(math.radians(5))]
+    assert tipped and all(T[1, 3] >= inlet[1] - 0.03 for T in tipped)  # it stood on the +y side instead
+    env, _ = make_env(task, start, FakeIK(near), holding="jug")
+    r = ss.Pouring().run(PlanStep("PouringObject", "jug", "kettle", action="pour"), env.grounder.ground("jug"), env)
+    assert not r.ok and "no tipping of the jug over the inlet is reachable" in r.reason
+    with pytest.raises(ExecutionError, match="takes no liquid"):
+        ss.Pouring().run(PlanStep("PouringObject", "jug", "tray", action="pour"), env.grounder.ground("jug"), env)
+
+
+def test_the_tilted_vessel_keeps_what_a_tilted_cylinder_holds() -> None:
+    from manualbot.sim.runtime import tilted_capacity_ml
+
+    r, h = 0.031, 0.116
+    full = math.pi * r * r * h * 1e6
+    assert tilted_capacity_ml(r, h, 0.0) == pytest.approx(full)
+    angles = np.radians(np.linspace(0, 89, 90))
+    caps = [tilted_capacity_ml(r, h, a) for a in angles]
+    assert all(b <= a + 1e-9 for a, b in zip(caps, caps[1:]))  # tipping further never holds more
+    t = math.atan(h / (2 * r))  # where the surface reaches the floor: both formulas give half
+    assert tilted_capacity_ml(r, h, t - 1e-9) == pytest.approx(full / 2, rel=1e-6)
+    assert tilted_capacity_ml(r, h, t + 1e-9) == pytest.approx(full / 2, rel=1e-6)
+    assert tilted_capacity_ml(r, h, math.pi / 2) == 0.0
+
+
+def test_lifting_a_lid_swings_the_handle_about_the_hinge_and_checks_the_angle(monkeypatch) -> None:
+    task = load_task("boiling-water")
+    probe, _ = make_env(task, np.eye(4))
+    handle = site(probe, "lid")
+    hinge = site(probe, "lid", task.parts["lid"].hinge.site)
+    start = sk.pose(sk.side_rotation(math.atan2(handle[1, 0], handle[0, 0])), handle[:3, 3])
+    env, robot = make_env(task, start)
+    goal = task.parts["lid"].hinge.open_angle
+    seen = {"angle": goal}
+
+    def observe(grounded) -> None:
+        env.scene.appliances["kettle"].joints["lid"] = seen["angle"]
+
+    monkeypatch.setattr(env, "observe", observe)
+    r = ss.LiftingPart().run(PlanStep("LiftingPart", "lid", action="lift"), env.grounder.ground("lid"), env)
+    assert r.ok, r.reason
+    k = hinge[:3, :3] @ np.asarray(task.parts["lid"].hinge.axis)
+    v0, v1 = start[:3, 3] - hinge[:3, 3], robot.tcp_pose()[:3, 3] - hinge[:3, 3]
+    assert np.linalg.norm(v1) == pytest.approx(np.linalg.norm(v0), abs=1e-6)  # on the circle about the hinge
+    p0, p1 = v0 - np.dot(v0, k) * k, v1 - np.dot(v1, k) * k  # in the plane the handle turns in
+    angle = math.atan2(np.dot(np.cross(p0, p1), k), np.dot(p0, p1))
+    assert angle == pytest.approx(goal, abs=1e-4) and robot.tcp_pose()[2, 3] > start[2, 3]
+    # lowering goes back to 0; a lid seen where it was (it slipped out of the hand) fails the step
+    seen["angle"] = goal
+    r = ss.LiftingPart().run(PlanStep("LiftingPart", "lid", action="lower"), env.grounder.ground("lid"), env)
+    assert not r.ok and "seen at 55 deg, not 0 deg" in r.reason
+    assert np.linalg.norm(robot.tcp_pose()[:3, 3] - start[:3, 3]) < 1e-4  # the hand did swing it back down
+
+
+def test_pressing_and_holding_a_lever_pushes_it_down_with_the_finger_edge() -> None:
+    task = load_task("warming-a-bottle")
+    start = sk.pose(sk.side_rotation(0.0), np.array([0.5, 0.1, 0.25]))
+    env, robot = make_env(task, start)
+    r = ss.PressingAndHolding().run(PlanStep("PressingAndHolding", "switch", action="press down"), env.grounder.ground("switch"), env)
+    assert r.ok, r.reason
+    lever, press = site(env, "switch")[:3, 3], task.parts["switch"].press
+    lowest = min(robot.poses, key=lambda T: T[2, 3])
+    # the fingers' lower edge (tool x points down) reaches the press depth below the lever's top
+    assert lowest[2, 3] - FINGER_HALF[0] == pytest.approx(lever[2] - press.depth, abs=1e-6)
+    assert np.allclose(lowest[:3, 0], [0, 0, -1], atol=1e-6)
+    contact = lowest[:3, 3] + ss.EDGE_CONTACT * lowest[:3, 2]
+    assert np.linalg.norm(contact[:2] - lever[:2]) < 1e-6
+    assert press.hold in robot.waits and robot.gripper[0] == 0.0  # closed fingers, held as declared
+    assert robot.tcp_pose()[2, 3] > lever[2] + FINGER_HALF[0]  # let go: back above the lever
+
+
+def test_pressing_and_holding_a_key_sideways_and_out_of_reach() -> None:
+    task = load_task("dispensing-water")
+    start = sk.pose(sk.side_rotation(0.0), np.array([0.5, 0.1, 0.25]))
+    env, robot = make_env(task, start)
+    r = ss.PressingAndHolding().run(PlanStep("PressingAndHolding", "Push key", action="press"), env.grounder.ground("Push key"), env)
+    assert r.ok, r.reason
+    key = site(env, "push_key")
+    d = key[:3, :3] @ np.asarray(task.parts["push_key"].press.axis)
+    deepest = max(robot.poses, key=lambda T: float(np.dot(T[:3, 3], d)))
+    assert np.allclose(deepest[:3, 2], d, atol=1e-6)  # the finger tips lead into the key
+    assert task.parts["push_key"].press.hold in robot.waits
+    task2 = load_task("warming-a-bottle")
+    env, _ = make_env(task2, start, FakeIK(lambda T: T[2, 3] < 0.2))
+    r = ss.PressingAndHolding().run(PlanStep("PressingAndHolding", "switch", action="press"), env.grounder.ground("switch"), env)
+    assert not r.ok and r.reason.startswith("unreachable: no heading reaches the switch")
+
+
+def test_the_task_folder_says_which_steps_the_robot_skips() -> None:
+    task = load_task("brewing-coffee")
+    assert "out of the arm's reach" in (ss.skip_reason(PlanStep("FollowingTrajectory", "plug", "grounded outlet"), task) or "")
+    assert ss.skip_reason(PlanStep("GraspingObject", "power cord"), task) is not None
+    assert ss.skip_reason(PlanStep("GraspingObject", "pod"), task) is None
+    assert ss.skip_reason(PlanStep("PressingButton", "BREW button"), task) is None
+    r = ss.skipped(PlanStep("GraspingObject", "plug"), task, 3.0)
+    assert r is not None and r.ok and r.motion == "skipped" and r.details["skipped"]
