@@ -18,9 +18,9 @@
       <geom name="handle_foot" type="box" size="0.02 0.016 0.01" pos="0.08 0 0.05" material="black"/>
       <geom name="spout" type="box" size="0.012 0.016 0.008" pos="0 -0.078 0.165" material="steel"/>
       <geom name="switch_guide" type="box" size="0.005 0.014 0.025" pos="-0.068 0.03 0.05" material="black"/>
-      <geom name="jug_tray" type="box" size="0.07 0.07 0.003" pos="-0.02 -0.25 0.003" material="tray" contype="0" conaffinity="0"/>
-      <site name="tray" pos="-0.02 -0.25 0" size="0.005" rgba="0 1 0 0"/>
-      <site name="fill_opening" pos="0 -0.025 0.185" size="0.005" rgba="0 0 1 0"/>
+      <geom name="jug_tray" type="box" size="0.07 0.07 0.003" pos="0.04 -0.25 0.003" material="tray" contype="0" conaffinity="0"/>
+      <site name="tray" pos="0.04 -0.25 0" size="0.005" rgba="0 1 0 0"/>
+      <site name="fill_opening" pos="0 -0.045 0.185" size="0.005" rgba="0 0 1 0"/>
       <site name="lid_axis" pos="0 0.05 0.185" size="0.004"/>
       <body name="lid" pos="0 0.05 0.185">
         <joint name="lid_hinge" type="hinge" axis="-1 0 0" range="0 1.5" damping="0.1" armature="0.005" frictionloss="0.3" solimpfriction="0.99 0.999 0.001" solreffriction="0.004 1"/>
