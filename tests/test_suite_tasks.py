@@ -169,3 +169,46 @@ def test_each_suite_task_runs_end_to_end_from_its_manual_and_a_demonstration(nam
     assert all(stages[n] == "ok" for n in ("demonstration", "tracking", "segmentation", "learning", "perception", "execution"))
     assert {s.skill for s in res.skills} >= set(SUITE[name]) - {"FollowingTrajectory", "PressingButton"}
     assert np.median([v for k, v in res.located.items() if k.startswith("part:")]) < 0.006
+
+
+def test_the_suite_table_and_report_from_evaluations(tmp_path: Path) -> None:
+    from manualbot.sim.suite import SuiteRow, suite_table, write_suite_report
+    from manualbot.sim.trials import EvalResult
+
+    def ev(task: str, outcomes: list[tuple[bool, str]]) -> EvalResult:
+        rows = [{"trial": i, "seed": i + 1, "success": ok, "reason": "" if ok else f"ExecutionError: {stage} broke", "stage": stage,
+                 "placements": {}, "part_error_m": 0.002 + 0.001 * i, "object_error_m": None, "placement_error_m": 0.004,
+                 "seconds": 1.0} for i, (ok, stage) in enumerate(outcomes)]
+        fails = [{"trial": r["trial"], "seed": r["seed"], "reason": r["reason"], "placements": {}} for r in rows if not r["success"]]
+        return EvalResult(task, 0, len(rows), sum(r["success"] for r in rows), fails, {"wall": 3.0}, rows)
+
+    rows = [SuiteRow.from_eval(ev("kettle-task", [(True, ""), (False, "execution"), (False, "perception"), (False, "execution")])),
+            SuiteRow.from_eval(ev("toast-task", [(True, ""), (True, "")]))]
+    assert rows[0].failures_by_stage == {"execution": 2, "perception": 1} and rows[0].success_rate == 0.25
+    assert rows[0].median_part_error_m == pytest.approx(0.0035) and rows[1].failures_by_stage == {}
+    table = suite_table(rows)
+    assert "kettle-task  1/4      25.0 %" in table and "execution 2, perception 1" in table and "toast-task" in table
+    paths = write_suite_report(tmp_path / "suite", rows, {"trials": 4})
+    d = json.loads(paths["json"].read_text())
+    assert d["format"] == "manualbot.suite/1" and [t["task"] for t in d["tasks"]] == ["kettle-task", "toast-task"]
+    assert d["overall_success_rate"] == pytest.approx(3 / 6) and paths["chart"].stat().st_size > 1000
+
+
+def test_eval_takes_one_task_or_all(capsys) -> None:
+    from manualbot.cli import main
+
+    assert main(["eval", "--trials", "1"]) != 0
+    assert "name one TASK or give --all" in capsys.readouterr().err
+    assert main(["eval", "warming-a-bottle", "--all", "--trials", "1"]) != 0
+    assert main(["eval", "--all", "--demo", "x", "--trials", "1"]) != 0
+    assert "--demo is one task's recording" in capsys.readouterr().err
+
+
+@pytest.mark.suite
+def test_evaluate_suite_runs_the_named_tasks(tmp_path: Path) -> None:
+    from manualbot.sim.suite import evaluate_suite
+
+    seen: list[str] = []
+    rows = evaluate_suite(["warming-a-bottle"], trials=1, seed=0, jobs=1, progress=seen.append, demonstration=False)
+    assert [r.task for r in rows] == ["warming-a-bottle"] and rows[0].trials == 1
+    assert any("trial 1/1" in m for m in seen) and any(m.startswith("task 1/1") for m in seen)
