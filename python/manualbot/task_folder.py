@@ -62,8 +62,13 @@ my-task/
 Part kinds: ``key`` (spring key; pressed along ``press.axis``, given in the part site's frame),
 ``button`` (the same for a push button), ``dial``, ``door``, ``lid``, ``lever`` (hinged: grasped at
 the part's site, turned about ``hinge``), ``spout``, ``container``, ``area`` (places an object is
-put: ``place``). ``words`` are what a manual may call the thing; grounding matches plan targets
-against them.
+put: ``place``), ``slot`` (a held object goes in straight down: ``insert.depth_m``). A ``lever``
+with ``press`` and no ``hinge`` is pushed along its slide (a toaster-style switch). A
+``container`` part may declare ``fill`` (``capacity_ml``, the opening's ``radius_m``, ``through``:
+the lid that must be open); a container object may hold ``initial_ml`` to pour. ``behaviour.timers``
+end programs (``{"state": "heating", "after_s": 3, "set": {"heating": false}}``); ``skips`` name
+manual steps the robot is not meant to do, with the reason (``{"words": ["plug"], "reason": ...}``).
+``words`` are what a manual may call the thing; grounding matches plan targets against them.
 
 Which side reads what: the robot is given the manual, the appliance models (the CAD) with their
 part declarations, the objects' models (shape, size, colour, words) and where on the table to
