@@ -63,7 +63,7 @@ Part kinds: ``key`` (spring key; pressed along ``press.axis``, given in the part
 ``button`` (the same for a push button), ``dial``, ``door``, ``lid``, ``lever`` (hinged: grasped at
 the part's site, turned about ``hinge``), ``spout``, ``container``, ``area`` (places an object is
 put: ``place``), ``slot`` (a held object goes in straight down: ``insert.depth_m``). A ``lever``
-with ``press`` and no ``hinge`` is pushed along its slide (a toaster-style switch). A
+with ``press`` and no ``hinge`` is pushed along its slide (a switch pushed down). A
 ``container`` part may declare ``fill`` (``capacity_ml``, the opening's ``radius_m``, ``through``:
 the lid that must be open); a container object may hold ``initial_ml`` to pour. ``behaviour.timers``
 end programs (``{"state": "heating", "after_s": 3, "set": {"heating": false}}``); ``skips`` name
@@ -311,8 +311,8 @@ class Behaviour:
 
 @dataclass(frozen=True)
 class RobotSkip:
-    """A manual step the robot is not meant to do (plugging a cord into a wall outlet it cannot
-    reach): plan targets matching ``words`` are skipped with ``reason`` in the run's record."""
+    """A manual step the robot is not meant to do (something out of the arm's reach): plan
+    targets matching ``words`` are skipped with ``reason`` in the run's record."""
 
     words: tuple[str, ...]
     reason: str

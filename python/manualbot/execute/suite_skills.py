@@ -21,7 +21,7 @@ what the task folder declares and the robot perceives, never on a task's or part
   of a horizontal hand (the arm's strong pose), a horizontal one with the finger tips.
 
 :func:`skip_reason` reads the task folder's ``skips``: plan steps on things the robot is not
-meant to handle (a power cord and a wall outlet) are skipped, with the folder's reason.
+meant to handle (what the arm cannot reach) are skipped, with the folder's reason.
 """
 
 from __future__ import annotations
