@@ -291,7 +291,7 @@ class Flow:
 @dataclass(frozen=True)
 class Timer:
     """When ``state`` has been true for ``after_s`` seconds, ``set`` states (a program ends, a
-    toaster pops)."""
+    switch pops up)."""
 
     state: str
     after_s: float
