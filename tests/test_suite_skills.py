@@ -273,7 +273,7 @@ def test_lifting_a_lid_swings_the_handle_about_the_hinge_and_checks_the_angle(mo
     # lowering goes back to 0; a lid seen where it was (it slipped out of the hand) fails the step
     seen["angle"] = goal
     r = ss.LiftingPart().run(PlanStep("LiftingPart", "lid", action="lower"), env.grounder.ground("lid"), env)
-    assert not r.ok and "seen at 55 deg, not 0 deg" in r.reason
+    assert not r.ok and f"seen at {math.degrees(goal):.0f} deg, not 0 deg" in r.reason
     assert np.linalg.norm(robot.tcp_pose()[:3, 3] - start[:3, 3]) < 1e-4  # the hand did swing it back down
 
 

@@ -44,8 +44,8 @@ INSERT_CLEARANCE = 0.02  # m: the object's base this high above the slot's openi
 INSERT_RELEASE_GAP = 0.004  # m: let go this high above the slot's floor (it drops the rest)
 POUR_TILT = math.radians(80.0)  # how far the vessel is tipped to pour
 POUR_SECONDS = 3.0  # s held tipped
-LIP_ABOVE = 0.07  # m: the vessel's lip above the opening while it pours
-POUR_CARRY_CLEARANCE = 0.04  # m: the vessel is carried this much above where it pours from
+LIP_ABOVE = 0.05  # m: the vessel's lip above the opening while it pours
+POUR_CARRY_CLEARANCE = 0.03  # m: the vessel is carried this much above where it pours from
 LID_TOLERANCE = math.radians(20.0)  # perceived lid angle within this of the goal
 LID_CLOSING_VERBS = frozenset({"lower", "close", "shut", "push"})
 EDGE_CONTACT = 0.015  # m: a downward press touches this far along the fingers from the grasp centre
@@ -164,6 +164,7 @@ class Pouring:
             P0 = start(sign)
             Ts = np.stack([sk.pose(_rotation(a, f * phi) @ R, P0) for f in np.linspace(0.0, 1.0, 9)])
             try:
+                ik.solve_pose(sk.pose(R, P0 + np.array([0.0, 0.0, POUR_CARRY_CLEARANCE])), q)  # carried in from above
                 ik.ik_path(Ts, ik.solve_pose(Ts[0], q))
             except Unreachable as err:
                 problems.append(str(err))

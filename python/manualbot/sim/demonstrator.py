@@ -314,7 +314,7 @@ def _do_pour(sc: _Script, scene: _Scene, obj: Any, at_part: str, tilt: float, se
     grasp_h = obj.grasp.height if obj.grasp.height is not None else 0.6 * obj.height
     lip = (obj.height - grasp_h - 0.053) * up + obj.radius * side  # from the finger-tip midpoint, upright
     rot = axis_angle_to_matrix(z[None], np.array([tilt]))[0]
-    M = opening + np.array([0.0, 0.0, 0.07]) - rot @ lip
+    M = opening + np.array([0.0, 0.0, 0.05]) - rot @ lip
     at = _state_at_M(M, R, sc.state.L)
     at.joints = dict(sc.state.joints)
     sc.move("transport", 1.6, at, via=0.5 * (sc.state.B + at.B) + np.array([0, 0, 0.08]), sub_action="place")

@@ -16,8 +16,7 @@
       <geom name="handle_grip" type="box" size="0.012 0.016 0.065" pos="0.1 0 0.11" material="black"/>
       <geom name="handle_top" type="box" size="0.02 0.016 0.01" pos="0.08 0 0.17" material="black"/>
       <geom name="handle_foot" type="box" size="0.02 0.016 0.01" pos="0.08 0 0.05" material="black"/>
-      <geom name="spout" type="box" size="0.012 0.016 0.008" pos="0 -0.078 0.165" material="steel"/>
-      <geom name="switch_guide" type="box" size="0.005 0.014 0.025" pos="-0.068 0.03 0.05" material="black"/>
+      <geom name="switch_guide" type="box" size="0.005 0.014 0.025" pos="-0.049 0.06 0.05" material="black"/>
       <geom name="jug_tray" type="box" size="0.07 0.07 0.003" pos="0.04 -0.25 0.003" material="tray" contype="0" conaffinity="0"/>
       <site name="tray" pos="0.04 -0.25 0" size="0.005" rgba="0 1 0 0"/>
       <site name="fill_opening" pos="0 -0.045 0.185" size="0.005" rgba="0 0 1 0"/>
@@ -30,7 +29,7 @@
         <geom name="lid_knob" type="sphere" size="0.011" pos="-0.105 -0.05 -0.026" material="black"/>
         <site name="lid_handle" pos="-0.105 -0.05 -0.026" size="0.004"/>
       </body>
-      <body name="switch_body" pos="-0.089 0.03 0.06">
+      <body name="switch_body" pos="-0.07 0.06 0.06">
         <joint name="switch_slide" type="slide" axis="0 0 -1" range="0 0.02" stiffness="200" springref="0" damping="3" armature="0.01"/>
         <geom name="switch_tab" type="box" size="0.016 0.012 0.005" material="switch" mass="0.02" friction="1 0.02 0.001"/>
         <site name="switch_top" pos="0 0 0.005" size="0.004" rgba="1 0 1 0"/>
