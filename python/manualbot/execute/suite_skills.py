@@ -34,6 +34,7 @@ import numpy as np
 from manualbot.errors import ExecutionError, Unreachable
 from manualbot.execute import skills as sk
 from manualbot.execute.grounding import Grounding, tokens
+from manualbot.execute.motions import hinge_frame
 from manualbot.robot.gripper import FINGER_HALF
 from manualbot.task_folder import TaskSpec
 
@@ -186,13 +187,13 @@ class Pouring:
         moves = [sk.MovingToPos(sk.pose(T[:3, :3], np.array([T[0, 3], T[1, 3], max(high, T[2, 3])])), 1.2, target=f"{target.name} up"),
                  sk.FollowingTrajectory("transport:place", over, 2.5, target=f"{target.name} over the {step.destination}"),
                  sk.MovingToPos(start, 0.8, target=f"{target.name} to the pouring pose"),
-                 sk.RotatingObject(target.name, start[:3, 3], axis, phi, duration=2.0)]
+                 sk.RotatingObject(target.name, hinge_frame(start[:3, 3], axis), phi, duration=2.0)]
         for m in moves:
             r = m.run(env.ctx)
             if not r.ok:
                 return _fail("PouringObject", target.name, r, t0, env)
         robot.wait(self.seconds)
-        r = sk.RotatingObject(target.name, start[:3, 3], axis, -phi, duration=1.5).run(env.ctx)
+        r = sk.RotatingObject(target.name, hinge_frame(start[:3, 3], axis), -phi, duration=1.5).run(env.ctx)
         if not r.ok:
             return _fail("PouringObject", target.name, r, t0, env)
         return _done(env, sk.SkillResult("PouringObject", target.name, True, "", t0, robot.time, motion="arc",
@@ -216,7 +217,8 @@ class LiftingPart:
         saved = env.ctx.joint_space_fallback
         env.ctx.joint_space_fallback = False  # the hand must follow the arc, never a joint-space detour
         try:
-            r = sk.RotatingObject(target.name, hinge[:3, 3], axis, goal - env.scene.joint(target.name), duration=4.0).run(env.ctx)
+            H = hinge_frame(hinge[:3, 3], axis, robot.tcp_pose()[:3, 3] - hinge[:3, 3])
+            r = sk.RotatingObject(target.name, H, goal - env.scene.joint(target.name), duration=4.0).run(env.ctx)
         finally:
             env.ctx.joint_space_fallback = saved
         if not r.ok:
