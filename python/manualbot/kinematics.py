@@ -36,7 +36,7 @@ from manualbot.errors import FileFormatError, InvalidInput, InvalidParameter, Un
 
 Method = Literal["auto", "arm_angle", "thesis", "numeric"]
 
-__all__ = ["Arm", "Joint", "JointPath", "Method", "pose_matrix", "pose_to_position_quaternion"]
+__all__ = ["Arm", "Joint", "JointPath", "Method", "matrix_to_quaternion", "pose_matrix", "pose_to_position_quaternion"]
 
 
 @dataclass(frozen=True)
@@ -172,30 +172,41 @@ def pose_matrix(position: ArrayLike, quaternion_wxyz: ArrayLike, *, atol: float 
     return T
 
 
+def matrix_to_quaternion(R: np.ndarray) -> np.ndarray:
+    """Rotation matrices ``(..., 3, 3)`` -> unit quaternions ``(..., 4)`` (w, x, y, z) with
+    w >= 0; NaN where a matrix holds NaN. The one rotation -> quaternion conversion of manualbot
+    (tracking, poses, the simulator's scene all use it)."""
+    R = np.asarray(R, dtype=float)
+    m00, m11, m22 = R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]
+    tr = m00 + m11 + m22
+    # Shepperd: pick the largest of 4w^2, 4x^2, 4y^2, 4z^2 for numerical stability.
+    cands = np.stack([tr, m00, m11, m22], axis=-1)
+    k = np.argmax(np.nan_to_num(cands, nan=-np.inf), axis=-1)
+    q = np.empty(R.shape[:-2] + (4,))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s0 = np.sqrt(np.maximum(1.0 + tr, 0)) * 2
+        s1 = np.sqrt(np.maximum(1.0 + m00 - m11 - m22, 0)) * 2
+        s2 = np.sqrt(np.maximum(1.0 - m00 + m11 - m22, 0)) * 2
+        s3 = np.sqrt(np.maximum(1.0 - m00 - m11 + m22, 0)) * 2
+        q0 = np.stack([0.25 * s0, (R[..., 2, 1] - R[..., 1, 2]) / s0,
+                       (R[..., 0, 2] - R[..., 2, 0]) / s0, (R[..., 1, 0] - R[..., 0, 1]) / s0], -1)
+        q1 = np.stack([(R[..., 2, 1] - R[..., 1, 2]) / s1, 0.25 * s1,
+                       (R[..., 0, 1] + R[..., 1, 0]) / s1, (R[..., 0, 2] + R[..., 2, 0]) / s1], -1)
+        q2 = np.stack([(R[..., 0, 2] - R[..., 2, 0]) / s2, (R[..., 0, 1] + R[..., 1, 0]) / s2,
+                       0.25 * s2, (R[..., 1, 2] + R[..., 2, 1]) / s2], -1)
+        q3 = np.stack([(R[..., 1, 0] - R[..., 0, 1]) / s3, (R[..., 0, 2] + R[..., 2, 0]) / s3,
+                       (R[..., 1, 2] + R[..., 2, 1]) / s3, 0.25 * s3], -1)
+    allq = np.stack([q0, q1, q2, q3], axis=-2)
+    q = np.take_along_axis(allq, k[..., None, None], axis=-2)[..., 0, :]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    return np.where(q[..., :1] < 0, -q, q)
+
+
 def pose_to_position_quaternion(T: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """(position (3,), unit quaternion ``(w, x, y, z)`` with w >= 0) of a 4x4 pose."""
     M = _array(T, "pose", (4, 4))
-    R = M[:3, :3]
-    # Shepperd's method: pick the largest of the four squared components.
-    tr = np.trace(R)
-    diag = np.array([tr, R[0, 0], R[1, 1], R[2, 2]])
-    k = int(np.argmax(diag))
-    if k == 0:
-        s = 2.0 * np.sqrt(max(1.0 + tr, 1e-300))
-        q = np.array([0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s])
-    else:
-        i = k - 1
-        j, l = (i + 1) % 3, (i + 2) % 3
-        s = 2.0 * np.sqrt(max(1.0 + R[i, i] - R[j, j] - R[l, l], 1e-300))
-        q = np.empty(4)
-        q[0] = (R[l, j] - R[j, l]) / s
-        q[1 + i] = 0.25 * s
-        q[1 + j] = (R[j, i] + R[i, j]) / s
-        q[1 + l] = (R[l, i] + R[i, l]) / s
-    q /= np.linalg.norm(q)
-    if q[0] < 0:
-        q = -q
-    return M[:3, 3].copy(), q
+    return M[:3, 3].copy(), matrix_to_quaternion(M[:3, :3])
 
 
 class Arm:

@@ -20,16 +20,21 @@ pub enum Formulation {
     Pastor,
 }
 
-impl Formulation {
-    /// Parses `"pastor"` / `"ijspeert"` (case-insensitive; `"hoffmann"` and `"original"` too).
-    #[must_use]
-    pub fn parse(name: &str) -> Option<Self> {
+impl std::str::FromStr for Formulation {
+    type Err = crate::Error;
+
+    /// Parses `"pastor"` / `"ijspeert"` (case-insensitive; `"hoffmann"`, `"improved"` and
+    /// `"original"` too).
+    fn from_str(name: &str) -> crate::Result<Self> {
         match name.to_ascii_lowercase().as_str() {
-            "pastor" | "hoffmann" | "improved" => Some(Self::Pastor),
-            "ijspeert" | "original" => Some(Self::Ijspeert),
-            _ => None,
+            "pastor" | "hoffmann" | "improved" => Ok(Self::Pastor),
+            "ijspeert" | "original" => Ok(Self::Ijspeert),
+            _ => Err(crate::Error::InvalidParameter(format!("formulation must be \"pastor\" or \"ijspeert\", got {name:?}"))),
         }
     }
+}
+
+impl Formulation {
 
     /// The canonical lowercase name.
     #[must_use]

@@ -3,7 +3,7 @@
 
 use dmp_core::{Demonstration, Dmp, DmpConfig, Formulation, RolloutOptions};
 
-mod common;
+use manualbot_test_data as common;
 
 struct Demo {
     t: Vec<f64>,

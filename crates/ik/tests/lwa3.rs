@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use ik::{ik_path, pose_from_matrix, Arm, Error, Method, PathOptions};
 use nalgebra::{Isometry3, Matrix4};
 
-mod common;
+use manualbot_test_data as common;
 
 fn urdf_path(name: &str, test: &str) -> Option<PathBuf> {
     common::require(&format!("lwa3/{name}"), test)

@@ -68,8 +68,7 @@ fn vec_of(name: &str, a: Option<PyReadonlyArray1<'_, f64>>) -> PyResult<Option<V
 
 #[allow(clippy::too_many_arguments)]
 fn config_of(n_dims: usize, n_basis: usize, formulation: &str, k: f64, d: Option<f64>, alpha: f64, goal_alpha: f64) -> PyResult<DmpConfig> {
-    let formulation = Formulation::parse(formulation)
-        .ok_or_else(|| crate::errors::manualbot_error("InvalidParameter", format!("formulation must be \"pastor\" or \"ijspeert\", got {formulation:?}")))?;
+    let formulation = formulation.parse::<Formulation>().py_err()?;
     let mut cfg = DmpConfig::new(n_dims, n_basis);
     cfg.formulation = formulation;
     cfg.k = k;
@@ -154,8 +153,8 @@ impl PyDmp {
                 let t = slice1("t", t)?;
                 let (y, rows, cols) = slice2("Y", y, None)?;
                 if cols != nd || rows != t.len() {
-                    return Err(crate::errors::manualbot_error(
-                        "InvalidDemonstration",
+                    return Err(crate::errors::error(
+                        crate::errors::ErrorClass::InvalidDemonstration,
                         format!("Y must have shape ({}, {nd}) to match t and n_dims, got ({rows}, {cols})", t.len()),
                     ));
                 }

@@ -301,7 +301,7 @@ impl IkArm {
             let s = self
                 .arm
                 .srs()
-                .ok_or_else(|| crate::errors::manualbot_error("InvalidParameter", "the arm has no closed form (not S-R-S)"))?;
+                .ok_or_else(|| crate::errors::invalid_parameter("the arm has no closed form (not S-R-S)"))?;
             let q = q_of(&self.arm, "q", &q)?;
             self.arm.chain().check_q(q).py_err()?;
             let q7: &[f64; 7] = q.try_into().map_err(|_| invalid_input("q must have 7 values"))?;
@@ -315,7 +315,7 @@ impl IkArm {
             let s = self
                 .arm
                 .srs()
-                .ok_or_else(|| crate::errors::manualbot_error("InvalidParameter", "the arm has no closed form (not S-R-S)"))?;
+                .ok_or_else(|| crate::errors::invalid_parameter("the arm has no closed form (not S-R-S)"))?;
             let t = pose_of(&pose)?;
             let r = t.rotation.to_rotation_matrix().into_inner();
             let b = s.thesis_branches(&r, &t.translation.vector, None).py_err()?;

@@ -5,26 +5,31 @@
 
 use pyo3::prelude::*;
 
+mod convert;
+mod database;
 mod dmp;
 mod errors;
+mod frame;
 mod ik;
 mod pointcloud;
 mod recognize;
 mod scan;
-mod scene;
 
 /// The extension module; each file registers its own classes and functions.
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    errors::init(m.py())?;
     dmp::register(m)?;
     pointcloud::register(m)?;
     scan::register(m)?;
     recognize::register(m)?;
     ik::register(m)?;
-    scene::register(m)?;
+    frame::register(m)?;
+    database::register(m)?;
     m.add_function(wrap_pyfunction!(limits, m)?)?;
     m.add_function(wrap_pyfunction!(_test_panic, m)?)?;
+    m.add_function(wrap_pyfunction!(errors::_error_classes, m)?)?;
     Ok(())
 }
 

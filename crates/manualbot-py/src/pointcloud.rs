@@ -5,29 +5,12 @@
 //! with the GIL released.
 
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
-use pointcloud::{Point, PointCloud, cluster, crh, depth, icp, io_pcd, io_ply, normals, pipeline, ransac, vfh, voxel};
+use pointcloud::{PointCloud, cluster, crh, depth, icp, io_pcd, io_ply, normals, ransac, vfh, voxel};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
+use crate::convert::{index_array, points_array, points_of};
 use crate::errors::{ResultExt, invalid_input};
-
-fn points_of<'a>(name: &str, a: &'a PyReadonlyArray2<'_, f32>) -> PyResult<&'a [Point]> {
-    let shape = a.shape();
-    if shape[1] != 3 {
-        return Err(invalid_input(format!("{name} must have shape (N, 3), got ({}, {})", shape[0], shape[1])));
-    }
-    let s = a.as_slice().map_err(|_| invalid_input(format!("{name} must be C-contiguous")))?;
-    Ok(s.as_chunks::<3>().0)
-}
-
-fn points_array<'py>(py: Python<'py>, v: Vec<Point>) -> PyResult<Bound<'py, PyArray2<f32>>> {
-    let n = v.len();
-    PyArray1::from_vec(py, v.into_flattened()).reshape([n, 3])
-}
-
-fn u32_array(py: Python<'_>, v: Vec<u32>) -> Bound<'_, PyArray1<i64>> {
-    PyArray1::from_vec(py, v.into_iter().map(i64::from).collect())
-}
 
 fn cloud_dict<'py>(py: Python<'py>, c: PointCloud) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
@@ -88,10 +71,10 @@ fn _pc_write(
             viewpoint,
         };
         if ply {
-            let f = io_ply::PlyFormat::parse(data).py_err()?;
+            let f = data.parse::<io_ply::PlyFormat>().py_err()?;
             py.detach(|| io_ply::write_ply(&path, &cloud, f)).py_err()
         } else {
-            let f = io_pcd::PcdData::parse(data).py_err()?;
+            let f = data.parse::<io_pcd::PcdData>().py_err()?;
             py.detach(|| io_pcd::write_pcd(&path, &cloud, f)).py_err()
         }
     })
@@ -130,8 +113,8 @@ fn _pc_segment_plane<'py>(py: Python<'py>, points: PyReadonlyArray2<'py, f32>, d
         let params = ransac::PlaneParams { distance_threshold, max_iterations, probability, seed, refine };
         let r = py.detach(|| ransac::segment_plane(p, &params)).py_err()?;
         Ok(match r {
-            Some(pl) => (Some(pl.coefficients), u32_array(py, pl.inliers)),
-            None => (None, u32_array(py, Vec::new())),
+            Some(pl) => (Some(pl.coefficients), index_array(py, pl.inliers)),
+            None => (None, index_array(py, Vec::new())),
         })
     })
 }
@@ -142,7 +125,7 @@ fn _pc_clusters<'py>(py: Python<'py>, points: PyReadonlyArray2<'py, f32>, tolera
         let p = points_of("points", &points)?;
         let params = cluster::ClusterParams { tolerance, min_size, max_size };
         let r = py.detach(|| cluster::euclidean_clusters(p, &params)).py_err()?;
-        PyList::new(py, r.into_iter().map(|c| u32_array(py, c)))
+        PyList::new(py, r.into_iter().map(|c| index_array(py, c)))
     })
 }
 
@@ -156,7 +139,7 @@ fn _pc_normals<'py>(py: Python<'py>, points: PyReadonlyArray2<'py, f32>, radius:
             (Some(r), None) => normals::Neighbourhood::Radius(r),
             (None, Some(k)) => normals::Neighbourhood::Knn(k),
             (Some(r), Some(k)) => normals::Neighbourhood::Hybrid(r, k),
-            (None, None) => return Err(crate::errors::manualbot_error("InvalidParameter", "give radius, k, or both")),
+            (None, None) => return Err(crate::errors::invalid_parameter("give radius, k, or both")),
         };
         let (n, c) = py.detach(|| normals::estimate_normals(p, s, nb, viewpoint, parallel)).py_err()?;
         Ok((points_array(py, n)?, PyArray1::from_vec(py, c)))
@@ -210,14 +193,7 @@ fn _pc_icp<'py>(
 
 /// The ICP settings both entry points take from Python.
 fn icp_params(max_correspondence_distance: f64, method: &str, max_iterations: usize, transformation_epsilon: f64, relative_rmse: f64) -> PyResult<icp::IcpParams> {
-    let method = match method {
-        "point_to_plane" => icp::IcpMethod::PointToPlane,
-        "point_to_point" => icp::IcpMethod::PointToPoint,
-        "generalized" => icp::IcpMethod::Generalized,
-        other => {
-            return Err(pointcloud::Error::InvalidParameter(format!("method must be 'point_to_plane', 'point_to_point' or 'generalized', got {other:?}"))).py_err();
-        }
-    };
+    let method = method.parse::<icp::IcpMethod>().py_err()?;
     Ok(icp::IcpParams { max_correspondence_distance, method, max_iterations, transformation_epsilon, relative_rmse })
 }
 
@@ -282,61 +258,16 @@ fn _pc_icp_prepared<'py>(
     })
 }
 
+/// A PLY mesh from the file's bytes: `(vertices (V, 3) float64, faces (F, 3) int64)`, polygons
+/// fan-triangulated (`pointcloud::io_ply::parse_ply_mesh`); `name` names the file in errors.
 #[pyfunction]
-#[pyo3(signature = (points, voxel_size, plane_threshold, plane_max_iterations, seed, cluster_tolerance, min_cluster_size, max_cluster_size, normal_radius, viewpoint, vfh_size_component, parallel))]
-#[allow(clippy::too_many_arguments)]
-fn _pc_segment_objects<'py>(
-    py: Python<'py>,
-    points: PyReadonlyArray2<'py, f32>,
-    voxel_size: f64,
-    plane_threshold: f64,
-    plane_max_iterations: usize,
-    seed: u64,
-    cluster_tolerance: f64,
-    min_cluster_size: usize,
-    max_cluster_size: usize,
-    normal_radius: f64,
-    viewpoint: [f32; 3],
-    vfh_size_component: bool,
-    parallel: bool,
-) -> PyResult<Bound<'py, PyDict>> {
+fn _pc_parse_ply_mesh<'py>(py: Python<'py>, data: &[u8], name: &str) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<i64>>)> {
     crate::errors::guard(|| {
-        let p = points_of("points", &points)?;
-        let params = pipeline::SegmentParams {
-            voxel_size,
-            plane_threshold,
-            plane_max_iterations,
-            seed,
-            cluster_tolerance,
-            min_cluster_size,
-            max_cluster_size,
-            normal_radius,
-            viewpoint,
-            vfh_size_component,
-            parallel,
-        };
-        let f = py.detach(|| pipeline::segment_objects(p, &params)).py_err()?;
-        let d = PyDict::new(py);
-        d.set_item("plane", f.plane.map(|c| c.to_vec()))?;
-        d.set_item("plane_inliers", f.plane_inliers)?;
-        d.set_item("voxels", f.voxels)?;
-        d.set_item("timings", f.timings.to_vec())?;
-        let clusters = PyList::empty(py);
-        for c in f.clusters {
-            let cd = PyDict::new(py);
-            cd.set_item("points", points_array(py, c.points)?)?;
-            cd.set_item("normals", points_array(py, c.normals)?)?;
-            cd.set_item("curvature", PyArray1::from_vec(py, c.curvature))?;
-            cd.set_item("centroid", c.centroid.to_vec())?;
-            cd.set_item("bbox_min", c.bbox_min.to_vec())?;
-            cd.set_item("bbox_max", c.bbox_max.to_vec())?;
-            cd.set_item("vfh", PyArray1::from_vec(py, c.vfh.to_vec()))?;
-            cd.set_item("crh", PyArray1::from_vec(py, c.crh.to_vec()))?;
-            cd.set_item("indices", u32_array(py, c.indices))?;
-            clusters.append(cd)?;
-        }
-        d.set_item("clusters", clusters)?;
-        Ok(d)
+        let (v, f) = py.detach(|| io_ply::parse_ply_mesh(data, name)).py_err()?;
+        let (nv, nf) = (v.len(), f.len());
+        let vertices = PyArray1::from_vec(py, v.into_flattened()).reshape([nv, 3])?;
+        let faces = PyArray1::from_vec(py, f.into_flattened().into_iter().map(i64::from).collect()).reshape([nf, 3])?;
+        Ok((vertices, faces))
     })
 }
 
@@ -367,7 +298,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(_pc_icp, m)?)?;
     m.add_function(wrap_pyfunction!(_pc_icp_prepared, m)?)?;
     m.add_class::<PyIcpTarget>()?;
-    m.add_function(wrap_pyfunction!(_pc_segment_objects, m)?)?;
+    m.add_function(wrap_pyfunction!(_pc_parse_ply_mesh, m)?)?;
     m.add_function(wrap_pyfunction!(_pc_chi_squared, m)?)?;
     Ok(())
 }

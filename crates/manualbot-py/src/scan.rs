@@ -6,6 +6,7 @@ use pointcloud::scan::{self, Camera, DepthNoise, Quantization, ScanMesh};
 use pyo3::prelude::*;
 use pyo3::types::PyList;
 
+use crate::convert::{index_array, points_array, transforms_of};
 use crate::errors::{ResultExt, invalid_input};
 
 fn mesh_of(vertices: &PyReadonlyArray2<'_, f64>, faces: &PyReadonlyArray2<'_, i64>) -> PyResult<(Vec<[f64; 3]>, Vec<[u32; 3]>)> {
@@ -22,6 +23,31 @@ fn mesh_of(vertices: &PyReadonlyArray2<'_, f64>, faces: &PyReadonlyArray2<'_, i6
     Ok((v.as_chunks::<3>().0.to_vec(), fs))
 }
 
+/// `(width, height, fx, fy, cx, cy, min_depth, max_depth)`, pixels and metres.
+pub type CameraTuple = (usize, usize, f64, f64, f64, f64, f64, f64);
+/// `(sigma_coefficient, (baseline, disparity_step) or None, seed)`.
+pub type NoiseTuple = (f64, Option<(f64, f64)>, u64);
+
+/// Renders `mesh` from `poses` (`T_mesh_camera`) with the GIL released.
+pub fn scan_mesh(
+    py: Python<'_>,
+    vertices: &PyReadonlyArray2<'_, f64>,
+    faces: &PyReadonlyArray2<'_, i64>,
+    poses: &[[[f64; 4]; 4]],
+    camera: CameraTuple,
+    noise: Option<NoiseTuple>,
+) -> PyResult<Vec<scan::View>> {
+    let (v, f) = mesh_of(vertices, faces)?;
+    let (width, height, fx, fy, cx, cy, min_depth, max_depth) = camera;
+    let cam = Camera { width, height, fx, fy, cx, cy, min_depth, max_depth };
+    let dn = noise.map(|(sigma_coefficient, q, seed)| DepthNoise { sigma_coefficient, quantization: q.map(|(baseline, disparity_step)| Quantization { baseline, disparity_step }), seed });
+    py.detach(|| {
+        let mesh = ScanMesh::new(&v, &f)?;
+        scan::virtual_scan(&mesh, poses, &cam, dn.as_ref())
+    })
+    .py_err()
+}
+
 /// Renders a mesh from camera poses; returns `[(points (N,3) f32, pixels (N,) i64), ...]`.
 #[pyfunction]
 #[pyo3(signature = (vertices, faces, poses, camera, noise))]
@@ -30,32 +56,15 @@ fn _scan_virtual<'py>(
     vertices: PyReadonlyArray2<'py, f64>,
     faces: PyReadonlyArray2<'py, i64>,
     poses: PyReadonlyArray3<'py, f64>,
-    camera: (usize, usize, f64, f64, f64, f64, f64, f64),
-    noise: Option<(f64, Option<(f64, f64)>, u64)>,
+    camera: CameraTuple,
+    noise: Option<NoiseTuple>,
 ) -> PyResult<Bound<'py, PyList>> {
     crate::errors::guard(|| {
-        let (v, f) = mesh_of(&vertices, &faces)?;
-        let s = poses.shape();
-        if s[1] != 4 || s[2] != 4 {
-            return Err(invalid_input(format!("poses must have shape (P, 4, 4), got {s:?}")));
-        }
-        let flat = poses.as_slice().map_err(|_| invalid_input("poses must be C-contiguous"))?;
-        let ps: Vec<[[f64; 4]; 4]> = flat.as_chunks::<16>().0.iter().map(|c| std::array::from_fn(|i| std::array::from_fn(|j| c[4 * i + j]))).collect();
-        let (width, height, fx, fy, cx, cy, min_depth, max_depth) = camera;
-        let cam = Camera { width, height, fx, fy, cx, cy, min_depth, max_depth };
-        let dn = noise.map(|(sigma_coefficient, q, seed)| DepthNoise { sigma_coefficient, quantization: q.map(|(baseline, disparity_step)| Quantization { baseline, disparity_step }), seed });
-        let views = py
-            .detach(|| {
-                let mesh = ScanMesh::new(&v, &f)?;
-                scan::virtual_scan(&mesh, &ps, &cam, dn.as_ref())
-            })
-            .py_err()?;
+        let ps = transforms_of("poses", &poses)?;
+        let views = scan_mesh(py, &vertices, &faces, &ps, camera, noise)?;
         let out = PyList::empty(py);
         for view in views {
-            let n = view.points.len();
-            let pts = PyArray1::from_vec(py, view.points.into_flattened()).reshape([n, 3])?;
-            let px = PyArray1::from_vec(py, view.pixels.into_iter().map(i64::from).collect());
-            out.append((pts, px))?;
+            out.append((points_array(py, view.points)?, index_array(py, view.pixels)))?;
         }
         Ok(out)
     })

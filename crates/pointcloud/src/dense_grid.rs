@@ -31,7 +31,7 @@ impl DenseGrid {
     /// 64 per point.
     #[must_use]
     pub fn new(points: &[Point], cell: f32) -> Option<Self> {
-        let (lo, hi) = crate::normals::bounds(points);
+        let (lo, hi) = crate::math::bounds(points);
         if !(0..3).all(|d| lo[d] <= hi[d]) {
             return None;
         }

@@ -1,8 +1,10 @@
 //! Spatial hash grid for exact fixed-radius and k-nearest-neighbour queries.
 //!
-//! The project's search structure (in place of a kd-tree): cells of edge `cell` metres hashed
-//! into an open-addressing table, points sorted by cell so each cell is a contiguous slice. For a
-//! radius `r <= cell` a query visits the 27 cells around the query. Radius semantics follow
+//! The search structure of the fixed-radius stages (clustering, radius normals on sparse
+//! clouds, the convexity split, recognition's coverage check); nearest-neighbour queries use
+//! the kd-tree of [`crate::kdtree`], and dense clouds the [`crate::dense_grid`]. Cells of edge
+//! `cell` metres are hashed into an open-addressing table, points sorted by cell so each cell is
+//! a contiguous slice. For a radius `r <= cell` a query visits the 27 cells around the query. Radius semantics follow
 //! FLANN (used by PCL): a neighbour has float32 squared distance `((dx² + dy²) + dz²) < r²`.
 
 use crate::Point;

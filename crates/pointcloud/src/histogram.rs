@@ -30,9 +30,11 @@ pub enum HistogramMetric {
     Hellinger,
 }
 
-impl HistogramMetric {
+impl std::str::FromStr for HistogramMetric {
+    type Err = Error;
+
     /// Parses `chi_squared`, `l1`, `l2` or `hellinger`.
-    pub fn parse(name: &str) -> Result<Self> {
+    fn from_str(name: &str) -> Result<Self> {
         match name {
             "chi_squared" => Ok(Self::ChiSquared),
             "l1" => Ok(Self::L1),
@@ -341,6 +343,6 @@ mod tests {
         assert!(HistogramIndex::new(HistogramMetric::L1, &db[..5], dim).is_err());
         let empty = HistogramIndex::new(HistogramMetric::L2, &[], dim).unwrap();
         assert!(empty.knn(&[0.0; 4], 3).unwrap().is_empty());
-        assert!(HistogramMetric::parse("cosine").is_err());
+        assert!("cosine".parse::<HistogramMetric>().is_err());
     }
 }

@@ -26,6 +26,20 @@ pub enum IcpMethod {
     Generalized,
 }
 
+impl std::str::FromStr for IcpMethod {
+    type Err = Error;
+
+    /// Parses `"point_to_plane" | "point_to_point" | "generalized"`.
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "point_to_plane" => Ok(Self::PointToPlane),
+            "point_to_point" => Ok(Self::PointToPoint),
+            "generalized" => Ok(Self::Generalized),
+            other => Err(Error::InvalidParameter(format!("method must be 'point_to_plane', 'point_to_point' or 'generalized', got {other:?}"))),
+        }
+    }
+}
+
 impl IcpMethod {
     /// Whether the target needs normals.
     #[must_use]

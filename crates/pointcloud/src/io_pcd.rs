@@ -20,9 +20,11 @@ pub enum PcdData {
     BinaryCompressed,
 }
 
-impl PcdData {
+impl std::str::FromStr for PcdData {
+    type Err = Error;
+
     /// Parses `"ascii" | "binary" | "binary_compressed"`.
-    pub fn parse(s: &str) -> Result<Self> {
+    fn from_str(s: &str) -> Result<Self> {
         match s {
             "ascii" => Ok(Self::Ascii),
             "binary" => Ok(Self::Binary),
@@ -118,7 +120,7 @@ pub fn parse_pcd(bytes: &[u8], name: &str) -> Result<PointCloud> {
                     *v = s.parse::<f64>().map_err(|_| fmt_err(name, loc.clone(), format!("{s:?} is not a number")))?;
                 }
             }
-            "DATA" => data = Some(PcdData::parse(rest.first().copied().unwrap_or("")).map_err(|_| {
+            "DATA" => data = Some(rest.first().copied().unwrap_or("").parse::<PcdData>().map_err(|_| {
                 fmt_err(name, loc.clone(), format!("unknown encoding {:?}", rest.first().copied().unwrap_or("")))
             })?),
             other => return Err(fmt_err(name, loc.clone(), format!("unknown header keyword {other:?}"))),

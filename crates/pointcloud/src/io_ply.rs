@@ -1,7 +1,8 @@
 //! PLY reader and writer (`ascii 1.0` and `binary_little_endian 1.0`).
 //!
 //! Reads the `vertex` element's `x y z` (float/double), `nx ny nz`, `red green blue [alpha]`
-//! (uchar), `curvature` and `label`; other elements (faces ...) and properties are read past.
+//! (uchar), `curvature` and `label`; other elements and properties are read past. Meshes
+//! ([`parse_ply_mesh`]) also read the `face` element's vertex index lists.
 
 use std::path::Path;
 
@@ -17,9 +18,11 @@ pub enum PlyFormat {
     BinaryLittleEndian,
 }
 
-impl PlyFormat {
+impl std::str::FromStr for PlyFormat {
+    type Err = Error;
+
     /// Parses `"ascii" | "binary"` (`binary_little_endian` also accepted).
-    pub fn parse(s: &str) -> Result<Self> {
+    fn from_str(s: &str) -> Result<Self> {
         match s {
             "ascii" => Ok(Self::Ascii),
             "binary" | "binary_little_endian" => Ok(Self::BinaryLittleEndian),
@@ -102,8 +105,8 @@ pub fn read_ply(path: impl AsRef<Path>) -> Result<PointCloud> {
     parse_ply(&bytes, &name)
 }
 
-/// Parses PLY bytes; `name` is used in error messages.
-pub fn parse_ply(bytes: &[u8], name: &str) -> Result<PointCloud> {
+/// The header: encoding, elements, and the byte offset where the data begins.
+fn parse_header(bytes: &[u8], name: &str) -> Result<(PlyFormat, Vec<Element>, usize)> {
     let mut pos = 0usize;
     let mut line_no = 0usize;
     let mut format: Option<PlyFormat> = None;
@@ -166,74 +169,88 @@ pub fn parse_ply(bytes: &[u8], name: &str) -> Result<PointCloud> {
         }
     }
     let format = format.ok_or_else(|| fmt_err(name, "header (format)", "missing format line"))?;
-    let Some(vi) = elements.iter().position(|e| e.name == "vertex") else {
-        return Err(fmt_err(name, "header (element vertex)", "no vertex element"));
-    };
+    Ok((format, elements, pos))
+}
+
+/// The data of one element: its scalar properties row by row, and the first list property of
+/// each row (as `list_starts[r]..list_starts[r + 1]` into `list_values`).
+#[derive(Debug, Default)]
+struct ElementData {
+    scalars: Vec<f64>,
+    list_values: Vec<f64>,
+    list_starts: Vec<usize>,
+}
+
+/// Reads the data of elements `0..=last`, keeping those marked in `keep`.
+fn read_body(bytes: &[u8], pos: usize, format: PlyFormat, elements: &[Element], last: usize, keep: &[bool], name: &str) -> Result<Vec<ElementData>> {
     let body = &bytes[pos..];
-    // rows of the vertex element as f64 values (lists are skipped)
-    let mut values: Vec<f64> = Vec::new();
-    let vprops = elements[vi].props.clone();
-    let nv = elements[vi].count;
-    // checked before the body so that a huge count of property-less rows is not looped over
-    let scalar_props: Vec<&Property> = vprops.iter().filter(|p| p.list_count.is_none()).collect();
-    let stride = scalar_props.len();
-    let col = |k: &str| scalar_props.iter().position(|p| p.name == k);
-    let (Some(ix), Some(iy), Some(iz)) = (col("x"), col("y"), col("z")) else {
-        return Err(fmt_err(name, "header (element vertex)", "properties x, y and z are required"));
-    };
+    let mut out: Vec<ElementData> = elements.iter().map(|_| ElementData::default()).collect();
     match format {
         PlyFormat::Ascii => {
             let text = std::str::from_utf8(body).map_err(|e| fmt_err(name, format!("byte offset {}", pos + e.valid_up_to()), "ASCII data is not valid text"))?;
             let mut lines = text.lines().filter(|l| !l.trim().is_empty());
-            for (ei, el) in elements.iter().enumerate() {
+            for (ei, el) in elements.iter().enumerate().take(last + 1) {
+                let data = &mut out[ei];
+                let first_list = el.props.iter().position(|p| p.list_count.is_some());
                 for r in 0..el.count {
                     let Some(line) = lines.next() else {
                         return Err(fmt_err(name, format!("element {} row {r}", el.name), format!("data ends after {r} of {} rows", el.count)));
                     };
                     let mut toks = line.split_whitespace();
-                    for p in &el.props {
+                    if keep[ei] && first_list.is_some() {
+                        data.list_starts.push(data.list_values.len());
+                    }
+                    for (pi, p) in el.props.iter().enumerate() {
                         let bad = || fmt_err(name, format!("element {} row {r} property {}", el.name, p.name), "missing or invalid value");
                         if p.list_count.is_some() {
                             let k: usize = toks.next().and_then(|t| t.parse().ok()).ok_or_else(bad)?;
                             for _ in 0..k {
-                                toks.next().ok_or_else(bad)?;
+                                let t = toks.next().ok_or_else(bad)?;
+                                if keep[ei] && first_list == Some(pi) {
+                                    data.list_values.push(t.parse().map_err(|_| bad())?);
+                                }
                             }
                         } else {
                             let v: f64 = toks.next().and_then(|t| t.parse().ok()).ok_or_else(bad)?;
-                            if ei == vi {
-                                values.push(v);
+                            if keep[ei] {
+                                data.scalars.push(v);
                             }
                         }
                     }
                 }
-                if ei == vi {
-                    break;
+                if keep[ei] && first_list.is_some() {
+                    data.list_starts.push(data.list_values.len());
                 }
             }
         }
         PlyFormat::BinaryLittleEndian => {
             let mut off = 0usize;
-            for (ei, el) in elements.iter().enumerate() {
+            for (ei, el) in elements.iter().enumerate().take(last + 1) {
+                let data = &mut out[ei];
                 if el.props.iter().all(|p| p.list_count.is_none()) {
                     let rec: usize = el.props.iter().map(|p| p.kind.size()).sum();
                     let need = rec.checked_mul(el.count).ok_or_else(|| fmt_err(name, "header", "size overflow"))?;
                     if body.len() - off < need {
                         return Err(fmt_err(name, format!("byte offset {}", pos + body.len()), format!("element {} truncated: {need} bytes needed, {} present", el.name, body.len() - off)));
                     }
-                    if ei == vi {
-                        values.reserve(el.count * el.props.len());
+                    if keep[ei] {
+                        data.scalars.reserve(el.count * el.props.len());
                         for r in 0..el.count {
                             let mut o = off + r * rec;
                             for p in &el.props {
-                                values.push(p.kind.read(&body[o..]));
+                                data.scalars.push(p.kind.read(&body[o..]));
                                 o += p.kind.size();
                             }
                         }
                     }
                     off += need;
                 } else {
+                    let first_list = el.props.iter().position(|p| p.list_count.is_some());
                     for r in 0..el.count {
-                        for p in &el.props {
+                        if keep[ei] {
+                            data.list_starts.push(data.list_values.len());
+                        }
+                        for (pi, p) in el.props.iter().enumerate() {
                             let trunc = |off: usize| fmt_err(name, format!("byte offset {}", pos + off), format!("element {} row {r} property {} truncated", el.name, p.name));
                             if let Some(ct) = p.list_count {
                                 if body.len() - off < ct.size() {
@@ -248,25 +265,87 @@ pub fn parse_ply(bytes: &[u8], name: &str) -> Result<PointCloud> {
                                 if body.len() - off < need {
                                     return Err(trunc(off));
                                 }
+                                if keep[ei] && first_list == Some(pi) {
+                                    for j in 0..k as usize {
+                                        data.list_values.push(p.kind.read(&body[off + j * p.kind.size()..]));
+                                    }
+                                }
                                 off += need;
                             } else {
                                 if body.len() - off < p.kind.size() {
                                     return Err(trunc(off));
                                 }
-                                if ei == vi {
-                                    values.push(p.kind.read(&body[off..]));
+                                if keep[ei] {
+                                    data.scalars.push(p.kind.read(&body[off..]));
                                 }
                                 off += p.kind.size();
                             }
                         }
                     }
-                }
-                if ei == vi {
-                    break;
+                    if keep[ei] {
+                        data.list_starts.push(data.list_values.len());
+                    }
                 }
             }
         }
     }
+    Ok(out)
+}
+
+/// The vertex element's index and the columns of its scalar properties `x`, `y`, `z`.
+fn vertex_columns(elements: &[Element], name: &str) -> Result<(usize, Vec<String>, [usize; 3])> {
+    let Some(vi) = elements.iter().position(|e| e.name == "vertex") else {
+        return Err(fmt_err(name, "header (element vertex)", "no vertex element"));
+    };
+    // checked before the body so that a huge count of property-less rows is not looped over
+    let names: Vec<String> = elements[vi].props.iter().filter(|p| p.list_count.is_none()).map(|p| p.name.clone()).collect();
+    let col = |k: &str| names.iter().position(|p| p == k);
+    let (Some(ix), Some(iy), Some(iz)) = (col("x"), col("y"), col("z")) else {
+        return Err(fmt_err(name, "header (element vertex)", "properties x, y and z are required"));
+    };
+    Ok((vi, names, [ix, iy, iz]))
+}
+
+/// A triangle mesh from a PLY file's bytes: vertices `(x, y, z)` as read (file units) and the
+/// `face` element's first list property fan-triangulated, indices checked against the vertex
+/// count; `name` is used in error messages.
+pub fn parse_ply_mesh(bytes: &[u8], name: &str) -> Result<(Vec<[f64; 3]>, Vec<[u32; 3]>)> {
+    let (format, elements, pos) = parse_header(bytes, name)?;
+    let (vi, names, [ix, iy, iz]) = vertex_columns(&elements, name)?;
+    let Some(fi) = elements.iter().position(|e| e.name == "face" && e.props.iter().any(|p| p.list_count.is_some())) else {
+        return Err(fmt_err(name, "header (element face)", "a mesh needs a 'face' element with a vertex index list"));
+    };
+    let keep: Vec<bool> = (0..elements.len()).map(|i| i == vi || i == fi).collect();
+    let data = read_body(bytes, pos, format, &elements, vi.max(fi), &keep, name)?;
+    let stride = names.len();
+    let vertices: Vec<[f64; 3]> = data[vi].scalars.chunks_exact(stride.max(1)).map(|v| [v[ix], v[iy], v[iz]]).collect();
+    let face = &data[fi];
+    let mut faces = Vec::new();
+    for (r, w) in face.list_starts.windows(2).enumerate() {
+        let poly = &face.list_values[w[0]..w[1]];
+        let index = |v: f64| -> Result<u32> {
+            if v.fract() == 0.0 && v >= 0.0 && (v as usize) < vertices.len() {
+                Ok(v as u32)
+            } else {
+                Err(fmt_err(name, format!("element face row {r}"), format!("vertex index {v} outside 0..{}", vertices.len())))
+            }
+        };
+        for k in 1..poly.len().saturating_sub(1) {
+            faces.push([index(poly[0])?, index(poly[k])?, index(poly[k + 1])?]);
+        }
+    }
+    Ok((vertices, faces))
+}
+
+/// Parses PLY bytes; `name` is used in error messages.
+pub fn parse_ply(bytes: &[u8], name: &str) -> Result<PointCloud> {
+    let (format, elements, pos) = parse_header(bytes, name)?;
+    let (vi, names, [ix, iy, iz]) = vertex_columns(&elements, name)?;
+    let nv = elements[vi].count;
+    let keep: Vec<bool> = (0..elements.len()).map(|i| i == vi).collect();
+    let values = read_body(bytes, pos, format, &elements, vi, &keep, name)?.swap_remove(vi).scalars;
+    let stride = names.len();
+    let col = |k: &str| names.iter().position(|p| p == k);
     let row = |r: usize| &values[r * stride..(r + 1) * stride];
     let points = (0..nv).map(|r| { let v = row(r); [v[ix] as f32, v[iy] as f32, v[iz] as f32] }).collect();
     let normals = match (col("nx"), col("ny"), col("nz")) {
@@ -385,6 +464,22 @@ mod tests {
         let text = "ply\nformat ascii 1.0\nelement vertex 3\nproperty double x\nproperty double y\nproperty double z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n";
         let r = parse_ply(text.as_bytes(), "f.ply").unwrap();
         assert_eq!(r.points.len(), 3);
+        let (v, f) = parse_ply_mesh(text.as_bytes(), "f.ply").unwrap();
+        assert_eq!((v.len(), f), (3, vec![[0, 1, 2]]));
+        let quad = "ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n4 0 1 2 3\n";
+        assert_eq!(parse_ply_mesh(quad.as_bytes(), "q.ply").unwrap().1, vec![[0, 1, 2], [0, 2, 3]]);
+        let e = parse_ply_mesh(quad.replace("4 0 1 2 3", "3 0 1 9").as_bytes(), "q.ply").unwrap_err().to_string();
+        assert!(e.contains("vertex index 9"), "{e}");
+        let mut bin = b"ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n".to_vec();
+        for x in [0f32, 0., 0., 1., 0., 0., 0., 1., 0.] {
+            bin.extend_from_slice(&x.to_le_bytes());
+        }
+        bin.push(3);
+        for i in [0i32, 1, 2] {
+            bin.extend_from_slice(&i.to_le_bytes());
+        }
+        assert_eq!(parse_ply_mesh(&bin, "b.ply").unwrap(), (vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], vec![[0, 1, 2]]));
+        assert!(parse_ply_mesh(&bin[..bin.len() - 2], "b.ply").is_err());
         let e = parse_ply(b"ply\nformat ascii 1.0\nelement vertex 2\nproperty flaot x\nend_header\n", "bad.ply").unwrap_err().to_string();
         assert!(e.contains("bad.ply") && e.contains("flaot"), "{e}");
         // found by cargo-fuzz: a huge count of property-less binary rows fails at the header

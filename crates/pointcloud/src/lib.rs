@@ -11,6 +11,7 @@ pub mod cluster;
 pub mod convexity;
 pub mod crh;
 pub mod dense_grid;
+pub mod describe;
 pub mod depth;
 pub mod grid;
 pub mod histogram;

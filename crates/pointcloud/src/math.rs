@@ -1,6 +1,23 @@
 //! Small dense linear algebra: 3x3 covariance, symmetric eigen-decomposition (PCL's `eigen33`
 //! approach: analytic roots, eigenvector from row cross products), in f64.
 
+use crate::Point;
+
+/// Axis-aligned bounds `(min, max)` of the finite points, metres; `(+inf, -inf)` when there is
+/// none.
+#[must_use]
+pub fn bounds(points: &[Point]) -> ([f32; 3], [f32; 3]) {
+    let mut lo = [f32::INFINITY; 3];
+    let mut hi = [f32::NEG_INFINITY; 3];
+    for p in points.iter().filter(|p| crate::is_finite(p)) {
+        for d in 0..3 {
+            lo[d] = lo[d].min(p[d]);
+            hi[d] = hi[d].max(p[d]);
+        }
+    }
+    (lo, hi)
+}
+
 /// `floor(x)` as an integer without a libm call (baseline x86-64 has no `roundss`); exact for
 /// every finite `x` with `|x| < 2^62` (callers pass finite values).
 #[inline]

@@ -419,18 +419,6 @@ pub fn normal_from_covariance(cov: &[[f64; 3]; 3], p: &Point, viewpoint: [f32; 3
     oriented((l0, sym_eigenvector(cov, l0)), cov[0][0] + cov[1][1] + cov[2][2], p, viewpoint)
 }
 
-pub(crate) fn bounds(points: &[Point]) -> ([f32; 3], [f32; 3]) {
-    let mut lo = [f32::INFINITY; 3];
-    let mut hi = [f32::NEG_INFINITY; 3];
-    for p in points.iter().filter(|p| crate::is_finite(p)) {
-        for d in 0..3 {
-            lo[d] = lo[d].min(p[d]);
-            hi[d] = hi[d].max(p[d]);
-        }
-    }
-    (lo, hi)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

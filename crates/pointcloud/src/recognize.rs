@@ -31,6 +31,7 @@ use crate::crh::CRH_BINS;
 use crate::grid::Grid;
 use crate::histogram::{HistogramMetric, distance};
 use crate::icp::{IcpMethod, IcpParams, IcpTarget, icp_prepared};
+use crate::math::bounds;
 use crate::vfh::VFH_BINS;
 use crate::{Error, Point, Result, check_positive};
 
@@ -123,18 +124,6 @@ impl DistanceField {
 fn diagonal(points: &[Point]) -> f64 {
     let (lo, hi) = bounds(points);
     (0..3).map(|d| f64::from(hi[d] - lo[d]).powi(2)).sum::<f64>().sqrt()
-}
-
-fn bounds(points: &[Point]) -> ([f32; 3], [f32; 3]) {
-    let mut lo = [f32::INFINITY; 3];
-    let mut hi = [f32::NEG_INFINITY; 3];
-    for p in points {
-        for d in 0..3 {
-            lo[d] = lo[d].min(p[d]);
-            hi[d] = hi[d].max(p[d]);
-        }
-    }
-    (lo, hi)
 }
 
 /// An object's surface model prepared for recognition: ICP target and distance field.
@@ -277,6 +266,8 @@ pub struct RecognitionParams {
     pub depth_tolerance: f64,
     /// Work on rayon threads (over clusters).
     pub parallel: bool,
+    /// A verified score below this leaves the cluster unknown (for callers that label).
+    pub min_score: f64,
 }
 
 impl Default for RecognitionParams {
@@ -301,19 +292,21 @@ impl Default for RecognitionParams {
             bin_pixels: 4.0,
             depth_tolerance: 0.01,
             parallel: true,
+            min_score: 0.9,
         }
     }
 }
 
 impl RecognitionParams {
-    fn check(&self) -> Result<()> {
+    /// Checks every setting against its range and the crate's limits.
+    pub fn check(&self) -> Result<()> {
         check_positive("inlier_distance", self.inlier_distance)?;
         check_positive("coverage_radius", self.coverage_radius)?;
         check_positive("focal", self.focal)?;
         check_positive("bin_pixels", self.bin_pixels)?;
         let tolerance_ok = |v: f64| v.is_finite() && v >= 0.0;
-        if !tolerance_ok(self.fine_tolerance) || !tolerance_ok(self.depth_tolerance) || !self.min_view_angle.is_finite() || !self.accept.is_finite() {
-            return Err(Error::InvalidParameter("fine_tolerance, depth_tolerance, min_view_angle and accept must be finite (tolerances >= 0)".into()));
+        if !tolerance_ok(self.fine_tolerance) || !tolerance_ok(self.depth_tolerance) || !self.min_view_angle.is_finite() || !self.accept.is_finite() || !self.min_score.is_finite() {
+            return Err(Error::InvalidParameter("fine_tolerance, depth_tolerance, min_view_angle, accept and min_score must be finite (tolerances >= 0)".into()));
         }
         if self.rolls == 0 || self.refine == 0 || self.rank_points == 0 || self.coarse_points < 6 || self.fine_points < 6 || self.coarse_iterations == 0 || self.fine_iterations == 0 {
             return Err(Error::InvalidParameter("rolls, refine, rank_points, coarse/fine iterations must be >= 1 and coarse_points, fine_points >= 6".into()));
@@ -727,6 +720,31 @@ pub fn recognize_cluster(db: &Database, cluster: &ClusterQuery<'_>, plane: Optio
         b.icp_runs = icp_runs;
         b
     }))
+}
+
+/// The points of a segmented cluster recognition uses: finite, with a finite normal.
+#[must_use]
+pub fn points_with_normals(points: &[Point], normals: &[Point]) -> Vec<Point> {
+    points.iter().zip(normals).filter(|(q, n)| crate::is_finite(q) && crate::is_finite(n)).map(|(q, _)| *q).collect()
+}
+
+/// One cluster of a frame as recognition saw it.
+#[derive(Debug, Clone)]
+pub struct ClusterRecognition {
+    /// The cluster's points with normals ([`points_with_normals`]), metres.
+    pub points: Vec<Point>,
+    /// The best hypothesis (None for a cluster too small or too large).
+    pub best: Option<Recognition>,
+}
+
+/// Recognises every cluster of a segmented frame ([`crate::pipeline::segment_scene`]); the
+/// frame's support plane (if any) with `plane_distance` metres is the [`SupportPlane`].
+pub fn recognize_frame(db: &Database, frame: &crate::pipeline::Frame, plane_distance: f64, p: &RecognitionParams) -> Result<Vec<ClusterRecognition>> {
+    let points: Vec<Vec<Point>> = frame.clusters.iter().map(|c| points_with_normals(&c.points, &c.normals)).collect();
+    let queries: Vec<ClusterQuery<'_>> = frame.clusters.iter().zip(&points).map(|(c, pts)| ClusterQuery { points: pts, vfh: &c.vfh, crh: &c.crh }).collect();
+    let plane = frame.plane.map(|coefficients| SupportPlane { coefficients, distance: plane_distance });
+    let best = recognize_clusters(db, &queries, plane.as_ref(), p)?;
+    Ok(points.into_iter().zip(best).map(|(points, best)| ClusterRecognition { points, best }).collect())
 }
 
 /// [`recognize_cluster`] for every cluster of a frame, on rayon threads when `p.parallel`.

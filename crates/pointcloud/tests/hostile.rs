@@ -44,7 +44,7 @@ fn nan_or_negative_histograms_are_refused() {
     for bad in [&neg, &nan] {
         assert!(histogram::check_bins("h", bad).is_err());
         for m in ["chi_squared", "hellinger", "l1"] {
-            let m = HistogramMetric::parse(m).unwrap();
+            let m = m.parse::<HistogramMetric>().unwrap();
             assert!(HistogramIndex::new(m, bad, 8).is_err());
             assert!(histogram::knn_brute_force(m, &ones, 8, bad, 1).is_err());
             assert!(histogram::knn_brute_force(m, bad, 8, &ones, 1).is_err());

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use pointcloud::{cluster, io_pcd, normals, ransac, vfh, voxel};
 
-mod common;
+use manualbot_test_data as common;
 
 fn data(test: &str) -> Option<PathBuf> {
     common::require("pointclouds/reference", test).map(|_| common::data_root().join("pointclouds"))

@@ -23,10 +23,8 @@ import numpy as np
 from manualbot import _core, atomicio, limits
 from manualbot.errors import InvalidInput, InvalidParameter, LibraryFormatError, NotFound
 
-from .features import IcpTarget, estimate_normals, voxel_down_sample
-from .features import crh as _crh
-from .features import vfh as _vfh
-from .meshes import Mesh, read_mesh, virtual_scan
+from .features import IcpTarget
+from .meshes import Mesh, read_mesh, scan_arguments, viewpoints_around
 
 __all__ = ["DescriptorSettings", "ObjectDatabase", "build_database", "describe_view", "FORMAT_VERSION"]
 
@@ -62,38 +60,24 @@ class DescriptorSettings:
 
 
 def describe_view(points: np.ndarray, settings: DescriptorSettings, normals: np.ndarray | None = None) -> dict:
-    """Voxel grid → normals → VFH and CRH of one view in its camera frame (sensor at the origin).
+    """Voxel grid → normals → VFH and CRH of one view in its camera frame (sensor at the origin),
+    in Rust (``pointcloud::describe``).
 
     Returns a dict of ``points`` (voxels), ``normals``, ``vfh`` ``(308,)``, ``crh`` ``(90,)`` and
     ``centroid`` ``(3,)``. Raises :class:`InvalidInput` when the view sees (almost) nothing.
     """
-    pts = limits.array("points", points, np.float32)
+    pts = _points("points", points)
+    nrm = None if normals is None else _points("normals", normals)
+    vox, nrm, c, h, r = _core._db_describe_view(pts, nrm, settings.voxel_size, settings.normal_radius, settings.vfh_size_component)
+    return {"points": vox, "normals": nrm, "centroid": np.asarray(c), "vfh": h, "crh": r}
+
+
+def _points(name: str, a: np.ndarray) -> np.ndarray:
+    """``(N, 3)`` C-contiguous float32."""
+    pts = limits.array(name, a, np.float32)
     if pts.size % 3:
-        raise InvalidInput(f"points must have shape (N, 3), got {pts.shape}")
-    pts = pts.reshape(-1, 3)
-    pts = pts[np.isfinite(pts).all(axis=1)]
-    if len(pts) == 0:
-        raise InvalidInput("the view sees nothing (no finite points)")
-    if normals is None:
-        vox = voxel_down_sample(pts, settings.voxel_size)
-        nrm, _ = estimate_normals(vox, radius=settings.normal_radius)
-    else:
-        vox, nrm = pts, limits.array("normals", normals, np.float32)
-        if nrm.size % 3:
-            raise InvalidInput(f"normals must have shape (N, 3), got {nrm.shape}")
-        nrm = nrm.reshape(-1, 3)
-        if len(nrm) != len(vox):
-            raise InvalidInput(f"{len(nrm)} normals for {len(vox)} points")
-    ok = np.isfinite(nrm).all(axis=1)
-    vox, nrm = vox[ok], nrm[ok]
-    if len(vox) < 10:
-        raise InvalidInput(f"the view has only {len(vox)} points with normals (need >= 10)")
-    c = vox.mean(axis=0).astype(np.float64)
-    return {
-        "points": vox, "normals": nrm, "centroid": c,
-        "vfh": _vfh(vox, nrm, size_component=settings.vfh_size_component),
-        "crh": _crh(vox, nrm, c),
-    }
+        raise InvalidInput(f"{name} must have shape (N, 3), got {pts.shape}")
+    return np.ascontiguousarray(pts.reshape(-1, 3))
 
 
 _METRICS = ("chi_squared", "l1", "l2", "hellinger")
@@ -163,7 +147,7 @@ class ObjectDatabase:
             raise InvalidInput(f"views of {missing} but no surface model for them")
         objects = np.array([names.index(lab) for lab in self.labels], np.int64)
         models = [(np.ascontiguousarray(p, np.float32), np.ascontiguousarray(n, np.float32)) for p, n in self.models.values()]
-        rec = _core.Recognizer(objects, np.ascontiguousarray(self.vfh, np.float32), np.ascontiguousarray(self.crh, np.float32),
+        rec = _core.Recognizer(names, objects, np.ascontiguousarray(self.vfh, np.float32), np.ascontiguousarray(self.crh, np.float32),
                                np.ascontiguousarray(self.centroids, np.float64), np.ascontiguousarray(self.view_poses, np.float64), models)
         self._recognizer = (state, rec)
         return rec
@@ -176,10 +160,7 @@ class ObjectDatabase:
         """The labels, in order of first appearance."""
         return list(dict.fromkeys(self.labels))
 
-    def add_view(
-        self, label: str, points: np.ndarray, normals: np.ndarray | None = None, view_pose: np.ndarray | None = None,
-        _update_model: bool = True,
-    ) -> None:
+    def add_view(self, label: str, points: np.ndarray, normals: np.ndarray | None = None, view_pose: np.ndarray | None = None) -> None:
         """Adds one view of ``label``: ``points`` ``(N, 3)`` in the camera frame, metres.
 
         ``view_pose`` is ``T_object_camera`` (default identity: the object frame is this view's
@@ -193,14 +174,18 @@ class ObjectDatabase:
             raise InvalidInput(f"view_pose must be a (4, 4) transform, got shape {T.shape}")
         if not np.all(np.isfinite(T)) or not np.allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-6):
             raise InvalidInput("view_pose must be a rigid 4x4 transform")
-        self.labels.append(str(label))
-        self.vfh = np.vstack([self.vfh, d["vfh"][None]])
-        self.crh = np.vstack([self.crh, d["crh"][None]])
-        self.centroids = np.vstack([self.centroids, d["centroid"][None]])
-        self.view_poses = np.concatenate([self.view_poses, T[None]])
-        self._model_parts.setdefault(label, []).append(d["points"] @ T[:3, :3].T.astype(np.float32) + T[:3, 3].astype(np.float32))
-        if _update_model:
-            self._rebuild_model(label)
+        self._append(label, d["vfh"][None], d["crh"][None], d["centroid"][None], T[None],
+                     d["points"] @ T[:3, :3].T.astype(np.float32) + T[:3, 3].astype(np.float32))
+        self._rebuild_model(label)
+
+    def _append(self, label: str, vfh: np.ndarray, crh: np.ndarray, centroids: np.ndarray, view_poses: np.ndarray, surface: np.ndarray) -> None:
+        """Adds described views of ``label`` and their points in the object frame."""
+        self.labels += [str(label)] * len(vfh)
+        self.vfh = np.vstack([self.vfh, vfh])
+        self.crh = np.vstack([self.crh, crh])
+        self.centroids = np.vstack([self.centroids, centroids])
+        self.view_poses = np.concatenate([self.view_poses, view_poses])
+        self._model_parts.setdefault(label, []).append(surface)
 
     def add_mesh(
         self, label: str, mesh: Mesh, views: int = 80, noise: bool = True, seed: int = 0,
@@ -208,30 +193,25 @@ class ObjectDatabase:
         progress: Callable[[int, int], None] | None = None,
     ) -> int:
         """Virtually scans ``mesh`` from ``views`` viewpoints and adds every view that sees it;
-        returns the number added. ``progress(done, total)`` is called after each view."""
-        scans = virtual_scan(mesh, views, noise=noise, seed=seed, min_elevation=min_elevation,
-                             max_elevation=max_elevation, distance=distance)
-        added = 0
-        for i, s in enumerate(scans):
-            if len(s.points) >= 10:
-                try:
-                    self.add_view(label, s.points, view_pose=s.pose, _update_model=False)
-                    added += 1
-                except InvalidInput:
-                    pass
-            if progress is not None:
-                progress(i + 1, len(scans))
-        if added == 0:
+        returns the number added. Scanning, describing the views and the surface model are one
+        Rust call (``progress(done, total)`` is called when it returns)."""
+        if not isinstance(label, str) or not label:
+            raise InvalidInput(f"label must be a non-empty string, got {label!r}")
+        mesh_args = scan_arguments(mesh, viewpoints_around(mesh, views, distance, min_elevation, max_elevation), noise=noise, seed=seed)
+        s = self.settings
+        prior = np.concatenate(self._model_parts[label]) if label in self._model_parts else None
+        kept, vfh, crh, centroids, surface, model_points, model_normals = _core._db_scan_object(
+            *mesh_args, s.voxel_size, s.normal_radius, s.vfh_size_component, s.model_voxel, prior)
+        if progress is not None:
+            progress(views, views)
+        if len(kept) == 0:
             raise InvalidInput(f"no view of mesh {label!r} saw it (is it within {distance} m of the camera range?)")
-        self._rebuild_model(label)
-        return added
+        self._append(label, vfh, crh, centroids, mesh_args[2][kept], surface)
+        self.models[label] = (model_points, model_normals)
+        return len(kept)
 
     def _rebuild_model(self, label: str) -> None:
-        pts = np.concatenate(self._model_parts[label])
-        vox = voxel_down_sample(pts, self.settings.model_voxel)
-        nrm, _ = estimate_normals(vox, k=20)
-        ok = np.isfinite(nrm).all(axis=1)
-        self.models[label] = (vox[ok], nrm[ok])
+        self.models[label] = _core._db_surface_model(np.concatenate(self._model_parts[label]), self.settings.model_voxel)
 
     def merge(self, other: ObjectDatabase) -> None:
         """Adds all views and models of ``other`` (same settings required)."""

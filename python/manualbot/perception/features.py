@@ -7,6 +7,7 @@ run in Rust with the GIL released; ``parallel=False`` keeps a call on one thread
 
 from __future__ import annotations
 
+import inspect
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -20,7 +21,7 @@ from .scene import ConvexSplit, Workspace, scene_arguments
 
 __all__ = [
     "voxel_down_sample", "segment_plane", "euclidean_clusters", "estimate_normals", "vfh", "crh",
-    "chi_squared", "icp", "IcpResult", "Cluster", "Frame", "segment_frame", "segment_objects",
+    "chi_squared", "icp", "IcpResult", "Cluster", "Frame", "segment_frame", "segment_objects", "frame_arguments",
 ]
 
 _MAX_SIZE = limits.MAX_SIZE
@@ -234,42 +235,13 @@ def icp(
     return IcpResult(np.asarray(d["transform"]), d["fitness"], d["inlier_rmse"], d["iterations"], d["converged"])
 
 
-@dataclass
-class Cluster:
-    """One object found by :func:`segment_objects`.
-
-    Attributes:
-        points: ``(M, 3)`` float32 voxel centroids of the object, metres.
-        normals: ``(M, 3)`` float32 normals (radius search inside the cluster, facing the sensor).
-        curvature: ``(M,)`` float32.
-        centroid: ``(3,)`` mean of ``points``, metres.
-        bbox_min, bbox_max: ``(3,)`` axis-aligned bounding box, metres.
-        vfh: ``(308,)`` Viewpoint Feature Histogram.
-        crh: ``(90,)`` Camera Roll Histogram.
-        indices: int64 indices of the *input* points in this object (for an organized frame:
-            pixel ``v * width + u``).
-    """
-
-    points: np.ndarray
-    normals: np.ndarray
-    curvature: np.ndarray
-    centroid: np.ndarray
-    bbox_min: np.ndarray
-    bbox_max: np.ndarray
-    vfh: np.ndarray
-    crh: np.ndarray
-    indices: np.ndarray
-
-    def summary(self) -> dict:
-        """JSON-ready summary (sizes, centroid, box; no arrays of points)."""
-        return {
-            "points": int(len(self.points)),
-            "input_points": int(len(self.indices)),
-            "centroid": [round(float(v), 6) for v in self.centroid],
-            "bbox_min": [round(float(v), 6) for v in self.bbox_min],
-            "bbox_max": [round(float(v), 6) for v in self.bbox_max],
-            "vfh_sum": round(float(self.vfh.sum()), 4),
-        }
+#: One object found by :func:`segment_frame` (a frozen value made in Rust; its arrays are
+#: read-only views). Attributes: ``points`` ``(M, 3)`` float32 voxel centroids, metres;
+#: ``normals`` ``(M, 3)`` float32 (radius search inside the cluster, facing the sensor);
+#: ``curvature`` ``(M,)``; ``centroid``, ``bbox_min``, ``bbox_max`` ``(3,)`` metres; ``vfh``
+#: ``(308,)``; ``crh`` ``(90,)``; ``indices`` int64 indices of the *input* points in this object
+#: (for an organized frame: pixel ``v * width + u``). ``summary()`` is a JSON-ready summary.
+Cluster = _core.Cluster
 
 
 @dataclass
@@ -332,6 +304,28 @@ def segment_frame(
       connections), separating touching and stacked objects. Its ``colour_weight`` uses
       the cloud's colours.
     """
+    args = _binding_arguments(**locals())
+    clusters, plane, inliers, voxels, times, inside = _core._pc_segment_scene(*args)
+    split_asked = args[6] is not None
+    names = ("voxel", "plane", "cluster", "features") + (("split",) if split_asked else ())
+    timings = dict(zip(names, times[: len(names)], strict=True))
+    return Frame(list(clusters), np.full(4, np.nan) if plane is None else np.asarray(plane), int(inliers), int(voxels), timings,
+                 None if args[5] is None else int(inside))
+
+
+def frame_arguments(cloud: PointCloud | np.ndarray, **segment_kwargs: object) -> tuple:
+    """The checked positional arguments of the frame pipeline's binding (``points, rgba,
+    segment, up, up_eps, workspace, split``) for :func:`segment_frame`'s keywords (its defaults
+    for the rest)."""
+    bound = inspect.signature(segment_frame).bind(cloud, **segment_kwargs)
+    bound.apply_defaults()
+    return _binding_arguments(**bound.arguments)
+
+
+def _binding_arguments(*, cloud: PointCloud | np.ndarray, voxel_size: float, plane_threshold: float, cluster_tolerance: float,
+                       min_cluster_size: int, max_cluster_size: int | None, normal_radius: float, viewpoint: tuple[float, float, float],
+                       plane_max_iterations: int, seed: int, vfh_size_component: bool, parallel: bool, up: np.ndarray | tuple[float, float, float] | None,
+                       up_eps: float, workspace: Workspace | None, split: bool | ConvexSplit, T_robot_camera: np.ndarray | None) -> tuple:
     pts = as_points(cloud)
     segment = (limits.real("voxel_size", voxel_size, positive=True), limits.real("plane_threshold", plane_threshold, positive=True),
                limits.count("plane_max_iterations", plane_max_iterations, limits.MAX_RANSAC_ITERATIONS, 1),
@@ -342,25 +336,12 @@ def segment_frame(
                bool(parallel))
     scene = scene_arguments(up, up_eps, workspace, split, T_robot_camera)
     if scene is None:
-        d = _core._pc_segment_objects(pts, *segment)
-    else:
-        rgba = None
-        if isinstance(cloud, PointCloud) and cloud.colors is not None and scene[3] is not None and scene[3][4] > 0:
-            c = cloud.colors.astype(np.uint32)
-            rgba = np.ascontiguousarray((c[:, 0] << 16) | (c[:, 1] << 8) | c[:, 2], dtype=np.uint32)
-        d = _core._pc_segment_scene(pts, rgba, segment, *scene)
-    clusters = [
-        Cluster(
-            c["points"], c["normals"], c["curvature"], np.asarray(c["centroid"]), np.asarray(c["bbox_min"]),
-            np.asarray(c["bbox_max"]), c["vfh"], c["crh"], c["indices"],
-        )
-        for c in d["clusters"]
-    ]
-    plane = np.full(4, np.nan) if d["plane"] is None else np.asarray(d["plane"])
-    names = ("voxel", "plane", "cluster", "features") + (("split",) if scene is not None and scene[3] is not None else ())
-    timings = dict(zip(names, d["timings"][: len(names)], strict=True))
-    inside = d["workspace_points"] if scene is not None else None
-    return Frame(clusters, plane, int(d["plane_inliers"]), int(d["voxels"]), timings, None if inside is None else int(inside))
+        return pts, None, segment, None, float(up_eps), None, None
+    rgba = None
+    if isinstance(cloud, PointCloud) and cloud.colors is not None and scene[3] is not None and scene[3][4] > 0:
+        c = cloud.colors.astype(np.uint32)
+        rgba = np.ascontiguousarray((c[:, 0] << 16) | (c[:, 1] << 8) | c[:, 2], dtype=np.uint32)
+    return (pts, rgba, segment, *scene)
 
 
 def segment_objects(

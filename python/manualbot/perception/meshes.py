@@ -24,7 +24,7 @@ from manualbot.errors import FileFormatError, InvalidInput, InvalidParameter
 
 __all__ = [
     "Mesh", "cup", "can", "box", "bottle", "standard_objects", "read_mesh", "write_mesh", "merge",
-    "Camera", "ScanView", "virtual_scan", "scan_poses", "sphere_viewpoints",
+    "Camera", "ScanView", "virtual_scan", "scan_poses", "scan_arguments", "viewpoints_around", "sphere_viewpoints",
 ]
 
 
@@ -208,12 +208,12 @@ def read_mesh(path: str | PathLike[str], scale: float | Sequence[float] = 1.0) -
         elif ext == ".stl":
             v, f = _read_stl(data)
         elif ext == ".ply":
-            v, f = _read_ply(data)
+            v, f = _core._pc_parse_ply_mesh(data, str(p))  # pointcloud::io_ply, errors name the file
         else:
             raise FileFormatError(f"{p}: unknown mesh extension {ext!r} (use .obj, .stl or .ply)")
     except (ValueError, IndexError, KeyError, TypeError, OverflowError, UnicodeDecodeError, MemoryError) as e:
-        if isinstance(e, FileFormatError):
-            raise FileFormatError(f"{p}: {e}") from None
+        if isinstance(e, FileFormatError):  # the Rust PLY reader names the file itself
+            raise FileFormatError(str(e) if ext == ".ply" else f"{p}: {e}") from None
         raise FileFormatError(f"{p}: malformed {ext[1:].upper()} file: {type(e).__name__}: {e}") from None
     if len(v) == 0 or len(f) == 0:
         raise FileFormatError(f"{p}: no {'vertices' if len(v) == 0 else 'faces'}")
@@ -266,82 +266,6 @@ def _read_stl(data: bytes) -> tuple[np.ndarray, np.ndarray]:
         raise FileFormatError("STL vertex count is not a multiple of 3")
     v, inv = np.unique(tri, axis=0, return_inverse=True)
     return v, inv.reshape(-1, 3).astype(np.int64)
-
-
-_PLY_TYPES = {
-    "char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2", "ushort": "u2",
-    "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4", "float": "f4", "float32": "f4",
-    "double": "f8", "float64": "f8",
-}
-
-
-def _read_ply(data: bytes) -> tuple[np.ndarray, np.ndarray]:
-    end = data.find(b"end_header")
-    if not data.startswith(b"ply") or end < 0:
-        raise FileFormatError("not a PLY file (no 'ply' magic or no end_header)")
-    header = data[:end].decode("ascii", "replace").splitlines()
-    body = data[data.index(b"\n", end) + 1:]
-    fmt = ""
-    elements: list[tuple[str, int, list[tuple[str, ...]]]] = []
-    for line in header:
-        t = line.split()
-        if not t:
-            continue
-        if t[0] == "format":
-            fmt = t[1]
-        elif t[0] == "element":
-            if len(t) != 3 or not t[2].isdigit() or int(t[2]) > limits.MAX_MESH_FACES * 3:
-                raise FileFormatError(f"PLY element line {line!r} needs a name and a count 0..{limits.MAX_MESH_FACES * 3}")
-            elements.append((t[1], int(t[2]), []))
-        elif t[0] == "property" and elements:
-            elements[-1][2].append(tuple(t[1:]))
-    if fmt not in ("ascii", "binary_little_endian"):
-        raise FileFormatError(f"PLY format {fmt!r} not supported (ascii, binary_little_endian)")
-    verts = faces = None
-    if fmt == "ascii":
-        tokens = body.split()
-        pos = 0
-        for name, count, props in elements:
-            if props and props[0][0] == "list":
-                rows = []
-                for _ in range(count):
-                    k = int(tokens[pos])
-                    rows.append([int(x) for x in tokens[pos + 1:pos + 1 + k]])
-                    pos += 1 + k + (len(props) - 1)
-                if name == "face":
-                    faces = _fan(rows)
-            else:
-                n = len(props)
-                arr = np.array(tokens[pos:pos + n * count], dtype=np.float64).reshape(count, n)
-                pos += n * count
-                if name == "vertex":
-                    names = [p[-1] for p in props]
-                    verts = arr[:, [names.index(c) for c in "xyz"]]
-    else:
-        off = 0
-        for name, count, props in elements:
-            if props and props[0][0] == "list":
-                ct, it = _PLY_TYPES[props[0][1]], _PLY_TYPES[props[0][2]]
-                if len(props) != 1:
-                    raise FileFormatError("binary PLY faces with extra properties are not supported")
-                first = int(np.frombuffer(body, ct, 1, off)[0]) if count else 3
-                isz = np.dtype(it).itemsize
-                rec = np.dtype([("k", ct), ("i", it, first)])
-                arr = np.frombuffer(body, rec, count, off)
-                if count and not np.all(arr["k"] == first):
-                    raise FileFormatError("binary PLY with mixed polygon sizes is not supported")
-                off += count * (np.dtype(ct).itemsize + first * isz)
-                if name == "face":
-                    faces = _fan(arr["i"].astype(np.int64).tolist()) if first != 3 else arr["i"].astype(np.int64)
-            else:
-                dt = np.dtype([(p[-1], "<" + _PLY_TYPES[p[0]]) for p in props])
-                arr = np.frombuffer(body, dt, count, off)
-                off += count * dt.itemsize
-                if name == "vertex":
-                    verts = np.stack([arr[c].astype(np.float64) for c in "xyz"], axis=1)
-    if verts is None or faces is None:
-        raise FileFormatError("PLY needs 'vertex' (x, y, z) and 'face' elements")
-    return verts, faces.reshape(-1, 3)
 
 
 def write_mesh(path: str | PathLike[str], mesh: Mesh) -> None:
@@ -447,17 +371,12 @@ def look_at(eye: np.ndarray, target: np.ndarray) -> np.ndarray:
     return T
 
 
-def scan_poses(
+def scan_arguments(
     mesh: Mesh, poses: np.ndarray, camera: Camera | None = None, noise: bool = True, seed: int = 0,
     sigma_coefficient: float = 2.85e-3, quantize: bool = True,
-) -> list[ScanView]:
-    """Renders ``mesh`` from given camera poses ``T_mesh_camera`` (``(4, 4)`` or ``(P, 4, 4)``).
-
-    With ``noise`` the depth gets Kinect-like error: Gaussian σ = ``sigma_coefficient``·z² m and
-    (``quantize``) 1/8-pixel disparity steps over a 7.5 cm baseline. Deterministic per ``seed``.
-    Raises :class:`~manualbot.errors.InvalidInput` for an empty, huge (> 5 M faces), non-finite
-    or non-manifold mesh.
-    """
+) -> tuple:
+    """The checked ``(vertices, faces, poses (P, 4, 4), camera, noise)`` the scanning bindings
+    take (see :func:`scan_poses`)."""
     cam = Camera.kinect() if camera is None else camera
     if not isinstance(cam, Camera):
         raise InvalidInput(f"camera must be a Camera, got {type(cam).__name__}")
@@ -470,8 +389,34 @@ def scan_poses(
     limits.count("the number of poses", len(P), limits.MAX_VIEWS)
     nz = (limits.real("sigma_coefficient", sigma_coefficient, nonnegative=True), (0.075, 0.125) if quantize else None,
           limits.integer("seed", seed, 0, limits.MAX_U64)) if noise else None
-    out = _core._scan_virtual(mesh.vertices, mesh.faces, P, cam._tuple(), nz)
-    return [ScanView(pts, P[i].copy(), px) for i, (pts, px) in enumerate(out)]
+    return mesh.vertices, mesh.faces, P, cam._tuple(), nz
+
+
+def scan_poses(
+    mesh: Mesh, poses: np.ndarray, camera: Camera | None = None, noise: bool = True, seed: int = 0,
+    sigma_coefficient: float = 2.85e-3, quantize: bool = True,
+) -> list[ScanView]:
+    """Renders ``mesh`` from given camera poses ``T_mesh_camera`` (``(4, 4)`` or ``(P, 4, 4)``).
+
+    With ``noise`` the depth gets Kinect-like error: Gaussian σ = ``sigma_coefficient``·z² m and
+    (``quantize``) 1/8-pixel disparity steps over a 7.5 cm baseline. Deterministic per ``seed``.
+    Raises :class:`~manualbot.errors.InvalidInput` for an empty, huge (> 5 M faces), non-finite
+    or non-manifold mesh.
+    """
+    args = scan_arguments(mesh, poses, camera, noise, seed, sigma_coefficient, quantize)
+    out = _core._scan_virtual(*args)
+    return [ScanView(pts, args[2][i].copy(), px) for i, (pts, px) in enumerate(out)]
+
+
+def viewpoints_around(mesh: Mesh, views: int, distance: float, min_elevation: float = -np.pi / 2, max_elevation: float = np.pi / 2) -> np.ndarray:
+    """``(views, 4, 4)`` camera poses on a sphere of ``distance`` metres around the mesh's
+    bounding-box centre, looking at it (elevations in radians)."""
+    if not isinstance(mesh, Mesh):
+        raise InvalidInput(f"mesh must be a Mesh, got {type(mesh).__name__}")
+    if len(mesh.vertices) == 0 or len(mesh.faces) == 0:
+        raise InvalidInput(f"mesh {mesh.name!r} is empty ({len(mesh.vertices)} vertices, {len(mesh.faces)} faces)")
+    lo, hi = mesh.bounds
+    return sphere_viewpoints(views, distance, (lo + hi) / 2, min_elevation, max_elevation)
 
 
 def virtual_scan(
@@ -484,10 +429,4 @@ def virtual_scan(
 
     Views that see nothing are returned with zero points (the caller decides).
     """
-    if not isinstance(mesh, Mesh):
-        raise InvalidInput(f"mesh must be a Mesh, got {type(mesh).__name__}")
-    if len(mesh.vertices) == 0 or len(mesh.faces) == 0:
-        raise InvalidInput(f"mesh {mesh.name!r} is empty ({len(mesh.vertices)} vertices, {len(mesh.faces)} faces)")
-    lo, hi = mesh.bounds
-    poses = sphere_viewpoints(views, distance, (lo + hi) / 2, min_elevation, max_elevation)
-    return scan_poses(mesh, poses, camera, noise=noise, seed=seed)
+    return scan_poses(mesh, viewpoints_around(mesh, views, distance, min_elevation, max_elevation), camera, noise=noise, seed=seed)

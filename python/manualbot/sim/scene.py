@@ -50,6 +50,7 @@ import numpy as np
 
 import manualbot.sim  # noqa: F401  (selects the headless GL back end before mujoco loads)
 from manualbot.errors import InvalidInput, InvalidParameter
+from manualbot.kinematics import matrix_to_quaternion
 from manualbot.task_folder import ApplianceSpec, ObjectSpec, PartSpec, TaskSpec, load_task
 
 import mujoco
@@ -280,12 +281,6 @@ def _fmt(v: Sequence[float] | np.ndarray) -> str:
     return " ".join(f"{float(x):.6g}" for x in np.ravel(v))
 
 
-def _mat2quat(R: np.ndarray) -> np.ndarray:
-    q = np.zeros(4)
-    mujoco.mju_mat2Quat(q, np.ascontiguousarray(R, dtype=float).ravel())
-    return q
-
-
 def look_at(eye: Sequence[float], target: Sequence[float], up: Sequence[float] = (0, 0, 1)) -> np.ndarray:
     """4x4 OpenCV-optical camera pose at ``eye`` looking at ``target`` (image up ~ ``up``)."""
     eye_a, tgt = np.asarray(eye, float), np.asarray(target, float)
@@ -389,28 +384,28 @@ def _camera(wb: ET.Element, eye: tuple[float, float, float] = CAMERA_POS, target
     # MuJoCo camera frame: x right, y up, looks along -z  ->  optical frame flips y and z.
     R_mj = T[:3, :3] @ np.diag([1.0, -1.0, -1.0])
     cam = CameraInfo("kinect", CAMERA_WIDTH, CAMERA_HEIGHT, CAMERA_F, CAMERA_F, CAMERA_WIDTH / 2 - 0.5, CAMERA_HEIGHT / 2 - 0.5, T)
-    _sub(wb, "camera", name=cam.name, pos=T[:3, 3], quat=_mat2quat(R_mj), fovy=cam.fovy_deg)
+    _sub(wb, "camera", name=cam.name, pos=T[:3, 3], quat=matrix_to_quaternion(R_mj), fovy=cam.fovy_deg)
     # A second, oblique camera for the report's image strip (not a sensor).
     Tv = look_at((0.22, -0.62, 0.62), (0.70, 0.12, 0.12))
-    _sub(wb, "camera", name="overview", pos=Tv[:3, 3], quat=_mat2quat(Tv[:3, :3] @ np.diag([1.0, -1.0, -1.0])), fovy=45)
+    _sub(wb, "camera", name="overview", pos=Tv[:3, 3], quat=matrix_to_quaternion(Tv[:3, :3] @ np.diag([1.0, -1.0, -1.0])), fovy=45)
     return cam
 
 
 def _arm(root: ET.Element, wb: ET.Element, chain: ArmChain, T_world_base: np.ndarray) -> tuple[tuple[str, ...], tuple[str, ...], tuple[str, ...]]:
-    base = _sub(wb, "body", name="arm_base", pos=T_world_base[:3, 3], quat=_mat2quat(T_world_base[:3, :3]))
+    base = _sub(wb, "body", name="arm_base", pos=T_world_base[:3, 3], quat=matrix_to_quaternion(T_world_base[:3, :3]))
     col = 0.75 + float(T_world_base[2, 3])  # column from the floor (z = -0.75) up to the base
     if col > 0.01:
         _geom(wb, _ENV, name="arm_column", type="cylinder", size=(0.08, col / 2), pos=(T_world_base[0, 3], T_world_base[1, 3], -0.75 + col / 2), material="arm_dark")
     first = chain.origins[0][:3, 3]
     if np.linalg.norm(first) > 1e-6:  # pedestal from the base flange to the first joint
         _geom(base, _ARM, name="arm_pedestal", type="cylinder", size=(ARM_RADII[0], np.linalg.norm(first) / 2), pos=first / 2,
-              quat=_mat2quat(_align_z(first)), material="arm_dark")
+              quat=matrix_to_quaternion(_align_z(first)), material="arm_dark")
     parent = base
     joint_names, actuators = [], []
     n = chain.n
     for i in range(n):
         T = chain.origins[i]
-        body = _sub(parent, "body", name=f"arm_link{i + 1}", pos=T[:3, 3], quat=_mat2quat(T[:3, :3]), gravcomp="1")
+        body = _sub(parent, "body", name=f"arm_link{i + 1}", pos=T[:3, 3], quat=matrix_to_quaternion(T[:3, :3]), gravcomp="1")
         name = chain.names[i]
         _sub(body, "joint", name=name, type="hinge", axis=chain.axes[i], range=(chain.lower[i], chain.upper[i]), limited="true",
              damping=2.0 * math.sqrt(ARM_KP[min(i, 6)] * 0.5), armature=0.05)
@@ -427,7 +422,7 @@ def _arm(root: ET.Element, wb: ET.Element, chain: ArmChain, T_world_base: np.nda
         parent = body
     # Flange + gripper (fixed to the last link; fingers slide along the flange's y axis).
     Tf = chain.T_last_flange
-    flange = _sub(parent, "body", name="gripper", pos=Tf[:3, 3], quat=_mat2quat(Tf[:3, :3]), gravcomp="1")
+    flange = _sub(parent, "body", name="gripper", pos=Tf[:3, 3], quat=matrix_to_quaternion(Tf[:3, :3]), gravcomp="1")
     _sub(flange, "site", name="flange", pos=(0, 0, 0), size=(0.005,), rgba=(0, 0, 0, 0))
     _geom(flange, _ARM, name="palm", type="box", size=(0.03, 0.045, PALM_LENGTH / 2), pos=(0, 0, PALM_LENGTH / 2), material="finger", mass=0.4)
     fingers = []

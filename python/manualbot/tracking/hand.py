@@ -25,6 +25,7 @@ import numpy as np
 
 from manualbot.atomicio import atomic_open
 from manualbot.errors import FileFormatError, InvalidInput
+from manualbot.kinematics import matrix_to_quaternion
 
 THESIS_COLUMNS = ("Pos_x", "Pos_y", "Pos_z", "Orient_x", "Orient_y", "Orient_z", "Orient_angle", "Dist_L")
 MARKER_COLUMNS = tuple(f"{m}_{a}" for m in "BIT" for a in "xyz")
@@ -73,34 +74,6 @@ def hand_frames(B: np.ndarray, I: np.ndarray, T: np.ndarray) -> np.ndarray:  # n
     y = _normalize(v - np.sum(v * z, axis=-1, keepdims=True) * z)
     x = np.cross(y, z)
     return np.stack([x, y, z], axis=-1)
-
-
-def matrix_to_quaternion(R: np.ndarray) -> np.ndarray:
-    """(N, 3, 3) rotation matrices -> (N, 4) unit quaternions (w, x, y, z) with w >= 0."""
-    R = np.asarray(R, dtype=float)
-    m00, m11, m22 = R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]
-    tr = m00 + m11 + m22
-    # Shepperd: pick the largest of 4w^2, 4x^2, 4y^2, 4z^2 for numerical stability.
-    cands = np.stack([tr, m00, m11, m22], axis=-1)
-    k = np.argmax(np.nan_to_num(cands, nan=-np.inf), axis=-1)
-    q = np.empty(R.shape[:-2] + (4,))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        s0 = np.sqrt(np.maximum(1.0 + tr, 0)) * 2
-        s1 = np.sqrt(np.maximum(1.0 + m00 - m11 - m22, 0)) * 2
-        s2 = np.sqrt(np.maximum(1.0 - m00 + m11 - m22, 0)) * 2
-        s3 = np.sqrt(np.maximum(1.0 - m00 - m11 + m22, 0)) * 2
-        q0 = np.stack([0.25 * s0, (R[..., 2, 1] - R[..., 1, 2]) / s0,
-                       (R[..., 0, 2] - R[..., 2, 0]) / s0, (R[..., 1, 0] - R[..., 0, 1]) / s0], -1)
-        q1 = np.stack([(R[..., 2, 1] - R[..., 1, 2]) / s1, 0.25 * s1,
-                       (R[..., 0, 1] + R[..., 1, 0]) / s1, (R[..., 0, 2] + R[..., 2, 0]) / s1], -1)
-        q2 = np.stack([(R[..., 0, 2] - R[..., 2, 0]) / s2, (R[..., 0, 1] + R[..., 1, 0]) / s2,
-                       0.25 * s2, (R[..., 1, 2] + R[..., 2, 1]) / s2], -1)
-        q3 = np.stack([(R[..., 1, 0] - R[..., 0, 1]) / s3, (R[..., 0, 2] + R[..., 2, 0]) / s3,
-                       (R[..., 1, 2] + R[..., 2, 1]) / s3, 0.25 * s3], -1)
-    allq = np.stack([q0, q1, q2, q3], axis=-2)
-    q = np.take_along_axis(allq, k[..., None, None], axis=-2)[..., 0, :]
-    q = _normalize(q)
-    return np.where(q[..., :1] < 0, -q, q)
 
 
 def quaternion_to_axis_angle(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -1,4 +1,4 @@
-//! Where this crate's tests find the shared reference data: the `MANUALBOT_DATA` environment
+//! Where the crates' tests find the shared reference data: the `MANUALBOT_DATA` environment
 //! variable, else `<repo>/../shared/data` (the same setting the Python tests and benches read).
 //!
 //! A test whose data is missing says so on stderr (written past libtest's output capture, so it
@@ -23,7 +23,6 @@ pub fn in_ci() -> bool {
 
 /// `relative` below [`data_root`] if it exists; otherwise reports the skip of `test` and returns
 /// `None` (or panics under CI).
-#[allow(dead_code)] // each test file uses its own subset of this module
 pub fn require(relative: &str, test: &str) -> Option<PathBuf> {
     let path = data_root().join(relative);
     if path.exists() {
