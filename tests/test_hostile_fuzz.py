@@ -410,7 +410,6 @@ def test_entry_points_recognition_parts(points: object, pose: object, hist: obje
     from manualbot.perception import recognition as R
 
     _call(lambda: R.crh_rolls(hist, hist))
-    _call(lambda: R.model_coverage(points, pose, points, radius=radius))  # type: ignore[arg-type]
     _call(lambda: M.Mesh(points, points).transformed(pose))  # type: ignore[arg-type]
     _call(lambda: M.look_at(hist, points))  # type: ignore[arg-type]
     db = ObjectDatabase()

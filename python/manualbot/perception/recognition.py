@@ -38,7 +38,7 @@ from manualbot.errors import InvalidInput, InvalidParameter
 
 from .cloud import PointCloud
 from .database import ObjectDatabase, describe_view
-from .features import Frame, frame_arguments
+from .features import Frame, frame_arguments, segment_frame
 
 __all__ = ["Detection", "recognize", "recognize_frame", "recognize_cluster", "recognition_defaults", "crh_rolls", "plot_matches",
            "UNKNOWN", "VARIANT_SEPARATOR"]
@@ -192,6 +192,9 @@ def recognize(
     names = recognition_defaults()
     settings = {k: v for k, v in keywords.items() if k in names} | (search or {})
     segment_kwargs = {k: v for k, v in keywords.items() if k not in names}
+    unknown = set(segment_kwargs) - set(inspect.signature(segment_frame).parameters)
+    if unknown:
+        raise InvalidParameter(f"unknown recognition parameters {sorted(unknown)} (neither segmentation nor recognition settings)")
     _core.check_recognition_settings(**settings)  # settings fail before the frame is segmented
     s = db.settings
     threshold = limits.real("plane_threshold", segment_kwargs.pop("plane_threshold", 0.01), positive=True)
