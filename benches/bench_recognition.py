@@ -84,6 +84,27 @@ def frames(n: int, seed: int = 7):
         yield pts, [(lab, np.linalg.inv(Twc) @ T) for lab, T in truth]
 
 
+def frame_times(db, pts: np.ndarray) -> tuple:
+    """One frame's ``(frame, detections, whole-frame detections, seconds)``: ``match`` (matching
+    + pose of the segmented clusters), ``match_cpu`` (the same on one thread, CPU time: what the
+    frame costs on an idle machine, whatever else shares the cores), ``whole`` (segmentation +
+    recognition) and ``whole_cpu`` (the same on one thread, CPU time)."""
+    frame = segment_frame(pts, voxel_size=db.settings.voxel_size, normal_radius=db.settings.normal_radius)
+    t = time.perf_counter()
+    dets = recognize_frame(frame, db)
+    times = {"match": time.perf_counter() - t}
+    c = time.process_time()
+    recognize_frame(frame, db, parallel=False)
+    times["match_cpu"] = time.process_time() - c
+    t = time.perf_counter()
+    whole = recognize(pts, db)
+    times["whole"] = time.perf_counter() - t
+    c = time.process_time()
+    recognize(pts, db, parallel=False, search={"parallel": False})
+    times["whole_cpu"] = time.process_time() - c
+    return frame, dets, whole, times
+
+
 def window_rays(mesh: M.Mesh, T: np.ndarray, cam: M.Camera) -> np.ndarray:
     """The rays manualbot casts (bounding-box window), as Open3D's ``(N, 6)`` in the mesh frame."""
     lo, hi = mesh.bounds
@@ -223,20 +244,10 @@ def main() -> int:
     icp_runs, hyps, cpu = [], [], []
     db.recognizer()  # models prepared once (as a long-running process does)
     for pts, truth in frames(args.frames):
-        t = time.perf_counter()
-        frame = segment_frame(pts, voxel_size=db.settings.voxel_size, normal_radius=db.settings.normal_radius)
-        t_seg = time.perf_counter() - t
-        t = time.perf_counter()
-        dets = recognize_frame(frame, db)
-        ours.append(time.perf_counter() - t)
-        # CPU time of the same work on one thread: what the frame costs on an idle machine,
-        # whatever else shares the cores while the bench runs
-        c0 = time.process_time()
-        recognize_frame(frame, db, parallel=False)
-        cpu.append(time.process_time() - c0)
-        t = time.perf_counter()
-        dets_whole = recognize(pts, db)
-        whole.append(time.perf_counter() - t)
+        frame, dets, dets_whole, times = frame_times(db, pts)
+        ours.append(times["match"])
+        cpu.append(times["match_cpu"])
+        whole.append(times["whole"])
         assert [d.label for d in dets_whole] == [d.label for d in dets]
         icp_runs += [d.icp_runs for d in dets]
         hyps += [d.hypotheses for d in dets]
@@ -256,7 +267,6 @@ def main() -> int:
             theirs.append(time.perf_counter() - t)
             c, e = score(r, truth, _pose_error)
             c_o3d, e_o3d = c_o3d + c, e_o3d + e
-        del t_seg
     med = statistics.median(ours)
     med_whole = statistics.median(whole)
     res["match_pose_frame_ms"] = med * 1e3

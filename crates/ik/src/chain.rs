@@ -206,16 +206,20 @@ impl Chain {
     /// (unchecked; see [`Chain::check_q`]).
     #[must_use]
     pub fn fk_unchecked(&self, q: &[f64]) -> Isometry3<f64> {
-        let mut t = Isometry3::identity();
+        self.frames(q).last().unwrap_or_else(Isometry3::identity)
+    }
+
+    /// The child-link frame of every joint in the base frame, in chain order (`q` unchecked).
+    fn frames<'a>(&'a self, q: &'a [f64]) -> impl Iterator<Item = Isometry3<f64>> + 'a {
         let mut k = 0;
-        for j in &self.joints {
-            t *= j.origin;
+        self.joints.iter().scan(Isometry3::identity(), move |t, j| {
+            *t *= j.origin;
             if j.is_movable() {
-                t *= j.motion(q[k]);
+                *t *= j.motion(q[k]);
                 k += 1;
             }
-        }
-        t
+            Some(*t)
+        })
     }
 
     /// Tool pose for configuration `q`.
@@ -234,18 +238,7 @@ impl Chain {
     /// `InvalidInput` when `q` has the wrong length or holds NaN/inf.
     pub fn link_frames(&self, q: &[f64]) -> Result<Vec<Isometry3<f64>>> {
         self.check_q(q)?;
-        let mut out = Vec::with_capacity(self.joints.len());
-        let mut t = Isometry3::identity();
-        let mut k = 0;
-        for j in &self.joints {
-            t *= j.origin;
-            if j.is_movable() {
-                t *= j.motion(q[k]);
-                k += 1;
-            }
-            out.push(t);
-        }
-        Ok(out)
+        Ok(self.frames(q).collect())
     }
 
     /// Geometric Jacobian (6 x n) of the tool frame origin in the base frame: rows 0..3 the

@@ -2,14 +2,14 @@
 //! describes clusters, and an object's surface model; `_db_scan_object` scans a mesh and
 //! describes all its views in one call per object. Long calls run with the GIL released.
 
-use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray2, PyReadonlyArray3};
+use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray2};
 use pointcloud::Point;
 use pointcloud::describe::{self, DescriptorParams, ViewDescription};
 use pyo3::prelude::*;
 
-use crate::convert::{points_array, points_of, transforms_of};
+use crate::convert::{points_array, points_of};
 use crate::errors::ResultExt;
-use crate::scan::{CameraTuple, NoiseTuple, scan_mesh};
+use crate::scan::{ScanArgs, scan_mesh};
 
 /// `(points, normals, centroid, vfh, crh)` of one view.
 type ViewTuple<'py> = (Bound<'py, PyArray2<f32>>, Bound<'py, PyArray2<f32>>, Vec<f64>, Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<f32>>);
@@ -53,15 +53,10 @@ fn rows<'py, T: numpy::Element, const N: usize>(py: Python<'py>, rows: Vec<[T; N
 /// sees it and builds the surface model from those views and `prior` (points of earlier views
 /// of the same object, object frame), in one call.
 #[pyfunction]
-#[pyo3(signature = (vertices, faces, poses, camera, noise, voxel_size, normal_radius, vfh_size_component, model_voxel, prior=None))]
-#[allow(clippy::too_many_arguments)]
+#[pyo3(signature = (scan, voxel_size, normal_radius, vfh_size_component, model_voxel, prior=None))]
 fn _db_scan_object<'py>(
     py: Python<'py>,
-    vertices: PyReadonlyArray2<'py, f64>,
-    faces: PyReadonlyArray2<'py, i64>,
-    poses: PyReadonlyArray3<'py, f64>,
-    camera: CameraTuple,
-    noise: Option<NoiseTuple>,
+    scan: ScanArgs<'py>,
     voxel_size: f64,
     normal_radius: f64,
     vfh_size_component: bool,
@@ -69,8 +64,7 @@ fn _db_scan_object<'py>(
     prior: Option<PyReadonlyArray2<'py, f32>>,
 ) -> PyResult<ObjectTuple<'py>> {
     crate::errors::guard(|| {
-        let ps = transforms_of("poses", &poses)?;
-        let scans = scan_mesh(py, &vertices, &faces, &ps, camera, noise)?;
+        let (scans, ps) = scan_mesh(py, &scan)?;
         let prior = prior.as_ref().map(|p| points_of("prior", p)).transpose()?.unwrap_or(&[]);
         let params = DescriptorParams { voxel_size, normal_radius, vfh_size_component };
         let (views, model) = py

@@ -85,27 +85,47 @@ fn config_of(n_dims: usize, n_basis: usize, formulation: &str, k: f64, d: Option
 /// fit, never a half-written one) and no call ever meets a borrow conflict.
 #[pyclass(module = "manualbot._core", name = "Dmp")]
 pub struct PyDmp {
-    state: Mutex<Arc<Dmp>>,
+    state: Shared<Dmp>,
 }
 
-impl PyDmp {
-    fn of(dmp: Dmp) -> Self {
-        Self { state: Mutex::new(Arc::new(dmp)) }
+/// An immutable value shared by snapshots and replaced whole (see [`PyDmp`]).
+struct Shared<T>(Mutex<Arc<T>>);
+
+impl<T> Shared<T> {
+    fn new(value: T) -> Self {
+        Self(Mutex::new(Arc::new(value)))
     }
 
-    /// The current fitted state (a snapshot).
-    fn inner(&self) -> Arc<Dmp> {
-        Arc::clone(&self.state.lock().unwrap_or_else(PoisonError::into_inner))
+    /// The current value (a snapshot).
+    fn get(&self) -> Arc<T> {
+        Arc::clone(&self.0.lock().unwrap_or_else(PoisonError::into_inner))
     }
 
-    fn replace(&self, dmp: Dmp) {
-        *self.state.lock().unwrap_or_else(PoisonError::into_inner) = Arc::new(dmp);
+    fn set(&self, value: T) {
+        *self.0.lock().unwrap_or_else(PoisonError::into_inner) = Arc::new(value);
+    }
+}
+
+/// The Python classes holding a [`Shared`] value.
+trait FromState<T> {
+    fn from_state(value: T) -> Self;
+}
+
+impl FromState<Dmp> for PyDmp {
+    fn from_state(value: Dmp) -> Self {
+        Self { state: Shared::new(value) }
+    }
+}
+
+impl FromState<CartesianDmp> for PyCartesianDmp {
+    fn from_state(value: CartesianDmp) -> Self {
+        Self { state: Shared::new(value) }
     }
 }
 
 impl Clone for PyDmp {
     fn clone(&self) -> Self {
-        Self::of(Dmp::clone(&self.inner()))
+        Self::from_state(Dmp::clone(&self.state.get()))
     }
 }
 
@@ -115,7 +135,7 @@ impl PyDmp {
     #[pyo3(signature = (n_dims, n_basis, formulation, k, d, alpha, goal_alpha))]
     fn new(n_dims: usize, n_basis: usize, formulation: &str, k: f64, d: Option<f64>, alpha: f64, goal_alpha: f64) -> PyResult<Self> {
         crate::errors::guard(|| {
-            Ok(Self::of(Dmp::new(config_of(n_dims, n_basis, formulation, k, d, alpha, goal_alpha)?).py_err()?))
+            Ok(Self::from_state(Dmp::new(config_of(n_dims, n_basis, formulation, k, d, alpha, goal_alpha)?).py_err()?))
         })
     }
 
@@ -140,14 +160,14 @@ impl PyDmp {
             let cfg = config_of(n_dims, n_basis, formulation, k, Some(d), alpha, goal_alpha)?;
             let (w, _, _) = slice2("weights", &weights, Some(n_dims))?;
             let inner = Dmp::from_parts(cfg, w.to_vec(), slice1("start", &start)?.to_vec(), slice1("goal", &goal)?.to_vec(), tau, dt).py_err()?;
-            Ok(Self::of(inner))
+            Ok(Self::from_state(inner))
         })
     }
 
     /// Fits to demonstrations: a list of `(t, Y, Yd or None, Ydd or None)`.
     fn fit_many(&self, py: Python<'_>, demos: Vec<(PyReadonlyArray1<'_, f64>, PyReadonlyArray2<'_, f64>, Option<PyReadonlyArray2<'_, f64>>, Option<PyReadonlyArray2<'_, f64>>)>) -> PyResult<()> {
         crate::errors::guard(|| {
-            let nd = self.inner().config().n_dims;
+            let nd = self.state.get().config().n_dims;
             let mut views = Vec::with_capacity(demos.len());
             for (t, y, yd, ydd) in &demos {
                 let t = slice1("t", t)?;
@@ -162,9 +182,9 @@ impl PyDmp {
                 let ydd = ydd.as_ref().map(|a| slice2("Ydd", a, Some(nd)).map(|s| s.0)).transpose()?;
                 views.push(Demonstration { t, y, yd, ydd });
             }
-            let mut next = Dmp::clone(&self.inner());
+            let mut next = Dmp::clone(&self.state.get());
             py.detach(|| next.fit_many(&views)).py_err()?;
-            self.replace(next);
+            self.state.set(next);
             Ok(())
         })
     }
@@ -192,9 +212,9 @@ impl PyDmp {
                 tail,
                 obstacles: obstacles_of(obstacles, gamma, beta)?,
             };
-            let inner = self.inner();
+            let inner = self.state.get();
             let traj = py.detach(|| inner.rollout(&options)).py_err()?;
-            trajectory_dict(py, traj, self.inner().config().n_dims)
+            trajectory_dict(py, traj, self.state.get().config().n_dims)
         })
     }
 
@@ -209,10 +229,10 @@ impl PyDmp {
         tail: f64,
     ) -> PyResult<Bound<'py, PyArray3<f64>>> {
         crate::errors::guard(|| {
-            let nd = self.inner().config().n_dims;
+            let nd = self.state.get().config().n_dims;
             let (g, b, _) = slice2("goals", &goals, Some(nd))?;
             let options = RolloutOptions { start: vec_of("start", start)?, goal: None, tau, dt, tail, obstacles: None };
-            let inner = self.inner();
+            let inner = self.state.get();
             let (out, n) = py.detach(|| inner.rollout_batch(g, &options)).py_err()?;
             PyArray1::from_vec(py, out).reshape([b, n, nd])
         })
@@ -237,84 +257,84 @@ impl PyDmp {
                 tail: 0.0,
                 obstacles: obstacles_of(obstacles, gamma, beta)?,
             };
-            Ok(PyExecution { inner: self.inner().start_execution(&options).py_err()? })
+            Ok(PyExecution { inner: self.state.get().start_execution(&options).py_err()? })
         })
     }
 
     /// Learned forcing term at the given phases, `(len(s), n_dims)`.
     fn forcing<'py>(&self, py: Python<'py>, s: PyReadonlyArray1<'_, f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
         crate::errors::guard(|| {
-            if !self.inner().is_fitted() {
+            if !self.state.get().is_fitted() {
                 return Err(dmp_core::Error::NotFitted).py_err();
             }
             let s = slice1("s", &s)?;
-            array2(py, self.inner().forcing_at(s), self.inner().config().n_dims)
+            array2(py, self.state.get().forcing_at(s), self.state.get().config().n_dims)
         })
     }
 
     #[getter]
     fn n_dims(&self) -> usize {
-        self.inner().config().n_dims
+        self.state.get().config().n_dims
     }
     #[getter]
     fn n_basis(&self) -> usize {
-        self.inner().config().n_basis
+        self.state.get().config().n_basis
     }
     #[getter]
     fn formulation(&self) -> &'static str {
-        self.inner().config().formulation.name()
+        self.state.get().config().formulation.name()
     }
     #[getter]
     #[allow(non_snake_case)]
     fn K(&self) -> f64 {
-        self.inner().config().k
+        self.state.get().config().k
     }
     #[getter]
     #[allow(non_snake_case)]
     fn D(&self) -> f64 {
-        self.inner().config().d
+        self.state.get().config().d
     }
     #[getter]
     fn alpha(&self) -> f64 {
-        self.inner().config().alpha
+        self.state.get().config().alpha
     }
     #[getter]
     fn goal_alpha(&self) -> f64 {
-        self.inner().config().goal_alpha
+        self.state.get().config().goal_alpha
     }
     #[getter]
     fn is_fitted(&self) -> bool {
-        self.inner().is_fitted()
+        self.state.get().is_fitted()
     }
     #[getter]
     fn weights<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
         crate::errors::guard(|| {
-            array2(py, self.inner().weights().to_vec(), self.inner().config().n_dims)
+            array2(py, self.state.get().weights().to_vec(), self.state.get().config().n_dims)
         })
     }
     #[getter]
     fn start<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_vec(py, self.inner().start().to_vec())
+        PyArray1::from_vec(py, self.state.get().start().to_vec())
     }
     #[getter]
     fn goal<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_vec(py, self.inner().goal().to_vec())
+        PyArray1::from_vec(py, self.state.get().goal().to_vec())
     }
     #[getter]
     fn tau(&self) -> f64 {
-        self.inner().tau()
+        self.state.get().tau()
     }
     #[getter]
     fn dt(&self) -> f64 {
-        self.inner().dt()
+        self.state.get().dt()
     }
     #[getter]
     fn centres<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_vec(py, self.inner().basis().centres().to_vec())
+        PyArray1::from_vec(py, self.state.get().basis().centres().to_vec())
     }
     #[getter]
     fn widths<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_vec(py, self.inner().basis().widths().to_vec())
+        PyArray1::from_vec(py, self.state.get().basis().widths().to_vec())
     }
 }
 
@@ -392,22 +412,9 @@ impl PyExecution {
 /// [`PyDmp`]).
 #[pyclass(module = "manualbot._core", name = "CartesianDmp")]
 pub struct PyCartesianDmp {
-    state: Mutex<Arc<CartesianDmp>>,
+    state: Shared<CartesianDmp>,
 }
 
-impl PyCartesianDmp {
-    fn of(dmp: CartesianDmp) -> Self {
-        Self { state: Mutex::new(Arc::new(dmp)) }
-    }
-
-    fn inner(&self) -> Arc<CartesianDmp> {
-        Arc::clone(&self.state.lock().unwrap_or_else(PoisonError::into_inner))
-    }
-
-    fn replace(&self, dmp: CartesianDmp) {
-        *self.state.lock().unwrap_or_else(PoisonError::into_inner) = Arc::new(dmp);
-    }
-}
 
 #[pymethods]
 impl PyCartesianDmp {
@@ -415,7 +422,7 @@ impl PyCartesianDmp {
     #[pyo3(signature = (n_basis, k, d, alpha, goal_alpha))]
     fn new(n_basis: usize, k: f64, d: Option<f64>, alpha: f64, goal_alpha: f64) -> PyResult<Self> {
         crate::errors::guard(|| {
-            Ok(Self::of(CartesianDmp::new(config_of(3, n_basis, "pastor", k, d, alpha, goal_alpha)?).py_err()?))
+            Ok(Self::from_state(CartesianDmp::new(config_of(3, n_basis, "pastor", k, d, alpha, goal_alpha)?).py_err()?))
         })
     }
 
@@ -425,7 +432,7 @@ impl PyCartesianDmp {
             let (w, _, _) = slice2("orientation_weights", &orientation_weights, Some(3))?;
             let q0 = quat_of("q_start", Some(q_start))?.unwrap_or([1.0, 0.0, 0.0, 0.0]);
             let qg = quat_of("q_goal", Some(q_goal))?.unwrap_or([1.0, 0.0, 0.0, 0.0]);
-            Ok(Self::of(CartesianDmp::from_parts(Dmp::clone(&position.inner()), w.to_vec(), q0, qg).py_err()?))
+            Ok(Self::from_state(CartesianDmp::from_parts(Dmp::clone(&position.state.get()), w.to_vec(), q0, qg).py_err()?))
         })
     }
 
@@ -434,9 +441,9 @@ impl PyCartesianDmp {
             let t = slice1("t", &t)?;
             let (p, _, _) = slice2("P", &p, Some(3))?;
             let (q, _, _) = slice2("Q", &q, Some(4))?;
-            let mut next = CartesianDmp::clone(&self.inner());
+            let mut next = CartesianDmp::clone(&self.state.get());
             py.detach(|| next.fit(t, p, q)).py_err()?;
-            self.replace(next);
+            self.state.set(next);
             Ok(())
         })
     }
@@ -460,7 +467,7 @@ impl PyCartesianDmp {
                 q_start: quat_of("q_start", q_start)?,
                 q_goal: quat_of("q_goal", q_goal)?,
             };
-            let inner = self.inner();
+            let inner = self.state.get();
             let out = py.detach(|| inner.rollout(&options)).py_err()?;
             let d = trajectory_dict(py, out.position, 3)?;
             d.set_item("q", array2(py, out.quaternions, 4)?)?;
@@ -472,21 +479,21 @@ impl PyCartesianDmp {
 
     #[getter]
     fn position(&self) -> PyDmp {
-        PyDmp::of(self.inner().position().clone())
+        PyDmp::from_state(self.state.get().position().clone())
     }
     #[getter]
     fn orientation_weights<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
         crate::errors::guard(|| {
-            array2(py, self.inner().orientation_weights().to_vec(), 3)
+            array2(py, self.state.get().orientation_weights().to_vec(), 3)
         })
     }
     #[getter]
     fn q_start<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_vec(py, self.inner().orientation_start_goal().0.to_vec())
+        PyArray1::from_vec(py, self.state.get().orientation_start_goal().0.to_vec())
     }
     #[getter]
     fn q_goal<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_vec(py, self.inner().orientation_start_goal().1.to_vec())
+        PyArray1::from_vec(py, self.state.get().orientation_start_goal().1.to_vec())
     }
 }
 
@@ -503,7 +510,7 @@ fn _dmp_sequence_rollout<'py>(
     max_tail: f64,
 ) -> PyResult<(Bound<'py, PyDict>, Vec<usize>)> {
     crate::errors::guard(|| {
-        let sequence = DmpSequence::new(dmps.iter().map(|d| Dmp::clone(&d.inner())).collect()).py_err()?;
+        let sequence = DmpSequence::new(dmps.iter().map(|d| Dmp::clone(&d.state.get())).collect()).py_err()?;
         let nd = sequence.dmps()[0].config().n_dims;
         let start = vec_of("start", start)?;
         let goals: Vec<Option<Vec<f64>>> = goals.into_iter().enumerate().map(|(i, g)| vec_of(&format!("goals[{i}]"), g)).collect::<PyResult<_>>()?;

@@ -20,8 +20,27 @@ pub type SplitTuple = (f64, f64, f64, f64, f64, usize, f64, bool, usize);
 /// A workspace box: `(min, max, T_robot_camera or None)`, metres.
 pub type WorkspaceTuple = ([f64; 3], [f64; 3], Option<[[f64; 4]; 4]>);
 
+/// A frame and the pipeline's settings as `manualbot.perception.features.frame_arguments`
+/// passes them: `(points, rgba, segment, up, up_eps, workspace, split)`.
+#[derive(FromPyObject)]
+pub struct FrameArgs<'py>(PyReadonlyArray2<'py, f32>, Option<PyReadonlyArray1<'py, u32>>, SegmentTuple, Option<[f64; 3]>, f64, Option<WorkspaceTuple>, Option<SplitTuple>);
+
+impl FrameArgs<'_> {
+    /// The points, their packed colours (if any) and the pipeline's parameters.
+    pub fn parts(&self) -> PyResult<(&[pointcloud::Point], Option<&[u32]>, SegmentParams, SceneParams)> {
+        let Self(points, rgba, segment, up, up_eps, workspace, split) = self;
+        let p = points_of("points", points)?;
+        let colours = match rgba {
+            Some(c) => Some(c.as_slice().map_err(|_| invalid_input("rgba must be C-contiguous"))?),
+            None => None,
+        };
+        let (params, scene) = scene_params(*segment, *up, *up_eps, *workspace, *split);
+        Ok((p, colours, params, scene))
+    }
+}
+
 /// The pipeline's settings from the tuples `manualbot.perception.segment_frame` passes.
-pub fn scene_params(segment: SegmentTuple, up: Option<[f64; 3]>, up_eps: f64, workspace: Option<WorkspaceTuple>, split: Option<SplitTuple>) -> (SegmentParams, SceneParams) {
+fn scene_params(segment: SegmentTuple, up: Option<[f64; 3]>, up_eps: f64, workspace: Option<WorkspaceTuple>, split: Option<SplitTuple>) -> (SegmentParams, SceneParams) {
     let (voxel_size, plane_threshold, plane_max_iterations, seed, cluster_tolerance, min_cluster_size, max_cluster_size, normal_radius, viewpoint, vfh_size_component, parallel) = segment;
     let params = SegmentParams { voxel_size, plane_threshold, plane_max_iterations, seed, cluster_tolerance, min_cluster_size, max_cluster_size, normal_radius, viewpoint, vfh_size_component, parallel };
     let split = split.map(|(normal_radius, adjacency, seed_resolution, normal_weight, colour_weight, iterations, concavity_tolerance, sanity, min_segment_size)| ConvexityParams {
@@ -38,16 +57,6 @@ pub fn scene_params(segment: SegmentTuple, up: Option<[f64; 3]>, up_eps: f64, wo
     });
     let scene = SceneParams { up, up_eps, workspace: workspace.map(|(min, max, transform)| WorkspaceBox { min, max, transform }), split };
     (params, scene)
-}
-
-/// The points and optional packed colours of a frame, borrowed.
-pub fn frame_input<'a>(points: &'a PyReadonlyArray2<'_, f32>, rgba: &'a Option<PyReadonlyArray1<'_, u32>>) -> PyResult<(&'a [pointcloud::Point], Option<&'a [u32]>)> {
-    let p = points_of("points", points)?;
-    let colours = match rgba {
-        Some(c) => Some(c.as_slice().map_err(|_| invalid_input("rgba must be C-contiguous"))?),
-        None => None,
-    };
-    Ok((p, colours))
 }
 
 /// One object found by `segment_frame` (see `manualbot.perception.Cluster`): read-only arrays,
@@ -149,23 +158,12 @@ fn frame_tuple(py: Python<'_>, f: Frame) -> PyResult<FrameTuple<'_>> {
     Ok((clusters, f.plane, f.plane_inliers, f.voxels, timings, f.workspace_points))
 }
 
-/// Segments a frame: see [`scene_params`] for the settings and [`FrameTuple`] for the result.
+/// Segments a frame: see [`FrameArgs`] for the settings and [`FrameTuple`] for the result.
 #[pyfunction]
-#[pyo3(signature = (points, rgba, segment, up, up_eps, workspace, split))]
-fn _pc_segment_scene<'py>(
-    py: Python<'py>,
-    points: PyReadonlyArray2<'py, f32>,
-    rgba: Option<PyReadonlyArray1<'py, u32>>,
-    segment: SegmentTuple,
-    up: Option<[f64; 3]>,
-    up_eps: f64,
-    workspace: Option<WorkspaceTuple>,
-    split: Option<SplitTuple>,
-) -> PyResult<FrameTuple<'py>> {
+fn _pc_segment_scene<'py>(py: Python<'py>, frame: FrameArgs<'py>) -> PyResult<FrameTuple<'py>> {
     // a panic in the segmentation becomes InternalError, never an abort (as every binding)
     crate::errors::guard(|| {
-        let (p, colours) = frame_input(&points, &rgba)?;
-        let (params, scene) = scene_params(segment, up, up_eps, workspace, split);
+        let (p, colours, params, scene) = frame.parts()?;
         let f = py.detach(|| pipeline::segment_scene(p, colours, &params, &scene)).py_err()?;
         frame_tuple(py, f)
     })

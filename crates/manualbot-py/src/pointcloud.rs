@@ -166,35 +166,29 @@ fn _pc_crh<'py>(py: Python<'py>, points: PyReadonlyArray2<'py, f32>, normals: Py
     })
 }
 
+/// The ICP settings both entry points take from Python: `(init or None,
+/// max_correspondence_distance, method, max_iterations, transformation_epsilon, relative_rmse)`.
+#[derive(FromPyObject)]
+struct IcpSettings(Option<[[f64; 4]; 4]>, f64, String, usize, f64, f64);
+
+impl IcpSettings {
+    fn params(&self) -> PyResult<(Option<[[f64; 4]; 4]>, icp::IcpParams)> {
+        let Self(init, max_correspondence_distance, method, max_iterations, transformation_epsilon, relative_rmse) = self;
+        let method = method.parse::<icp::IcpMethod>().py_err()?;
+        Ok((*init, icp::IcpParams { max_correspondence_distance: *max_correspondence_distance, method, max_iterations: *max_iterations, transformation_epsilon: *transformation_epsilon, relative_rmse: *relative_rmse }))
+    }
+}
+
 #[pyfunction]
-#[pyo3(signature = (source, target, target_normals, init, max_correspondence_distance, method, max_iterations, transformation_epsilon, relative_rmse))]
-#[allow(clippy::too_many_arguments)]
-fn _pc_icp<'py>(
-    py: Python<'py>,
-    source: PyReadonlyArray2<'py, f32>,
-    target: PyReadonlyArray2<'py, f32>,
-    target_normals: Option<PyReadonlyArray2<'py, f32>>,
-    init: Option<[[f64; 4]; 4]>,
-    max_correspondence_distance: f64,
-    method: &str,
-    max_iterations: usize,
-    transformation_epsilon: f64,
-    relative_rmse: f64,
-) -> PyResult<Bound<'py, PyDict>> {
+fn _pc_icp<'py>(py: Python<'py>, source: PyReadonlyArray2<'py, f32>, target: PyReadonlyArray2<'py, f32>, target_normals: Option<PyReadonlyArray2<'py, f32>>, settings: IcpSettings) -> PyResult<Bound<'py, PyDict>> {
     crate::errors::guard(|| {
         let s = points_of("source", &source)?;
         let t = points_of("target", &target)?;
         let tn = match &target_normals { Some(n) => Some(points_of("target_normals", n)?), None => None };
-        let params = icp_params(max_correspondence_distance, method, max_iterations, transformation_epsilon, relative_rmse)?;
+        let (init, params) = settings.params()?;
         let r = py.detach(|| icp::icp(s, t, tn, init, &params)).py_err()?;
         icp_result_dict(py, &r)
     })
-}
-
-/// The ICP settings both entry points take from Python.
-fn icp_params(max_correspondence_distance: f64, method: &str, max_iterations: usize, transformation_epsilon: f64, relative_rmse: f64) -> PyResult<icp::IcpParams> {
-    let method = method.parse::<icp::IcpMethod>().py_err()?;
-    Ok(icp::IcpParams { max_correspondence_distance, method, max_iterations, transformation_epsilon, relative_rmse })
 }
 
 fn icp_result_dict<'py>(py: Python<'py>, r: &icp::IcpResult) -> PyResult<Bound<'py, PyDict>> {
@@ -237,21 +231,10 @@ impl PyIcpTarget {
 }
 
 #[pyfunction]
-#[allow(clippy::too_many_arguments)]
-fn _pc_icp_prepared<'py>(
-    py: Python<'py>,
-    source: PyReadonlyArray2<'py, f32>,
-    target: PyRef<'py, PyIcpTarget>,
-    init: Option<[[f64; 4]; 4]>,
-    max_correspondence_distance: f64,
-    method: &str,
-    max_iterations: usize,
-    transformation_epsilon: f64,
-    relative_rmse: f64,
-) -> PyResult<Bound<'py, PyDict>> {
+fn _pc_icp_prepared<'py>(py: Python<'py>, source: PyReadonlyArray2<'py, f32>, target: PyRef<'py, PyIcpTarget>, settings: IcpSettings) -> PyResult<Bound<'py, PyDict>> {
     crate::errors::guard(|| {
         let s = points_of("source", &source)?;
-        let params = icp_params(max_correspondence_distance, method, max_iterations, transformation_epsilon, relative_rmse)?;
+        let (init, params) = settings.params()?;
         let prepared = &target.inner;
         let r = py.detach(|| icp::icp_prepared(s, prepared, init, &params)).py_err()?;
         icp_result_dict(py, &r)

@@ -15,7 +15,7 @@ use pyo3::types::{PyDict, PyList};
 
 use crate::convert::{index_array, points_array, points_of, read_only, rows_of, transform_array, transforms_of};
 use crate::errors::{ResultExt, invalid_input, invalid_parameter};
-use crate::frame::{PyCluster, SegmentTuple, SplitTuple, WorkspaceTuple, frame_input, rounded, scene_params};
+use crate::frame::{FrameArgs, PyCluster, rounded};
 
 /// The label of a cluster that matches no object well enough.
 pub const UNKNOWN: &str = "unknown";
@@ -472,26 +472,12 @@ fn histogram_of<'a, const N: usize>(i: usize, name: &str, a: &'a PyReadonlyArray
 /// every cluster's points with normals recognised against `recognizer` in parallel, the
 /// frame's support plane with `plane_distance` metres. One `Detection` per cluster, in order.
 #[pyfunction]
-#[pyo3(signature = (points, rgba, segment, up, up_eps, workspace, split, recognizer, plane_distance, T_robot_camera=None, **settings))]
-#[allow(non_snake_case, clippy::too_many_arguments)]
-fn _pc_recognize_scene<'py>(
-    py: Python<'py>,
-    points: PyReadonlyArray2<'py, f32>,
-    rgba: Option<PyReadonlyArray1<'py, u32>>,
-    segment: SegmentTuple,
-    up: Option<[f64; 3]>,
-    up_eps: f64,
-    workspace: Option<WorkspaceTuple>,
-    split: Option<SplitTuple>,
-    recognizer: PyRef<'py, PyRecognizer>,
-    plane_distance: f64,
-    T_robot_camera: Option<[[f64; 4]; 4]>,
-    settings: Option<&Bound<'py, PyDict>>,
-) -> PyResult<Bound<'py, PyList>> {
+#[pyo3(signature = (frame, recognizer, plane_distance, T_robot_camera=None, **settings))]
+#[allow(non_snake_case)]
+fn _pc_recognize_scene<'py>(py: Python<'py>, frame: FrameArgs<'py>, recognizer: PyRef<'py, PyRecognizer>, plane_distance: f64, T_robot_camera: Option<[[f64; 4]; 4]>, settings: Option<&Bound<'py, PyDict>>) -> PyResult<Bound<'py, PyList>> {
     crate::errors::guard(|| {
         let p = params_of(settings)?;
-        let (pts, colours) = frame_input(&points, &rgba)?;
-        let (params, scene) = scene_params(segment, up, up_eps, workspace, split);
+        let (pts, colours, params, scene) = frame.parts()?;
         let db = &recognizer.db;
         let (indices, found) = py
             .detach(|| -> pointcloud::Result<_> {

@@ -28,40 +28,34 @@ pub type CameraTuple = (usize, usize, f64, f64, f64, f64, f64, f64);
 /// `(sigma_coefficient, (baseline, disparity_step) or None, seed)`.
 pub type NoiseTuple = (f64, Option<(f64, f64)>, u64);
 
-/// Renders `mesh` from `poses` (`T_mesh_camera`) with the GIL released.
-pub fn scan_mesh(
-    py: Python<'_>,
-    vertices: &PyReadonlyArray2<'_, f64>,
-    faces: &PyReadonlyArray2<'_, i64>,
-    poses: &[[[f64; 4]; 4]],
-    camera: CameraTuple,
-    noise: Option<NoiseTuple>,
-) -> PyResult<Vec<scan::View>> {
+/// A mesh and how to scan it, as `manualbot.perception.meshes.scan_arguments` passes them:
+/// `(vertices, faces, poses T_mesh_camera (P, 4, 4), camera, noise)`.
+#[derive(FromPyObject)]
+pub struct ScanArgs<'py>(PyReadonlyArray2<'py, f64>, PyReadonlyArray2<'py, i64>, PyReadonlyArray3<'py, f64>, CameraTuple, Option<NoiseTuple>);
+
+/// Renders the mesh from the poses with the GIL released; also returns the poses.
+pub fn scan_mesh(py: Python<'_>, args: &ScanArgs<'_>) -> PyResult<(Vec<scan::View>, Vec<[[f64; 4]; 4]>)> {
+    let ScanArgs(vertices, faces, poses, camera, noise) = args;
+    let (camera, noise) = (*camera, *noise);
+    let poses = transforms_of("poses", poses)?;
     let (v, f) = mesh_of(vertices, faces)?;
     let (width, height, fx, fy, cx, cy, min_depth, max_depth) = camera;
     let cam = Camera { width, height, fx, fy, cx, cy, min_depth, max_depth };
     let dn = noise.map(|(sigma_coefficient, q, seed)| DepthNoise { sigma_coefficient, quantization: q.map(|(baseline, disparity_step)| Quantization { baseline, disparity_step }), seed });
-    py.detach(|| {
-        let mesh = ScanMesh::new(&v, &f)?;
-        scan::virtual_scan(&mesh, poses, &cam, dn.as_ref())
-    })
-    .py_err()
+    let views = py
+        .detach(|| {
+            let mesh = ScanMesh::new(&v, &f)?;
+            scan::virtual_scan(&mesh, &poses, &cam, dn.as_ref())
+        })
+        .py_err()?;
+    Ok((views, poses))
 }
 
 /// Renders a mesh from camera poses; returns `[(points (N,3) f32, pixels (N,) i64), ...]`.
 #[pyfunction]
-#[pyo3(signature = (vertices, faces, poses, camera, noise))]
-fn _scan_virtual<'py>(
-    py: Python<'py>,
-    vertices: PyReadonlyArray2<'py, f64>,
-    faces: PyReadonlyArray2<'py, i64>,
-    poses: PyReadonlyArray3<'py, f64>,
-    camera: CameraTuple,
-    noise: Option<NoiseTuple>,
-) -> PyResult<Bound<'py, PyList>> {
+fn _scan_virtual<'py>(py: Python<'py>, scan: ScanArgs<'py>) -> PyResult<Bound<'py, PyList>> {
     crate::errors::guard(|| {
-        let ps = transforms_of("poses", &poses)?;
-        let views = scan_mesh(py, &vertices, &faces, &ps, camera, noise)?;
+        let (views, _) = scan_mesh(py, &scan)?;
         let out = PyList::empty(py);
         for view in views {
             out.append((points_array(py, view.points)?, index_array(py, view.pixels)))?;

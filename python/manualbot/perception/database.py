@@ -201,7 +201,7 @@ class ObjectDatabase:
         s = self.settings
         prior = np.concatenate(self._model_parts[label]) if label in self._model_parts else None
         kept, vfh, crh, centroids, surface, model_points, model_normals = _core._db_scan_object(
-            *mesh_args, s.voxel_size, s.normal_radius, s.vfh_size_component, s.model_voxel, prior)
+            mesh_args, s.voxel_size, s.normal_radius, s.vfh_size_component, s.model_voxel, prior)
         if progress is not None:
             progress(views, views)
         if len(kept) == 0:

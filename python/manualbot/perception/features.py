@@ -224,13 +224,13 @@ def icp(
     if isinstance(target, IcpTarget):
         if target_normals is not None:
             raise InvalidInput("target_normals go into IcpTarget(points, normals), not into icp()")
-        d = _core._pc_icp_prepared(as_points(source, "source"), target._core, init_l, *settings)
+        d = _core._pc_icp_prepared(as_points(source, "source"), target._core, (init_l, *settings))
     else:
         if target_normals is None and isinstance(target, PointCloud) and target.normals is not None:
             target_normals = target.normals
         d = _core._pc_icp(
             as_points(source, "source"), as_points(target, "target"),
-            None if target_normals is None else as_points(target_normals, "target_normals"), init_l, *settings,
+            None if target_normals is None else as_points(target_normals, "target_normals"), (init_l, *settings),
         )
     return IcpResult(np.asarray(d["transform"]), d["fitness"], d["inlier_rmse"], d["iterations"], d["converged"])
 
@@ -305,7 +305,7 @@ def segment_frame(
       the cloud's colours.
     """
     args = _binding_arguments(**locals())
-    clusters, plane, inliers, voxels, times, inside = _core._pc_segment_scene(*args)
+    clusters, plane, inliers, voxels, times, inside = _core._pc_segment_scene(args)
     split_asked = args[6] is not None
     names = ("voxel", "plane", "cluster", "features") + (("split",) if split_asked else ())
     timings = dict(zip(names, times[: len(names)], strict=True))

@@ -404,7 +404,7 @@ def scan_poses(
     or non-manifold mesh.
     """
     args = scan_arguments(mesh, poses, camera, noise, seed, sigma_coefficient, quantize)
-    out = _core._scan_virtual(*args)
+    out = _core._scan_virtual(args)
     return [ScanView(pts, args[2][i].copy(), px) for i, (pts, px) in enumerate(out)]
 
 

@@ -183,7 +183,8 @@ def recognize(
     taken here too; ``gravity=True`` also hands it ``T_robot_camera``, so that the plane is the
     one under the robot's +z and a ``workspace`` is in the robot frame). The recognition
     settings (see :func:`recognize_cluster`) come as keywords or in the dict ``search``. Returns
-    one :class:`Detection` per cluster, in cluster order (largest first).
+    one :class:`Detection` per cluster, in cluster order (largest first). ``parallel=False``
+    keeps segmentation and recognition on one thread.
     """
     if not isinstance(db, ObjectDatabase):
         raise InvalidInput(f"db must be an ObjectDatabase, got {type(db).__name__}")
@@ -191,7 +192,7 @@ def recognize(
         raise InvalidParameter(f"search must be a dict of recognition settings, got {type(search).__name__}")
     names = recognition_defaults()
     settings = {k: v for k, v in keywords.items() if k in names} | (search or {})
-    segment_kwargs = {k: v for k, v in keywords.items() if k not in names}
+    segment_kwargs = {k: v for k, v in keywords.items() if k not in names or k == "parallel"}  # parallel: both stages
     unknown = set(segment_kwargs) - set(inspect.signature(segment_frame).parameters)
     if unknown:
         raise InvalidParameter(f"unknown recognition parameters {sorted(unknown)} (neither segmentation nor recognition settings)")
@@ -205,7 +206,7 @@ def recognize(
     args = frame_arguments(cloud, voxel_size=s.voxel_size, normal_radius=s.normal_radius, plane_threshold=threshold,
                            vfh_size_component=s.vfh_size_component, **segment_kwargs)
     rec = _recognizer(db, settings)
-    return list(_core._pc_recognize_scene(*args, rec, 1.5 * threshold, _transform("T_robot_camera", T_robot_camera), **settings))
+    return list(_core._pc_recognize_scene(args, rec, 1.5 * threshold, _transform("T_robot_camera", T_robot_camera), **settings))
 
 
 @_with_settings
