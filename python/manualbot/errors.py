@@ -2,8 +2,9 @@
 
 Every error a user can cause (bad input, a file that lies, an unreachable pose) is a subclass of
 :class:`ManualbotError` and of ``ValueError`` or ``RuntimeError``, so callers can catch the broad
-Python category or the precise manualbot one. The Rust bindings raise these same classes by name
-(see ``crates/manualbot-py/src/errors.rs``).
+Python category or the precise manualbot one. The Rust bindings import these same classes once
+when ``manualbot._core`` loads (a missing one fails the import) and map every crate error variant
+to one of them at compile time (see ``crates/manualbot-py/src/errors.rs``).
 """
 
 from __future__ import annotations
