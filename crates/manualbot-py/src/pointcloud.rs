@@ -5,7 +5,7 @@
 //! with the GIL released.
 
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
-use pointcloud::{PointCloud, cluster, crh, depth, icp, io_pcd, io_ply, normals, ransac, vfh, voxel};
+use pointcloud::{PointCloud, cluster, crh, depth, icp, io_obj, io_pcd, io_ply, normals, ransac, vfh, voxel};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
@@ -241,12 +241,19 @@ fn _pc_icp_prepared<'py>(py: Python<'py>, source: PyReadonlyArray2<'py, f32>, ta
     })
 }
 
-/// A PLY mesh from the file's bytes: `(vertices (V, 3) float64, faces (F, 3) int64)`, polygons
-/// fan-triangulated (`pointcloud::io_ply::parse_ply_mesh`); `name` names the file in errors.
+/// A PLY or OBJ mesh (`obj`) from the file's bytes: `(vertices (V, 3) float64, faces (F, 3)
+/// int64)`, polygons fan-triangulated (`pointcloud::io_ply::parse_ply_mesh`,
+/// `pointcloud::io_obj::parse_obj_mesh`); `name` names the file in errors.
 #[pyfunction]
-fn _pc_parse_ply_mesh<'py>(py: Python<'py>, data: &[u8], name: &str) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<i64>>)> {
+fn _pc_parse_mesh<'py>(py: Python<'py>, data: &[u8], name: &str, obj: bool) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<i64>>)> {
     crate::errors::guard(|| {
-        let (v, f) = py.detach(|| io_ply::parse_ply_mesh(data, name)).py_err()?;
+        let parsed = if obj {
+            let text = String::from_utf8_lossy(data);
+            py.detach(|| io_obj::parse_obj_mesh(&text, name))
+        } else {
+            py.detach(|| io_ply::parse_ply_mesh(data, name))
+        };
+        let (v, f) = parsed.py_err()?;
         let (nv, nf) = (v.len(), f.len());
         let vertices = PyArray1::from_vec(py, v.into_flattened()).reshape([nv, 3])?;
         let faces = PyArray1::from_vec(py, f.into_flattened().into_iter().map(i64::from).collect()).reshape([nf, 3])?;
@@ -281,7 +288,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(_pc_icp, m)?)?;
     m.add_function(wrap_pyfunction!(_pc_icp_prepared, m)?)?;
     m.add_class::<PyIcpTarget>()?;
-    m.add_function(wrap_pyfunction!(_pc_parse_ply_mesh, m)?)?;
+    m.add_function(wrap_pyfunction!(_pc_parse_mesh, m)?)?;
     m.add_function(wrap_pyfunction!(_pc_chi_squared, m)?)?;
     Ok(())
 }

@@ -16,6 +16,7 @@ pub mod depth;
 pub mod grid;
 pub mod histogram;
 pub mod icp;
+pub mod io_obj;
 pub mod io_pcd;
 pub mod io_ply;
 pub mod kdtree;

@@ -294,9 +294,10 @@ class ObjectDatabase:
         db.crh = _member(p, arrays, "crh", (n, 90), np.float32)
         db.centroids = _member(p, arrays, "centroids", (n, 3), np.float64)
         db.view_poses = _member(p, arrays, "view_poses", (n, 4, 4), np.float64)
-        for i, T in enumerate(db.view_poses):
-            if not np.allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-4) or not np.allclose(T[3], [0, 0, 0, 1]):
-                raise LibraryFormatError(f"{p}: view_poses[{i}] is not a rigid transform")
+        R = db.view_poses[:, :3, :3]
+        rigid = (np.abs(R @ R.transpose(0, 2, 1) - np.eye(3)) <= 1e-4 + 1e-5).all(axis=(1, 2)) & np.isclose(db.view_poses[:, 3], [0, 0, 0, 1]).all(axis=1)
+        if not rigid.all():
+            raise LibraryFormatError(f"{p}: view_poses[{int(np.argmin(rigid))}] is not a rigid transform")
         for i, k in enumerate(meta["objects"]):
             pts = _member(p, arrays, f"model_points_{i}", (-1, 3), np.float32)
             nrm = _member(p, arrays, f"model_normals_{i}", (len(pts), 3), np.float32)

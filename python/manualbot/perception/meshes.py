@@ -11,6 +11,7 @@ ray casting in Rust (``pointcloud::scan``), giving partial views exactly as the 
 
 from __future__ import annotations
 
+import io
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -101,13 +102,13 @@ def _lathe(profile: np.ndarray, segments: int, name: str) -> Mesh:
     k = len(inner)
     j = np.arange(segments)
     jn = (j + 1) % segments
-    faces = [np.stack([np.zeros(segments, int), 1 + jn, 1 + j], axis=1)]
-    for i in range(k - 1):
-        a, b = 1 + i * segments + j, 1 + i * segments + jn
-        c, d = a + segments, b + segments
-        faces += [np.stack([a, b, d], axis=1), np.stack([a, d, c], axis=1)]
+    ring_start = 1 + np.arange(k - 1)[:, None] * segments  # each ring and the next: two triangles a quad
+    a, b = ring_start + j, ring_start + jn
+    c, d = a + segments, b + segments
     last = 1 + (k - 1) * segments
-    faces.append(np.stack([last + j, last + jn, np.full(segments, len(verts) - 1)], axis=1))
+    quads = np.stack([np.stack([a, b, d], axis=-1), np.stack([a, d, c], axis=-1)], axis=1).reshape(-1, 3)
+    faces = [np.stack([np.zeros(segments, int), 1 + jn, 1 + j], axis=1), quads,
+             np.stack([last + j, last + jn, np.full(segments, len(verts) - 1)], axis=1)]
     return Mesh(verts, np.concatenate(faces), name)
 
 
@@ -166,11 +167,9 @@ def cup(
     m, s = ring.shape[:2]
     verts = np.concatenate([ring.reshape(-1, 3), centre[[0, -1]]])
     j, jn = np.arange(s), (np.arange(s) + 1) % s
-    faces = []
-    for i in range(m - 1):
-        a, b = i * s + j, i * s + jn
-        faces += [np.stack([a, a + s, b + s], 1), np.stack([a, b + s, b], 1)]
-    faces += [np.stack([np.full(s, m * s), jn, j], 1), np.stack([np.full(s, m * s + 1), (m - 1) * s + j, (m - 1) * s + jn], 1)]
+    a, b = np.arange(m - 1)[:, None] * s + j, np.arange(m - 1)[:, None] * s + jn
+    quads = np.stack([np.stack([a, a + s, b + s], -1), np.stack([a, b + s, b], -1)], axis=1).reshape(-1, 3)
+    faces = [quads, np.stack([np.full(s, m * s), jn, j], 1), np.stack([np.full(s, m * s + 1), (m - 1) * s + j, (m - 1) * s + jn], 1)]
     return merge([body, Mesh(verts, np.concatenate(faces))], "cup")
 
 
@@ -203,17 +202,15 @@ def read_mesh(path: str | PathLike[str], scale: float | Sequence[float] = 1.0) -
     data = limits.read_bytes(p, limits.MAX_MESH_BYTES, "mesh file")
     ext = p.suffix.lower()
     try:
-        if ext == ".obj":
-            v, f = _read_obj(data.decode("utf-8", "replace"))
+        if ext in (".obj", ".ply"):
+            v, f = _core._pc_parse_mesh(data, str(p), ext == ".obj")  # pointcloud::io_obj / io_ply; errors name the file
         elif ext == ".stl":
             v, f = _read_stl(data)
-        elif ext == ".ply":
-            v, f = _core._pc_parse_ply_mesh(data, str(p))  # pointcloud::io_ply, errors name the file
         else:
             raise FileFormatError(f"{p}: unknown mesh extension {ext!r} (use .obj, .stl or .ply)")
     except (ValueError, IndexError, KeyError, TypeError, OverflowError, UnicodeDecodeError, MemoryError) as e:
-        if isinstance(e, FileFormatError):  # the Rust PLY reader names the file itself
-            raise FileFormatError(str(e) if ext == ".ply" else f"{p}: {e}") from None
+        if isinstance(e, FileFormatError):  # the Rust readers name the file themselves
+            raise FileFormatError(str(e) if ext in (".obj", ".ply") else f"{p}: {e}") from None
         raise FileFormatError(f"{p}: malformed {ext[1:].upper()} file: {type(e).__name__}: {e}") from None
     if len(v) == 0 or len(f) == 0:
         raise FileFormatError(f"{p}: no {'vertices' if len(v) == 0 else 'faces'}")
@@ -224,30 +221,6 @@ def read_mesh(path: str | PathLike[str], scale: float | Sequence[float] = 1.0) -
     if not np.isfinite(v).all() or not np.isfinite(v * factors).all():
         raise FileFormatError(f"{p}: a vertex coordinate is NaN or infinite")
     return Mesh(v * factors, f, p.stem)
-
-
-def _fan(polys: list[list[int]]) -> np.ndarray:
-    tris = [(poly[0], poly[i], poly[i + 1]) for poly in polys for i in range(1, len(poly) - 1)]
-    return np.array(tris, dtype=np.int64).reshape(-1, 3)
-
-
-def _read_obj(text: str) -> tuple[np.ndarray, np.ndarray]:
-    verts: list[list[float]] = []
-    polys: list[list[int]] = []
-    for lineno, line in enumerate(text.splitlines(), 1):
-        parts = line.split()
-        if not parts:
-            continue
-        if parts[0] == "v":
-            if len(parts) < 4:
-                raise FileFormatError(f"line {lineno}: vertex needs 3 coordinates")
-            verts.append([float(x) for x in parts[1:4]])
-        elif parts[0] == "f":
-            idx = [int(tok.split("/")[0]) for tok in parts[1:]]
-            if len(idx) < 3:
-                raise FileFormatError(f"line {lineno}: face needs 3 vertices")
-            polys.append([i - 1 if i > 0 else len(verts) + i for i in idx])
-    return np.array(verts, float).reshape(-1, 3), _fan(polys)
 
 
 def _read_stl(data: bytes) -> tuple[np.ndarray, np.ndarray]:
@@ -273,9 +246,11 @@ def write_mesh(path: str | PathLike[str], mesh: Mesh) -> None:
     p = Path(path)
     ext = p.suffix.lower()
     if ext == ".obj":
-        lines = [f"# {mesh.name}"] + [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in mesh.vertices]
-        lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in mesh.faces]
-        atomicio.write_text(p, "\n".join(lines) + "\n")
+        buf = io.StringIO()
+        buf.write(f"# {mesh.name}\n")
+        np.savetxt(buf, mesh.vertices, fmt="v %.9g %.9g %.9g")
+        np.savetxt(buf, mesh.faces + 1, fmt="f %d %d %d")
+        atomicio.write_text(p, buf.getvalue())
     elif ext == ".stl":
         tri = mesh.vertices[mesh.faces].astype("<f4")
         n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
