@@ -88,11 +88,14 @@ def frame_times(db, pts: np.ndarray) -> tuple:
     """One frame's ``(frame, detections, whole-frame detections, seconds)``: ``match`` (matching
     + pose of the segmented clusters), ``match_cpu`` (the same on one thread, CPU time: what the
     frame costs on an idle machine, whatever else shares the cores), ``whole`` (segmentation +
-    recognition) and ``whole_cpu`` (the same on one thread, CPU time)."""
+    recognition), ``whole_cpu`` (the same on one thread, CPU time) and ``segment`` (the frame
+    pipeline alone, ``segment_frame``)."""
+    t = time.perf_counter()
     frame = segment_frame(pts, voxel_size=db.settings.voxel_size, normal_radius=db.settings.normal_radius)
+    times = {"segment": time.perf_counter() - t}
     t = time.perf_counter()
     dets = recognize_frame(frame, db)
-    times = {"match": time.perf_counter() - t}
+    times["match"] = time.perf_counter() - t
     c = time.process_time()
     recognize_frame(frame, db, parallel=False)
     times["match_cpu"] = time.process_time() - c

@@ -5,7 +5,8 @@
 
 Per round and tree, a fresh process builds the database of the four standard objects
 (``--views`` each, seconds per view), then over ``--frames`` synthetic Kinect frames of 4 objects
-(the frames of ``bench_recognition.py``) times, median per frame: **matching + pose** of the
+(the frames of ``bench_recognition.py``) times, median per frame: the **frame pipeline**
+(``segment_frame``), **matching + pose** of the
 segmented clusters (``recognize_frame``), its CPU time on one thread (``parallel=False``,
 load-independent), and the **whole frame** (``recognize``: segmentation + recognition; also its
 CPU time on one thread). Trees
@@ -40,7 +41,7 @@ def worker(views: int, n_frames: int) -> dict:
     out = {"db_build_per_view_ms": (time.perf_counter() - t0) / len(db) * 1e3}
     db.recognizer()
     per_frame = [frame_times(db, pts) for pts, _ in frames(n_frames)]
-    for key, name in (("match", "match_pose_frame_ms"), ("match_cpu", "match_pose_cpu_one_thread_ms"), ("whole", "whole_frame_ms"),
+    for key, name in (("segment", "frame_pipeline_ms"), ("match", "match_pose_frame_ms"), ("match_cpu", "match_pose_cpu_one_thread_ms"), ("whole", "whole_frame_ms"),
                       ("whole_cpu", "whole_frame_cpu_one_thread_ms")):
         out[name] = statistics.median(f[3][key] for f in per_frame) * 1e3
     return {**out, "labels": [[d.label for d in f[1]] for f in per_frame]}
