@@ -84,28 +84,34 @@ def frames(n: int, seed: int = 7):
         yield pts, [(lab, np.linalg.inv(Twc) @ T) for lab, T in truth]
 
 
-def frame_times(db, pts: np.ndarray) -> tuple:
+def frame_times(db, pts: np.ndarray, cpu_reps: int = 1) -> tuple:
     """One frame's ``(frame, detections, whole-frame detections, seconds)``: ``match`` (matching
     + pose of the segmented clusters), ``match_cpu`` (the same on one thread, CPU time: what the
     frame costs on an idle machine, whatever else shares the cores), ``whole`` (segmentation +
     recognition), ``whole_cpu`` (the same on one thread, CPU time) and ``segment`` (the frame
-    pipeline alone, ``segment_frame``)."""
+    pipeline alone, ``segment_frame``). CPU times are the least of ``cpu_reps`` runs."""
     t = time.perf_counter()
     frame = segment_frame(pts, voxel_size=db.settings.voxel_size, normal_radius=db.settings.normal_radius)
     times = {"segment": time.perf_counter() - t}
     t = time.perf_counter()
     dets = recognize_frame(frame, db)
     times["match"] = time.perf_counter() - t
-    c = time.process_time()
-    recognize_frame(frame, db, parallel=False)
-    times["match_cpu"] = time.process_time() - c
+    times["match_cpu"] = cpu_time(lambda: recognize_frame(frame, db, parallel=False), cpu_reps)
     t = time.perf_counter()
     whole = recognize(pts, db)
     times["whole"] = time.perf_counter() - t
-    c = time.process_time()
-    recognize(pts, db, parallel=False, search={"parallel": False})
-    times["whole_cpu"] = time.process_time() - c
+    times["whole_cpu"] = cpu_time(lambda: recognize(pts, db, parallel=False, search={"parallel": False}), cpu_reps)
     return frame, dets, whole, times
+
+
+def cpu_time(fn, reps: int) -> float:
+    """The least CPU time (s) of ``reps`` calls of ``fn``."""
+    out = []
+    for _ in range(reps):
+        c = time.process_time()
+        fn()
+        out.append(time.process_time() - c)
+    return min(out)
 
 
 def window_rays(mesh: M.Mesh, T: np.ndarray, cam: M.Camera) -> np.ndarray:

@@ -7,8 +7,8 @@ Per round and tree, a fresh process builds the database of the four standard obj
 (``--views`` each, seconds per view), then over ``--frames`` synthetic Kinect frames of 4 objects
 (the frames of ``bench_recognition.py``) times, median per frame: the **frame pipeline**
 (``segment_frame``), **matching + pose** of the
-segmented clusters (``recognize_frame``), its CPU time on one thread (``parallel=False``,
-load-independent), and the **whole frame** (``recognize``: segmentation + recognition; also its
+segmented clusters (``recognize_frame``), its CPU time on one thread (``parallel=False``, the
+least of 5 runs: nearly load-independent), and the **whole frame** (``recognize``: segmentation + recognition; also its
 CPU time on one thread). Trees
 alternate so both see the same machine load. Prints a table of medians over rounds with the
 ratio after/before (< 1: faster) and, last, one JSON line; exits 1 if the labels differ.
@@ -40,7 +40,7 @@ def worker(views: int, n_frames: int) -> dict:
     db = build_database(M.standard_objects(), views=views, min_elevation=0.0)
     out = {"db_build_per_view_ms": (time.perf_counter() - t0) / len(db) * 1e3}
     db.recognizer()
-    per_frame = [frame_times(db, pts) for pts, _ in frames(n_frames)]
+    per_frame = [frame_times(db, pts, cpu_reps=5) for pts, _ in frames(n_frames)]
     for key, name in (("segment", "frame_pipeline_ms"), ("match", "match_pose_frame_ms"), ("match_cpu", "match_pose_cpu_one_thread_ms"), ("whole", "whole_frame_ms"),
                       ("whole_cpu", "whole_frame_cpu_one_thread_ms")):
         out[name] = statistics.median(f[3][key] for f in per_frame) * 1e3
