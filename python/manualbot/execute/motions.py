@@ -42,7 +42,8 @@ import numpy as np
 from manualbot.dmp import DMP
 from manualbot.errors import InvalidInput
 from manualbot.robot.gripper import HAND_TO_TOOL
-from manualbot.tracking.hand import axis_angle_to_matrix, matrix_to_quaternion, quaternion_to_axis_angle, rotation_angle_between
+from manualbot.kinematics import matrix_to_quaternion, quaternion_to_matrix
+from manualbot.tracking.hand import axis_angle_to_matrix, quaternion_to_axis_angle, rotation_angle_between
 
 FRAME_KINDS = ("world", "object", "part", "hinge")
 FINGER_PROFILE_MIN = 0.005  # m of finger-distance change below which a segment has no profile
@@ -60,16 +61,6 @@ def min_jerk(start: np.ndarray, goal: np.ndarray, n: int) -> np.ndarray:
     b = min_jerk_profile(n)
     start, goal = np.asarray(start, float), np.asarray(goal, float)
     return start[None] + b[:, None] * (goal - start)[None]
-
-
-def quaternion_to_matrix(q: np.ndarray) -> np.ndarray:
-    """(N, 4) unit quaternions (w, x, y, z) -> (N, 3, 3) rotation matrices."""
-    w, x, y, z = np.asarray(q, float).T
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
-        np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
-        np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
-    ], axis=1)
 
 
 def slerp_rotations(R0: np.ndarray, R1: np.ndarray, s: np.ndarray) -> np.ndarray:
@@ -354,5 +345,5 @@ class DmpMotion:
 __all__ = [
     "FRAME_KINDS", "TargetFrame", "LearnedMotion", "MotionPlan", "MotionSource", "MinJerkMotion", "DmpMotion", "object_frame",
     "hinge_frame", "turn_about", "segment_in_frame", "to_cylindrical", "from_cylindrical", "min_jerk", "min_jerk_profile", "slerp_rotations",
-    "quaternion_to_matrix", "matrix_to_axis_angle", "rotation_about", "pose",
+    "matrix_to_axis_angle", "rotation_about", "pose",
 ]
