@@ -41,8 +41,8 @@ import numpy as np
 
 from manualbot.dmp import DMP
 from manualbot.errors import InvalidInput
-from manualbot.robot.gripper import HAND_TO_TOOL
 from manualbot.kinematics import matrix_to_quaternion, quaternion_to_matrix
+from manualbot.robot.gripper import HAND_TO_TOOL
 from manualbot.tracking.hand import axis_angle_to_matrix, quaternion_to_axis_angle, rotation_angle_between
 
 FRAME_KINDS = ("world", "object", "part", "hinge")

@@ -344,9 +344,10 @@ def run_steps(steps: list[PlanStep], env: Environment) -> list[tuple[PlanStep, s
             if not isinstance(impl, (Grasping, Pressing)):  # REACH_MOTION names only skills that lead in
                 raise ExecutionError(f"step {i + 1}: {nxt.skill} has no start pose to move to")
             goal = impl.pre_pose(nxt, target, env)
-            grip = _grasp_skill(target, env, False).opening(env.ctx) if isinstance(impl, Grasping) else 0.0  # open to grasp, closed to press
-            r = reach_for(env, target, REACH_MOTION[nxt.skill], goal, partial(impl.pre_pose, nxt, target, env), f"{s.target} pre-{nxt.skill}",
-                          grip=grip).run(env.ctx)
+            # the fingers end the reach open to grasp, closed to press
+            grip = _grasp_skill(target, env, False).opening(env.ctx) if isinstance(impl, Grasping) else 0.0
+            r = reach_for(env, target, REACH_MOTION[nxt.skill], goal, partial(impl.pre_pose, nxt, target, env),
+                          f"{s.target} pre-{nxt.skill}", grip=grip).run(env.ctx)
             if r.ok and isinstance(impl, Grasping):
                 r = impl.prepare(nxt, target, env) or r
         elif s.skill in SKILLS:
