@@ -32,8 +32,8 @@ import numpy as np
 from manualbot.errors import ExecutionError, InvalidInput, Unreachable
 from manualbot.execute.motions import DmpMotion, MinJerkMotion, MotionPlan, MotionSource, min_jerk, pose, slerp_rotations
 from manualbot.robot.backend import RobotBackend
-from manualbot.robot.ik import IKSolver
 from manualbot.robot.gripper import FINGERTIP_OFFSET, TCP_OFFSET
+from manualbot.robot.ik import IKSolver
 from manualbot.robot.trajectory import JointTrajectory
 
 
@@ -150,12 +150,9 @@ class FollowingTrajectory:
             raise InvalidInput("duration must be positive")
         T0, T1 = ctx.robot.tcp_pose(), np.asarray(self.goal, float)
         grip = None if self.grip is None else (ctx.robot.gripper_opening(), float(self.grip))
-        details: dict[str, Any] = {"label": self.label}
         m = ctx.motion.plan(self.label, T0, T1, self.duration, ctx.path_dt, self.frame, grip, target=self.acts_on, kind=self.kind)
         return _record(ctx, _plan_and_follow(ctx, "FollowingTrajectory", self.target or self.label, m.positions, m.rotations,
-                                             m.source, details, m.gripper))
-
-
+                                             m.source, {"label": self.label}, m.gripper))
 
 
 @dataclass
