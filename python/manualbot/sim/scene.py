@@ -44,14 +44,14 @@ import math
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
 import manualbot.sim  # noqa: F401  (selects the headless GL back end before mujoco loads)
 from manualbot.appliance_model import appliance_footprint, appliance_radius, merge_appliance
 from manualbot.errors import InvalidInput, InvalidParameter
-from manualbot.kinematics import matrix_to_quaternion
+from manualbot.kinematics import Arm, matrix_to_quaternion
 from manualbot.robot.camera import CameraInfo
 from manualbot.robot.gripper import FINGER_HALF, FINGER_LENGTH, FINGER_STROKE, FINGERTIP_OFFSET, PALM_LENGTH, TCP_OFFSET
 from manualbot.task_folder import ObjectSpec, PartSpec, TaskSpec, load_task
@@ -84,12 +84,6 @@ _ENV = {"contype": "1", "conaffinity": "1"}
 _ARM = {"contype": "2", "conaffinity": "1"}
 _VISUAL = {"contype": "0", "conaffinity": "0", "group": "1"}
 
-class ArmJoint(Protocol):
-    """What the builder needs of one joint of ``Arm.joints`` (duck-typed)."""
-
-    origin: Any  # 4x4: parent joint frame -> this joint frame at q = 0
-    axis: Any  # (3,) unit rotation axis in this joint's frame
-
 
 @dataclass(frozen=True)
 class ArmChain:
@@ -113,45 +107,21 @@ class ArmChain:
         return len(self.names)
 
     @classmethod
-    def from_arm(cls, arm: Any) -> ArmChain:
-        """Build from a ``manualbot.kinematics.Arm`` (uses its ``joints`` and tool frame)."""
+    def from_arm(cls, arm: Arm) -> ArmChain:
+        """Build from a :class:`manualbot.kinematics.Arm` (its movable joints and tool frame)."""
         return chain_from_arm(arm)
 
 
-def chain_from_arm(arm: Any) -> ArmChain:
-    """Convert ``manualbot.kinematics.Arm`` (``.joints`` chain) into an :class:`ArmChain`.
-
-    Accepts either a ``joints`` object with array attributes (``origins``/``axes``/``lower``/
-    ``upper`` or ``limits``) or a sequence of per-joint records with ``origin``/``axis``/limits.
-    """
+def chain_from_arm(arm: Arm) -> ArmChain:
+    """Convert a :class:`manualbot.kinematics.Arm` into an :class:`ArmChain`: its movable
+    joints (fixed URDF joints are folded into them) and its ``T_flange``; revolute joints only."""
     joints = arm.joints
-    if hasattr(joints, "origins"):
-        origins = np.asarray(joints.origins, dtype=float)
-        axes = np.asarray(joints.axes, dtype=float)
-        if hasattr(joints, "limits"):
-            lim = np.asarray(joints.limits, dtype=float)
-            lower, upper = lim[:, 0], lim[:, 1]
-        else:
-            lower = np.asarray(joints.lower, dtype=float)
-            upper = np.asarray(joints.upper, dtype=float)
-        names = tuple(getattr(joints, "names", [f"arm_{i + 1}_joint" for i in range(len(axes))]))
-        T_flange = np.asarray(getattr(joints, "T_flange", getattr(joints, "tool", np.eye(4))), float)
-    else:
-        recs = [j for j in joints if getattr(j, "type", "revolute") != "fixed"]
-        if any(getattr(j, "type", "revolute") != "revolute" for j in recs):
-            raise InvalidInput("the scene builder supports revolute arm joints only")
-        origins = np.stack([np.asarray(j.origin, dtype=float) for j in recs])
-        axes = np.stack([np.asarray(j.axis, dtype=float) for j in recs])
-        lims = []
-        for j in recs:
-            lim = getattr(j, "limits", None)
-            lim = lim() if callable(lim) else lim
-            lims.append(lim if lim is not None else (getattr(j, "lower", -math.pi), getattr(j, "upper", math.pi)))
-        lower = np.array([float(l[0]) for l in lims])
-        upper = np.array([float(l[1]) for l in lims])
-        names = tuple(getattr(j, "name", f"arm_{i + 1}_joint") for i, j in enumerate(recs))
-        T_flange = np.asarray(getattr(arm, "T_flange", np.eye(4)), dtype=float)
-    return ArmChain(names, origins, axes, lower, upper, T_flange)
+    if any(j.type != "revolute" for j in joints):
+        raise InvalidInput("the scene builder supports revolute arm joints only, got "
+                           + ", ".join(f"{j.name} ({j.type})" for j in joints if j.type != "revolute"))
+    return ArmChain(tuple(j.name for j in joints), np.stack([np.asarray(j.origin, float) for j in joints]),
+                    np.stack([np.asarray(j.axis, float) for j in joints]), np.array([j.lower for j in joints], float),
+                    np.array([j.upper for j in joints], float), np.asarray(arm.T_flange, float))
 
 
 @dataclass
@@ -434,12 +404,6 @@ def default_base_pose() -> np.ndarray:
 
 def default_chain() -> ArmChain:
     """The arm chain from ``manualbot.kinematics.Arm.lwa3()`` (the IK model)."""
-    try:
-        from manualbot.kinematics import Arm
-    except ImportError as err:  # the kinematics stage is not installed/built yet
-        from manualbot.errors import ModelNotFound
-
-        raise ModelNotFound(f"manualbot.kinematics.Arm is not available ({err}); pass chain= explicitly") from err
     return chain_from_arm(Arm.lwa3())
 
 
