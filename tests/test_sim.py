@@ -370,3 +370,23 @@ def test_project_ik_agrees_with_simulation(arm_world) -> None:
     T = pose(side_rotation(), np.array([0.72, -0.05, 0.06]))
     q = ik.solve_pose(T, arm_world.arm_home)
     assert np.allclose(ik._sim.fk(q)[:3, 3], T[:3, 3], atol=1e-6)
+
+
+def test_the_backend_plays_a_trajectorys_gripper_column(arm_world) -> None:
+    """A joint trajectory with a gripper command opens the fingers along the way (NaN: the
+    command so far stands), as the learned motions time the demonstrated fingers."""
+    from manualbot.robot.trajectory import JointTrajectory
+    from manualbot.sim.backend import SimBackend
+
+    with SimWorld(arm_world) as s:
+        robot = SimBackend(s, log_every=1)
+        robot.set_gripper(0.0)
+        q = robot.joint_positions()
+        n = 50
+        t = np.arange(n) * 0.04
+        grip = np.linspace(0.0, 0.04, n)
+        grip[10:20] = np.nan
+        robot.follow(JointTrajectory(t, np.repeat(q[None], n, axis=0), tuple(robot.joint_names), gripper=grip), settle=0.5)
+        assert robot.gripper_opening() == pytest.approx(0.04, abs=0.004)
+        g = np.array(robot.log.gripper)
+        assert g[len(g) // 3] < 0.03  # opened along the trajectory, not at once
