@@ -8,7 +8,9 @@ simulation, which is the world side and the only code that reads simulator state
 2. **plan**: ``TaskPlan`` -> ``SkillPlan`` with the inferred pick-ups (``manualbot.plan``), every
    target grounded in the task's parts and objects by their words (:mod:`.grounding`);
 3. **demonstration**: a gloved-hand RGB-D recording (rendered by the world-side demonstrator);
-4. **tracking** -> ``HandTrajectory``; 5. **segmentation**; 6. **learning**: one DMP per segment;
+4. **tracking** -> ``HandTrajectory``; 5. **segmentation**; 6. **learning**: one DMP per segment,
+   in the frame of the part or object it acts on, found in the demonstration's own scene
+   (:mod:`.demo_scene`, :mod:`.motions`);
 7. **perception**: the appliances found in the robot's depth frame by ICP of their models, the
    parts posed from the registered models, the loose objects by recognition (:mod:`.world_model`,
    :mod:`.perceive`), re-observed before every skill;
