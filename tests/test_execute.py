@@ -75,9 +75,12 @@ def test_bad_inputs_stop_with_a_reason(knowledge_no_demo) -> None:
     # a manual without any usable action
     res = trials.run_task("dispensing-water", manual="The pot keeps water hot for hours.", demonstration=False)
     assert not res.success and "no usable action" in res.failure
-    # a cup the camera cannot see (behind the microwave, out of view)
-    res, _ = trials.execute_once(k0, {"cup": (1.15, -0.85, 0.0)}, seed=1)
+    # a cup the camera cannot see (in the table's far corner, out of view)
+    res, _ = trials.execute_once(k0, {"cup": (1.22, -0.90, 0.0)}, seed=1)
     assert not res.success and "not visible" in res.failure
+    # a cup the camera sees at the edge of its view, beyond the arm's reach
+    res, _ = trials.execute_once(k0, {"cup": (1.15, -0.85, 0.0)}, seed=1)
+    assert not res.success and "unreachable" in res.failure.lower() and "(1.15" in res.failure
     # a cup of another colour is not taken for the cup
     other = dataclasses.replace(k0.object_models["cup"], rgb=np.array([255.0, 0.0, 255.0]))
     k = execute.Knowledge(**{**k0.__dict__, "object_models": {"cup": other}})

@@ -33,7 +33,7 @@ def captured(monkeypatch: pytest.MonkeyPatch) -> list[Figure]:
 
     monkeypatch.setattr(figure_module, "save_figure", keep)
     for module in ("manualbot.plots.dmp", "manualbot.tracking.plots", "manualbot.perception.plots",
-                   "manualbot.sim.report"):
+                   "manualbot.sim.report", "manualbot.sim.suite"):
         monkeypatch.setattr(f"{module}.save_figure", keep)
     yield figures
     for fig in figures:
@@ -217,10 +217,21 @@ def test_run_report_figures(tmp_path: Path, captured: list[Figure]) -> None:
     assert not list(tmp_path.glob(".*.tmp*"))  # written atomically, no temporaries left
 
 
+def test_suite_figure(tmp_path: Path, captured: list[Figure]) -> None:
+    """The suite's bar chart (`manualbot eval --all`), with long task names and one row under the bar."""
+    from manualbot.sim.suite import SuiteRow, write_suite_report
+
+    rows = [SuiteRow("dispensing-water", 50, 50, 0.0018, 0.0022), SuiteRow("open-microwave-door", 50, 50, 0.0017, None),
+            SuiteRow("brewing-coffee", 50, 36, 0.0021, 0.005, {"execution": 14})]
+    paths = write_suite_report(tmp_path, rows, {"trials": 50})
+    assert len(captured) == 1 and layout_problems(captured[0]) == []
+    assert paths["chart"].stat().st_size > 10_000
+
+
 # The modules that draw figures, and the test above that renders each one's.
 FIGURE_MODULES = {"plots/dmp.py": "test_dmp_figures", "tracking/plots.py": "test_tracking_figures",
                   "perception/plots.py": "test_perception_figures", "perception/recognition.py": "test_recognition_figure",
-                  "sim/report.py": "test_run_report_figures"}
+                  "sim/report.py": "test_run_report_figures", "sim/suite.py": "test_suite_figure"}
 
 
 def test_every_figure_module_is_rendered_here() -> None:

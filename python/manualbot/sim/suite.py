@@ -17,9 +17,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from manualbot.atomicio import atomic_path, write_text
+from manualbot.atomicio import write_text
 from manualbot.errors import InvalidParameter
 from manualbot.execute.stages import Progress, to_json
+from manualbot.plots.figure import new_figure, save_figure
 from manualbot.sim.trials import EvalResult, evaluate
 from manualbot.task_folder import load_task, task_names
 
@@ -102,16 +103,12 @@ def suite_dict(rows: list[SuiteRow], settings: dict[str, Any]) -> dict[str, Any]
 
 def write_suite_report(out: Path, rows: list[SuiteRow], settings: dict[str, Any], bar: float = 0.95) -> dict[str, Path]:
     """Write ``suite.json`` and ``suite.png`` into ``out`` (atomically); returns their paths."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     paths = {"json": out / "suite.json", "chart": out / "suite.png"}
     write_text(paths["json"], to_json(suite_dict(rows, settings)))
-    fig, ax = plt.subplots(figsize=(1.6 + 1.3 * len(rows), 3.6))
+    fig = new_figure((1.6 + 1.3 * len(rows), 3.6))
+    ax = fig.add_subplot()
     names = [r.task for r in rows]
     rates = [100 * r.success_rate for r in rows]
     bars = ax.bar(names, rates, color=["#3a7d44" if r.success_rate >= bar else "#c0392b" for r in rows])
@@ -119,14 +116,15 @@ def write_suite_report(out: Path, rows: list[SuiteRow], settings: dict[str, Any]
         ax.text(b.get_x() + b.get_width() / 2, b.get_height() + 1, f"{r.successes}/{r.trials}", ha="center", fontsize=8)
     ax.axhline(100 * bar, color="0.3", linestyle="--", linewidth=1, label=f"bar {bar * 100:.0f} %")
     ax.set_ylim(0, 110)
-    ax.set_ylabel("success rate (%)")
+    ax.set_xlabel("task [folder name]")
+    ax.set_ylabel("success rate [%]")
     ax.set_title(f"manualbot task suite, {rows[0].trials if rows else 0} random placements per task")
     ax.legend(loc="lower right", fontsize=8)
-    plt.setp(ax.get_xticklabels(), rotation=20, ha="right", fontsize=8)
-    fig.tight_layout()
-    with atomic_path(paths["chart"], suffix=".png") as tmp:
-        fig.savefig(tmp, dpi=120)
-    plt.close(fig)
+    for label in ax.get_xticklabels():
+        label.set_rotation(20)
+        label.set_horizontalalignment("right")
+        label.set_fontsize(8)
+    save_figure(fig, paths["chart"], dpi=120)
     return paths
 
 
