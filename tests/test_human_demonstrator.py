@@ -161,7 +161,7 @@ _CHILD = textwrap.dedent("""
 
     class NoSimulator(importlib.abc.MetaPathFinder):
         def find_spec(self, name, path=None, target=None):
-            if name == "manualbot.sim" or name.startswith("manualbot.sim."):
+            if name in ("manualbot.sim", "manualbot.gl", "mujoco") or name.startswith(("manualbot.sim.", "mujoco.")):
                 raise ImportError("the learner may not import " + name)
             return None
 
@@ -179,7 +179,7 @@ _CHILD = textwrap.dedent("""
     demo = load_recording(sys.argv[2])
     k = learn(spec, seed=0, recording=demo)
     print(json.dumps({"failure": k.failure, "truth": demo.truth is not None, "meta": sorted(demo.meta),
-                      "sim_modules": sorted(m for m in sys.modules if m.startswith("manualbot.sim")),
+                      "sim_modules": sorted(m for m in sys.modules if m.startswith(("manualbot.sim", "mujoco"))),
                       "segments": [s.label for s in k.segmentation.segments] if k.segmentation else [],
                       "dmps": {n: k.library.get(n).weights.tolist() for n in k.library.labels} if k.library else {}}))
 """)

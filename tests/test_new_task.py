@@ -201,12 +201,13 @@ def test_the_robot_side_never_reaches_the_simulator(tmp_path) -> None:
     pkg = Path(ex_pkg.__file__).parent
     # the robot side and what it shares with the world side import nothing of the simulator
     robot_side = [f for d in ("execute", "tracking", "robot") for f in sorted((pkg.parent / d).glob("*.py"))]
-    robot_side += [pkg.parent / "appliance_model.py", pkg.parent / "task_folder.py"]
+    robot_side += [pkg.parent / "appliance_model.py", pkg.parent / "task_folder.py", pkg.parent / "mjcf.py"]
     for f in robot_side:
         tree = ast.parse(f.read_text())
         mods = {n.module or "" for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)} | {
             a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
-        assert not {m for m in mods if m == "manualbot.sim" or m.startswith("manualbot.sim.")}, (f.name, mods)
+        simulator = {m for m in mods if m in ("mujoco", "manualbot.gl", "manualbot.sim") or m.startswith(("manualbot.sim.", "mujoco."))}
+        assert not simulator, (f.name, simulator)
 
     class RealRobot(RobotBackend):
         """Forwards exactly the RobotBackend methods; no way to the simulator behind it."""

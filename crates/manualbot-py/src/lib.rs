@@ -13,6 +13,7 @@ mod frame;
 mod ik;
 mod pointcloud;
 mod recognize;
+mod render;
 mod scan;
 
 /// The extension module; each file registers its own classes and functions.
@@ -23,6 +24,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     dmp::register(m)?;
     pointcloud::register(m)?;
     scan::register(m)?;
+    render::register(m)?;
     recognize::register(m)?;
     ik::register(m)?;
     frame::register(m)?;

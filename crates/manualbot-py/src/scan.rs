@@ -9,7 +9,7 @@ use pyo3::types::PyList;
 use crate::convert::{index_array, points_array, transforms_of};
 use crate::errors::{ResultExt, invalid_input};
 
-fn mesh_of(vertices: &PyReadonlyArray2<'_, f64>, faces: &PyReadonlyArray2<'_, i64>) -> PyResult<(Vec<[f64; 3]>, Vec<[u32; 3]>)> {
+pub fn mesh_of(vertices: &PyReadonlyArray2<'_, f64>, faces: &PyReadonlyArray2<'_, i64>) -> PyResult<(Vec<[f64; 3]>, Vec<[u32; 3]>)> {
     if vertices.shape()[1] != 3 || faces.shape()[1] != 3 {
         return Err(invalid_input(format!("vertices and faces must have shape (N, 3), got {:?} and {:?}", vertices.shape(), faces.shape())));
     }

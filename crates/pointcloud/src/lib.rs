@@ -28,6 +28,7 @@ pub mod passthrough;
 pub mod pipeline;
 pub mod ransac;
 pub mod recognize;
+pub mod render;
 pub mod scan;
 pub mod scene;
 pub mod vfh;

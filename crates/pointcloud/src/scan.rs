@@ -49,7 +49,7 @@ impl Camera {
         Self { width: 640, height: 480, fx: 525.0, fy: 525.0, cx: 319.5, cy: 239.5, min_depth: 0.4, max_depth: 8.0 }
     }
 
-    fn validate(&self) -> Result<()> {
+    pub(crate) fn validate(&self) -> Result<()> {
         if self.width == 0 || self.height == 0 || self.width > 16384 || self.height > 16384 {
             return Err(Error::InvalidParameter(format!("camera size must be 1..=16384 pixels, got {}x{}", self.width, self.height)));
         }
@@ -153,6 +153,11 @@ impl ScanMesh {
         Ok(Self { mesh, lo, hi })
     }
 
+    /// The checked mesh, for casting rays in its own frame.
+    pub(crate) fn into_trimesh(self) -> TriMesh {
+        self.mesh
+    }
+
     /// Axis-aligned bounding box `(min, max)` of the vertices, metres.
     #[must_use]
     pub fn bounds(&self) -> ([f64; 3], [f64; 3]) {
@@ -185,7 +190,7 @@ fn gaussian(seed: u64, view: u64, pixel: u64) -> f64 {
     (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }
 
-fn check_pose(t: &[[f64; 4]; 4]) -> Result<()> {
+pub(crate) fn check_pose(t: &[[f64; 4]; 4]) -> Result<()> {
     if !t.iter().flatten().all(|v| v.is_finite()) {
         return Err(Error::InvalidInput("camera pose is not finite".into()));
     }
@@ -204,7 +209,7 @@ fn check_pose(t: &[[f64; 4]; 4]) -> Result<()> {
 
 /// The pixel rectangle `[u0, u1) x [v0, v1)` that can see the box, or the whole image when the
 /// camera is inside it or the box straddles the image plane.
-fn pixel_window(cam: &Camera, t: &[[f64; 4]; 4], lo: [f64; 3], hi: [f64; 3]) -> (usize, usize, usize, usize) {
+pub(crate) fn pixel_window(cam: &Camera, t: &[[f64; 4]; 4], lo: [f64; 3], hi: [f64; 3]) -> (usize, usize, usize, usize) {
     let full = (0, cam.width, 0, cam.height);
     let (mut umin, mut umax, mut vmin, mut vmax) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
     for c in 0..8 {

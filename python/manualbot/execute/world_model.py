@@ -21,23 +21,19 @@ pose) and the task folder's models.
 from __future__ import annotations
 
 import math
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
-import manualbot.gl  # noqa: F401  (GL back end for rendering the models)
+from manualbot import _core
 from manualbot import perception as P
 from manualbot.errors import ExecutionError
 from manualbot.robot.camera import CameraInfo
-from manualbot.appliance_model import appliance_radius, merge_appliance
+from manualbot.appliance_model import appliance_radius
+from manualbot.mjcf import MjcfModel
 from manualbot.task_folder import ApplianceSpec, PartSpec, TaskSpec
 
-import mujoco
-
 RENDER_SCALE = 0.5  # models are rendered at half the camera's resolution (enough for ICP)
-_MOVING_GROUP = 5  # geom group of hinged parts in the robot's model copy
 TABLE_BAND = 0.008  # m: points this close to the table plane (z = 0) are the table, not an appliance
 
 
@@ -68,54 +64,52 @@ def _deproject(depth: np.ndarray, cam: CameraInfo, stride: float) -> np.ndarray:
 
 
 class ApplianceModel:
-    """An appliance's model compiled on its own, rendered from the robot's camera to be matched
-    against frames (see module doc)."""
+    """An appliance's model, read as data (:class:`manualbot.mjcf.MjcfModel`) and rendered from
+    the robot's camera by ray casting its solids (``_core.SolidSet``), to be matched against
+    frames (see module doc)."""
 
     def __init__(self, app: ApplianceSpec, parts: dict[str, PartSpec], camera: CameraInfo) -> None:
         self.spec = app
         self.parts = parts
-        root = ET.Element("mujoco", model=f"robot-model-{app.name}")
-        ET.SubElement(root, "compiler", angle="radian", autolimits="true")
-        ET.SubElement(root, "asset")
-        ET.SubElement(root, "worldbody")
-        merge_appliance(root, app, (0.0, 0.0, 0.0))
-        cam = ET.SubElement(root.find("worldbody"), "camera", name="robot_camera")  # type: ignore[arg-type]
-        R_mj = camera.T_world_camera[:3, :3] @ np.diag([1.0, -1.0, -1.0])
-        q = np.zeros(4)
-        mujoco.mju_mat2Quat(q, np.ascontiguousarray(R_mj).ravel())
-        cam.set("pos", " ".join(f"{v:.6g}" for v in camera.T_world_camera[:3, 3]))
-        cam.set("quat", " ".join(f"{v:.6g}" for v in q))
-        cam.set("fovy", f"{camera.fovy_deg:.6g}")
-        self.model = mujoco.MjModel.from_xml_string(ET.tostring(root, encoding="unicode"))
-        self.data = mujoco.MjData(self.model)
-        self.root_body = self.model.body(app.name).id
+        self.mjcf = MjcfModel.read(app.model_xml, app.model_path.parent, str(app.model_path))
         self.camera = camera
         self.w, self.h = int(camera.width * RENDER_SCALE), int(camera.height * RENDER_SCALE)
-        self._renderer: Any = None
-        self._joint_adr = {n: int(self.model.joint(f"{app.name}/{p.joint}").qposadr[0]) for n, p in parts.items() if p.joint}
-        # the body each hinged part turns (its joint's body): its subtree moves with the part
-        self._moving_bodies = {n: int(self.model.jnt_bodyid[self.model.joint(f"{app.name}/{p.joint}").id])
-                               for n, p in parts.items() if p.hinge is not None and p.joint is not None}
-        # geoms of hinged parts go to their own group, so a pixel tells whether a moving part is in front
-        moving = np.concatenate([self._subtree(b) for b in self._moving_bodies.values()]) if self._moving_bodies else np.zeros(0, int)
-        self.model.geom_group[np.isin(self.model.geom_bodyid, moving)] = _MOVING_GROUP
-        self._all = mujoco.MjvOption()
-        self._all.geomgroup[:] = 1
+        # exactly the camera's every (1 / RENDER_SCALE)-th pixel is cast
+        self._intrinsics = (self.w, self.h, camera.fx * RENDER_SCALE, camera.fy * RENDER_SCALE,
+                            camera.cx * RENDER_SCALE, camera.cy * RENDER_SCALE, 0.01, 10.0)
+        geoms = self.mjcf.geoms
+        shapes: list[tuple[str, list[float]]] = []
+        meshes: list[tuple[np.ndarray, np.ndarray]] = []
+        for g in geoms:
+            if g.mesh is None:
+                shapes.append((g.kind, list(g.params)))
+            else:
+                shapes.append(("mesh", [float(len(meshes))]))
+                meshes.append((g.mesh.vertices, g.mesh.faces))
+        self._solids = _core.SolidSet(shapes, list(range(len(geoms))), meshes)
+        self._geom_body = np.array([g.body for g in geoms], dtype=np.int64)
+        # the bodies a hinged part turns (its joint's body and those below it) move with the part
+        self._moving_bodies = {n: self.mjcf.subtree(self.mjcf.joint(p.joint).body) for n, p in parts.items()
+                               if p.hinge is not None and p.joint is not None}
+        moving = sorted({b for bodies in self._moving_bodies.values() for b in bodies})
+        self._geom_moving = np.isin(self._geom_body, moving)
 
     def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        """Nothing to release: the model holds no renderer or device."""
 
-    def _pose(self, pose: tuple[float, float, float], joints: dict[str, float]) -> None:
+    def _bodies(self, pose: tuple[float, float, float], joints: dict[str, float]) -> np.ndarray:
+        """World poses of the model's bodies at planar ``pose`` with hinged parts at ``joints``."""
         x, y, yaw = pose
-        self.model.body_pos[self.root_body] = (x, y, 0.0)
-        self.model.body_quat[self.root_body] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
-        self.data.qpos[:] = self.model.qpos0
-        for n, v in joints.items():
-            self.data.qpos[self._joint_adr[n]] = v
-        mujoco.mj_kinematics(self.model, self.data)
-        mujoco.mj_camlight(self.model, self.data)  # the camera's pose (mj_kinematics leaves it)
+        T = np.eye(4)
+        T[:2, :2] = [[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]]
+        T[:2, 3] = (x, y)
+        return self.mjcf.body_poses(T, {self._joint_name(n): v for n, v in joints.items()})
+
+    def _joint_name(self, part: str) -> str:
+        joint = self.parts[part].joint
+        if joint is None:
+            raise ExecutionError(f"part {part!r} of the {self.spec.name} has no joint")
+        return joint
 
     def render_points(self, pose: tuple[float, float, float], joints: dict[str, float], part: str | None = None,
                       fixed_only: bool = False) -> np.ndarray:
@@ -129,60 +123,30 @@ class ApplianceModel:
                      fixed_only: bool = False) -> np.ndarray:
         """The model's depth image (metres, 0 = not the model) at :data:`RENDER_SCALE` of the
         camera's resolution; ``part`` / ``fixed_only`` as in :meth:`render_points`."""
-        self._pose(pose, joints)
-        if self._renderer is None:
-            self._renderer = mujoco.Renderer(self.model, self.h, self.w)
-        r = self._renderer
-        r.enable_depth_rendering()
-        r.update_scene(self.data, "robot_camera", scene_option=self._all)
-        depth = r.render().astype(np.float64)
-        r.disable_depth_rendering()
-        depth[depth > 10.0] = 0.0
+        poses = np.ascontiguousarray(self.mjcf.geom_poses(self._bodies(pose, joints)))
+        depth32, labels = self._solids.render(poses, np.ascontiguousarray(self.camera.T_world_camera, dtype=np.float64),
+                                              self._intrinsics)
+        depth = depth32.astype(np.float64)
         if part is not None or fixed_only:
             # which geom is in front at each pixel: the moving parts, at the believed angles,
             # occlude the fixed body as they do in the frame
-            r.enable_segmentation_rendering()
-            r.update_scene(self.data, "robot_camera", scene_option=self._all)
-            seg = r.render()
-            r.disable_segmentation_rendering()
-            ids = seg[:, :, 0]
-            valid = (seg[:, :, 1] == int(mujoco.mjtObj.mjOBJ_GEOM)) & (ids >= 0)
-            moving = np.zeros_like(depth, dtype=bool)
-            moving[valid] = self.model.geom_group[ids[valid]] == _MOVING_GROUP
+            seen = labels >= 0
+            keep = np.zeros_like(seen)
             if part is not None:
-                mine = np.zeros_like(depth, dtype=bool)
-                mine[valid] = np.isin(self.model.geom_bodyid[ids[valid]], self._subtree(self._moving_bodies[part]))
-                keep = mine
+                keep[seen] = np.isin(self._geom_body[labels[seen]], self._moving_bodies[part])
             else:
-                keep = valid & ~moving
+                keep[seen] = ~self._geom_moving[labels[seen]]
             depth[~keep] = 0.0
         return depth
 
-    def _subtree(self, body: int) -> np.ndarray:
-        parent = self.model.body_parentid
-        return np.array([b for b in range(self.model.nbody) if _descends(parent, b, body)])
-
     def site_pose(self, part: str, pose: tuple[float, float, float], joints: dict[str, float], site: str | None = None) -> np.ndarray:
         """4x4 world pose of a part's site (or another ``site`` of the model) at ``pose``."""
-        self._pose(pose, joints)
-        sid = self.model.site(f"{self.spec.name}/{site or self.parts[part].site}").id
-        T = np.eye(4)
-        T[:3, :3] = self.data.site_xmat[sid].reshape(3, 3)
-        T[:3, 3] = self.data.site_xpos[sid]
-        return T
+        return self.mjcf.site_pose(site or self.parts[part].site, self._bodies(pose, joints))
 
     def joint_range(self, part: str) -> tuple[float, float]:
-        jid = self.model.joint(f"{self.spec.name}/{self.parts[part].joint}").id
-        lo, hi = self.model.jnt_range[jid]
-        return float(lo), float(hi)
-
-
-def _descends(parent: np.ndarray, b: int, root: int) -> bool:
-    while b > 0:
-        if b == root:
-            return True
-        b = int(parent[b])
-    return b == root
+        """A hinged part's joint limits (rad); a whole turn when the model gives none."""
+        j = self.mjcf.joint(self._joint_name(part))
+        return j.range if j.range is not None else (-math.pi, math.pi)
 
 
 @dataclass
