@@ -207,3 +207,15 @@ def test_unknown_names_are_not_found() -> None:
         m.body_poses(np.eye(4), {"hinge": 1.0})
     with pytest.raises(NotFound, match="no site"):
         m.site_pose("tip", m.body_poses(np.eye(4)))
+
+
+def test_a_task_folder_whose_model_the_robot_cannot_read_does_not_load(tmp_path: Path) -> None:
+    import shutil
+
+    folder = tmp_path / "task"
+    shutil.copytree(load_task("dispensing-water").folder, folder)
+    xml = folder / "thermos_pot.xml"
+    xml.write_text(xml.read_text().replace('<body name="lock_key_body"', '<body name="ball"><joint type="ball"/>'
+                                           '<geom size="0.01"/></body><body name="lock_key_body"', 1))
+    with pytest.raises(TaskFormatError, match=r"thermos_pot\.xml.*ball joint"):
+        load_task(folder)

@@ -14,6 +14,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 
 from manualbot.errors import InvalidInput
+from manualbot.mjcf import Geom, MjcfModel
 from manualbot.task_folder import ApplianceSpec
 
 
@@ -58,34 +59,32 @@ def merge_appliance(root: ET.Element, app: ApplianceSpec, pose: tuple[float, flo
 
 def appliance_footprint(app: ApplianceSpec) -> tuple[float, float, float, float]:
     """The appliance's footprint on the table in its model frame, (x0, x1, y0, y1) m: the
-    bounding rectangle of its geoms (boxes by their half sizes, round geoms by their radius)."""
-    x0 = y0 = math.inf
-    x1 = y1 = -math.inf
-    for body, off in _bodies_with_offsets(ET.fromstring(app.model_xml).find("worldbody")):
-        for g in body.findall("geom"):
-            pos = np.fromstring(g.get("pos", "0 0 0"), sep=" ") + off
-            size = np.fromstring(g.get("size", "0"), sep=" ")
-            if g.get("type", "sphere") == "box" and len(size) >= 2:
-                ex, ey = float(size[0]), float(size[1])
-            else:
-                ex = ey = float(size[0]) if len(size) else 0.0
-            x0, x1, y0, y1 = min(x0, pos[0] - ex), max(x1, pos[0] + ex), min(y0, pos[1] - ey), max(y1, pos[1] + ey)
-    return (0.0, 0.0, 0.0, 0.0) if x0 > x1 else (float(x0), float(x1), float(y0), float(y1))
+    bounding rectangle of its drawn geoms with the parts at rest (each geom's own bounding box,
+    turned with it)."""
+    model = MjcfModel.read(app.model_xml, app.model_path.parent, str(app.model_path))
+    corners = []
+    for g, T in zip(model.geoms, model.geom_poses(model.body_poses(np.eye(4)))):
+        lo, hi = _local_bounds(g)
+        box = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+        corners.append(box @ T[:3, :3].T + T[:3, 3])
+    if not corners:
+        return (0.0, 0.0, 0.0, 0.0)
+    pts = np.concatenate(corners)
+    return (float(pts[:, 0].min()), float(pts[:, 0].max()), float(pts[:, 1].min()), float(pts[:, 1].max()))
+
+
+def _local_bounds(g: Geom) -> tuple[np.ndarray, np.ndarray]:
+    """A geom's bounding box in its own frame (m)."""
+    if g.mesh is not None:
+        return g.mesh.bounds
+    p = g.params
+    half = {"box": p, "ellipsoid": p, "sphere": (p[0],) * 3, "cylinder": (p[0], p[0], p[1]) if len(p) > 1 else p,
+            "capsule": (p[0], p[0], p[1] + p[0]) if len(p) > 1 else p}[g.kind]
+    h = np.asarray(half, float)
+    return -h, h
 
 
 def appliance_radius(app: ApplianceSpec) -> float:
     """Radius of a circle about the model origin that covers the appliance's footprint (m)."""
     x0, x1, y0, y1 = appliance_footprint(app)
     return max(math.hypot(x, y) for x in (x0, x1) for y in (y0, y1))
-
-
-def _bodies_with_offsets(parent: ET.Element | None, off: np.ndarray | None = None) -> list[tuple[ET.Element, np.ndarray]]:
-    if parent is None:
-        return []
-    off = np.zeros(3) if off is None else off
-    out = []
-    for b in parent.findall("body"):
-        o = off + np.fromstring(b.get("pos", "0 0 0"), sep=" ")
-        out.append((b, o))
-        out += _bodies_with_offsets(b, o)
-    return out

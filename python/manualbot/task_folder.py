@@ -7,7 +7,9 @@ my-task/
   task.json          what is where, what the parts are, what the appliance does, what success is
   manual.txt         the appliance's instruction text (plain text or Markdown)
   appliance.xml      one MuJoCo MJCF model per appliance (bodies, joints, sites; angles in radians:
-                     <compiler angle="radian"/>; no <include>)
+                     <compiler angle="radian"/>; no <include>). The robot reads it too
+                     (manualbot.mjcf): box, sphere, capsule, cylinder, ellipsoid and mesh geoms,
+                     hinge and slide joints, <default> classes and <frame>s
   cup.stl ...        meshes of loose objects (optional; shapes can be declared instead)
 ```
 
@@ -92,6 +94,7 @@ from pathlib import Path
 from typing import Any
 
 from manualbot.errors import InvalidInput, TaskFormatError
+from manualbot.mjcf import MjcfModel
 
 FORMAT = "manualbot.task/1"
 PART_KINDS: tuple[str, ...] = ("key", "button", "dial", "door", "lid", "lever", "spout", "container", "area", "slot")
@@ -496,6 +499,7 @@ def _model(r: _Reader, folder: Path, rel: str, where: str) -> tuple[Path, str, E
     bodies = root.findall("worldbody/body")
     if len(bodies) != 1:
         raise TaskFormatError(f"{path}: <worldbody> must hold exactly one top-level <body> (the appliance), found {len(bodies)}")
+    MjcfModel.read(text, path.parent, str(path))  # the robot must be able to read what the simulator builds
     return path, text, root
 
 
