@@ -256,25 +256,38 @@ def test_lifting_a_lid_swings_the_handle_about_the_hinge_and_checks_the_angle(mo
     start = sk.pose(sk.side_rotation(math.atan2(handle[1, 0], handle[0, 0])), handle[:3, 3])
     env, robot = make_env(task, start)
     goal = task.parts["lid"].hinge.open_angle
-    seen = {"angle": goal}
+    k = hinge[:3, :3] @ np.asarray(task.parts["lid"].hinge.axis)
+    v0 = start[:3, 3] - hinge[:3, 3]
+    p0 = v0 - np.dot(v0, k) * k  # in the plane the handle turns in
 
-    def observe(grounded) -> None:
-        env.scene.appliances["kettle"].joints["lid"] = seen["angle"]
+    def hand_angle() -> float:
+        v1 = robot.tcp_pose()[:3, 3] - hinge[:3, 3]
+        p1 = v1 - np.dot(v1, k) * k
+        return math.atan2(np.dot(np.cross(p0, p1), k), np.dot(p0, p1))
+
+    held = {"lid": True}
+    looks: list[float] = []
+
+    def observe(grounded) -> None:  # perception: the lid follows the hand while it is held
+        if held["lid"]:
+            env.scene.appliances["kettle"].joints["lid"] = hand_angle()
+        looks.append(env.scene.appliances["kettle"].joints["lid"])
 
     monkeypatch.setattr(env, "observe", observe)
     r = ss.LiftingPart().run(PlanStep("LiftingPart", "lid", action="lift"), env.grounder.ground("lid"), env)
     assert r.ok, r.reason
-    k = hinge[:3, :3] @ np.asarray(task.parts["lid"].hinge.axis)
-    v0, v1 = start[:3, 3] - hinge[:3, 3], robot.tcp_pose()[:3, 3] - hinge[:3, 3]
+    v1 = robot.tcp_pose()[:3, 3] - hinge[:3, 3]
     assert np.linalg.norm(v1) == pytest.approx(np.linalg.norm(v0), abs=1e-6)  # on the circle about the hinge
-    p0, p1 = v0 - np.dot(v0, k) * k, v1 - np.dot(v1, k) * k  # in the plane the handle turns in
-    angle = math.atan2(np.dot(np.cross(p0, p1), k), np.dot(p0, p1))
-    assert angle == pytest.approx(goal, abs=1e-4) and robot.tcp_pose()[2, 3] > start[2, 3]
-    # lowering goes back to 0; a lid seen where it was (it slipped out of the hand) fails the step
-    seen["angle"] = goal
+    assert hand_angle() == pytest.approx(goal, abs=1e-4) and robot.tcp_pose()[2, 3] > start[2, 3]
+    # watched while it turned: a look every 20 degrees at most, each seeing the lid where the hand had it
+    watched = [x for x in env.ctx.results if x.skill == "RotatingObject"][-1].details["watched"]
+    assert len(watched) == math.ceil(goal / math.radians(20.0))
+    assert all(abs(w["perceived_rad"] - w["planned_rad"]) < 1e-6 for w in watched)
+    # lowering: the lid slipped out of the hand and stays up; the swing stops at the first look
+    held["lid"] = False
     r = ss.LiftingPart().run(PlanStep("LiftingPart", "lid", action="lower"), env.grounder.ground("lid"), env)
-    assert not r.ok and f"seen at {math.degrees(goal):.0f} deg, not 0 deg" in r.reason
-    assert np.linalg.norm(robot.tcp_pose()[:3, 3] - start[:3, 3]) < 1e-4  # the hand did swing it back down
+    assert not r.ok and "does not follow the hand" in r.reason
+    assert goal - hand_angle() <= math.radians(20.0) + 1e-6  # the hand stopped after one piece
 
 
 def test_pressing_and_holding_a_lever_pushes_it_down_with_the_finger_edge() -> None:

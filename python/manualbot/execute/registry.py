@@ -25,10 +25,11 @@ import numpy as np
 from manualbot.errors import ExecutionError, Unreachable
 from manualbot.execute import skills as sk
 from manualbot.execute.grounding import Grounder, Grounding
-from manualbot.execute.motions import hinge_frame, object_frame
+from manualbot.execute.motions import object_frame
 from manualbot.execute.online_reach import reach_for
 from manualbot.execute.perceive import Detection, ObjectModel, locate_object
 from manualbot.execute.suite_skills import Inserting, LiftingPart, Pouring, PressingAndHolding, skipped
+from manualbot.execute.turning import turn_to
 from manualbot.execute.world_model import Frame, SceneModel
 from manualbot.task_folder import ObjectSpec, PartSpec, TaskSpec
 
@@ -252,26 +253,16 @@ class Releasing:
 
 
 class Turning:
-    """RotatingObject (and FollowingTrajectory on a hinged part): swing the held handle about the
-    perceived hinge to the part's open angle (``close``/``shut`` verbs: to 0), re-observed at the
-    end so the belief follows the part."""
+    """RotatingObject (and FollowingTrajectory on a hinged part): swing the held handle to the
+    part's open angle (``close``/``shut`` verbs: to 0), following it by perception
+    (:func:`turn_to`)."""
 
     def run(self, step: PlanStep, target: Grounding, env: Environment, reach: bool = True) -> sk.SkillResult:
         p = env.part(target)
         if p.hinge is None:
             raise ExecutionError(f"the {target.name} has no hinge to turn about")
-        hinge = env.scene.part_pose(target.name, site=p.hinge.site)
-        axis = hinge[:3, :3] @ np.asarray(p.hinge.axis)
-        H = hinge_frame(hinge[:3, 3], axis, env.ctx.robot.tcp_pose()[:3, 3] - hinge[:3, 3])
         closing = step.action.split(" ")[0].lower() in ("close", "shut", "lower", "push")
-        goal = 0.0 if closing else p.hinge.open_angle
-        angle = goal - env.scene.joint(target.name)
-        saved = env.ctx.joint_space_fallback
-        env.ctx.joint_space_fallback = False  # the hand must follow the arc, never a joint-space detour
-        try:
-            return sk.RotatingObject(target.name, H, angle, duration=4.0).run(env.ctx)
-        finally:
-            env.ctx.joint_space_fallback = saved
+        return turn_to(target, env, 0.0 if closing else p.hinge.open_angle)
 
 
 class Transporting:

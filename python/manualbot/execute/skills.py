@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -404,17 +404,63 @@ class RotatingObject:
     """Turn the held part (and the TCP with it) by ``angle`` rad about its hinge: ``hinge`` is the
     hinge's 4x4 world frame as perceived now (z = the axis). The swing learned in the part's hinge
     frame is replayed with its goal angle moved to ``angle``; without one, a circular arc.
-    ``target``: the part's name."""
+    ``target``: the part's name.
+
+    With ``watch`` (a callback that perceives the part's hinge angle, rad, from a fresh frame) the
+    part is followed while it turns: the swing runs in pieces of at most ``watch_every`` rad, and
+    after each the part's angle is perceived; when it lags the hand by more than ``max_lag``
+    (the grip slipped, the part is blocked) the skill stops there and says so. ``start`` is the
+    part's angle when the swing begins."""
 
     target: str
     hinge: np.ndarray
     angle: float
     duration: float = 3.0
+    watch: Callable[[], float] | None = None
+    start: float = 0.0
+    watch_every: float = math.radians(20.0)
+    max_lag: float = math.radians(12.0)
 
     def run(self, ctx: SkillContext) -> SkillResult:
-        m = ctx.motion.swing(self.target, np.asarray(self.hinge, float), ctx.robot.tcp_pose(), self.angle, self.duration, ctx.path_dt)
-        return _record(ctx, _plan_and_follow(ctx, "RotatingObject", self.target, m.positions, m.rotations, m.source,
-                                             {"angle_rad": self.angle}))
+        H = np.asarray(self.hinge, float)
+        m = ctx.motion.swing(self.target, H, ctx.robot.tcp_pose(), self.angle, self.duration, ctx.path_dt)
+        details: dict[str, Any] = {"angle_rad": self.angle}
+        if self.watch is None:
+            return _record(ctx, _plan_and_follow(ctx, "RotatingObject", self.target, m.positions, m.rotations, m.source, details))
+        turned = _turned(m.rotations, H[:3, 2])  # the planned turn so far, per sample
+        n_pieces = max(1, math.ceil(abs(self.angle) / self.watch_every))
+        ends = [int(np.searchsorted(np.abs(turned), abs(self.angle) * k / n_pieces)) for k in range(1, n_pieces)] + [len(turned) - 1]
+        watched: list[dict[str, float]] = []
+        details["watched"] = watched
+        t0, lo, pieces = ctx.robot.time, 0, []
+        for hi in sorted(set(e for e in ends if e > lo)):
+            r = _plan_and_follow(ctx, "RotatingObject", self.target, m.positions[lo:hi + 1], m.rotations[lo:hi + 1], m.source, details)
+            pieces.append(r)
+            if not r.ok:
+                break
+            seen, planned = self.watch(), self.start + float(turned[hi])
+            watched.append({"t": ctx.robot.time, "planned_rad": planned, "perceived_rad": seen})
+            if abs(seen - planned) > self.max_lag:
+                r.ok = False
+                r.reason = (f"the {self.target} does not follow the hand: perceived at {math.degrees(seen):.0f} deg, "
+                            f"the hand has turned it to {math.degrees(planned):.0f} deg")
+                break
+            lo = hi
+        last = pieces[-1]
+        trajs = [p.trajectory for p in pieces if p.trajectory is not None]
+        traj = JointTrajectory.concatenate(trajs, label=f"RotatingObject:{self.target}") if trajs else None
+        return _record(ctx, SkillResult("RotatingObject", self.target, last.ok, last.reason, t0, ctx.robot.time,
+                                        max(p.max_tracking_error for p in pieces), last.motion, details, traj,
+                                        np.concatenate([p.cartesian for p in pieces if p.cartesian is not None])))
+
+
+def _turned(rotations: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """(N,) signed turn (rad) of each rotation from the first, about ``axis``, unwrapped."""
+    rel = rotations @ rotations[0].T
+    # the rotation's angle about the axis: atan2 of the skew part along it over the trace part
+    sin = 0.5 * np.einsum("nij,ij->n", rel, np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]]))
+    cos = 0.5 * (np.trace(rel, axis1=1, axis2=2) - np.einsum("nij,i,j->n", rel, axis, axis))
+    return np.unwrap(np.arctan2(sin, cos))
 
 
 __all__ = [

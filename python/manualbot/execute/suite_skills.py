@@ -35,6 +35,7 @@ from manualbot.errors import ExecutionError, Unreachable
 from manualbot.execute import skills as sk
 from manualbot.execute.grounding import Grounding, tokens
 from manualbot.execute.motions import hinge_frame
+from manualbot.execute.turning import turn_to
 from manualbot.robot.gripper import FINGER_HALF
 from manualbot.task_folder import TaskSpec
 
@@ -210,17 +211,9 @@ class LiftingPart:
             raise ExecutionError(f"the {target.name} has no hinge to lift it about (a {p.kind})")
         robot = env.ctx.robot
         t0 = robot.time
-        hinge = env.scene.part_pose(target.name, site=p.hinge.site)
-        axis = hinge[:3, :3] @ np.asarray(p.hinge.axis)
         lowering = step.action.split(" ")[0].lower() in LID_CLOSING_VERBS
         goal = 0.0 if lowering else p.hinge.open_angle
-        saved = env.ctx.joint_space_fallback
-        env.ctx.joint_space_fallback = False  # the hand must follow the arc, never a joint-space detour
-        try:
-            H = hinge_frame(hinge[:3, 3], axis, robot.tcp_pose()[:3, 3] - hinge[:3, 3])
-            r = sk.RotatingObject(target.name, H, goal - env.scene.joint(target.name), duration=4.0).run(env.ctx)
-        finally:
-            env.ctx.joint_space_fallback = saved
+        r = turn_to(target, env, goal)
         if not r.ok:
             return _fail("LiftingPart", target.name, r, t0, env)
         env.observe([target])
