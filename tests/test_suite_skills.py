@@ -332,3 +332,27 @@ def test_the_task_folder_says_which_steps_the_robot_skips() -> None:
     assert ss.skip_reason(PlanStep("PressingButton", "BREW button"), task) is None
     r = ss.skipped(PlanStep("GraspingObject", "plug"), task, 3.0)
     assert r is not None and r.ok and r.motion == "skipped" and r.details["skipped"]
+
+
+@pytest.mark.parametrize("surface", [False, True])
+def test_an_object_is_set_down_on_the_table_or_on_the_part_surface(surface: bool) -> None:
+    """A place part's ``surface`` says where the carried object stands: on the table under the
+    site (a spout), or on the site's own height (a turntable, a shelf), with the last
+    ``approach`` metres horizontal."""
+    base = load_task("dispensing-water")
+    spout = base.parts["spout"]
+    place = dataclasses.replace(spout.place, surface=surface, approach=0.2)
+    task = dataclasses.replace(base, parts={**base.parts, "spout": dataclasses.replace(spout, place=place)})
+    start = sk.pose(sk.side_rotation(0.0), np.array([0.6, 0.0, 0.2]))
+    env, robot = make_env(task, start, holding="cup")
+    r = SKILLS["FollowingTrajectory"].run(PlanStep("FollowingTrajectory", "cup", action="place", destination="spout"),
+                                         env.grounder.ground("cup"), env)
+    assert r.ok, r.reason
+    cup = task.objects["cup"]
+    floor = site(env, "spout")[2, 3] if surface else 0.0
+    set_down = robot.tcp_pose()
+    assert set_down[2, 3] == pytest.approx(floor + cup.grasp.height + 0.004, abs=1e-6)
+    assert np.allclose(set_down[:2, 3], site(env, "spout")[:2, 3], atol=1e-6)
+    # the pose before the set-down stood 0.2 m back along the approach, 2 cm higher
+    before = [T for T in robot.poses if np.linalg.norm(T[:3, 3] - (set_down[:3, 3] - 0.2 * set_down[:3, 2] + [0, 0, 0.02])) < 1e-6]
+    assert before

@@ -170,9 +170,14 @@ class HingeSpec:
 @dataclass(frozen=True)
 class PlaceSpec:
     """Where a carried object is set down relative to the part site (m, world-aligned offset of
-    the object's axis from the site, in x and y; objects stand on the table)."""
+    the object's axis from the site, in x and y). The object stands on the table below the site
+    (a spout), or with ``surface`` on the site's own height (a turntable, a shelf: the site marks
+    the surface). The hand comes the last ``approach`` metres horizontally (far enough to start
+    outside an enclosure the surface is in)."""
 
     offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    surface: bool = False
+    approach: float = 0.08
 
 
 @dataclass(frozen=True)
@@ -564,8 +569,12 @@ def _part(r: _Reader, name: str, d: Any, appliances: dict[str, ApplianceSpec], m
     place = None
     if "place" in d:
         p = r.obj(d["place"], f"{where}.place")
-        r.keys(p, f"{where}.place", {"offset"})
-        place = PlaceSpec(r.vec(p, "offset", f"{where}.place", 3, (0.0, 0.0, 0.0)))  # type: ignore[arg-type]
+        r.keys(p, f"{where}.place", {"offset", "surface", "approach_m"})
+        surface = p.get("surface", False)
+        if not isinstance(surface, bool):
+            raise r.fail(f"{where}.place.surface", f"must be true or false, got {surface!r}")
+        place = PlaceSpec(r.vec(p, "offset", f"{where}.place", 3, (0.0, 0.0, 0.0)), surface,  # type: ignore[arg-type]
+                          r.num(p, "approach_m", f"{where}.place", 0.08, 0.0, 0.5))
     elif kind in ("spout", "area", "container"):
         place = PlaceSpec()
     insert = None

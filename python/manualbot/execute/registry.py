@@ -283,9 +283,10 @@ class Transporting:
             raise ExecutionError(f"nothing can be placed at the {dest.name} (a {dp.kind})")
         site = env.scene.part_pose(dest.name)[:3, 3] + np.asarray(dp.place.offset)
         h = o.grasp.height if o.grasp.height is not None else 0.6 * o.height
-        place = np.array([site[0], site[1], h + PLACE_CLEARANCE])
+        floor = site[2] if dp.place.surface else 0.0  # on the part's surface, else on the table under it
+        place = np.array([site[0], site[1], floor + h + PLACE_CLEARANCE])
         R = sk.side_rotation(0.0)  # carried facing away from the robot (the orientation the evaluations measured)
-        pre = place - 0.08 * R[:, 2] + np.array([0, 0, 0.02])
+        pre = place - dp.place.approach * R[:, 2] + np.array([0, 0, 0.02])
         r = sk.FollowingTrajectory("transport:place", sk.pose(R, pre), 2.5, target=f"{step.target} to {step.destination}",
                                    frame=env.frame_of(dest), acts_on=dest.name, kind=dest.kind).run(env.ctx)
         if r.ok:

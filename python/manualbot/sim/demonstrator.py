@@ -206,11 +206,13 @@ def _do_pick(sc: _Script, scene: _Scene, obj: Any, rng: np.random.Generator) -> 
 
 def _do_place(sc: _Script, scene: _Scene, obj: Any, at_part: str, rng: np.random.Generator) -> None:
     assert sc.state is not None
-    site = scene.sites[at_part][:3, 3] + np.asarray(scene.world.task.parts[at_part].place.offset)
+    place = scene.world.task.parts[at_part].place
+    site = scene.sites[at_part][:3, 3] + np.asarray(place.offset)
+    floor = site[2] if place.surface else 0.0  # set on the part's surface, else on the table under it
     fwd = _towards(site)
     R = sc.state.R
     grasp_h = obj.grasp.height if obj.grasp.height is not None else 0.6 * obj.height
-    m_h = grasp_h + 0.053
+    m_h = floor + grasp_h + 0.053
     under = _state_at_M(np.array([site[0], site[1], m_h]), R, sc.state.L)
     under.joints = dict(sc.state.joints)
     sc.move("transport", 1.4, under, via=0.5 * (sc.state.B + under.B) + np.array([0, 0, 0.03]), sub_action="place")
@@ -221,7 +223,7 @@ def _do_place(sc: _Script, scene: _Scene, obj: Any, at_part: str, rng: np.random
     sc.move("withdraw", 0.8, sc.at(under.B - 0.13 * fwd + np.array([0, -0.03, 0.06]) + rng.uniform(-0.005, 0.005, 3), R, _L_OPEN),
             sub_action="place")
     sc.hold(0.3)
-    scene.objects[obj.name] = np.array([site[0], site[1], obj.height / 2])
+    scene.objects[obj.name] = np.array([site[0], site[1], floor + obj.height / 2])
 
 
 def _do_press(sc: _Script, scene: _Scene, part: Any, rng: np.random.Generator) -> None:
