@@ -283,17 +283,39 @@ def test_arm_kinematics_match_the_dh_model(arm_world) -> None:
         assert np.allclose(T_sim, dh_flange(q), atol=1e-6)
 
 
-def test_mujoco_ik_reaches_and_rejects(arm_world) -> None:
+def test_ik_reaches_and_rejects(arm_world) -> None:
     from manualbot.errors import Unreachable
-    from manualbot.sim.ik import MujocoIK
+    from manualbot.sim.ik import make_ik
     from manualbot.execute.skills import pose, side_rotation
 
-    ik = MujocoIK(arm_world)
+    ik = make_ik(arm_world)
     T = pose(side_rotation(0.1), np.array([0.72, 0.05, 0.06]))
-    q = ik.ik_path(T[None], arm_world.arm_home)[0]
-    assert np.allclose(ik.fk(q)[:3, 3], T[:3, 3], atol=2e-3)
-    with pytest.raises(Unreachable, match="out of reach"):
-        ik.ik_path(pose(side_rotation(), np.array([1.6, 0.0, 0.1]))[None], arm_world.arm_home)
+    q = ik.solve_pose(T, arm_world.arm_home)
+    assert np.allclose(ik.sim.fk(q), T, atol=1e-6)  # the simulated arm lands where the model says
+    line = np.repeat(T[None], 20, axis=0)
+    line[:, 0, 3] -= np.linspace(0.05, 0.0, 20)  # a 5 cm straight approach
+    path = ik.ik_path(line, ik.solve_pose(line[0], q))
+    assert np.allclose(np.stack([ik.sim.fk(qi) for qi in path]), line, atol=1e-6)
+    with pytest.raises(Unreachable):
+        ik.solve_pose(pose(side_rotation(), np.array([1.6, 0.0, 0.1])), arm_world.arm_home)
+
+
+def test_ik_for_another_arm_than_the_scenes_is_refused(arm_world) -> None:
+    from manualbot.errors import InternalError
+    from manualbot.kinematics import Arm
+    from manualbot.sim.ik import make_ik
+
+    for n in (2, 7):  # too few joints; seven, but not the LWA3's
+        with pytest.raises(InternalError, match="joints" if n == 2 else "disagree"):
+            make_ik(arm_world, Arm.from_urdf_string(_chain_urdf(n), "l0", f"l{n}"))
+
+
+def _chain_urdf(n: int) -> str:
+    links = "".join(f'<link name="l{i}"/>' for i in range(n + 1))
+    joints = "".join(f'<joint name="j{i}" type="revolute"><parent link="l{i}"/><child link="l{i + 1}"/>'
+                     f'<origin xyz="0 0 0.2"/><axis xyz="0 {i % 2} {1 - i % 2}"/>'
+                     '<limit lower="-3" upper="3" effort="1" velocity="1"/></joint>' for i in range(n))
+    return f'<robot name="chain">{links}{joints}</robot>'
 
 
 def test_trajectory_csv_json_roundtrip(tmp_path) -> None:
@@ -321,12 +343,12 @@ def test_trajectory_csv_json_roundtrip(tmp_path) -> None:
 def test_grasp_holds_cup_through_transport_moves(arm_world) -> None:
     """Elliptic cones + impratio: a grasped cup does not creep out during transport."""
     from manualbot.sim.backend import SimBackend
-    from manualbot.sim.ik import MujocoIK
+    from manualbot.sim.ik import make_ik
     from manualbot.execute.skills import GraspingObject, MovingToPos, SkillContext, pose
 
     with SimWorld(arm_world) as s:
         robot = SimBackend(s)
-        ctx = SkillContext(robot, MujocoIK(arm_world))
+        ctx = SkillContext(robot, make_ik(arm_world))
         cup = s.object_pose("cup")[:3, 3]
         r = GraspingObject("cup", cup + np.array([0, 0, 0.01]), CUP.radius).run(ctx)
         assert r.ok, r.reason
@@ -345,11 +367,11 @@ def test_grasp_holds_cup_through_transport_moves(arm_world) -> None:
 
 def test_pressing_skill_unlocks_the_pot(arm_world) -> None:
     from manualbot.sim.backend import SimBackend
-    from manualbot.sim.ik import MujocoIK
+    from manualbot.sim.ik import make_ik
     from manualbot.execute.skills import PressingButton, SkillContext
 
     with SimWorld(arm_world) as s:
-        ctx = SkillContext(SimBackend(s), MujocoIK(arm_world))
+        ctx = SkillContext(SimBackend(s), make_ik(arm_world))
         r = PressingButton("lock_key", s.part_pose("lock_key")[:3, 3], np.array([1.0, 0, 0])).run(ctx)
         assert r.ok, r.reason
         assert s.state.keys["lock_key"].presses == 1 and not s.state.states["locked"]
@@ -369,7 +391,7 @@ def test_project_ik_agrees_with_simulation(arm_world) -> None:
     assert np.allclose(ik.X, np.eye(4), atol=1e-9)  # tool_length = TCP offset: same tool frame
     T = pose(side_rotation(), np.array([0.72, -0.05, 0.06]))
     q = ik.solve_pose(T, arm_world.arm_home)
-    assert np.allclose(ik._sim.fk(q)[:3, 3], T[:3, 3], atol=1e-6)
+    assert np.allclose(ik.sim.fk(q)[:3, 3], T[:3, 3], atol=1e-6)
 
 
 def test_the_backend_plays_a_trajectorys_gripper_column(arm_world) -> None:

@@ -1,28 +1,24 @@
-"""Inverse kinematics for the simulated arm: the project's IK (``manualbot.kinematics``) mapped
-onto the scene's frames, with a MuJoCo-Jacobian solver as a cross-check and fallback.
+"""Inverse kinematics for the simulated arm: the project's IK (``manualbot.kinematics``, the
+``crates/ik`` solvers) mapped onto the scene's frames.
 
-Both solvers take **world-frame TCP poses** (4x4, the scene's ``"tcp"`` site: the grasp centre
-between the fingers) and return joint angles (rad) in the order of ``World.arm_joints``.
-
-- :class:`KinematicsIK` calls ``Arm.lwa3().ik_path(Ts, q_start)`` of ``manualbot.kinematics``
-  (the LWA3 model of ``crates/ik`` that the scene's arm is generated from). The fixed transform
-  between that model's tool frame and the scene's flange is measured once from forward
-  kinematics, and :meth:`KinematicsIK.check_agreement` verifies that the IK model and the
-  simulation agree (max position/rotation difference over random joint angles).
-- :class:`MujocoIK` solves by damped least squares on the simulation model's own site Jacobian
-  (``mj_jacSite``), with a null-space pull towards a rest posture; each iteration is a handful of
-  vectorised numpy calls.
+The scene's arm is generated from a :class:`manualbot.kinematics.Arm` (``sim.scene.chain_from_arm``),
+so the IK model and the simulation are the same chain; :class:`KinematicsIK` takes **world-frame
+TCP poses** (4x4, the scene's ``"tcp"`` site: the grasp centre between the fingers) and returns
+joint angles (rad) in the order of ``World.arm_joints``. The fixed transform between the model's
+tool frame and the scene's TCP site is measured once from forward kinematics, and
+:meth:`KinematicsIK.check_agreement` compares the model's forward kinematics with the
+simulation's (MuJoCo's ``mj_kinematics``: the world side may read the simulator).
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
 
-import manualbot.sim  # noqa: F401
-from manualbot.errors import InvalidInput, Unreachable
+import manualbot.sim  # noqa: F401  (the GL back end before mujoco loads)
+from manualbot.errors import InternalError, InvalidInput, Unreachable
+from manualbot.kinematics import Arm, matrix_to_quaternion
 from manualbot.robot.gripper import TCP_OFFSET
 from manualbot.robot.ik import IKSolver
 from manualbot.sim.scene import World
@@ -39,106 +35,33 @@ def _check_poses(Ts: np.ndarray) -> np.ndarray:
     return Ts
 
 
-def rot_error(R_target: np.ndarray, R: np.ndarray) -> np.ndarray:
-    """Rotation vector (rad) taking ``R`` to ``R_target`` (world frame)."""
-    dR = R_target @ R.T
-    q = np.zeros(4)
-    mujoco.mju_mat2Quat(q, dR.ravel())
-    v = np.zeros(3)
-    mujoco.mju_quat2Vel(v, q, 1.0)
-    return v
+def rotation_angle(R_a: np.ndarray, R_b: np.ndarray) -> float:
+    """The angle (rad) of the rotation between two orientations."""
+    w = float(matrix_to_quaternion(R_a @ R_b.T)[0])  # w >= 0
+    return 2.0 * math.acos(min(1.0, w))
 
 
-class MujocoIK:
-    """Damped-least-squares IK on the simulation model (cross-check and fallback solver).
+class SimulatedFK:
+    """The simulation's own forward kinematics of the TCP site (world frame), for checks."""
 
-    Args:
-        world: a world with the arm.
-        rest: null-space rest posture (rad); default the world's home posture.
-        tol_pos: position tolerance (m); tol_rot: rotation tolerance (rad).
-    """
-
-    name = "mujoco-dls"
-
-    def __init__(self, world: World, rest: np.ndarray | None = None, tol_pos: float = 5e-4, tol_rot: float = 5e-3,
-                 max_iter: int = 200) -> None:
+    def __init__(self, world: World) -> None:
         if not world.has_arm:
-            raise InvalidInput("MujocoIK needs a world built with_arm=True")
-        self.world = world
-        self.model = world.model
-        self.data = mujoco.MjData(world.model)
-        m = self.model
+            raise InvalidInput("the simulated arm's kinematics need a world built with_arm=True")
+        m = world.model
         jids = [world.joint_id(j) for j in world.arm_joints]
+        self.model, self.data = m, mujoco.MjData(m)
         self.qadr = np.array([m.jnt_qposadr[j] for j in jids])
-        self.dofadr = np.array([m.jnt_dofadr[j] for j in jids])
         self.lower = np.array([m.jnt_range[j, 0] for j in jids])
         self.upper = np.array([m.jnt_range[j, 1] for j in jids])
         self.site = world.site_id("tcp")
-        self.rest = np.asarray(world.arm_home if rest is None else rest, dtype=float)
-        self.tol_pos, self.tol_rot, self.max_iter = tol_pos, tol_rot, max_iter
-        self._jp = np.zeros((3, m.nv))
-        self._jr = np.zeros((3, m.nv))
 
     def fk(self, q: np.ndarray) -> np.ndarray:
         self.data.qpos[self.qadr] = q
         mujoco.mj_kinematics(self.model, self.data)
-        mujoco.mj_comPos(self.model, self.data)  # cdof, needed by mj_jacSite
         T = np.eye(4)
         T[:3, :3] = self.data.site_xmat[self.site].reshape(3, 3)
         T[:3, 3] = self.data.site_xpos[self.site]
         return T
-
-    def solve(self, T: np.ndarray, q0: np.ndarray) -> tuple[np.ndarray, float, float]:
-        """One pose from seed ``q0``: returns (q, position error m, rotation error rad)."""
-        q = np.clip(np.asarray(q0, dtype=float).copy(), self.lower, self.upper)
-        ep = er = math.inf
-        for _ in range(self.max_iter):
-            Tc = self.fk(q)
-            dp = T[:3, 3] - Tc[:3, 3]
-            dr = rot_error(T[:3, :3], Tc[:3, :3])
-            ep, er = float(np.linalg.norm(dp)), float(np.linalg.norm(dr))
-            if ep < self.tol_pos and er < self.tol_rot:
-                break
-            mujoco.mj_jacSite(self.model, self.data, self._jp, self._jr, self.site)
-            J = np.vstack([self._jp[:, self.dofadr], self._jr[:, self.dofadr]])
-            w = np.array([1.0, 1.0, 1.0, 0.3, 0.3, 0.3])  # rotation weighted as 0.3 m per rad
-            Jw = w[:, None] * J
-            lam = 1e-4 + 1e-2 * min(1.0, ep / 0.05)  # damping shrinks near the solution
-            Jpinv = Jw.T @ np.linalg.inv(Jw @ Jw.T + lam * np.eye(6))
-            dq = Jpinv @ (w * np.concatenate([dp, dr]))
-            # null-space pull towards the rest posture
-            dq = dq + (np.eye(len(q)) - Jpinv @ Jw) @ (0.02 * (self.rest - q))
-            step = float(np.max(np.abs(dq)))
-            if step > 0.3:
-                dq *= 0.3 / step
-            q = np.clip(q + dq, self.lower, self.upper)
-        return q, ep, er
-
-    def solve_pose(self, T: np.ndarray, q_ref: np.ndarray) -> np.ndarray:
-        T = _check_poses(T)[0]
-        best: tuple[float, np.ndarray] | None = None
-        for seed in (np.asarray(q_ref, dtype=float), self.rest):
-            q, ep, er = self.solve(T, seed)
-            if ep <= 2e-3 and er <= 2e-2:
-                return q
-            if best is None or ep < best[0]:
-                best = (ep, q)
-        assert best is not None
-        raise Unreachable(f"TCP pose at ({T[0, 3]:.3f}, {T[1, 3]:.3f}, {T[2, 3]:.3f}) m is out of reach (residual {best[0] * 1000:.1f} mm)")
-
-    def ik_path(self, Ts: np.ndarray, q_start: np.ndarray) -> np.ndarray:
-        Ts = _check_poses(Ts)
-        out = np.empty((len(Ts), len(self.qadr)))
-        q = np.asarray(q_start, dtype=float)
-        for i, T in enumerate(Ts):
-            q, ep, er = self.solve(T, q)
-            if ep > 2e-3 or er > 2e-2:
-                raise Unreachable(
-                    f"TCP pose {i} at ({T[0, 3]:.3f}, {T[1, 3]:.3f}, {T[2, 3]:.3f}) m is out of reach "
-                    f"(residual {ep * 1000:.1f} mm, {math.degrees(er):.1f} deg)"
-                )
-            out[i] = q
-        return out
 
 
 class KinematicsIK:
@@ -151,15 +74,16 @@ class KinematicsIK:
 
     name = "manualbot.kinematics"
 
-    def __init__(self, world: World, arm: Any) -> None:
-        if not world.has_arm:
-            raise InvalidInput("KinematicsIK needs a world built with_arm=True")
+    def __init__(self, world: World, arm: Arm) -> None:
+        if arm.n_joints != len(world.arm_joints):
+            raise InternalError(f"the IK model has {arm.n_joints} joints, the simulated arm {len(world.arm_joints)}: "
+                                "pass the Arm the scene was built from")
         self.world = world
         self.arm = arm
-        self._sim = MujocoIK(world)
+        self.sim = SimulatedFK(world)
         q0 = np.asarray(world.arm_home, dtype=float)
         T_world_A = world.T_world_base @ np.asarray(arm.fk(q0), dtype=float)
-        self.X = np.linalg.inv(self._sim.fk(q0)) @ T_world_A
+        self.X = np.linalg.inv(self.sim.fk(q0)) @ T_world_A
         self._Xinv = np.linalg.inv(self.X)
         self._base_inv = np.linalg.inv(world.T_world_base)
 
@@ -172,12 +96,9 @@ class KinematicsIK:
 
     def ik_path(self, Ts: np.ndarray, q_start: np.ndarray) -> np.ndarray:
         Ts = _check_poses(Ts)
-        targets = self._base_inv[None] @ Ts @ self.X[None]
-        path = self.arm.ik_path(targets, np.asarray(q_start, dtype=float))
-        if hasattr(path, "check"):  # manualbot.kinematics.JointPath: raises Unreachable
-            path.check()
-            path = path.q
-        q = np.asarray(path, dtype=float)
+        path = self.arm.ik_path(self._base_inv[None] @ Ts @ self.X[None], np.asarray(q_start, dtype=float))
+        path.check()  # raises Unreachable naming the pose
+        q = np.asarray(path.q, dtype=float)
         if q.shape != (len(Ts), len(self.world.arm_joints)):
             raise Unreachable(f"IK returned shape {q.shape} for {len(Ts)} poses")
         return q
@@ -186,30 +107,26 @@ class KinematicsIK:
         """Max (position m, rotation rad) difference between the IK model's and the simulation's
         forward kinematics over ``n`` random joint vectors within the limits."""
         rng = np.random.default_rng(seed)
-        lo, hi = self._sim.lower, self._sim.upper
         ep = er = 0.0
         for _ in range(n):
-            q = rng.uniform(lo, hi)
-            A, B = self.fk(q), self._sim.fk(q)
+            q = rng.uniform(self.sim.lower, self.sim.upper)
+            A, B = self.fk(q), self.sim.fk(q)
             ep = max(ep, float(np.linalg.norm(A[:3, 3] - B[:3, 3])))
-            er = max(er, float(np.linalg.norm(rot_error(A[:3, :3], B[:3, :3]))))
+            er = max(er, rotation_angle(A[:3, :3], B[:3, :3]))
         return ep, er
 
 
-def make_ik(world: World, prefer: str = "kinematics") -> IKSolver:
-    """The project IK (``manualbot.kinematics``) when it is importable and agrees with the
-    simulation to 1 mm / 0.1 deg, else :class:`MujocoIK`. ``prefer="mujoco"`` forces the latter."""
-    if prefer == "kinematics":
-        try:
-            from manualbot.kinematics import Arm
-
-            ik = KinematicsIK(world, Arm.lwa3(tool_length=TCP_OFFSET))
-            ep, er = ik.check_agreement(n=20)
-            if ep < 1e-3 and er < math.radians(0.1):
-                return ik
-        except (ImportError, AttributeError):
-            pass
-    return MujocoIK(world)
+def make_ik(world: World, arm: Arm | None = None) -> IKSolver:
+    """The project IK for the scene's arm (default the LWA3 with the gripper's TCP offset, the
+    arm the default scene is built from). Raises :class:`~manualbot.errors.InternalError` when
+    the model and the simulation disagree by more than 1 mm / 0.1 deg (the scene was built from
+    another arm)."""
+    ik = KinematicsIK(world, arm if arm is not None else Arm.lwa3(tool_length=TCP_OFFSET))
+    ep, er = ik.check_agreement(n=20)
+    if ep > 1e-3 or er > math.radians(0.1):
+        raise InternalError(f"the IK model and the simulated arm disagree by {ep * 1000:.2f} mm / {math.degrees(er):.3f} deg: "
+                            "pass make_ik the Arm the scene was built from")
+    return ik
 
 
-__all__ = ["MujocoIK", "KinematicsIK", "make_ik", "rot_error"]
+__all__ = ["KinematicsIK", "SimulatedFK", "make_ik", "rotation_angle"]
