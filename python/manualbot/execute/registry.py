@@ -35,7 +35,6 @@ from manualbot.task_folder import ObjectSpec, PartSpec, TaskSpec
 
 PLACE_CLEARANCE = 0.004  # m above the table when an object is set down (it drops the rest)
 PART_GRASP_CLEARANCE = 0.02  # m each finger stays clear of a handle or knob before closing on it
-HANDLE_HEADINGS_DEG = (15.0, -15.0, 30.0, -30.0)  # tried in turn when the swing is out of reach from the handle's front
 PART_PREGRASP = 0.05  # m the hand stands off a handle or knob before approaching it (the fingers are open only a little)
 
 
@@ -144,7 +143,7 @@ def _grasp_skill(target: Grounding, env: Environment, reach: bool) -> sk.Graspin
         raise ExecutionError(f"the {target.name} declares no grasp (task.json parts.{target.name}.grasp)")
     T = env.scene.part_pose(target.name)
     a = T[:3, 0]  # "front": along the site's +x, into the face it looks out of
-    R = env.grasp_R.get(target.name, sk.side_rotation(math.atan2(a[1], a[0])))
+    R = sk.side_rotation(math.atan2(a[1], a[0]))
     # a handle or knob sits among other parts: the fingers open only as far as it needs
     return sk.GraspingObject(target.name, T[:3, 3], p.grasp.radius, R=R, from_above=False, lift=0.0, pregrasp=PART_PREGRASP,
                              reach=reach, frame=T, kind="part", open_to=p.grasp.radius + PART_GRASP_CLEARANCE)
@@ -182,11 +181,6 @@ def _hinged_sequence(target: Grounding, env: Environment, g: sk.GraspingObject, 
     return np.stack(poses)
 
 
-def _turned_about_z(R: np.ndarray, angle: float) -> np.ndarray:
-    c, s = math.cos(angle), math.sin(angle)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ R
-
-
 def _configuration_for(Ts: np.ndarray, env: Environment) -> np.ndarray | None:
     """Joint angles at ``Ts[0]`` from which the whole pose sequence is one continuous, reachable
     joint path: the redundant arm's elbow is placed before a long constrained motion, since the
@@ -215,9 +209,8 @@ class Grasping:
         return sk.pose(R, g._pregrasp_position(R))
 
     def prepare(self, step: PlanStep, target: Grounding, env: Environment) -> sk.SkillResult | None:
-        """At the pre-grasp of a hinged part: move the arm in joint space to a configuration that
-        carries through the swing, when the reach ended in one that does not (the same hand pose,
-        else the hand turned about the vertical by :data:`HANDLE_HEADINGS_DEG`)."""
+        """At the pre-grasp of a hinged part: move the arm in joint space (same hand pose) to a
+        configuration that carries through the swing, when the reach ended in one that does not."""
         if target.kind != "part" or env.part(target).hinge is None:
             return None
         g = _grasp_skill(target, env, False)
@@ -229,20 +222,9 @@ class Grasping:
         except Unreachable:
             pass
         q0 = _configuration_for(Ts, env)
-        if q0 is not None:
-            return sk.MovingToConfiguration(q0, 2.0, target=f"{target.name} elbow placement").run(env.ctx)
-        # no elbow carries the swing with this heading: a round handle is held as well from a
-        # heading turned about the vertical (the fingers still close horizontally on it)
-        R0 = env.grasp_R.get(target.name, g.approach_rotation(env.ctx))
-        for off in HANDLE_HEADINGS_DEG:
-            R = _turned_about_z(R0, math.radians(off))
-            Ts = _hinged_sequence(target, env, _grasp_skill(target, env, False), R)
-            q0 = _configuration_for(Ts, env)
-            if q0 is None:
-                continue
-            env.grasp_R[target.name] = R
-            return sk.MovingToConfiguration(q0, 2.0, target=f"{target.name} pre-grasp turned {off:+.0f} deg").run(env.ctx)
-        return None  # nothing better: the skill will report what fails
+        if q0 is None:
+            return None  # nothing better: the skill will report what fails
+        return sk.MovingToConfiguration(q0, 2.0, target=f"{target.name} elbow placement").run(env.ctx)
 
     def run(self, step: PlanStep, target: Grounding, env: Environment, reach: bool = True) -> sk.SkillResult:
         r = _grasp_skill(target, env, reach).run(env.ctx)
