@@ -11,6 +11,7 @@ import pytest
 
 from conftest import require_data
 from manualbot.cli import build_parser
+from manualbot.task_folder import shipped_tasks_folder
 from test_cli_conventions import hand_csv, manualbot, strict_loads
 
 
@@ -53,6 +54,8 @@ def cases(work: Path) -> dict[str, list[list[str]]]:
         "segment": [["segment", csv, "--json"]],
         "synth-demo": [["synth-demo", "dispensing-water", "-o", f"{w}/demo.npz", "--frames", "20", "--no-clutter", "--json"]],
         "track": [["track", f"{w}/demo.npz", "-o", f"{w}/hand.csv", "--json"]],  # 20 frames: most statistics missing
+        "model": [["model", str(shipped_tasks_folder() / "open-microwave-door" / "microwave_oven.xml"), "--joint", "door_hinge=1.0",
+                   "--depth", f"{w}/door.png", "--json"]],
         "perceive": [["perceive", mug, "--json"], ["perceive", mug, "--up", "0", "-0.83", "-0.56", "--split", "--json"]],
         "db build": [["db", "meshes", f"{w}/meshes"], ["db", "build", f"{w}/meshes", "--views", "10", "-o", f"{w}/o.db", "--json"]],
         "recognize": [["recognize", milk, "--db", f"{w}/o.db", "--json"], ["recognize", milk, "--db", f"{w}/o.db", "--json", "--xyzw"]],
@@ -67,7 +70,7 @@ def test_every_json_subcommand_is_covered(work: Path) -> None:
     assert json_subcommands() == set(cases(work)) == set(ORDER)
 
 
-ORDER = ["tasks", "extract", "plan", "ik", "learn", "segment", "synth-demo", "track", "perceive", "db build", "recognize",
+ORDER = ["tasks", "extract", "plan", "ik", "model", "learn", "segment", "synth-demo", "track", "perceive", "db build", "recognize",
          "run", "trajectory", "eval", "demo"]
 
 

@@ -219,3 +219,22 @@ def test_a_task_folder_whose_model_the_robot_cannot_read_does_not_load(tmp_path:
                                            '<geom size="0.01"/></body><body name="lock_key_body"', 1))
     with pytest.raises(TaskFormatError, match=r"thermos_pot\.xml.*ball joint"):
         load_task(folder)
+
+
+def test_the_model_command_lists_the_model_and_writes_what_the_camera_sees(tmp_path: Path, capsys) -> None:
+    import json
+
+    import cv2
+
+    from manualbot.cli import main
+
+    xml = load_task("open-microwave-door").appliances["microwave_oven"].model_path
+    out = tmp_path / "door.png"
+    assert main(["model", str(xml), "--joint", "door_hinge=1.0", "--depth", str(out), "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert {j["name"] for j in d["joints"]} == {"door_hinge", "microwave_button_slide"}
+    assert "door_handle" in {s["name"] for s in d["sites"]} and "door_handle_bar" in d["depth"]["geoms_seen"]
+    mm = cv2.imread(str(out), cv2.IMREAD_UNCHANGED)
+    assert mm.dtype == np.uint16 and mm.shape == (480, 640) and int((mm > 0).sum()) == d["depth"]["pixels_on_model"]
+    assert main(["model", str(xml), "--joint", "hinge=1"]) == 1
+    assert "no joint 'hinge'" in capsys.readouterr().err

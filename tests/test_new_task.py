@@ -201,7 +201,7 @@ def test_the_robot_side_never_reaches_the_simulator(tmp_path) -> None:
     pkg = Path(ex_pkg.__file__).parent
     # the robot side and what it shares with the world side import nothing of the simulator
     robot_side = [f for d in ("execute", "tracking", "robot") for f in sorted((pkg.parent / d).glob("*.py"))]
-    robot_side += [pkg.parent / "appliance_model.py", pkg.parent / "task_folder.py", pkg.parent / "mjcf.py"]
+    robot_side += [pkg.parent / n for n in ("appliance_model.py", "task_folder.py", "mjcf.py", "model_render.py", "commands/model.py")]
     for f in robot_side:
         tree = ast.parse(f.read_text())
         mods = {n.module or "" for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)} | {

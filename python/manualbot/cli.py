@@ -24,6 +24,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "manualbot.commands.instructions",
     "manualbot.commands.ik",
     "manualbot.commands.perceive",
+    "manualbot.commands.model",
     "manualbot.commands.execute",
     "manualbot.commands.tracking",
     "manualbot.commands.recognition",

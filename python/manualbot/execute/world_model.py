@@ -25,12 +25,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from manualbot import _core
 from manualbot import perception as P
 from manualbot.errors import ExecutionError
 from manualbot.robot.camera import CameraInfo
 from manualbot.appliance_model import appliance_radius
 from manualbot.mjcf import MjcfModel
+from manualbot.model_render import ModelRenderer
 from manualbot.task_folder import ApplianceSpec, PartSpec, TaskSpec
 
 RENDER_SCALE = 0.5  # models are rendered at half the camera's resolution (enough for ICP)
@@ -65,7 +65,7 @@ def _deproject(depth: np.ndarray, cam: CameraInfo, stride: float) -> np.ndarray:
 
 class ApplianceModel:
     """An appliance's model, read as data (:class:`manualbot.mjcf.MjcfModel`) and rendered from
-    the robot's camera by ray casting its solids (``_core.SolidSet``), to be matched against
+    the robot's camera (:class:`manualbot.model_render.ModelRenderer`), to be matched against
     frames (see module doc)."""
 
     def __init__(self, app: ApplianceSpec, parts: dict[str, PartSpec], camera: CameraInfo) -> None:
@@ -74,20 +74,8 @@ class ApplianceModel:
         self.mjcf = MjcfModel.read(app.model_xml, app.model_path.parent, str(app.model_path))
         self.camera = camera
         self.w, self.h = int(camera.width * RENDER_SCALE), int(camera.height * RENDER_SCALE)
-        # exactly the camera's every (1 / RENDER_SCALE)-th pixel is cast
-        self._intrinsics = (self.w, self.h, camera.fx * RENDER_SCALE, camera.fy * RENDER_SCALE,
-                            camera.cx * RENDER_SCALE, camera.cy * RENDER_SCALE, 0.01, 10.0)
-        geoms = self.mjcf.geoms
-        shapes: list[tuple[str, list[float]]] = []
-        meshes: list[tuple[np.ndarray, np.ndarray]] = []
-        for g in geoms:
-            if g.mesh is None:
-                shapes.append((g.kind, list(g.params)))
-            else:
-                shapes.append(("mesh", [float(len(meshes))]))
-                meshes.append((g.mesh.vertices, g.mesh.faces))
-        self._solids = _core.SolidSet(shapes, list(range(len(geoms))), meshes)
-        self._geom_body = np.array([g.body for g in geoms], dtype=np.int64)
+        self._renderer = ModelRenderer(self.mjcf)
+        self._geom_body = np.array([g.body for g in self.mjcf.geoms], dtype=np.int64)
         # the bodies a hinged part turns (its joint's body and those below it) move with the part
         self._moving_bodies = {n: self.mjcf.subtree(self.mjcf.joint(p.joint).body) for n, p in parts.items()
                                if p.hinge is not None and p.joint is not None}
@@ -123,10 +111,7 @@ class ApplianceModel:
                      fixed_only: bool = False) -> np.ndarray:
         """The model's depth image (metres, 0 = not the model) at :data:`RENDER_SCALE` of the
         camera's resolution; ``part`` / ``fixed_only`` as in :meth:`render_points`."""
-        poses = np.ascontiguousarray(self.mjcf.geom_poses(self._bodies(pose, joints)))
-        depth32, labels = self._solids.render(poses, np.ascontiguousarray(self.camera.T_world_camera, dtype=np.float64),
-                                              self._intrinsics)
-        depth = depth32.astype(np.float64)
+        depth, labels = self._renderer.render(self._bodies(pose, joints), self.camera, RENDER_SCALE)
         if part is not None or fixed_only:
             # which geom is in front at each pixel: the moving parts, at the believed angles,
             # occlude the fixed body as they do in the frame

@@ -7,6 +7,7 @@ A real robot is given these by its driver (ROS ``sensor_msgs/CameraInfo`` and a 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -47,3 +48,18 @@ class CameraInfo:
             "cy": self.cy,
             "T_world_camera": self.T_world_camera.tolist(),
         }
+
+
+def look_at(eye: Sequence[float], target: Sequence[float], up: Sequence[float] = (0, 0, 1)) -> np.ndarray:
+    """4x4 OpenCV-optical camera pose at ``eye`` looking at ``target`` (image up ~ ``up``)."""
+    eye_a, tgt = np.asarray(eye, float), np.asarray(target, float)
+    z = tgt - eye_a
+    z /= np.linalg.norm(z)
+    x = np.cross(z, np.asarray(up, float))
+    if np.linalg.norm(x) < 1e-9:
+        x = np.cross(z, np.array([1.0, 0.0, 0.0]))
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, y, z, eye_a
+    return T

@@ -52,7 +52,7 @@ import manualbot.sim  # noqa: F401  (selects the headless GL back end before muj
 from manualbot.appliance_model import appliance_footprint, appliance_radius, merge_appliance
 from manualbot.errors import InvalidInput, InvalidParameter
 from manualbot.kinematics import Arm, matrix_to_quaternion
-from manualbot.robot.camera import CameraInfo
+from manualbot.robot.camera import CameraInfo, look_at
 from manualbot.robot.gripper import FINGER_HALF, FINGER_LENGTH, FINGER_STROKE, FINGERTIP_OFFSET, PALM_LENGTH, TCP_OFFSET
 from manualbot.task_folder import ObjectSpec, PartSpec, TaskSpec, load_task
 
@@ -210,21 +210,6 @@ class World:
 
 def _fmt(v: Sequence[float] | np.ndarray) -> str:
     return " ".join(f"{float(x):.6g}" for x in np.ravel(v))
-
-
-def look_at(eye: Sequence[float], target: Sequence[float], up: Sequence[float] = (0, 0, 1)) -> np.ndarray:
-    """4x4 OpenCV-optical camera pose at ``eye`` looking at ``target`` (image up ~ ``up``)."""
-    eye_a, tgt = np.asarray(eye, float), np.asarray(target, float)
-    z = tgt - eye_a
-    z /= np.linalg.norm(z)
-    x = np.cross(z, np.asarray(up, float))
-    if np.linalg.norm(x) < 1e-9:
-        x = np.cross(z, np.array([1.0, 0.0, 0.0]))
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    T = np.eye(4)
-    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, y, z, eye_a
-    return T
 
 
 # ---- MJCF generation -------------------------------------------------------------------------
