@@ -3,7 +3,7 @@
 
 use dmp_core::{Demonstration, Dmp, DmpConfig, Formulation, RolloutOptions};
 
-use manualbot_test_data as common;
+use manualbot_test_data::{self as common, MissingData};
 
 struct Demo {
     t: Vec<f64>,
@@ -12,8 +12,9 @@ struct Demo {
 
 const D: usize = 8;
 
-fn load(test: &str) -> Option<Demo> {
-    let path = common::require("demos/demo_8d.csv", test)?;
+/// The demonstration, `None` for a reported skip (an error under CI).
+fn load(test: &str) -> Result<Option<Demo>, MissingData> {
+    let Some(path) = common::require("demos/demo_8d.csv", test)? else { return Ok(None) };
     let text = std::fs::read_to_string(&path).expect("demo_8d.csv is readable");
     let (mut t, mut y) = (Vec::new(), Vec::new());
     for line in text.lines().skip(1) {
@@ -21,14 +22,14 @@ fn load(test: &str) -> Option<Demo> {
         t.push(values[0]);
         y.extend_from_slice(&values[1..]);
     }
-    Some(Demo { t, y })
+    Ok(Some(Demo { t, y }))
 }
 
 macro_rules! demo_or_skip {
     ($test:expr) => {
-        match load($test) {
+        match load($test)? {
             Some(d) => d,
-            None => return,
+            None => return Ok(()),
         }
     };
 }
@@ -55,7 +56,7 @@ fn peak_acceleration(ydd: &[f64]) -> f64 {
 }
 
 #[test]
-fn reproduces_demonstration_to_microns() {
+fn reproduces_demonstration_to_microns() -> Result<(), MissingData> {
     let demo = demo_or_skip!("reproduces_demonstration_to_microns");
     for formulation in [Formulation::Pastor, Formulation::Ijspeert] {
         let dmp = fitted(&demo, formulation);
@@ -68,10 +69,11 @@ fn reproduces_demonstration_to_microns() {
         let final_err: f64 = (0..3).map(|k| (out.y[last + k] - demo.y[last + k]).powi(2)).sum::<f64>().sqrt();
         assert!(final_err <= 0.1, "final error {final_err} mm");
     }
+    Ok(())
 }
 
 #[test]
-fn shifted_goal_is_reached_with_the_shape_kept() {
+fn shifted_goal_is_reached_with_the_shape_kept() -> Result<(), MissingData> {
     let demo = demo_or_skip!("shifted_goal_is_reached_with_the_shape_kept");
     let dmp = fitted(&demo, Formulation::Pastor);
     let mut goal = dmp.goal().to_vec();
@@ -89,10 +91,11 @@ fn shifted_goal_is_reached_with_the_shape_kept() {
     };
     let (b_demo, b_new) = (bump(&demo.y), bump(&out.y[..n * D]));
     assert!((b_new - b_demo).abs() / b_demo < 0.05, "bump {b_demo} -> {b_new}");
+    Ok(())
 }
 
 #[test]
-fn doubled_duration_gives_the_same_path() {
+fn doubled_duration_gives_the_same_path() -> Result<(), MissingData> {
     let demo = demo_or_skip!("doubled_duration_gives_the_same_path");
     let dmp = fitted(&demo, Formulation::Pastor);
     let base = dmp.rollout(&RolloutOptions::default()).unwrap();
@@ -105,10 +108,11 @@ fn doubled_duration_gives_the_same_path() {
     // Velocities halve.
     let (v1, v2) = (base.yd[500 * D], slow.yd[1000 * D]);
     assert!((v1 - 2.0 * v2).abs() < 1e-3 * v1.abs().max(1.0));
+    Ok(())
 }
 
 #[test]
-fn online_goal_change_is_smooth_and_reaches_the_new_goal() {
+fn online_goal_change_is_smooth_and_reaches_the_new_goal() -> Result<(), MissingData> {
     let demo = demo_or_skip!("online_goal_change_is_smooth_and_reaches_the_new_goal");
     let dmp = fitted(&demo, Formulation::Pastor);
     let demo_out = dmp.rollout(&RolloutOptions::default()).unwrap();
@@ -131,6 +135,7 @@ fn online_goal_change_is_smooth_and_reaches_the_new_goal() {
     eprintln!("online goal change: final error {err:.4} mm, peak acceleration {:.3}x the demonstration's", peak / demo_peak);
     assert!(err <= 1.0, "ended {err} mm from the new goal");
     assert!(peak <= 1.5 * demo_peak, "peak acceleration {peak} vs demonstration {demo_peak}");
+    Ok(())
 }
 
 #[test]
@@ -151,7 +156,7 @@ fn start_equal_to_goal_works_in_pastor_form() {
 }
 
 #[test]
-fn joint_fit_of_several_demonstrations_averages_them() {
+fn joint_fit_of_several_demonstrations_averages_them() -> Result<(), MissingData> {
     let demo = demo_or_skip!("joint_fit_of_several_demonstrations_averages_them");
     let scaled: Vec<f64> = demo.y.iter().map(|v| v * 1.02).collect();
     let mut dmp = Dmp::new(DmpConfig::new(D, 50)).unwrap();
@@ -164,10 +169,11 @@ fn joint_fit_of_several_demonstrations_averages_them() {
     let out = dmp.rollout(&RolloutOptions::default()).unwrap();
     let rmse = position_rmse(&out.y, &mean);
     assert!(rmse < 0.05, "joint fit RMSE vs the mean demonstration {rmse} mm");
+    Ok(())
 }
 
 #[test]
-fn batch_matches_single_rollouts() {
+fn batch_matches_single_rollouts() -> Result<(), MissingData> {
     let demo = demo_or_skip!("batch_matches_single_rollouts");
     let dmp = fitted(&demo, Formulation::Pastor);
     let mut goals = Vec::new();
@@ -182,10 +188,11 @@ fn batch_matches_single_rollouts() {
         let diff = single.y.iter().zip(&batch[b * n * D..(b + 1) * n * D]).map(|(a, c)| (a - c).abs()).fold(0.0, f64::max);
         assert!(diff < 1e-9, "batch {b} differs by {diff}");
     }
+    Ok(())
 }
 
 #[test]
-fn non_uniform_time_stamps_fit() {
+fn non_uniform_time_stamps_fit() -> Result<(), MissingData> {
     let demo = demo_or_skip!("non_uniform_time_stamps_fit");
     // Keep every sample whose index is not a multiple of 3 or 7: uneven spacing.
     let keep: Vec<usize> = (0..demo.t.len()).filter(|i| i % 3 != 1 && i % 7 != 2 || *i == 0 || *i == demo.t.len() - 1).collect();
@@ -196,4 +203,5 @@ fn non_uniform_time_stamps_fit() {
     let out = dmp.rollout(&RolloutOptions { dt: Some(0.01), ..Default::default() }).unwrap();
     let rmse = position_rmse(&out.y, &demo.y);
     assert!(rmse < 0.05, "non-uniform fit RMSE {rmse} mm");
+    Ok(())
 }

@@ -4,9 +4,9 @@ use std::path::PathBuf;
 use ik::{ik_path, pose_from_matrix, Arm, Error, Method, PathOptions};
 use nalgebra::{Isometry3, Matrix4};
 
-use manualbot_test_data as common;
+use manualbot_test_data::{self as common, MissingData};
 
-fn urdf_path(name: &str, test: &str) -> Option<PathBuf> {
+fn urdf_path(name: &str, test: &str) -> Result<Option<PathBuf>, MissingData> {
     common::require(&format!("lwa3/{name}"), test)
 }
 
@@ -55,8 +55,8 @@ fn round_trip(arm: &Arm, method: Method, n: usize, q3_zero: bool, with_ref: bool
 }
 
 #[test]
-fn builtin_lwa3_equals_reference_urdf() {
-    let Some(path) = urdf_path("lwa3.urdf", "builtin_lwa3_equals_reference_urdf") else { return };
+fn builtin_lwa3_equals_reference_urdf() -> Result<(), MissingData> {
+    let Some(path) = urdf_path("lwa3.urdf", "builtin_lwa3_equals_reference_urdf")? else { return Ok(()) };
     let from_file = Arm::from_urdf_file(&path, "base_link", "tool0").unwrap();
     assert!(from_file.srs().is_some(), "the URDF is recognised as S-R-S");
     let builtin = Arm::lwa3(0.0).unwrap();
@@ -69,16 +69,18 @@ fn builtin_lwa3_equals_reference_urdf() {
     }
     assert_eq!(builtin.chain().lower(), from_file.chain().lower());
     assert_eq!(builtin.chain().velocity(), from_file.chain().velocity());
+    Ok(())
 }
 
 #[test]
-fn cob3_variant_gets_the_closed_form() {
-    let Some(path) = urdf_path("lwa3_cob3.urdf", "cob3_variant_gets_the_closed_form") else { return };
+fn cob3_variant_gets_the_closed_form() -> Result<(), MissingData> {
+    let Some(path) = urdf_path("lwa3_cob3.urdf", "cob3_variant_gets_the_closed_form")? else { return Ok(()) };
     let arm = Arm::from_urdf_file(&path, "base_link", "tool0").unwrap();
     let s = arm.srs().expect("cob3 layout recognised");
     let (a, b) = s.lengths();
     assert!((a - 0.408).abs() < 1e-9 && (b - 0.3165).abs() < 1e-9, "{a} {b}");
     assert!(round_trip(&arm, Method::ArmAngle, 2000, false, true) >= 0.999);
+    Ok(())
 }
 
 #[test]

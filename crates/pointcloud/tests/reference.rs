@@ -5,10 +5,10 @@ use std::path::PathBuf;
 
 use pointcloud::{cluster, io_pcd, normals, ransac, vfh, voxel};
 
-use manualbot_test_data as common;
+use manualbot_test_data::{self as common, MissingData};
 
-fn data(test: &str) -> Option<PathBuf> {
-    common::require("pointclouds/reference", test).map(|_| common::data_root().join("pointclouds"))
+fn data(test: &str) -> Result<Option<PathBuf>, MissingData> {
+    Ok(common::require("pointclouds/reference", test)?.map(|_| common::data_root().join("pointclouds")))
 }
 
 fn read_floats(p: &PathBuf) -> Vec<f32> {
@@ -16,8 +16,8 @@ fn read_floats(p: &PathBuf) -> Vec<f32> {
 }
 
 #[test]
-fn voxel_count_matches_pcl() {
-    let Some(d) = data("voxel_count_matches_pcl") else { return };
+fn voxel_count_matches_pcl() -> Result<(), MissingData> {
+    let Some(d) = data("voxel_count_matches_pcl")? else { return Ok(()) };
     let c = io_pcd::read_pcd(d.join("milk_cartoon_all_small_clorox.pcd")).unwrap();
     assert_eq!(c.len(), 307200);
     let v = voxel::voxel_down_sample(&c.points, 0.005).unwrap();
@@ -26,11 +26,12 @@ fn voxel_count_matches_pcl() {
     assert_eq!(refv.len(), 66280);
     let c = io_pcd::read_pcd(d.join("mosd_test45.pcd")).unwrap();
     assert_eq!(voxel::voxel_down_sample(&c.points, 0.005).unwrap().len(), 43451);
+    Ok(())
 }
 
 #[test]
-fn plane_and_clusters_match_pcl() {
-    let Some(d) = data("plane_and_clusters_match_pcl") else { return };
+fn plane_and_clusters_match_pcl() -> Result<(), MissingData> {
+    let Some(d) = data("plane_and_clusters_match_pcl")? else { return Ok(()) };
     for (name, inl, coef, sizes) in [
         ("milk_cartoon_leaf5mm", 55205usize, [-0.000998760457, -0.821017504, -0.570902109, 0.466069072], vec![2517usize, 2005, 1711, 1511, 1316, 538, 404, 300, 153, 119]),
         ("mosd_test45_leaf5mm", 35515, [-0.00131190929, -0.828920603, -0.559364796, 0.593945205], vec![4762, 1335, 1118, 711]),
@@ -48,11 +49,12 @@ fn plane_and_clusters_match_pcl() {
         let cl = cluster::euclidean_clusters(&obj.points, &cluster::ClusterParams::default()).unwrap();
         assert_eq!(cl.iter().map(Vec::len).collect::<Vec<_>>(), sizes, "{name}");
     }
+    Ok(())
 }
 
 #[test]
-fn normals_and_vfh_match_pcl() {
-    let Some(d) = data("normals_and_vfh_match_pcl") else { return };
+fn normals_and_vfh_match_pcl() -> Result<(), MissingData> {
+    let Some(d) = data("normals_and_vfh_match_pcl")? else { return Ok(()) };
     for (name, k) in [("milk_cartoon_leaf5mm", 10), ("mosd_test45_leaf5mm", 4), ("milk_model_leaf5mm", 1)] {
         for i in 0..k {
             let c = io_pcd::read_pcd(d.join("reference").join(name).join(format!("cluster_{i}.pcd"))).unwrap();
@@ -78,6 +80,7 @@ fn normals_and_vfh_match_pcl() {
             assert!(bad.is_empty(), "{name} cluster {i} sizecomp: {bad:?}");
         }
     }
+    Ok(())
 }
 
 fn read_t(p: &PathBuf) -> nalgebra::Matrix4<f64> {
@@ -86,9 +89,9 @@ fn read_t(p: &PathBuf) -> nalgebra::Matrix4<f64> {
 }
 
 #[test]
-fn icp_recovers_inverse_gt() {
+fn icp_recovers_inverse_gt() -> Result<(), MissingData> {
     use pointcloud::icp;
-    let Some(d) = data("icp_recovers_inverse_gt") else { return };
+    let Some(d) = data("icp_recovers_inverse_gt")? else { return Ok(()) };
     for name in ["milk_cartoon_leaf5mm", "mosd_test45_leaf5mm"] {
         let dir = d.join("reference").join(name);
         let target = io_pcd::read_pcd(dir.join("icp_target.pcd")).unwrap();
@@ -113,4 +116,5 @@ fn icp_recovers_inverse_gt() {
             }
         }
     }
+    Ok(())
 }
