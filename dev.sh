@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Set up manualbot on a fresh machine and run it or its tests.
 #   ./dev.sh demo   - set up, then run the main job (manualbot demo)
-#   ./dev.sh test   - set up, then run every test (cargo test --workspace, pytest)
+#   ./dev.sh test   - set up with the test hooks (cargo feature test-hooks), then run every
+#                     test (cargo test --workspace, pytest)
 #   ./dev.sh setup  - set up only
 # Setting up: Debian packages the project needs (when missing), a virtualenv in .venv, every
 # Python dependency, and the Rust extension built in release mode.
@@ -29,7 +30,9 @@ install_apt_packages() {
     fi
 }
 
+# $1: extra arguments for maturin's build (the test command's "--features test-hooks").
 setup() {
+    local build_args="${1:-}"
     install_apt_packages
     if [ ! -x "$PY" ]; then
         log "creating virtualenv $VENV"
@@ -39,7 +42,8 @@ setup() {
     "$PY" -m pip install -q "maturin>=1.9,<2"
     log "building the Rust extension (release) and installing manualbot with its dependencies"
     # The 'distributed' extra (Ray) is optional for users; the tests exercise it.
-    "$PY" -m pip install -q --no-build-isolation -e ".[test,distributed]"
+    "$PY" -m pip install -q --no-build-isolation \
+        ${build_args:+"--config-settings=maturin.build-args=$build_args"} -e ".[test,distributed]"
 }
 
 case "${1:-}" in
@@ -52,7 +56,8 @@ case "${1:-}" in
         "$VENV/bin/manualbot" demo "$@"
         ;;
     test)
-        setup
+        # The tests call hooks the product build leaves out (crates/manualbot-py/src/test_hooks.rs).
+        setup "--features test-hooks"
         log "cargo test --workspace"
         cargo test --workspace --release
         log "pytest"

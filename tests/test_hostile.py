@@ -31,6 +31,7 @@ from manualbot.kinematics import Arm
 from manualbot.perception import meshes as M
 from manualbot.perception.database import ObjectDatabase
 from manualbot.perception.recognition import recognize
+from conftest import in_ci
 
 
 def _fitted(n_dims: int = 3) -> DMP:
@@ -424,6 +425,11 @@ def test_mesh_files_that_lie(tmp_path: Path) -> None:
 
 
 def test_a_panic_becomes_internal_error() -> None:
+    if not _core._TEST_HOOKS:
+        reason = "manualbot._core was built without the test-hooks feature (./dev.sh test builds with it)"
+        if in_ci():
+            pytest.fail(reason + "; CI must run every test", pytrace=False)
+        pytest.skip(reason)
     with pytest.raises(InternalError, match="boom"):
         _core._test_panic("boom")
 

@@ -14,6 +14,8 @@ mod ik;
 mod pointcloud;
 mod recognize;
 mod scan;
+#[cfg(feature = "test-hooks")]
+mod test_hooks;
 
 /// The extension module; each file registers its own classes and functions.
 #[pymodule]
@@ -28,16 +30,12 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     frame::register(m)?;
     database::register(m)?;
     m.add_function(wrap_pyfunction!(limits, m)?)?;
-    m.add_function(wrap_pyfunction!(_test_panic, m)?)?;
     m.add_function(wrap_pyfunction!(errors::_error_classes, m)?)?;
+    // Whether the test-only hooks (`test_hooks.rs`) are compiled in: tests skip or fail on it.
+    m.add("_TEST_HOOKS", cfg!(feature = "test-hooks"))?;
+    #[cfg(feature = "test-hooks")]
+    test_hooks::register(m)?;
     Ok(())
-}
-
-/// Panics with `message` inside the guard every binding runs in (tests check that a panic
-/// reaches Python as `manualbot.errors.InternalError`, not as an abort or `PanicException`).
-#[pyfunction]
-fn _test_panic(py: Python<'_>, message: &str) -> PyResult<()> {
-    errors::guard(|| py.detach(|| panic!("{message}")))
 }
 
 /// The crates' size limits by name (`manualbot.limits` documents the same numbers; a test
