@@ -21,14 +21,19 @@ from manualbot.errors import ExecutionError, Unreachable  # noqa: E402
 from manualbot.execute import skills as sk  # noqa: E402
 from manualbot.execute import suite_skills as ss  # noqa: E402
 from manualbot.execute.grounding import Grounder  # noqa: E402
-from manualbot.execute.registry import SKILLS, Environment, PlanStep  # noqa: E402
+from manualbot.execute.registry import SKILLS, Environment  # noqa: E402
 from manualbot.execute.world_model import SceneModel  # noqa: E402
-from manualbot.plan import SUITE_SKILLS  # noqa: E402
+from manualbot.plan import SUITE_SKILLS, Skill  # noqa: E402
 from manualbot.robot.backend import FollowResult, RobotBackend  # noqa: E402
 from manualbot.robot.camera import CameraInfo  # noqa: E402
 from manualbot.robot.gripper import FINGER_HALF  # noqa: E402
 from manualbot.robot.trajectory import JointTrajectory  # noqa: E402
 from manualbot.task_folder import ShapeSpec, TaskSpec, load_task  # noqa: E402
+
+
+def _step(name: str, target: str, destination: str = "", action: str = "") -> Skill:
+    """A planner skill as the executor gets it (the step it realises does not matter here)."""
+    return Skill(name, target, step_index=0, action=action, destination=destination)
 
 
 def encode(T: np.ndarray) -> np.ndarray:
@@ -141,7 +146,7 @@ def test_inserting_lowers_the_held_object_straight_into_the_slot() -> None:
     task = load_task("warming-a-bottle")
     start = sk.pose(sk.side_rotation(0.4), np.array([0.55, 0.0, 0.20]))
     env, robot = make_env(task, start, holding="bottle")
-    step = PlanStep("InsertingObject", "bottle", "warming chamber", action="insert")
+    step = _step("InsertingObject", "bottle", "warming chamber", action="insert")
     g = env.grounder.ground("bottle")
     r = ss.Inserting().run(step, g, env)
     assert r.ok, r.reason
@@ -168,15 +173,15 @@ def test_inserting_turns_a_box_along_the_slot_and_refuses_what_is_not_a_slot() -
     env, robot = make_env(task, start, holding="bottle")
     app = env.scene.appliances["bottle_warmer"]
     app.pose = (app.pose[0], app.pose[1], 0.6)  # the warmer turned: its slot runs at 0.6 rad
-    r = ss.Inserting().run(PlanStep("InsertingObject", "bottle", "chamber", action="insert"), env.grounder.ground("bottle"), env)
+    r = ss.Inserting().run(_step("InsertingObject", "bottle", "chamber", action="insert"), env.grounder.ground("bottle"), env)
     assert r.ok, r.reason
     d = (heading(robot.tcp_pose()) - 0.6) % math.pi
     assert min(d, math.pi - d) < 1e-6  # the box's long side (along the approach) runs along the slot
     with pytest.raises(ExecutionError, match="nothing can be inserted into the switch"):
-        ss.Inserting().run(PlanStep("InsertingObject", "bottle", "switch", action="insert"), env.grounder.ground("bottle"), env)
+        ss.Inserting().run(_step("InsertingObject", "bottle", "switch", action="insert"), env.grounder.ground("bottle"), env)
     env.holding = None
     with pytest.raises(ExecutionError, match="the hand holds nothing"):
-        ss.Inserting().run(PlanStep("InsertingObject", "bottle", "chamber", action="insert"), env.grounder.ground("bottle"), env)
+        ss.Inserting().run(_step("InsertingObject", "bottle", "chamber", action="insert"), env.grounder.ground("bottle"), env)
 
 
 def _lip(T: np.ndarray, R0: np.ndarray, jug, up_sign: float) -> np.ndarray:
@@ -193,7 +198,7 @@ def test_pouring_tips_the_vessel_over_the_opening_away_from_the_open_lid() -> No
     R0 = sk.side_rotation(0.0)
     start = sk.pose(R0, np.array([0.58, -0.25, 0.14]))
     env, robot = make_env(task, start, joints={"lid": math.radians(55)}, holding="jug")
-    step = PlanStep("PouringObject", "jug", "kettle", action="pour")
+    step = _step("PouringObject", "jug", "kettle", action="pour")
     r = ss.Pouring().run(step, env.grounder.ground("jug"), env)
     assert r.ok, r.reason
     assert abs(r.details["tilt_deg"]) == pytest.approx(math.degrees(ss.POUR_TILT))
@@ -222,15 +227,15 @@ def test_pouring_takes_the_other_side_when_the_first_is_out_of_reach() -> None:
 
     env, robot = make_env(task, start, FakeIK(lambda T: near(T) and T[1, 3] < inlet[1] - 0.03), joints={"lid": math.radians(55)},
                           holding="jug")
-    r = ss.Pouring().run(PlanStep("PouringObject", "jug", "kettle", action="pour"), env.grounder.ground("jug"), env)
+    r = ss.Pouring().run(_step("PouringObject", "jug", "kettle", action="pour"), env.grounder.ground("jug"), env)
     assert r.ok, r.reason
     tipped = [T for T in robot.poses if (T[:3, :3] @ R0.T)[2, 2] < math.cos(math.radians(5))]
     assert tipped and all(T[1, 3] >= inlet[1] - 0.03 for T in tipped)  # it stood on the +y side instead
     env, _ = make_env(task, start, FakeIK(near), holding="jug")
-    r = ss.Pouring().run(PlanStep("PouringObject", "jug", "kettle", action="pour"), env.grounder.ground("jug"), env)
+    r = ss.Pouring().run(_step("PouringObject", "jug", "kettle", action="pour"), env.grounder.ground("jug"), env)
     assert not r.ok and "no tipping of the jug over the inlet is reachable" in r.reason
     with pytest.raises(ExecutionError, match="takes no liquid"):
-        ss.Pouring().run(PlanStep("PouringObject", "jug", "tray", action="pour"), env.grounder.ground("jug"), env)
+        ss.Pouring().run(_step("PouringObject", "jug", "tray", action="pour"), env.grounder.ground("jug"), env)
 
 
 def test_the_tilted_vessel_keeps_what_a_tilted_cylinder_holds() -> None:
@@ -262,7 +267,7 @@ def test_lifting_a_lid_swings_the_handle_about_the_hinge_and_checks_the_angle(mo
         env.scene.appliances["kettle"].joints["lid"] = seen["angle"]
 
     monkeypatch.setattr(env, "observe", observe)
-    r = ss.LiftingPart().run(PlanStep("LiftingPart", "lid", action="lift"), env.grounder.ground("lid"), env)
+    r = ss.LiftingPart().run(_step("LiftingPart", "lid", action="lift"), env.grounder.ground("lid"), env)
     assert r.ok, r.reason
     k = hinge[:3, :3] @ np.asarray(task.parts["lid"].hinge.axis)
     v0, v1 = start[:3, 3] - hinge[:3, 3], robot.tcp_pose()[:3, 3] - hinge[:3, 3]
@@ -272,7 +277,7 @@ def test_lifting_a_lid_swings_the_handle_about_the_hinge_and_checks_the_angle(mo
     assert angle == pytest.approx(goal, abs=1e-4) and robot.tcp_pose()[2, 3] > start[2, 3]
     # lowering goes back to 0; a lid seen where it was (it slipped out of the hand) fails the step
     seen["angle"] = goal
-    r = ss.LiftingPart().run(PlanStep("LiftingPart", "lid", action="lower"), env.grounder.ground("lid"), env)
+    r = ss.LiftingPart().run(_step("LiftingPart", "lid", action="lower"), env.grounder.ground("lid"), env)
     assert not r.ok and f"seen at {math.degrees(goal):.0f} deg, not 0 deg" in r.reason
     assert np.linalg.norm(robot.tcp_pose()[:3, 3] - start[:3, 3]) < 1e-4  # the hand did swing it back down
 
@@ -281,7 +286,7 @@ def test_pressing_and_holding_a_lever_pushes_it_down_with_the_finger_edge() -> N
     task = load_task("warming-a-bottle")
     start = sk.pose(sk.side_rotation(0.0), np.array([0.5, 0.1, 0.25]))
     env, robot = make_env(task, start)
-    r = ss.PressingAndHolding().run(PlanStep("PressingAndHolding", "switch", action="press down"), env.grounder.ground("switch"), env)
+    r = ss.PressingAndHolding().run(_step("PressingAndHolding", "switch", action="press down"), env.grounder.ground("switch"), env)
     assert r.ok, r.reason
     lever, press = site(env, "switch")[:3, 3], task.parts["switch"].press
     lowest = min(robot.poses, key=lambda T: T[2, 3])
@@ -298,7 +303,7 @@ def test_pressing_and_holding_a_key_sideways_and_out_of_reach() -> None:
     task = load_task("dispensing-water")
     start = sk.pose(sk.side_rotation(0.0), np.array([0.5, 0.1, 0.25]))
     env, robot = make_env(task, start)
-    r = ss.PressingAndHolding().run(PlanStep("PressingAndHolding", "Push key", action="press"), env.grounder.ground("Push key"), env)
+    r = ss.PressingAndHolding().run(_step("PressingAndHolding", "Push key", action="press"), env.grounder.ground("Push key"), env)
     assert r.ok, r.reason
     key = site(env, "push_key")
     d = key[:3, :3] @ np.asarray(task.parts["push_key"].press.axis)
@@ -307,15 +312,15 @@ def test_pressing_and_holding_a_key_sideways_and_out_of_reach() -> None:
     assert task.parts["push_key"].press.hold in robot.waits
     task2 = load_task("warming-a-bottle")
     env, _ = make_env(task2, start, FakeIK(lambda T: T[2, 3] < 0.2))
-    r = ss.PressingAndHolding().run(PlanStep("PressingAndHolding", "switch", action="press"), env.grounder.ground("switch"), env)
+    r = ss.PressingAndHolding().run(_step("PressingAndHolding", "switch", action="press"), env.grounder.ground("switch"), env)
     assert not r.ok and r.reason.startswith("unreachable: no heading reaches the switch")
 
 
 def test_the_task_folder_says_which_steps_the_robot_skips() -> None:
     task = load_task("brewing-coffee")
-    assert "out of the arm's reach" in (ss.skip_reason(PlanStep("FollowingTrajectory", "plug", "grounded outlet"), task) or "")
-    assert ss.skip_reason(PlanStep("GraspingObject", "power cord"), task) is not None
-    assert ss.skip_reason(PlanStep("GraspingObject", "pod"), task) is None
-    assert ss.skip_reason(PlanStep("PressingButton", "BREW button"), task) is None
-    r = ss.skipped(PlanStep("GraspingObject", "plug"), task, 3.0)
+    assert "out of the arm's reach" in (ss.skip_reason(_step("FollowingTrajectory", "plug", "grounded outlet"), task) or "")
+    assert ss.skip_reason(_step("GraspingObject", "power cord"), task) is not None
+    assert ss.skip_reason(_step("GraspingObject", "pod"), task) is None
+    assert ss.skip_reason(_step("PressingButton", "BREW button"), task) is None
+    r = ss.skipped(_step("GraspingObject", "plug"), task, 3.0)
     assert r is not None and r.ok and r.motion == "skipped" and r.details["skipped"]

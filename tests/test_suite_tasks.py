@@ -24,7 +24,6 @@ pytest.importorskip("spacy")
 from manualbot.errors import TaskFormatError  # noqa: E402
 from manualbot.execute.grounding import Grounder  # noqa: E402
 from manualbot.execute.suite_skills import skip_reason  # noqa: E402
-from manualbot.execute.registry import PlanStep  # noqa: E402
 from manualbot.instructions import Extractor  # noqa: E402
 from manualbot.plan import plan  # noqa: E402
 from manualbot.sim.runtime import SimWorld  # noqa: E402
@@ -50,10 +49,10 @@ def test_each_suite_task_loads_plans_and_grounds(name: str, ex: Extractor) -> No
     g = Grounder(task)
     sp = plan(ex.extract(task.manual), kind_of=g.kind_of)
     main = [s.name for s in sp.skills if s.name not in ("MovingToPos", "GraspingObject", "ReleasingObject")
-            and skip_reason(PlanStep(s.name, s.target, s.destination), task) is None]
+            and skip_reason(s, task) is None]
     assert main == SUITE[name]
     for s in sp.skills:
-        if skip_reason(PlanStep(s.name, s.target, s.destination), task) is None:
+        if skip_reason(s, task) is None:
             g.ground(s.target)  # raises when a target names nothing (or two things) of the folder
             if s.destination:
                 g.ground(s.destination)
@@ -66,7 +65,7 @@ def test_the_coffee_brewer_keeps_the_foil_lid_warning_and_skips_the_cord(ex: Ext
     sp = plan(ex.extract(task.manual), kind_of=Grounder(task).kind_of)
     assert [(c.action, " ".join(c.object)) for c in sp.constraints] == [("remove", "foil lid"), ("puncture", "foil lid")]
     plug = [s for s in sp.skills if s.target == "plug"]
-    assert plug and all(skip_reason(PlanStep(s.name, s.target, s.destination), task) for s in plug)
+    assert plug and all(skip_reason(s, task) for s in plug)
 
 
 def test_a_tilted_jug_pours_into_the_kettle_only_through_the_open_lid() -> None:

@@ -27,10 +27,10 @@ from __future__ import annotations
 
 from manualbot.execute.grounding import Grounder, Grounding
 from manualbot.execute.learning import Knowledge, learn
-from manualbot.execute.registry import SKILLS, PlanStep
+from manualbot.execute.registry import SKILLS
 from manualbot.execute.stages import StageRecord, print_progress, to_json
 
 __all__ = [
-    "StageRecord", "Knowledge", "PlanStep", "Grounder", "Grounding", "SKILLS", "learn",
+    "StageRecord", "Knowledge", "Grounder", "Grounding", "SKILLS", "learn",
     "print_progress", "to_json",
 ]

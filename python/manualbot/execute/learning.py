@@ -19,10 +19,9 @@ from manualbot.execute.demo_scene import learn_motions, perceive_demonstration
 from manualbot.execute.grounding import Grounder
 from manualbot.execute.motions import LearnedMotion
 from manualbot.execute.perceive import ObjectModel, object_database
-from manualbot.execute.registry import PlanStep
 from manualbot.execute.stages import Progress, Stage, StageRecord
 from manualbot.instructions import Extractor, TaskPlan
-from manualbot.plan import SkillPlan, plan as make_plan
+from manualbot.plan import Skill, SkillPlan, plan as make_plan
 from manualbot.segmentation import Segment, Segmentation, learn_library, segment_task
 from manualbot.task_folder import TaskSpec, load_task
 from manualbot.tracking.hand import HandTrajectory
@@ -39,7 +38,7 @@ class Knowledge:
     manual: str = ""
     task_plan: TaskPlan | None = None
     skill_plan: SkillPlan | None = None
-    steps: list[PlanStep] = field(default_factory=list)
+    steps: list[Skill] = field(default_factory=list)  # the plan's skills, as executed
     demonstration_frames: int = 0
     hand: HandTrajectory | None = None
     segmentation: Segmentation | None = None
@@ -95,7 +94,7 @@ def learn(task: TaskSpec | str, seed: int = 0, progress: Progress | None = None,
         return k
     with Stage("plan", st, progress) as rec:
         k.skill_plan = make_plan(k.task_plan, kind_of=grounder.kind_of)  # the task's part kinds settle unknown verbs
-        k.steps = [PlanStep(s.name, s.target, s.destination, bool(s.inserted), s.action) for s in k.skill_plan.skills]
+        k.steps = list(k.skill_plan.skills)
         rec.source = f"manualbot.plan ({len(k.steps)} skills, {sum(s.inserted for s in k.steps)} inserted)"
         if not k.steps:
             raise ExecutionError("the plan has no skill the robot can execute")

@@ -22,6 +22,7 @@ from typing import Protocol
 
 import numpy as np
 
+from manualbot import plan
 from manualbot.errors import ExecutionError, Unreachable
 from manualbot.execute import skills as sk
 from manualbot.execute.grounding import Grounder, Grounding
@@ -35,21 +36,6 @@ from manualbot.task_folder import ObjectSpec, PartSpec, TaskSpec
 PLACE_CLEARANCE = 0.004  # m above the table when an object is set down (it drops the rest)
 PART_GRASP_CLEARANCE = 0.02  # m each finger stays clear of a handle or knob before closing on it
 PART_PREGRASP = 0.05  # m the hand stands off a handle or knob before approaching it (the fingers are open only a little)
-
-
-@dataclass(frozen=True)
-class PlanStep:
-    """A plan skill as the executor runs it (from :class:`manualbot.plan.Skill`)."""
-
-    skill: str
-    target: str
-    destination: str = ""
-    inserted: bool = False
-    action: str = ""
-
-    def to_dict(self) -> dict[str, object]:
-        return {"skill": self.skill, "target": self.target, "destination": self.destination, "inserted": self.inserted,
-                "action": self.action}
 
 
 @dataclass
@@ -123,13 +109,13 @@ class Skill(Protocol):
     """One registered skill: ``run`` carries a grounded plan step out; ``reach=False`` when a
     MovingToPos already brought the hand to where the skill starts."""
 
-    def run(self, step: PlanStep, target: Grounding, env: Environment, reach: bool = True) -> sk.SkillResult: ...
+    def run(self, step: plan.Skill, target: Grounding, env: Environment, reach: bool = True) -> sk.SkillResult: ...
 
 
 class LeadsIn(Skill, Protocol):
     """A skill a MovingToPos can lead up to: the TCP pose it starts from."""
 
-    def pre_pose(self, step: PlanStep, target: Grounding, env: Environment) -> np.ndarray: ...
+    def pre_pose(self, step: plan.Skill, target: Grounding, env: Environment) -> np.ndarray: ...
 
 
 def _grasp_skill(target: Grounding, env: Environment, reach: bool) -> sk.GraspingObject:
@@ -201,13 +187,13 @@ def _configuration_for(Ts: np.ndarray, env: Environment) -> np.ndarray | None:
 class Grasping:
     """GraspingObject: close the fingers on an object (from its grasp) or a part's handle."""
 
-    def pre_pose(self, step: PlanStep, target: Grounding, env: Environment) -> np.ndarray:
+    def pre_pose(self, step: plan.Skill, target: Grounding, env: Environment) -> np.ndarray:
         g = _grasp_skill(target, env, True)
         R = g.approach_rotation(env.ctx)
         env.grasp_R[target.name] = R
         return sk.pose(R, g._pregrasp_position(R))
 
-    def prepare(self, step: PlanStep, target: Grounding, env: Environment) -> sk.SkillResult | None:
+    def prepare(self, step: plan.Skill, target: Grounding, env: Environment) -> sk.SkillResult | None:
         """At the pre-grasp of a hinged part: move the arm in joint space (same hand pose) to a
         configuration that carries through the swing, when the reach ended in one that does not."""
         if target.kind != "part" or env.part(target).hinge is None:
@@ -225,7 +211,7 @@ class Grasping:
             return None  # nothing better: the skill will report what fails
         return sk.MovingToConfiguration(q0, 2.0, target=f"{target.name} elbow placement").run(env.ctx)
 
-    def run(self, step: PlanStep, target: Grounding, env: Environment, reach: bool = True) -> sk.SkillResult:
+    def run(self, step: plan.Skill, target: Grounding, env: Environment, reach: bool = True) -> sk.SkillResult:
         r = _grasp_skill(target, env, reach).run(env.ctx)
         if r.ok:
             env.holding = target.name
@@ -235,17 +221,17 @@ class Grasping:
 class Pressing:
     """PressingButton: press a key or button along its declared axis, hold it as declared."""
 
-    def pre_pose(self, step: PlanStep, target: Grounding, env: Environment) -> np.ndarray:
+    def pre_pose(self, step: plan.Skill, target: Grounding, env: Environment) -> np.ndarray:
         return _press_skill(target, env, True).pre_pose()
 
-    def run(self, step: PlanStep, target: Grounding, env: Environment, reach: bool = True) -> sk.SkillResult:
+    def run(self, step: plan.Skill, target: Grounding, env: Environment, reach: bool = True) -> sk.SkillResult:
         return _press_skill(target, env, reach).run(env.ctx)
 
 
 class Releasing:
     """ReleasingObject: open the fingers and withdraw."""
 
-    def run(self, step: PlanStep, target: Grounding, env: Environment, reach: bool = True) -> sk.SkillResult:
+    def run(self, step: plan.Skill, target: Grounding, env: Environment, reach: bool = True) -> sk.SkillResult:
         r = sk.ReleasingObject(target.name).run(env.ctx)
         env.holding = None
         return r
@@ -256,7 +242,7 @@ class Turning:
     perceived hinge to the part's open angle (``close``/``shut`` verbs: to 0), re-observed at the
     end so the belief follows the part."""
 
-    def run(self, step: PlanStep, target: Grounding, env: Environment, reach: bool = True) -> sk.SkillResult:
+    def run(self, step: plan.Skill, target: Grounding, env: Environment, reach: bool = True) -> sk.SkillResult:
         p = env.part(target)
         if p.hinge is None:
             raise ExecutionError(f"the {target.name} has no hinge to turn about")
@@ -278,7 +264,7 @@ class Transporting:
     """FollowingTrajectory: carry the held object to the destination part's place (a learned
     transport motion), then set it down; on a hinged part, turn it (see :class:`Turning`)."""
 
-    def run(self, step: PlanStep, target: Grounding, env: Environment, reach: bool = True) -> sk.SkillResult:
+    def run(self, step: plan.Skill, target: Grounding, env: Environment, reach: bool = True) -> sk.SkillResult:
         if target.kind == "part" and env.part(target).hinge is not None:
             return Turning().run(step, target, env)
         o = env.obj(target)
@@ -320,9 +306,10 @@ SKILLS: dict[str, Skill] = {
 REACH_MOTION: dict[str, str] = {"GraspingObject": "reach:pick", "PressingButton": "reach:press"}
 
 
-def run_steps(steps: list[PlanStep], env: Environment) -> list[tuple[PlanStep, sk.SkillResult]]:
-    """Run grounded plan steps in order; stops at the first failure with an ExecutionError."""
-    done: list[tuple[PlanStep, sk.SkillResult]] = []
+def run_steps(steps: list[plan.Skill], env: Environment) -> list[tuple[plan.Skill, sk.SkillResult]]:
+    """Run the planner's skills in order, each grounded in the scene; stops at the first failure
+    with an ExecutionError."""
+    done: list[tuple[plan.Skill, sk.SkillResult]] = []
     for i, s in enumerate(steps):
         skip = skipped(s, env.task, env.ctx.robot.time)  # the task folder says the robot does not do this
         if skip is not None:
@@ -332,34 +319,34 @@ def run_steps(steps: list[PlanStep], env: Environment) -> list[tuple[PlanStep, s
         try:
             target = env.grounder.ground(s.target)
         except ExecutionError as err:
-            raise ExecutionError(f"step {i + 1} {s.skill} {s.target!r}: {err}; executed {i} of {len(steps)} plan skills") from err
+            raise ExecutionError(f"step {i + 1} {s.name} {s.target!r}: {err}; executed {i} of {len(steps)} plan skills") from err
         nxt = steps[i + 1] if i + 1 < len(steps) else None
-        prev_move = i > 0 and steps[i - 1].skill == "MovingToPos"
+        prev_move = i > 0 and steps[i - 1].name == "MovingToPos"
         env.observe([target])
-        if s.skill == "MovingToPos":
+        if s.name == "MovingToPos":
             # the move that brings the hand to where the next skill starts: a learned reach
-            if nxt is None or nxt.skill not in REACH_MOTION or env.grounder.ground(nxt.target) != target:
+            if nxt is None or nxt.name not in REACH_MOTION or env.grounder.ground(nxt.target) != target:
                 raise ExecutionError(f"step {i + 1} MovingToPos {s.target!r}: no following skill on it gives the goal")
-            impl = SKILLS[nxt.skill]
+            impl = SKILLS[nxt.name]
             if not isinstance(impl, (Grasping, Pressing)):  # REACH_MOTION names only skills that lead in
-                raise ExecutionError(f"step {i + 1}: {nxt.skill} has no start pose to move to")
+                raise ExecutionError(f"step {i + 1}: {nxt.name} has no start pose to move to")
             goal = impl.pre_pose(nxt, target, env)
             # the fingers end the reach open to grasp, closed to press
             grip = _grasp_skill(target, env, False).opening(env.ctx) if isinstance(impl, Grasping) else 0.0
-            r = reach_for(env, target, REACH_MOTION[nxt.skill], goal, partial(impl.pre_pose, nxt, target, env),
-                          f"{s.target} pre-{nxt.skill}", grip=grip).run(env.ctx)
+            r = reach_for(env, target, REACH_MOTION[nxt.name], goal, partial(impl.pre_pose, nxt, target, env),
+                          f"{s.target} pre-{nxt.name}", grip=grip).run(env.ctx)
             if r.ok and isinstance(impl, Grasping):
                 r = impl.prepare(nxt, target, env) or r
-        elif s.skill in SKILLS:
-            r = SKILLS[s.skill].run(s, target, env, reach=not prev_move)
+        elif s.name in SKILLS:
+            r = SKILLS[s.name].run(s, target, env, reach=not prev_move)
         else:
-            raise ExecutionError(f"step {i + 1}: no skill {s.skill!r} in the registry ({', '.join(sorted(SKILLS))}, MovingToPos)")
+            raise ExecutionError(f"step {i + 1}: no skill {s.name!r} in the registry ({', '.join(sorted(SKILLS))}, MovingToPos)")
         done.append((s, r))
         if env.on_snapshot is not None:
-            env.on_snapshot(f"{i + 1}. {s.skill} {s.target}")
+            env.on_snapshot(f"{i + 1}. {s.name} {s.target}")
         if not r.ok:
-            raise ExecutionError(f"step {i + 1} {s.skill} {s.target!r} failed: {r.reason}")
+            raise ExecutionError(f"step {i + 1} {s.name} {s.target!r} failed: {r.reason}")
     return done
 
 
-__all__ = ["PlanStep", "Environment", "Skill", "LeadsIn", "SKILLS", "REACH_MOTION", "run_steps"]
+__all__ = ["Environment", "Skill", "LeadsIn", "SKILLS", "REACH_MOTION", "run_steps"]

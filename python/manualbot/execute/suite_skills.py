@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from manualbot import plan
 from manualbot.errors import ExecutionError, Unreachable
 from manualbot.execute import skills as sk
 from manualbot.execute.grounding import Grounding, tokens
@@ -39,7 +40,7 @@ from manualbot.robot.gripper import FINGER_HALF
 from manualbot.task_folder import TaskSpec
 
 if TYPE_CHECKING:
-    from manualbot.execute.registry import Environment, PlanStep
+    from manualbot.execute.registry import Environment
 
 INSERT_CLEARANCE = 0.02  # m: the object's base this high above the slot's opening before it goes down
 INSERT_RELEASE_GAP = 0.004  # m: let go this high above the slot's floor (it drops the rest)
@@ -60,7 +61,7 @@ def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:
     return np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * (K @ K)
 
 
-def _held(step: PlanStep, target: Grounding, env: Environment) -> None:
+def _held(step: plan.Skill, target: Grounding, env: Environment) -> None:
     env.obj(target)
     if env.holding != target.name:
         raise ExecutionError(f"cannot {step.action or 'move'} the {target.name}: the hand holds {env.holding or 'nothing'}")
@@ -81,7 +82,7 @@ def _fail(name: str, target: str, r: sk.SkillResult, t0: float, env: Environment
 class Inserting:
     """InsertingObject: the held object into a slot, straight down (see module doc)."""
 
-    def pre_pose(self, step: PlanStep, target: Grounding, env: Environment) -> np.ndarray:
+    def pre_pose(self, step: plan.Skill, target: Grounding, env: Environment) -> np.ndarray:
         """The TCP pose above the slot the object goes down from."""
         o = env.obj(target)
         dest = env.grounder.ground(step.destination)
@@ -103,7 +104,7 @@ class Inserting:
         h = o.grasp.height if o.grasp.height is not None else 0.6 * o.height
         return sk.pose(R, T[:3, 3] + np.array([0.0, 0.0, INSERT_CLEARANCE + h]))
 
-    def run(self, step: PlanStep, target: Grounding, env: Environment, reach: bool = True) -> sk.SkillResult:
+    def run(self, step: plan.Skill, target: Grounding, env: Environment, reach: bool = True) -> sk.SkillResult:
         _held(step, target, env)
         t0 = env.ctx.robot.time
         above = self.pre_pose(step, target, env)
@@ -132,7 +133,7 @@ class Pouring:
     tilt: float = POUR_TILT
     seconds: float = POUR_SECONDS
 
-    def _plan(self, step: PlanStep, target: Grounding, env: Environment) -> tuple[np.ndarray, np.ndarray, float]:
+    def _plan(self, step: plan.Skill, target: Grounding, env: Environment) -> tuple[np.ndarray, np.ndarray, float]:
         """(TCP pose before tipping, the approach axis, the signed tilt) that reaches."""
         o = env.obj(target)
         dest = env.grounder.ground(step.destination)
@@ -173,7 +174,7 @@ class Pouring:
             return sk.pose(R, P0), a, phi
         raise Unreachable(f"no tipping of the {target.name} over the {dest.name} is reachable: {'; '.join(problems)}")
 
-    def run(self, step: PlanStep, target: Grounding, env: Environment, reach: bool = True) -> sk.SkillResult:
+    def run(self, step: plan.Skill, target: Grounding, env: Environment, reach: bool = True) -> sk.SkillResult:
         _held(step, target, env)
         robot = env.ctx.robot
         t0 = robot.time
@@ -204,7 +205,7 @@ class LiftingPart:
     """LiftingPart: swing a grasped lid about its perceived hinge up (or down), then check the
     lid's perceived angle (see module doc)."""
 
-    def run(self, step: PlanStep, target: Grounding, env: Environment, reach: bool = True) -> sk.SkillResult:
+    def run(self, step: plan.Skill, target: Grounding, env: Environment, reach: bool = True) -> sk.SkillResult:
         p = env.part(target)
         if p.hinge is None:
             raise ExecutionError(f"the {target.name} has no hinge to lift it about (a {p.kind})")
@@ -265,10 +266,10 @@ class PressingAndHolding:
             return pre, pushed, p.press.hold
         raise Unreachable(f"no heading reaches the {target.name} to press it: {problems[0]}")
 
-    def pre_pose(self, step: PlanStep, target: Grounding, env: Environment) -> np.ndarray:
+    def pre_pose(self, step: plan.Skill, target: Grounding, env: Environment) -> np.ndarray:
         return self._poses(target, env)[0]
 
-    def run(self, step: PlanStep, target: Grounding, env: Environment, reach: bool = True) -> sk.SkillResult:
+    def run(self, step: plan.Skill, target: Grounding, env: Environment, reach: bool = True) -> sk.SkillResult:
         robot = env.ctx.robot
         t0 = robot.time
         try:
@@ -294,7 +295,7 @@ class PressingAndHolding:
                               details={"travel_past_face_m": travel, "hold_s": hold}))
 
 
-def skip_reason(step: PlanStep, task: TaskSpec) -> str | None:
+def skip_reason(step: plan.Skill, task: TaskSpec) -> str | None:
     """The task folder's reason to skip ``step`` (its target or destination is among a skip's
     words), or None."""
     for skip in task.skips:
@@ -306,12 +307,12 @@ def skip_reason(step: PlanStep, task: TaskSpec) -> str | None:
     return None
 
 
-def skipped(step: PlanStep, task: TaskSpec, t: float) -> sk.SkillResult | None:
+def skipped(step: plan.Skill, task: TaskSpec, t: float) -> sk.SkillResult | None:
     """A successful, empty result recording the skip of ``step`` (see :func:`skip_reason`)."""
     why = skip_reason(step, task)
     if why is None:
         return None
-    return sk.SkillResult(step.skill, step.target, True, "", t, t, motion="skipped", details={"skipped": why})
+    return sk.SkillResult(step.name, step.target, True, "", t, t, motion="skipped", details={"skipped": why})
 
 
 __all__ = ["Inserting", "Pouring", "LiftingPart", "PressingAndHolding", "skip_reason", "skipped"]

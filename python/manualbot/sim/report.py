@@ -25,16 +25,23 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from manualbot.atomicio import write_text
+from manualbot.execute.learning import Knowledge
+from manualbot.execute.perceive import Detection
 from manualbot.plots.figure import new_figure, save_figure
+from manualbot.robot.camera import CameraInfo
 from manualbot.robot.trajectory import JointTrajectory
+from manualbot.segmentation import Segmentation
+
+if TYPE_CHECKING:  # trials writes the report: importing it here would be circular
+    from manualbot.sim.trials import RunResult
 
 
-def write_report(out: Path, knowledge: Any, result: Any, art: dict[str, Any]) -> None:
+def write_report(out: Path, knowledge: Knowledge, result: RunResult, art: dict[str, Any]) -> None:
     """Write every report file that the run's artefacts allow (see module doc)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -62,17 +69,18 @@ def write_report(out: Path, knowledge: Any, result: Any, art: dict[str, Any]) ->
         _strip(out / "strip.png", art["snapshots"])
 
 
-def _plan(out: Path, k: Any) -> None:
+def _plan(out: Path, k: Knowledge) -> None:
     d: dict[str, Any] = {"task": k.task.name, "task_folder": str(k.task.folder), "manual": k.manual}
     if k.task_plan is not None:
         d["task_plan"] = k.task_plan.to_dict()
     if k.skill_plan is not None:
         d["skill_plan"] = k.skill_plan.to_dict()
-    d["executed_steps"] = [s.to_dict() for s in k.steps]
+    d["executed_steps"] = [{"skill": s.name, "target": s.target, "destination": s.destination, "inserted": s.inserted,
+                            "action": s.action} for s in k.steps]
     write_text(out / "plan.json", json.dumps(d, indent=2, default=str))
 
 
-def _library(out: Path, k: Any) -> None:
+def _library(out: Path, k: Knowledge) -> None:
     lib = k.library
     path = out / "library.json"
     if lib is None:
@@ -90,7 +98,7 @@ def _joint_log_csv(path: Path, log: dict[str, np.ndarray], names: tuple[str, ...
     np.savetxt(path, data, delimiter=",", header=",".join(header), comments="", fmt="%.6f")
 
 
-def _fig_joints(path: Path, log: dict[str, np.ndarray], result: Any) -> None:
+def _fig_joints(path: Path, log: dict[str, np.ndarray], result: RunResult) -> None:
     fig = new_figure((10, 7))
     ax = fig.subplots(2, 1, sharex=True)
     t = log["t"]
@@ -116,7 +124,7 @@ def _fig_joints(path: Path, log: dict[str, np.ndarray], result: Any) -> None:
     save_figure(fig, path)
 
 
-def _fig_segmentation(path: Path, seg: Any) -> None:
+def _fig_segmentation(path: Path, seg: Segmentation) -> None:
     fig = new_figure((10, 5))
     ax = fig.subplots(2, 1, sharex=True)
     t = np.asarray(seg.t)
@@ -134,7 +142,7 @@ def _fig_segmentation(path: Path, seg: Any) -> None:
     save_figure(fig, path)
 
 
-def _fig_paths(path: Path, k: Any, cartesian: list[tuple[str, np.ndarray]]) -> None:
+def _fig_paths(path: Path, k: Knowledge, cartesian: list[tuple[str, np.ndarray]]) -> None:
     fig = new_figure((9, 7))
     ax = fig.add_subplot(111, projection="3d")
     hand = k.hand
@@ -158,7 +166,7 @@ def _fig_paths(path: Path, k: Any, cartesian: list[tuple[str, np.ndarray]]) -> N
     save_figure(fig, path)
 
 
-def _fig_perception(path: Path, rgb: np.ndarray, depth: np.ndarray, scale: float, det: Any, cam: Any) -> None:
+def _fig_perception(path: Path, rgb: np.ndarray, depth: np.ndarray, scale: float, det: Detection, cam: CameraInfo) -> None:
     fig = new_figure((12, 4.6))
     ax = fig.subplots(1, 2)
     ax[0].imshow(rgb)
