@@ -26,10 +26,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from manualbot.dmp import Trajectory
 from manualbot.errors import ExecutionError, InvalidParameter, Unreachable
 from manualbot.execute import skills as sk
 from manualbot.execute.grounding import Grounding
 from manualbot.execute.perceive import Detection, ObjectModel, locate_object
+from manualbot.robot.backend import RobotBackend
 from manualbot.robot.trajectory import JointTrajectory
 
 if TYPE_CHECKING:
@@ -92,7 +94,7 @@ class OnlineReach:
             raise InvalidParameter("need 0 < max_jump <= 1 m, 0 < freeze_after <= 1, 0 <= max_tail <= 3 and "
                                    "0 <= min_change < max_jump")
 
-    def _sight(self, robot: Any) -> Detection | None:
+    def _sight(self, robot: RobotBackend) -> Detection | None:
         """A fresh sighting of the object, or None when it is hidden or implausibly far from the last one."""
         rgb, depth, cam = robot.capture()
         last = self.detections.get(self.obj)
@@ -205,7 +207,7 @@ class OnlineReach:
             return False
         return True
 
-    def _details(self, changes: int, path: list[np.ndarray], planned: Any, dt: float) -> dict[str, Any]:
+    def _details(self, changes: int, path: list[np.ndarray], planned: Trajectory, dt: float) -> dict[str, Any]:
         seen = [s for s in self.sightings if "position" in s]
         times = [s["t"] for s in self.sightings]
         rate = (len(times) - 1) / (times[-1] - times[0]) if len(times) > 1 and times[-1] > times[0] else 0.0

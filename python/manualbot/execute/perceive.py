@@ -23,9 +23,9 @@ import numpy as np
 
 from manualbot.errors import ExecutionError, InvalidInput
 from manualbot.perception import from_depth
-from manualbot.perception.database import build_database
+from manualbot.perception.database import ObjectDatabase, build_database
 from manualbot.perception.meshes import box, can, read_mesh
-from manualbot.perception.recognition import recognize
+from manualbot.perception.recognition import Detection as Recognition, recognize
 from manualbot.robot.camera import CameraInfo
 from manualbot.task_folder import ObjectSpec
 
@@ -45,7 +45,7 @@ class ObjectModel:
     and size (m)."""
 
     label: str
-    db: Any
+    db: ObjectDatabase
     rgb: np.ndarray
     height: float
 
@@ -99,7 +99,8 @@ def object_database(obj: ObjectSpec, views: int = DB_VIEWS) -> ObjectModel:
     return ObjectModel(obj.name, db, np.asarray(obj.rgba[:3], float) * 255.0, obj.height)
 
 
-def _detections(depth: np.ndarray, camera: CameraInfo, depth_scale: float, db: Any) -> tuple[list[Any], dict[str, float]]:
+def _detections(depth: np.ndarray, camera: CameraInfo, depth_scale: float,
+                db: ObjectDatabase) -> tuple[list[Recognition], dict[str, float]]:
     if depth.shape != (camera.height, camera.width):
         raise InvalidInput(f"depth is {depth.shape}, the camera makes {(camera.height, camera.width)}")
     t0 = time.perf_counter()
@@ -153,7 +154,7 @@ def locate_object(rgb: np.ndarray, depth: np.ndarray, camera: CameraInfo, model:
             f"the {model.label} is not visible: {len(dets)} objects in the frame, {len(cands)} recognised as "
             f"{model.label}, none of its colour"
         )
-    def centre(d: Any) -> np.ndarray:
+    def centre(d: Recognition) -> np.ndarray:
         return _centre(np.asarray(d.pose_robot, dtype=float), model.height)
 
     tracked = [] if near is None else [c for c in matching if np.linalg.norm(centre(c[1])[:2] - np.asarray(near)[:2]) < track_radius]

@@ -25,9 +25,9 @@ import numpy as np
 import manualbot.sim  # noqa: F401  (picks the headless GL back end before mujoco loads)
 from manualbot.errors import InvalidInput, InvalidParameter, ModelNotFound
 from manualbot.sim.human_motion import HumanMotion, HumanStyle
-from manualbot.sim.scene import build_world
+from manualbot.sim.scene import World, build_world
 from manualbot.sim.sensor import NoiseModel, _NoisePool
-from manualbot.task_folder import TaskSpec, load_task
+from manualbot.task_folder import ObjectSpec, PartSpec, TaskSpec, load_task
 from manualbot.tracking.hand import axis_angle_to_matrix, matrix_to_quaternion
 from manualbot.tracking.recording import Demonstration, GroundTruth, Intrinsics
 
@@ -38,6 +38,9 @@ MARKER_RADIUS = 0.012  # glove marker spheres [m]
 B_TO_M = 0.065  # back-of-hand marker -> midpoint of the finger-tip markers [m]
 MARKER_COLORS = {"T": (0.85, 0.1, 0.1), "I": (0.1, 0.2, 0.85), "B": (0.95, 0.85, 0.1)}  # the scene's look-alikes
 GLOVE_RGBA = (0.22, 0.22, 0.25, 1.0)
+
+#: A hinged part's site pose as a function of its opening angle (rad): (position m, rotation).
+HingePose = Callable[[float], tuple[np.ndarray, np.ndarray]]
 
 
 # ------------------------------------------------------------------------------ hand script
@@ -69,7 +72,7 @@ class _Script:
         return len(self.B)
 
     def move(self, label: str, duration: float, target: _State, via: np.ndarray | None = None,
-             sub_action: str | None = None, hinge_path: Any = None) -> None:
+             sub_action: str | None = None, hinge_path: tuple[str, HingePose] | None = None) -> None:
         """Minimum-jerk move of every state component from the current state to ``target``.
 
         ``via`` bends the path of B through an intermediate point (a quadratic Bezier);
@@ -168,10 +171,10 @@ def _markers(B: np.ndarray, R: np.ndarray, L: np.ndarray) -> tuple[np.ndarray, n
 class _Scene:
     """What the demonstrator (a person in the room) knows: where things are right now."""
 
-    world: Any
+    world: World
     objects: dict[str, np.ndarray]  # object -> centre (m)
     sites: dict[str, np.ndarray]  # part -> site pose (4x4)
-    hinge: dict[str, Any]  # hinged part -> f(angle) -> (site position, site rotation)
+    hinge: dict[str, HingePose]  # hinged part -> f(angle) -> (site position, site rotation)
 
 
 _L_OPEN, _L_POINT = 0.125, 0.06
@@ -183,7 +186,7 @@ def _towards(p: np.ndarray, base: np.ndarray = np.zeros(3)) -> np.ndarray:
     return d / np.linalg.norm(d)
 
 
-def _do_pick(sc: _Script, scene: _Scene, obj: Any, rng: np.random.Generator) -> None:
+def _do_pick(sc: _Script, scene: _Scene, obj: ObjectSpec, rng: np.random.Generator) -> None:
     p = scene.objects[obj.name]
     fwd = _towards(p)
     R = _tilt(_hand_frame(fwd), rng.uniform(-0.1, 0.1), rng.uniform(-0.15, 0.05))
@@ -204,7 +207,7 @@ def _do_pick(sc: _Script, scene: _Scene, obj: Any, rng: np.random.Generator) -> 
     scene.objects[obj.name] = None  # type: ignore[assignment]  (in hand)
 
 
-def _do_place(sc: _Script, scene: _Scene, obj: Any, at_part: str, rng: np.random.Generator) -> None:
+def _do_place(sc: _Script, scene: _Scene, obj: ObjectSpec, at_part: str, rng: np.random.Generator) -> None:
     assert sc.state is not None
     site = scene.sites[at_part][:3, 3] + np.asarray(scene.world.task.parts[at_part].place.offset)
     fwd = _towards(site)
@@ -224,7 +227,7 @@ def _do_place(sc: _Script, scene: _Scene, obj: Any, at_part: str, rng: np.random
     scene.objects[obj.name] = np.array([site[0], site[1], obj.height / 2])
 
 
-def _do_press(sc: _Script, scene: _Scene, part: Any, rng: np.random.Generator) -> None:
+def _do_press(sc: _Script, scene: _Scene, part: PartSpec, rng: np.random.Generator) -> None:
     T = scene.sites[part.name]
     d = T[:3, :3] @ np.asarray(part.press.axis)  # into the key
     fwd = np.array([d[0], d[1], 0.0]) / max(np.linalg.norm(d[:2]), 1e-9)
@@ -249,7 +252,7 @@ def _do_press(sc: _Script, scene: _Scene, part: Any, rng: np.random.Generator) -
     sc.hold(0.4)
 
 
-def _do_turn(sc: _Script, scene: _Scene, part: Any, angle: float, rng: np.random.Generator) -> None:
+def _do_turn(sc: _Script, scene: _Scene, part: PartSpec, angle: float, rng: np.random.Generator) -> None:
     """Grasp a hinged part's handle and swing it to ``angle`` (rad from shut), then let go."""
     f = scene.hinge[part.name]
     a0 = sc.state.joints.get(part.name, 0.0) if sc.state else 0.0
@@ -282,7 +285,7 @@ def _do_turn(sc: _Script, scene: _Scene, part: Any, angle: float, rng: np.random
     sc.hold(0.5)
 
 
-def _do_insert(sc: _Script, scene: _Scene, obj: Any, at_part: str, rng: np.random.Generator) -> None:
+def _do_insert(sc: _Script, scene: _Scene, obj: ObjectSpec, at_part: str, rng: np.random.Generator) -> None:
     """Carry the held object above a slot, lower it straight in, let go, withdraw."""
     assert sc.state is not None
     part = scene.world.task.parts[at_part]
@@ -305,7 +308,7 @@ def _do_insert(sc: _Script, scene: _Scene, obj: Any, at_part: str, rng: np.rando
     scene.objects[obj.name] = np.array([site[0], site[1], base + obj.height / 2])
 
 
-def _do_pour(sc: _Script, scene: _Scene, obj: Any, at_part: str, tilt: float, seconds: float, rng: np.random.Generator) -> None:
+def _do_pour(sc: _Script, scene: _Scene, obj: ObjectSpec, at_part: str, tilt: float, seconds: float, rng: np.random.Generator) -> None:
     """Carry the held vessel beside a container's opening, tip it about the hand's forward axis
     so its lip is over the opening, hold it, set it upright again."""
     assert sc.state is not None
@@ -329,7 +332,7 @@ def _do_pour(sc: _Script, scene: _Scene, obj: Any, at_part: str, tilt: float, se
     sc.hold(0.3)
 
 
-def _do_press_down(sc: _Script, scene: _Scene, part: Any, hold: float, rng: np.random.Generator) -> None:
+def _do_press_down(sc: _Script, scene: _Scene, part: PartSpec, hold: float, rng: np.random.Generator) -> None:
     """Push a part pressed from above (a lever) down with the index finger, hold, let it go."""
     T = scene.sites[part.name]
     fwd = _towards(T[:3, 3])
@@ -354,12 +357,12 @@ def _do_press_down(sc: _Script, scene: _Scene, part: Any, hold: float, rng: np.r
     sc.hold(0.4)
 
 
-def _pressed_down(part: Any, site: np.ndarray) -> bool:
+def _pressed_down(part: PartSpec, site: np.ndarray) -> bool:
     d = site[:3, :3] @ np.asarray(part.press.axis)
     return bool(d[2] < -0.7)
 
 
-def _script(world: Any, data: Any, rng: np.random.Generator, dt: float, open_angle: float | None,
+def _script(world: World, data: mujoco.MjData, rng: np.random.Generator, dt: float, open_angle: float | None,
             human: HumanMotion | None = None) -> _Script:
     """The task folder's demonstration steps as one hand script."""
     spec = world.task
@@ -393,14 +396,14 @@ def _script(world: Any, data: Any, rng: np.random.Generator, dt: float, open_ang
     return _merge_press(sc)
 
 
-def _site_pose(data: Any, sid: int) -> np.ndarray:
+def _site_pose(data: mujoco.MjData, sid: int) -> np.ndarray:
     T = np.eye(4)
     T[:3, :3] = data.site_xmat[sid].reshape(3, 3)
     T[:3, 3] = data.site_xpos[sid]
     return T
 
 
-def _hinge_fn(world: Any, part: str) -> Any:
+def _hinge_fn(world: World, part: str) -> HingePose:
     """A hinged part's site pose as a function of its opening angle (rad)."""
     model = world.model
     scratch = mujoco.MjData(model)
@@ -454,7 +457,7 @@ def _capsule_pose(a: np.ndarray, b: np.ndarray, half: float, R_hand: np.ndarray)
 
 
 def _prepare(task: TaskSpec | str, seed: int, clutter: bool, placements: Mapping[str, tuple[float, float, float]] | None,
-             fps: float, open_angle: float | None, style: HumanStyle | None = None) -> tuple[Any, _Script, np.random.Generator]:
+             fps: float, open_angle: float | None, style: HumanStyle | None = None) -> tuple[World, _Script, np.random.Generator]:
     """Build the scene with the glove and script the task (no rendering)."""
     spec = task if isinstance(task, TaskSpec) else load_task(task)
     if not spec.demonstration:

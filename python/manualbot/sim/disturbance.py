@@ -17,6 +17,7 @@ import numpy as np
 
 from manualbot.appliance_model import appliance_footprint
 from manualbot.errors import InvalidInput, InvalidParameter
+from manualbot.sim.backend import SimBackend
 from manualbot.sim.scene import TABLE_CENTRE, TABLE_HALF, World
 
 ARM_MOVING = 0.05  # m/s: the TCP speed at which the arm counts as on its way
@@ -53,7 +54,7 @@ class ObjectPush:
         return {"object": self.obj, "distance_m": self.distance, "heading_deg": math.degrees(self.heading),
                 "delay_s": self.delay, "start_time_s": self.start_time, "moved_m": self.moved}
 
-    def __call__(self, backend: Any) -> None:
+    def __call__(self, backend: SimBackend) -> None:
         sim = backend.sim
         t = sim.time
         if self._armed_at is None:
@@ -112,13 +113,13 @@ def _clear(world: World, p: np.ndarray, margin: float) -> bool:
     return True
 
 
-def chain(*callbacks: Callable[[Any], None] | None) -> Callable[[Any], None] | None:
+def chain(*callbacks: Callable[[SimBackend], None] | None) -> Callable[[SimBackend], None] | None:
     """One ``on_step`` callback calling each given one in turn (None when there is none)."""
     cbs = [c for c in callbacks if c is not None]
     if not cbs:
         return None
 
-    def call(backend: Any) -> None:
+    def call(backend: SimBackend) -> None:
         for c in cbs:
             c(backend)
 

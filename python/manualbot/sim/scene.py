@@ -149,7 +149,7 @@ class World:
         chain: the arm chain the arm bodies were generated from (None without the arm).
     """
 
-    model: Any
+    model: mujoco.MjModel
     xml: str
     task: TaskSpec
     seed: int

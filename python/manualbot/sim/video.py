@@ -12,11 +12,11 @@ import contextlib
 import os
 import tempfile
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from manualbot.errors import InvalidParameter, ModelNotFound
+from manualbot.sim.backend import SimBackend
 from manualbot.sim.runtime import SimWorld
 
 MAX_VIDEO_SIDE = 1920
@@ -47,7 +47,7 @@ class RunRecorder:
             self._tmp.unlink(missing_ok=True)
             raise ModelNotFound("OpenCV cannot write MP4 here (its FFMPEG back end is missing)")
 
-    def __call__(self, _backend: Any = None) -> None:
+    def __call__(self, _backend: SimBackend | None = None) -> None:
         """Record a frame when the next one is due (a SimBackend ``on_step`` callback)."""
         if self.sim.time + 1e-9 < self.next_t:
             return
