@@ -14,7 +14,18 @@ import pytest
 from manualbot import _core, errors
 from manualbot.kinematics import matrix_to_quaternion, pose_matrix, pose_to_position_quaternion
 from manualbot.perception import meshes as M
-from manualbot.perception import segment_frame
+from manualbot.perception import (
+    IcpResult,
+    IcpTarget,
+    PointCloud,
+    icp,
+    read_pcd,
+    read_ply,
+    segment_frame,
+    segment_objects,
+    write_pcd,
+    write_ply,
+)
 from manualbot.perception.database import build_database
 from manualbot.perception.recognition import Detection, recognition_defaults, recognize, recognize_cluster, recognize_frame
 from manualbot.tracking import hand
@@ -65,6 +76,34 @@ def test_detections_are_frozen_rust_values(scene: tuple) -> None:
     again = recognize_frame(frame, db)
     assert [x.label for x in again] == [x.label for x in dets]
     assert np.allclose([x.score for x in again], [x.score for x in dets])
+
+
+def test_icp_and_cloud_files_cross_as_typed_rust_values(tmp_path: Path) -> None:
+    rng = np.random.default_rng(3)
+    target = rng.uniform(-0.1, 0.1, (400, 3)).astype(np.float32)
+    c, s = np.cos(0.05), np.sin(0.05)
+    T = np.array([[c, -s, 0, 0.01], [s, c, 0, -0.005], [0, 0, 1, 0.002], [0, 0, 0, 1]])
+    source = ((target - T[:3, 3]) @ T[:3, :3]).astype(np.float32)  # target = T @ source
+    for r in (icp(source, target, 0.05, method="point_to_point"), icp(source, IcpTarget(target), 0.05)):
+        assert type(r) is _core.IcpResult and isinstance(r, IcpResult)
+        with pytest.raises(AttributeError):
+            r.fitness = 0.0  # type: ignore[misc]
+        assert r.transform.shape == (4, 4) and not r.transform.flags.writeable and r.transform is r.transform
+        assert np.allclose(r.transform, T, atol=1e-4) and r.fitness == 1.0 and r.converged and r.iterations >= 1
+        assert "IcpResult(fitness=1.0" in repr(r)
+    cloud = PointCloud(target, rng.integers(0, 256, (400, 3)).astype(np.uint8), labels=np.arange(400, dtype=np.uint32))
+    write_pcd(tmp_path / "c.pcd", cloud)
+    write_ply(tmp_path / "c.ply", cloud)
+    for path, ply in ((tmp_path / "c.pcd", False), (tmp_path / "c.ply", True)):
+        f = _core._pc_read(str(path), ply)
+        assert type(f) is _core.CloudFile and f.normals is None and (f.width, f.height) == (400, 1)
+        with pytest.raises(AttributeError):
+            f.width = 3  # type: ignore[misc]
+        back = read_ply(path) if ply else read_pcd(path)
+        assert np.array_equal(back.points, target) and np.array_equal(back.colors, cloud.colors)
+        assert np.array_equal(back.labels, cloud.labels) and np.array_equal(back.viewpoint, cloud.viewpoint)
+    # segment_objects shows (and takes) segment_frame's defaults, written once
+    assert inspect.signature(segment_objects).parameters == inspect.signature(segment_frame).parameters
 
 
 def test_recognition_defaults_are_the_crates_and_in_the_signatures(scene: tuple) -> None:

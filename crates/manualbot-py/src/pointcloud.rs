@@ -7,37 +7,61 @@
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pointcloud::{PointCloud, cluster, crh, depth, icp, io_obj, io_pcd, io_ply, normals, ransac, vfh, voxel};
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyList};
+use pyo3::types::PyList;
 
-use crate::convert::{index_array, points_array, points_of};
+use crate::convert::{index_array, points_array, points_of, read_only, transform_array};
 use crate::errors::{ResultExt, invalid_input};
 
-fn cloud_dict<'py>(py: Python<'py>, c: PointCloud) -> PyResult<Bound<'py, PyDict>> {
-    let d = PyDict::new(py);
-    d.set_item("width", c.width)?;
-    d.set_item("height", c.height)?;
-    d.set_item("viewpoint", c.viewpoint.to_vec())?;
-    d.set_item("points", points_array(py, c.points)?)?;
-    if let Some(v) = c.rgba {
-        d.set_item("rgba", PyArray1::from_vec(py, v))?;
+/// A point-cloud file's contents as `manualbot.perception.read_pcd` / `read_ply` get them; the
+/// arrays are fresh (nobody else holds them), handed on to the Python `PointCloud`.
+#[pyclass(module = "manualbot._core", name = "CloudFile", frozen)]
+struct PyCloudFile {
+    /// `(N, 3)` float32 positions, metres (NaN rows kept in an organized cloud).
+    #[pyo3(get)]
+    points: Py<PyArray2<f32>>,
+    /// `(N,)` uint32 packed `0xAARRGGBB` colours.
+    #[pyo3(get)]
+    rgba: Option<Py<PyArray1<u32>>>,
+    /// `(N, 3)` float32 unit normals.
+    #[pyo3(get)]
+    normals: Option<Py<PyArray2<f32>>>,
+    /// `(N,)` float32 surface curvature.
+    #[pyo3(get)]
+    curvature: Option<Py<PyArray1<f32>>>,
+    /// `(N,)` uint32 labels.
+    #[pyo3(get)]
+    labels: Option<Py<PyArray1<u32>>>,
+    /// Organized width (N for an unorganized cloud).
+    #[pyo3(get)]
+    width: usize,
+    /// Organized height (1 for an unorganized cloud).
+    #[pyo3(get)]
+    height: usize,
+    /// Sensor pose `tx ty tz qw qx qy qz` (metres, unit quaternion).
+    #[pyo3(get)]
+    viewpoint: [f64; 7],
+}
+
+impl PyCloudFile {
+    fn new(py: Python<'_>, c: PointCloud) -> PyResult<Self> {
+        Ok(Self {
+            points: points_array(py, c.points)?.unbind(),
+            rgba: c.rgba.map(|v| PyArray1::from_vec(py, v).unbind()),
+            normals: c.normals.map(|v| points_array(py, v).map(Bound::unbind)).transpose()?,
+            curvature: c.curvature.map(|v| PyArray1::from_vec(py, v).unbind()),
+            labels: c.labels.map(|v| PyArray1::from_vec(py, v).unbind()),
+            width: c.width,
+            height: c.height,
+            viewpoint: c.viewpoint,
+        })
     }
-    if let Some(v) = c.normals {
-        d.set_item("normals", points_array(py, v)?)?;
-    }
-    if let Some(v) = c.curvature {
-        d.set_item("curvature", PyArray1::from_vec(py, v))?;
-    }
-    if let Some(v) = c.labels {
-        d.set_item("labels", PyArray1::from_vec(py, v))?;
-    }
-    Ok(d)
 }
 
 #[pyfunction]
-fn _pc_read(py: Python<'_>, path: std::path::PathBuf, ply: bool) -> PyResult<Bound<'_, PyDict>> {
+fn _pc_read(py: Python<'_>, path: std::path::PathBuf, ply: bool) -> PyResult<PyCloudFile> {
     crate::errors::guard(|| {
         let c = py.detach(|| if ply { io_ply::read_ply(&path) } else { io_pcd::read_pcd(&path) }).py_err()?;
-        cloud_dict(py, c)
+        PyCloudFile::new(py, c)
     })
 }
 
@@ -180,25 +204,55 @@ impl IcpSettings {
 }
 
 #[pyfunction]
-fn _pc_icp<'py>(py: Python<'py>, source: PyReadonlyArray2<'py, f32>, target: PyReadonlyArray2<'py, f32>, target_normals: Option<PyReadonlyArray2<'py, f32>>, settings: IcpSettings) -> PyResult<Bound<'py, PyDict>> {
+fn _pc_icp<'py>(py: Python<'py>, source: PyReadonlyArray2<'py, f32>, target: PyReadonlyArray2<'py, f32>, target_normals: Option<PyReadonlyArray2<'py, f32>>, settings: IcpSettings) -> PyResult<PyIcpResult> {
     crate::errors::guard(|| {
         let s = points_of("source", &source)?;
         let t = points_of("target", &target)?;
         let tn = match &target_normals { Some(n) => Some(points_of("target_normals", n)?), None => None };
         let (init, params) = settings.params()?;
         let r = py.detach(|| icp::icp(s, t, tn, init, &params)).py_err()?;
-        icp_result_dict(py, &r)
+        PyIcpResult::new(py, &r)
     })
 }
 
-fn icp_result_dict<'py>(py: Python<'py>, r: &icp::IcpResult) -> PyResult<Bound<'py, PyDict>> {
-    let d = PyDict::new(py);
-    d.set_item("transform", r.transform.to_vec())?;
-    d.set_item("fitness", r.fitness)?;
-    d.set_item("inlier_rmse", r.inlier_rmse)?;
-    d.set_item("iterations", r.iterations)?;
-    d.set_item("converged", r.converged)?;
-    Ok(d)
+/// Outcome of an ICP run (`manualbot.perception.IcpResult`): a frozen value, its transform a
+/// read-only array.
+#[pyclass(module = "manualbot._core", name = "IcpResult", frozen)]
+struct PyIcpResult {
+    /// `(4, 4)` float64 `T_target_source` (maps source points onto the target), metres.
+    #[pyo3(get)]
+    transform: Py<PyArray2<f64>>,
+    /// Fraction of source points with a correspondence at the end.
+    #[pyo3(get)]
+    fitness: f64,
+    /// RMSE of those correspondences, metres.
+    #[pyo3(get)]
+    inlier_rmse: f64,
+    /// Iterations run (both phases of a subsampled start).
+    #[pyo3(get)]
+    iterations: usize,
+    /// A convergence criterion was met before `max_iterations`.
+    #[pyo3(get)]
+    converged: bool,
+}
+
+impl PyIcpResult {
+    fn new(py: Python<'_>, r: &icp::IcpResult) -> PyResult<Self> {
+        Ok(Self {
+            transform: read_only(transform_array(py, &r.transform)?)?,
+            fitness: r.fitness,
+            inlier_rmse: r.inlier_rmse,
+            iterations: r.iterations,
+            converged: r.converged,
+        })
+    }
+}
+
+#[pymethods]
+impl PyIcpResult {
+    fn __repr__(&self) -> String {
+        format!("IcpResult(fitness={:?}, inlier_rmse={:?}, iterations={}, converged={})", self.fitness, self.inlier_rmse, self.iterations, if self.converged { "True" } else { "False" })
+    }
 }
 
 /// A registration target (points, normals, kd-tree) prepared once for many ICP calls.
@@ -231,13 +285,13 @@ impl PyIcpTarget {
 }
 
 #[pyfunction]
-fn _pc_icp_prepared<'py>(py: Python<'py>, source: PyReadonlyArray2<'py, f32>, target: PyRef<'py, PyIcpTarget>, settings: IcpSettings) -> PyResult<Bound<'py, PyDict>> {
+fn _pc_icp_prepared<'py>(py: Python<'py>, source: PyReadonlyArray2<'py, f32>, target: PyRef<'py, PyIcpTarget>, settings: IcpSettings) -> PyResult<PyIcpResult> {
     crate::errors::guard(|| {
         let s = points_of("source", &source)?;
         let (init, params) = settings.params()?;
         let prepared = &target.inner;
         let r = py.detach(|| icp::icp_prepared(s, prepared, init, &params)).py_err()?;
-        icp_result_dict(py, &r)
+        PyIcpResult::new(py, &r)
     })
 }
 
@@ -288,6 +342,8 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(_pc_icp, m)?)?;
     m.add_function(wrap_pyfunction!(_pc_icp_prepared, m)?)?;
     m.add_class::<PyIcpTarget>()?;
+    m.add_class::<PyIcpResult>()?;
+    m.add_class::<PyCloudFile>()?;
     m.add_function(wrap_pyfunction!(_pc_parse_mesh, m)?)?;
     m.add_function(wrap_pyfunction!(_pc_chi_squared, m)?)?;
     Ok(())

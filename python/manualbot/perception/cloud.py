@@ -147,15 +147,12 @@ def as_points(points: object, name: str = "points") -> np.ndarray:
     return arr
 
 
-def _from_dict(d: dict) -> PointCloud:
-    rgba = d.get("rgba")
+def _from_file(f: _core.CloudFile) -> PointCloud:
     colors = None
-    if rgba is not None:
-        colors = np.stack([(rgba >> 16) & 0xFF, (rgba >> 8) & 0xFF, rgba & 0xFF], axis=1).astype(np.uint8)
-    return PointCloud(
-        d["points"], colors, d.get("normals"), d.get("curvature"), d.get("labels"),
-        width=int(d["width"]), height=int(d["height"]), viewpoint=np.asarray(d["viewpoint"]),
-    )
+    if f.rgba is not None:
+        colors = np.stack([(f.rgba >> 16) & 0xFF, (f.rgba >> 8) & 0xFF, f.rgba & 0xFF], axis=1).astype(np.uint8)
+    return PointCloud(f.points, colors, f.normals, f.curvature, f.labels, width=f.width, height=f.height,
+                      viewpoint=np.asarray(f.viewpoint))
 
 
 def _write(path: str | PathLike[str], cloud: PointCloud | np.ndarray, data: str, ply: bool) -> None:
@@ -182,7 +179,7 @@ def read_pcd(path: str | PathLike[str]) -> PointCloud:
     ``label``. Raises :class:`manualbot.errors.FileFormatError` (naming the file and the header
     field or byte offset) for a malformed or truncated file, ``FileNotFoundError`` if missing.
     """
-    return _from_dict(_core._pc_read(str(path), False))
+    return _from_file(_core._pc_read(str(path), False))
 
 
 def write_pcd(
@@ -200,7 +197,7 @@ def read_ply(path: str | PathLike[str]) -> PointCloud:
     Properties read: ``x y z``, ``nx ny nz``, ``red green blue [alpha]``, ``curvature``, ``label``;
     faces and other elements are skipped. Errors as :func:`read_pcd`.
     """
-    return _from_dict(_core._pc_read(str(path), True))
+    return _from_file(_core._pc_read(str(path), True))
 
 
 def write_ply(path: str | PathLike[str], cloud: PointCloud | np.ndarray, data: Literal["ascii", "binary"] = "binary") -> None:

@@ -147,23 +147,12 @@ def chi_squared(a: np.ndarray, b: np.ndarray) -> float:
     return float(_core._pc_chi_squared(limits.array("a", a, np.float32).reshape(-1), limits.array("b", b, np.float32).reshape(-1)))
 
 
-@dataclass(frozen=True)
-class IcpResult:
-    """Outcome of :func:`icp`.
-
-    Attributes:
-        transform: ``(4, 4)`` ``T_target_source`` (maps source points onto the target), metres.
-        fitness: fraction of source points with a correspondence at the end.
-        inlier_rmse: RMSE of those correspondences, metres.
-        iterations: iterations run.
-        converged: a convergence criterion was met before ``max_iterations``.
-    """
-
-    transform: np.ndarray
-    fitness: float
-    inlier_rmse: float
-    iterations: int
-    converged: bool
+#: Outcome of :func:`icp` (a frozen value made in Rust). Attributes: ``transform`` ``(4, 4)``
+#: float64 ``T_target_source`` (maps source points onto the target; a read-only array), metres;
+#: ``fitness`` the fraction of source points with a correspondence at the end; ``inlier_rmse``
+#: the RMSE of those correspondences, metres; ``iterations`` run; ``converged`` whether a
+#: convergence criterion was met before ``max_iterations``.
+IcpResult = _core.IcpResult
 
 
 class IcpTarget:
@@ -224,15 +213,14 @@ def icp(
     if isinstance(target, IcpTarget):
         if target_normals is not None:
             raise InvalidInput("target_normals go into IcpTarget(points, normals), not into icp()")
-        d = _core._pc_icp_prepared(as_points(source, "source"), target._core, (init_l, *settings))
+        return _core._pc_icp_prepared(as_points(source, "source"), target._core, (init_l, *settings))
     else:
         if target_normals is None and isinstance(target, PointCloud) and target.normals is not None:
             target_normals = target.normals
-        d = _core._pc_icp(
-            as_points(source, "source"), as_points(target, "target"),
-            None if target_normals is None else as_points(target_normals, "target_normals"), (init_l, *settings),
-        )
-    return IcpResult(np.asarray(d["transform"]), d["fitness"], d["inlier_rmse"], d["iterations"], d["converged"])
+    return _core._pc_icp(
+        as_points(source, "source"), as_points(target, "target"),
+        None if target_normals is None else as_points(target_normals, "target_normals"), (init_l, *settings),
+    )
 
 
 #: One object found by :func:`segment_frame` (a frozen value made in Rust; its arrays are
@@ -344,17 +332,11 @@ def _binding_arguments(*, cloud: PointCloud | np.ndarray, voxel_size: float, pla
     return (pts, rgba, segment, *scene)
 
 
-def segment_objects(
-    cloud: PointCloud | np.ndarray,
-    voxel_size: float = 0.005,
-    plane_threshold: float = 0.01,
-    cluster_tolerance: float = 0.02,
-    min_cluster_size: int = 100,
-    **kwargs: object,
-) -> list[Cluster]:
+def segment_objects(cloud: PointCloud | np.ndarray, **kwargs: object) -> list[Cluster]:
     """The objects on the support plane of a frame, largest first (see :func:`segment_frame`,
     whose keywords — ``up``, ``workspace``, ``split``, ``T_robot_camera`` among them — it takes)."""
-    return segment_frame(
-        cloud, voxel_size=voxel_size, plane_threshold=plane_threshold, cluster_tolerance=cluster_tolerance,
-        min_cluster_size=min_cluster_size, **kwargs,  # type: ignore[arg-type]
-    ).clusters
+    return segment_frame(cloud, **kwargs).clusters  # type: ignore[arg-type]
+
+
+# segment_frame's defaults, written once, shown in segment_objects' signature too
+segment_objects.__signature__ = inspect.signature(segment_frame).replace(return_annotation="list[Cluster]")  # type: ignore[attr-defined]
