@@ -10,6 +10,8 @@ made from) and the loose objects' models. From an RGB-D frame it
    depends on the pose;
 2. **reads each hinged part's angle** by rendering the posed model at candidate joint angles and
    keeping the one whose part surface the frame explains best (a coarse sweep, then a fine one);
+   on a first look, which assumed the parts shut, the pose is aligned once more with the angles
+   read and the angles read again (an open door shows the inside a shut one hid);
 3. **poses every part** by the model's kinematics at the perceived pose and angles;
 4. **finds loose objects** by recognition (:mod:`manualbot.execute.perceive`: VFH, CRH, ICP)
    among the clusters of the object's declared colour.
@@ -171,32 +173,46 @@ class SceneModel:
         model = self.models[name]
         belief = self.appliances[name]
         pose, joints = belief.pose, dict(belief.joints)
-        radius = appliance_radius(model.spec) + 0.05
         fitness = rmse = 0.0
         # a first look starts from the nominal placement; later looks track the belief closely
         for dist in ((0.05, 0.02) if belief.fitness == 0.0 else (0.02, 0.01)):
-            near = pts[np.hypot(pts[:, 0] - pose[0], pts[:, 1] - pose[1]) < radius]
-            src = model.render_points(pose, joints, fixed_only=True)  # moving parts would drag the fit
-            src = src[src[:, 2] > TABLE_BAND]  # as the frame: the table itself is no evidence
-            if len(near) < 50 or len(src) < 50:
-                raise ExecutionError(f"the camera does not see the {name} near ({pose[0]:.2f}, {pose[1]:.2f}) m "
-                                     f"({len(near)} points there)")
-            src = src[:: max(1, len(src) // 3000)]
-            r = P.icp(src.astype(np.float32), near.astype(np.float32), dist, max_iterations=40)
-            T = np.asarray(r.transform, float)
-            o = T @ np.array([pose[0], pose[1], 0.0, 1.0])
-            pose = (float(o[0]), float(o[1]), pose[2] + math.atan2(T[1, 0], T[0, 0]))
-            fitness, rmse = float(r.fitness), float(r.inlier_rmse)
+            pose, fitness, rmse = self._icp_round(model, pose, joints, pts, dist)
         if belief.fitness > 0.0 and fitness < 0.9 * belief.fitness:
             # worse than the last look (the hand in front of it, a part moved): appliances stand
             # still, so the earlier pose stays
             pose, fitness, rmse = belief.pose, belief.fitness, belief.rmse
         if fitness < 0.3:
             raise ExecutionError(f"the {name} model does not fit the frame (ICP fitness {fitness:.2f})")
-        for part, spec in model.parts.items():
-            if spec.hinge is not None and spec.joint is not None:
-                joints[part] = self._joint_angle(model, part, pose, joints, frame)
+        hinged = [part for part, spec in model.parts.items() if spec.hinge is not None and spec.joint is not None]
+        for part in hinged:
+            joints[part] = self._joint_angle(model, part, pose, joints, frame)
+        if hinged and belief.fitness == 0.0:
+            # the first fit assumed the parts shut: an open door shows the inside the model hid,
+            # which pulls the fit; once more with the angles just read, and the angles again
+            refined, f2, r2 = self._icp_round(model, pose, joints, pts, 0.01)
+            if f2 >= 0.9 * fitness:
+                pose, fitness, rmse = refined, f2, r2
+                for part in hinged:
+                    joints[part] = self._joint_angle(model, part, pose, joints, frame)
         return AppliancePose(pose, joints, fitness, rmse)
+
+    def _icp_round(self, model: ApplianceModel, pose: tuple[float, float, float], joints: dict[str, float], pts: np.ndarray,
+                   dist: float) -> tuple[tuple[float, float, float], float, float]:
+        """One ICP alignment of the model's fixed body (as the camera would see it at ``pose``
+        with the hinged parts at ``joints``) onto the frame's points around it, with
+        correspondences up to ``dist`` m; returns the planar pose, fitness and RMSE."""
+        name = model.spec.name
+        near = pts[np.hypot(pts[:, 0] - pose[0], pts[:, 1] - pose[1]) < appliance_radius(model.spec) + 0.05]
+        src = model.render_points(pose, joints, fixed_only=True)  # moving parts would drag the fit
+        src = src[src[:, 2] > TABLE_BAND]  # as the frame: the table itself is no evidence
+        if len(near) < 50 or len(src) < 50:
+            raise ExecutionError(f"the camera does not see the {name} near ({pose[0]:.2f}, {pose[1]:.2f}) m "
+                                 f"({len(near)} points there)")
+        src = src[:: max(1, len(src) // 3000)]
+        r = P.icp(src.astype(np.float32), near.astype(np.float32), dist, max_iterations=40)
+        T = np.asarray(r.transform, float)
+        o = T @ np.array([pose[0], pose[1], 0.0, 1.0])
+        return (float(o[0]), float(o[1]), pose[2] + math.atan2(T[1, 0], T[0, 0])), float(r.fitness), float(r.inlier_rmse)
 
     def _joint_angle(self, model: ApplianceModel, part: str, pose: tuple[float, float, float], joints: dict[str, float],
                      frame: Frame) -> float:
