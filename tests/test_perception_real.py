@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import require_data
 from manualbot import perception as P
 from manualbot.errors import InvalidParameter
 from manualbot.perception import meshes as M
@@ -19,8 +20,11 @@ from manualbot.perception.database import ObjectDatabase, build_database
 from manualbot.perception.recognition import recognize
 from manualbot.perception.scene import ConvexSplit, Workspace, up_from_transform
 
-DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "pointclouds"
-needs_data = pytest.mark.skipif(not DATA.is_dir(), reason="shared point-cloud data (../shared/data/pointclouds) not present")
+
+def pointclouds(name: str) -> Path:
+    """A reference cloud (``$MANUALBOT_DATA/pointclouds``): skipped naming the path when missing,
+    failed under CI."""
+    return require_data("pointclouds", name)
 
 #: Gravity up in these Kinect frames (camera pitched ~34° down at the table; y is down).
 UP = (0.0, -0.83, -0.56)
@@ -29,7 +33,7 @@ MOSD = ["mosd_test36.pcd", "mosd_test45.pcd", "mosd_test50.pcd"]
 
 @cache
 def scene(name: str) -> P.PointCloud:
-    return P.read_pcd(DATA / name)
+    return P.read_pcd(pointclouds(name))
 
 
 def angle_deg(a: np.ndarray, b: np.ndarray) -> float:
@@ -64,7 +68,6 @@ def tilted_camera(up: tuple[float, float, float]) -> np.ndarray:
     return T
 
 
-@needs_data
 def test_mug_scene_plane_is_the_table_under_gravity() -> None:
     c = scene("table_scene_mug_stereo_textured.pcd")
     plain = P.segment_frame(c)
@@ -83,7 +86,6 @@ def test_mug_scene_plane_is_the_table_under_gravity() -> None:
     assert [len(x.points) for x in g.clusters] == [len(mug.points)]
 
 
-@needs_data
 @pytest.mark.parametrize("name", MOSD)
 def test_touching_objects_are_split_on_mosd(name: str) -> None:
     """Every labelled object, touching or stacked ones included: mean IoU >= 0.85 per cloud."""
@@ -96,7 +98,6 @@ def test_touching_objects_are_split_on_mosd(name: str) -> None:
         assert np.mean(object_ious(c, P.segment_frame(c, up=UP))) < 0.5
 
 
-@needs_data
 def test_split_is_deterministic_and_serial_equals_parallel() -> None:
     c = scene("mosd_test45.pcd")
     a = P.segment_frame(c, up=UP, split=True)
@@ -109,7 +110,6 @@ def test_split_is_deterministic_and_serial_equals_parallel() -> None:
     assert np.mean(object_ious(c, P.segment_frame(c, up=UP, split=ConvexSplit(colour_weight=1.0)))) >= 0.85
 
 
-@needs_data
 def test_workspace_box_keeps_only_what_is_inside() -> None:
     c = scene("mosd_test45.pcd")
     full = P.segment_frame(c, up=UP, split=True)
@@ -167,7 +167,6 @@ def test_read_mesh_scales_per_axis(tmp_path: Path) -> None:
 TRUE_CANS = {"tin": (0.073, 0.072), "red": (0.039, 0.127), "tall": (0.042, 0.21)}
 
 
-@needs_data
 def test_mosd_cans_are_cans_at_their_true_size(tmp_path: Path) -> None:
     c = scene("mosd_test36.pcd")
     base = M.can()
@@ -187,21 +186,19 @@ def run_cli(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "manualbot", *args], capture_output=True, text=True, check=False)
 
 
-@needs_data
 def test_cli_perceive_up_workspace_split() -> None:
-    r = run_cli("perceive", str(DATA / "mosd_test45.pcd"), "--up", *map(str, UP), "--split", "--workspace",
+    r = run_cli("perceive", str(pointclouds("mosd_test45.pcd")), "--up", *map(str, UP), "--split", "--workspace",
                 "-1", "1", "-1", "1", "0", "1.5", "--json")
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     assert len(out["clusters"]) >= 7 and "split" in out["timings_ms"]
     assert angle_deg(np.array(out["plane"][:3]), np.array(UP)) < 5
-    bad = run_cli("perceive", str(DATA / "mosd_test45.pcd"), "--workspace", "1", "0", "0", "1", "0", "1")
+    bad = run_cli("perceive", str(pointclouds("mosd_test45.pcd")), "--workspace", "1", "0", "0", "1", "0", "1")
     assert bad.returncode != 0 and "min <= max" in bad.stderr
 
 
-@needs_data
 def test_cli_perceive_robot_camera_gives_up(tmp_path: Path) -> None:
-    mug = str(DATA / "table_scene_mug_stereo_textured.pcd")
+    mug = str(pointclouds("table_scene_mug_stereo_textured.pcd"))
     T = tmp_path / "T_robot_camera.txt"
     np.savetxt(T, tilted_camera(UP))
     by_t = json.loads(run_cli("perceive", mug, "--robot-camera", str(T), "--json").stdout)
