@@ -24,8 +24,9 @@ direction and its y axis the finger motion direction. Units: metres, radians, se
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
