@@ -11,6 +11,11 @@
    fitted alone: ``meta["weight_mean"]`` / ``meta["weight_var"]`` (n_basis x n_dims lists) hold
    the mean and the variance of each basis weight over the demonstrations, ``meta["n_demos"]``
    how many held the segment and ``meta["demos"]`` their frame ranges.
+
+Demonstrations whose label sequences agree need no warping: :func:`agreeing_demonstrations` keeps
+those that agree with the most common sequence, and :func:`group_agreeing` pairs their segments by
+position (what ``manualbot run/eval --demos N`` learns from, see
+:mod:`manualbot.execute.learning`).
 """
 
 from __future__ import annotations
@@ -27,6 +32,17 @@ from manualbot.tracking.hand import HandTrajectory, savgol
 
 MAX_DEMOS = 100
 DTW_SAMPLES = 400  # signals are resampled to at most this many frames before warping
+
+
+@dataclass(frozen=True)
+class SegmentGroup:
+    """One movement of the task as several demonstrations performed it: ``members`` are
+    (demonstration index, its segment), the first the reference."""
+
+    index: int  # position in the reference's segment sequence
+    label: str
+    sub_action: str | None
+    members: list[tuple[int, Segment]]
 
 
 @dataclass(frozen=True)
@@ -147,24 +163,91 @@ def learn_library_many(trajectories: Sequence[HandTrajectory],
     (see the module docstring); labels ``"<index>-<label>"`` as :func:`learn_library`."""
     trajs = list(trajectories)
     al = align_segments(trajs, segmentations, reference)
+    groups = [SegmentGroup(i, s.label, s.sub_action, [(reference, s)] + [(d, m) for d, m in enumerate(partners)
+                                                                          if m is not None and d != reference])
+              for i, (s, partners) in enumerate(zip(al.segments[reference], al.matches, strict=True))]
+    return learn_library_groups(trajs, groups, n_basis, formulation)
+
+
+def agreeing_demonstrations(segmentations: Sequence[Segmentation | Sequence[Segment]]) -> tuple[list[int], dict[int, str]]:
+    """The demonstrations whose segment label sequence (labels and sub-actions, in order) is the
+    most common one (a tie goes to the sequence seen first), and for each other one its sequence
+    (why it was left out)."""
+    seqs = [label_sequence(s) for s in segmentations]
+    if not 1 <= len(seqs) <= MAX_DEMOS:
+        raise InvalidParameter(f"need 1..{MAX_DEMOS} demonstrations, got {len(seqs)}")
+    majority = max(seqs, key=seqs.count)  # max keeps the first of equal counts
+    keep = [d for d, q in enumerate(seqs) if q == majority]
+    return keep, {d: " ".join(q) for d, q in enumerate(seqs) if q != majority}
+
+
+def label_sequence(segmentation: Segmentation | Sequence[Segment]) -> tuple[str, ...]:
+    """``("reach:pick", "grasp:pick", ...)``: a demonstration's segments as label:sub-action."""
+    segs = segmentation.segments if isinstance(segmentation, Segmentation) else segmentation
+    return tuple(f"{s.label}:{s.sub_action or ''}" for s in segs)
+
+
+def group_agreeing(trajectories: Sequence[HandTrajectory], segmentations: Sequence[Segmentation | Sequence[Segment]],
+                   demos: Sequence[int]) -> tuple[list[SegmentGroup], list[str]]:
+    """Demonstrations ``demos`` agree in their label sequence, so their i-th segments are the same
+    movement: one group per position, holding the segments the hand was tracked through from end
+    to end. Returns the groups with at least one such segment and notes on the segments left out."""
+    segs = [list(s.segments) if isinstance(s, Segmentation) else list(s) for s in segmentations]
+    if len(segs) != len(trajectories):
+        raise InvalidInput(f"{len(segs)} segmentations for {len(trajectories)} demonstrations")
+    if not demos or len({len(segs[d]) for d in demos}) != 1:
+        raise InvalidInput("group_agreeing needs demonstrations with one common label sequence")
+    groups, notes = [], []
+    for i, first in enumerate(segs[demos[0]]):
+        members = []
+        for d in demos:
+            s = segs[d][i]
+            if bool(np.all(trajectories[d].valid[s.start:s.end + 1])):
+                members.append((d, s))
+            else:
+                notes.append(f"demo {d} {s.label} frames {s.start}-{s.end} (hand lost in it)")
+        if members:
+            groups.append(SegmentGroup(i, first.label, first.sub_action, members))
+    return groups, notes
+
+
+def weight_spread(data: Sequence[tuple[np.ndarray, np.ndarray]], n_basis: int, formulation: str) -> tuple[DMP, np.ndarray]:
+    """The DMP fitted jointly on ``data`` [(t, Y), ...] (:meth:`DMP.fit_many`: the typical motion)
+    and the (n_demos, n_basis, n_dims) weights of each demonstration fitted alone."""
+    dims = data[0][1].shape[1]
+    joint = DMP(dims, n_basis=n_basis, formulation=formulation).fit_many(list(data))
+    singles = np.stack([DMP(dims, n_basis=n_basis, formulation=formulation).fit(t, Y).weights for t, Y in data])
+    return joint, singles
+
+
+def learn_library_groups(trajectories: Sequence[HandTrajectory], groups: Sequence[SegmentGroup], n_basis: int = 50,
+                         formulation: str = "pastor") -> PrimitiveLibrary:
+    """One primitive per group, in order (labels ``"<index>-<label>"``), fitted jointly on its
+    members with the spread in ``meta`` (see the module docstring); the first member gives the
+    frame range and start time."""
+    trajs = list(trajectories)
     lib = PrimitiveLibrary()
-    for i, (ref_seg, partners) in enumerate(zip(al.segments[reference], al.matches, strict=True)):
-        demos = [(d, s) for d, s in enumerate(partners) if s is not None]
+    for i, g in enumerate(groups):
+        if not g.members:
+            raise InvalidInput(f"segment group {g.index} ({g.label}) has no member")
         data = []
-        for d, s in demos:
+        for d, s in g.members:
             if not np.all(trajs[d].valid[s.start:s.end + 1]):
                 raise InvalidDemonstration(f"demonstration {d}: segment {s.label} {s.start}-{s.end} spans lost frames")
             data.append(segment_data(trajs[d], s))
-        joint = DMP(data[0][1].shape[1], n_basis=n_basis, formulation=formulation).fit_many(data)
-        singles = np.stack([DMP(Y.shape[1], n_basis=n_basis, formulation=formulation).fit(t, Y).weights for t, Y in data])
-        lib.add(f"{i:02d}-{ref_seg.label}", joint, meta={
-            "label": ref_seg.label, "sub_action": ref_seg.sub_action, "start": ref_seg.start, "end": ref_seg.end,
-            "t_start": float(trajs[reference].t[ref_seg.start]), "n_demos": len(demos),
-            "demos": [{"demo": d, "start": s.start, "end": s.end} for d, s in demos],
+        joint, singles = weight_spread(data, n_basis, formulation)
+        d0, s0 = g.members[0]
+        lib.add(f"{i:02d}-{g.label}", joint, meta={
+            "label": g.label, "sub_action": g.sub_action, "start": s0.start, "end": s0.end,
+            "t_start": float(trajs[d0].t[s0.start]), "n_demos": len(g.members),
+            "demos": [{"demo": d, "start": s.start, "end": s.end} for d, s in g.members],
             "weight_mean": singles.mean(axis=0).tolist(), "weight_var": singles.var(axis=0).tolist(),
             "state": ["x [m]", "y [m]", "z [m]", "axis_x", "axis_y", "axis_z", "angle [rad]", "finger_distance [m]"],
         })
     return lib
 
 
-__all__ = ["Alignment", "align_segments", "alignment_signals", "dtw_path", "learn_library_many"]
+__all__ = [
+    "Alignment", "SegmentGroup", "agreeing_demonstrations", "align_segments", "alignment_signals", "dtw_path", "group_agreeing",
+    "label_sequence", "learn_library_groups", "learn_library_many", "weight_spread",
+]

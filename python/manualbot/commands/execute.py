@@ -22,6 +22,7 @@ if TYPE_CHECKING:
 
 MAX_TRIALS = 1_000_000
 MAX_JOBS = 1024
+MAX_DEMOS = 100  # as manualbot.multi_demo.MAX_DEMOS (not imported here: the CLI starts without numpy)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -43,8 +44,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_out(run, "report folder (plan.json, library.json, trajectory.csv, plots, strip.png, summary.json)")
     add_seed(run, "seed of the placements, clutter, demonstration and noise")
     run.add_argument("--no-demonstration", action="store_true", help="skip the demonstration (minimum-jerk motions instead of DMPs)")
-    run.add_argument("--demo", metavar="RECORDING", type=Path,
-                     help="learn from this recorded demonstration (folder, .npz, video folder or ROS bag) instead of a rendered one")
+    add_demos(run, "learn from this recorded demonstration (folder, .npz, video folder or ROS bag) instead of a rendered one")
     add_human_demo(run)
     run.add_argument("--push", metavar="OBJECT", help="the world pushes this object 3-8 cm while the arm is on its way to it")
     add_json(run, "summary.json")
@@ -65,7 +65,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     ev.add_argument("--jobs", type=int_range(1, MAX_JOBS), default=None,
                     help=f"worker processes, 1..{MAX_JOBS} (default: CPU count, {os.cpu_count() or 1} here)")
     ev.add_argument("--no-demonstration", action="store_true", help="skip the demonstration (minimum-jerk motions)")
-    ev.add_argument("--demo", metavar="RECORDING", type=Path, help="learn from this recorded demonstration instead of a rendered one")
+    add_demos(ev, "learn from this recorded demonstration instead of a rendered one")
     add_human_demo(ev)
     ev.add_argument("--push", metavar="OBJECT", help="in every trial the world pushes this object 3-8 cm while the arm is on its way")
     ev.add_argument("--ray", metavar="ADDRESS",
@@ -75,6 +75,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     ev.add_argument("--per-trial", action="store_true", help="with --json: include every trial's result")
     ev.add_argument("--min-rate", type=fraction, default=0.95, help="exit code 0 when the success rate reaches this, 0..1 (default 0.95)")
     ev.set_defaults(run=cmd_eval)
+
+
+def add_demos(p: argparse.ArgumentParser, recording_help: str) -> None:
+    """``--demo RECORDING`` (repeatable) and ``--demos N``: what a run learns from."""
+    p.add_argument("--demo", metavar="RECORDING", type=Path, action="append",
+                   help=recording_help + "; give it several times to learn from several recordings of the task")
+    p.add_argument("--demos", type=int_range(1, MAX_DEMOS), default=None, metavar="N",
+                   help=f"learn from N demonstrations, 1..{MAX_DEMOS} (default 1, or as many as --demo gives): the "
+                        "demonstrator performs the task N times (with --human-demo each time in its own style and layout); "
+                        "segments are aligned across them and each motion is fitted on all")
 
 
 def cmd_tasks(args: argparse.Namespace) -> int:
@@ -149,7 +159,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     with progress_bar(args, None, args.task, "step") as bar:
         res = run_task(args.task, seed=args.seed, out=args.out, progress=status(bar),
                        demonstration=not args.no_demonstration, recording=args.demo, rerun=rerun, human=human_demo(args),
-                       push=args.push)
+                       push=args.push, demos=args.demos)
     if args.json:
         print_json(res.to_dict(), indent=2)
     else:
@@ -186,7 +196,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
         with progress_bar(args, None, f"eval {args.task}", "step") as bar:
             ev = evaluate(args.task, trials=args.trials, seed=args.seed, jobs=args.jobs, progress=status(bar),
                           demonstration=not args.no_demonstration, ray_address=args.ray, recording=args.demo,
-                          human=human_demo(args), push=args.push)
+                          human=human_demo(args), push=args.push, demos=args.demos)
     finally:
         if ray is not None:
             ray.shutdown()
@@ -206,8 +216,8 @@ def cmd_eval_all(args: argparse.Namespace) -> int:
 
     from manualbot.errors import InvalidInput
 
-    if args.demo is not None:
-        raise InvalidInput("--demo is one task's recording; --all renders each task's own demonstration")
+    if args.demo is not None or args.demos is not None:
+        raise InvalidInput("--demo/--demos are for one task; --all renders each task's own demonstration")
     out = args.out or Path("manualbot-suite")
     ray = connect_ray(args.ray) if args.ray is not None else None
     settings = {"trials": args.trials, "seed": args.seed, "jobs": args.jobs, "demonstration": not args.no_demonstration,

@@ -8,7 +8,9 @@ is then tied to what it acts on: the part or object nearest to where the finger 
 segment's end (its start for a withdrawal), within :data:`ASSOCIATE_RADIUS`; a transport that
 starts at a hinged part's handle swings that part, so it is expressed about the part's hinge.
 Each segment is then learned as a DMP in that target's frame
-(:class:`~manualbot.execute.motions.LearnedMotion`).
+(:class:`~manualbot.execute.motions.LearnedMotion`); with several demonstrations each one's
+segment is expressed in the frame of its target in that demonstration's own scene, and they are
+fitted together (:func:`learn_motions_many`).
 """
 
 from __future__ import annotations
@@ -19,10 +21,11 @@ import numpy as np
 
 from manualbot.dmp import PrimitiveLibrary
 from manualbot.errors import ExecutionError
-from manualbot.execute.motions import LearnedMotion, TargetFrame, hinge_frame, object_frame
+from manualbot.execute.motions import LearnedMotion, TargetFrame, hinge_frame, object_frame, segment_in_frame
 from manualbot.execute.perceive import ObjectModel, locate_object
 from manualbot.execute.world_model import Frame, SceneModel
 from manualbot.robot.camera import CameraInfo
+from manualbot.multi_demo import SegmentGroup, weight_spread
 from manualbot.segmentation import Segment, segment_data
 from manualbot.task_folder import TaskSpec
 from manualbot.tracking.hand import HandTrajectory
@@ -110,16 +113,47 @@ def segment_target(seg: Segment, tips: np.ndarray, cands: list[Candidate]) -> Ta
 def learn_motions(lib: PrimitiveLibrary, hand: HandTrajectory, segments: list[Segment], cands: list[Candidate],
                   n_basis: int = 50) -> dict[str, list[LearnedMotion]]:
     """Motion key (``"<label>:<sub-action>"`` and ``"<label>:"``) -> every segment of that kind
-    in demonstration order, each a DMP in its target's frame."""
-    tips = 0.5 * (hand.I + hand.T)
+    in demonstration order, each a DMP in its target's frame (one demonstration: segment i is
+    library primitive i)."""
+    groups = [SegmentGroup(i, s.label, s.sub_action, [(0, s)]) for i, s in enumerate(segments)]
+    return learn_motions_many(lib, [hand], groups, [cands], n_basis)[0]
+
+
+def learn_motions_many(lib: PrimitiveLibrary, hands: list[HandTrajectory], groups: list[SegmentGroup],
+                       cands: list[list[Candidate]], n_basis: int = 50) -> tuple[dict[str, list[LearnedMotion]], list[str]]:
+    """As :func:`learn_motions` from several demonstrations: ``groups[i]`` (its members are
+    (demonstration, segment)) is library primitive i, ``cands[d]`` what the robot saw in
+    demonstration d's scene. Each member is expressed in the frame of what it acts on in *its*
+    demonstration, then all are fitted together (:meth:`~manualbot.dmp.DMP.fit_many`: the
+    typical motion). Members acting on another target than most do are left out. Each
+    primitive's ``meta`` gains ``frame``, ``frame_demos`` (the demonstrations fitted in it) and
+    ``frame_weight_var`` (each basis weight's variance over them). Returns the motions and notes
+    on the members left out."""
+    if len(cands) != len(hands):
+        raise ExecutionError(f"{len(cands)} perceived demonstration scenes for {len(hands)} demonstrations")
+    tips = [0.5 * (h.I + h.T) for h in hands]
     motions: dict[str, list[LearnedMotion]] = {}
-    for name, seg in zip(lib.labels, segments, strict=True):
+    notes: list[str] = []
+    for name, g in zip(lib.labels, groups, strict=True):
         meta = lib.meta(name)
-        t, Y = segment_data(hand, seg)
-        m = LearnedMotion.fit(t, Y, segment_target(seg, tips, cands), name, n_basis=n_basis)
+        framed = [(d, s, segment_target(s, tips[d], cands[d])) for d, s in g.members]
+        keys = [(f.kind, f.name) for _, _, f in framed]
+        common = max(keys, key=keys.count)  # the first of equally common targets
+        used = [(d, s, f) for (d, s, f), k in zip(framed, keys, strict=True) if k == common]
+        notes += [f"{name}: demo {d} acted on {f.kind} {f.name}".rstrip() for (d, _, f), k in zip(framed, keys, strict=True)
+                  if k != common]
+        data = []
+        for d, s, f in used:
+            t, Y = segment_data(hands[d], s)
+            data.append((t, segment_in_frame(Y, f)))
+        dmp, singles = weight_spread(data, n_basis, "pastor")
+        m = LearnedMotion(dmp, used[0][2], name)
+        meta.update({"frame": f"{common[0]} {common[1]}".rstrip(), "frame_demos": [d for d, _, _ in used],
+                     "frame_weight_var": singles.var(axis=0).tolist()})
         for k in (f"{meta.get('label', '')}:{meta.get('sub_action') or ''}", f"{meta.get('label', '')}:"):
             motions.setdefault(k, []).append(m)
-    return motions
+    return motions, notes
 
 
-__all__ = ["ASSOCIATE_RADIUS", "Candidate", "demonstration_camera", "perceive_demonstration", "segment_target", "learn_motions"]
+__all__ = ["ASSOCIATE_RADIUS", "Candidate", "demonstration_camera", "perceive_demonstration", "segment_target", "learn_motions",
+           "learn_motions_many"]

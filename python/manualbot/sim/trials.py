@@ -15,6 +15,7 @@ from __future__ import annotations
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -28,6 +29,7 @@ from manualbot.execute.grounding import Grounder
 from manualbot.execute.learning import Knowledge, learn
 from manualbot.execute.registry import Environment, run_steps
 from manualbot.execute.stages import Progress, Stage, StageRecord, to_json
+from manualbot.multi_demo import MAX_DEMOS
 from manualbot.execute.world_model import Frame, SceneModel
 from manualbot.sim.backend import SimBackend
 from manualbot.sim.demonstrator import render_demo
@@ -44,6 +46,8 @@ from manualbot.task_folder import TaskSpec, load_task
 from manualbot.tracking.formats import load_recording
 from manualbot.tracking.recording import Demonstration
 from manualbot.viz_rerun import rerun_module
+
+Recording = str | Path | Demonstration  # a recording's path (any format load_recording reads) or one loaded
 
 
 @dataclass
@@ -134,8 +138,8 @@ def execute_once(knowledge: Knowledge, placements: dict[str, tuple[float, float,
     motion = sk.DmpMotion(knowledge.motions) if knowledge.motions else sk.MinJerkMotion()
     res.sources = {
         "ik": ik.name,
-        "motion": ("DMP library learned from the demonstration, each motion in the frame of what it acts on" if knowledge.motions
-                   else "minimum jerk (no DMP library)"),
+        "motion": (f"DMP library learned from {_learned_from(knowledge)}, each motion in the frame of what it acts on"
+                   if knowledge.motions else "minimum jerk (no DMP library)"),
         "perception": "appliances: their models rendered and aligned by ICP; objects: VFH matching, CRH + ICP, colour",
     }
     ctx = sk.SkillContext(robot, ik, motion)
@@ -210,6 +214,11 @@ def execute_once(knowledge: Knowledge, placements: dict[str, tuple[float, float,
     return res, art
 
 
+def _learned_from(k: Knowledge) -> str:
+    n = len(k.agreeing)
+    return "the demonstration" if n <= 1 else f"{n} demonstrations (each motion fitted on all of them: the typical one)"
+
+
 def _belief_errors(sim: SimWorld, scene: SceneModel, env: Environment | None) -> dict[str, float]:
     """Verifier: distance (m) from each part's believed site to its true site, and from each
     perceived object's centre to its true centre when it was last seen (world side)."""
@@ -248,22 +257,40 @@ def demo_placements(task: TaskSpec, seed: int, appliance_shift_m: float = 0.0,
     return sample_placements(replace(task, appliances=wide), np.random.default_rng([seed, 0x64656D6F]))
 
 
+def demonstration_seed(seed: int, index: int) -> int:
+    """The seed of demonstration ``index`` of a run with ``seed``: the first uses ``seed`` itself
+    (one demonstration is what it always was), the others draw their own from a stream no trial
+    uses, so every demonstration has its own clutter, noise, human style and layout."""
+    if index == 0:
+        return int(seed)
+    return int(np.random.default_rng([int(seed), int(index), 0x6E646D6F]).integers(0, 2**63 - 1))
+
+
 def rendered_demonstration(spec: TaskSpec, seed: int, stages: list[StageRecord], progress: Progress | None = None,
-                           human: HumanDemo | None = None) -> Demonstration | None:
-    """The world-side demonstrator performs the task (its own script, clutter, sensor noise):
-    the recording the robot learns from; with ``human`` a human-like one in its own layout.
+                           human: HumanDemo | None = None, count: int = 1) -> list[Demonstration] | None:
+    """The world-side demonstrator performs the task ``count`` times (its own script, clutter,
+    sensor noise; demonstration i from :func:`demonstration_seed`): the recordings the robot
+    learns from; with ``human`` a human-like one, each time in its own layout with its own style.
     The stage is recorded in ``stages``; None when it fails."""
-    demo = None
+    if not 1 <= count <= MAX_DEMOS:
+        raise InvalidParameter(f"demonstrations must be 1..{MAX_DEMOS}, got {count}")
+    demos: list[Demonstration] = []
     with Stage("demonstration", stages, progress) as rec:
-        if human is None:
-            demo = render_demo(spec, seed=seed, clutter=True, noise=True)
-            rec.source = f"synthetic gloved-hand demonstration, {len(demo.t)} RGB-D frames"
-        else:
-            layout = demo_placements(spec, seed, human.appliance_shift_m, human.appliance_yaw_deg)
-            demo = render_demo(spec, seed=seed, clutter=True, noise=True, placements=layout, style=HumanStyle.draw(seed))
-            rec.source = (f"human-like gloved-hand demonstration in its own layout, {len(demo.t)} RGB-D frames; layout "
-                          + ", ".join(f"{n} ({x:.3f}, {y:.3f}, {np.degrees(w):.0f} deg)" for n, (x, y, w) in layout.items()))
-    return demo if stages[-1].status == "ok" else None
+        said = []
+        for i in range(count):
+            s = demonstration_seed(seed, i)
+            if human is None:
+                demos.append(render_demo(spec, seed=s, clutter=True, noise=True))
+                said.append(f"{len(demos[-1].t)} RGB-D frames")
+            else:
+                layout = demo_placements(spec, s, human.appliance_shift_m, human.appliance_yaw_deg)
+                demos.append(render_demo(spec, seed=s, clutter=True, noise=True, placements=layout, style=HumanStyle.draw(s)))
+                said.append(f"{len(demos[-1].t)} RGB-D frames; layout "
+                            + ", ".join(f"{n} ({x:.3f}, {y:.3f}, {np.degrees(w):.0f} deg)" for n, (x, y, w) in layout.items()))
+        kind = "synthetic gloved-hand demonstration" if human is None else "human-like gloved-hand demonstration in its own layout"
+        rec.source = f"{kind}, {said[0]}" if count == 1 else f"{count} {kind}s (a style and layout each): " + " | ".join(
+            f"demo {i} (seed {demonstration_seed(seed, i)}) {x}" for i, x in enumerate(said))
+    return demos if stages[-1].status == "ok" else None
 
 
 def trial_placements(task: TaskSpec, seed: int) -> dict[str, tuple[float, float, float]]:
@@ -274,26 +301,21 @@ def trial_placements(task: TaskSpec, seed: int) -> dict[str, tuple[float, float,
 
 def run_task(task: TaskSpec | str, seed: int = 0, out: str | Path | None = None, *, progress: Progress | None = None,
              placements: dict[str, tuple[float, float, float]] | None = None, demonstration: bool = True,
-             manual: str | None = None, recording: str | Path | Demonstration | None = None,
-             rerun: str | Path | None = None, human: HumanDemo | None = None, push: str | None = None) -> RunResult:
+             manual: str | None = None, recording: Recording | Sequence[Recording] | None = None,
+             rerun: str | Path | None = None, human: HumanDemo | None = None, push: str | None = None,
+             demos: int | None = None) -> RunResult:
     """Run a task folder (a path or a shipped task's name) end to end with the things placed at
     ``placements`` (default: drawn from ``seed``) and the folder's manual (or ``manual`` text),
-    learning from ``recording`` (a recorded demonstration: folder, NPZ, video folder or ROS bag;
-    default: one rendered by the world-side demonstrator, human-like in its own layout with
-    ``human``); write the report to ``out`` when given, and a rerun recording of the run to
+    learning from ``recording`` (a recorded demonstration: folder, NPZ, video folder or ROS bag,
+    or a list of several; default: ``demos`` (default 1) rendered by the world-side
+    demonstrator, human-like, each in its own layout and style, with ``human``); write the report to ``out`` when given, and a rerun recording of the run to
     ``rerun`` (``.rrd``, :func:`manualbot.sim.rerun_run.record_run`; needs the ``viz`` extra);
     ``push``: an object the world pushes while the arm is on its way (see :func:`execute_once`).
     Never raises for a failing stage: ``RunResult.failure`` says why."""
     spec = task if isinstance(task, TaskSpec) else load_task(task)
     t0 = time.perf_counter()
-    demo = load_recording(recording) if isinstance(recording, (str, Path)) else recording
     before: list[StageRecord] = []
-    if demonstration and demo is None:
-        demo = rendered_demonstration(spec, seed, before, progress, human)
-    knowledge = learn(spec, seed, progress, demonstration=demonstration and demo is not None, manual=manual, recording=demo,
-                      stages=before)
-    if demonstration and demo is None:
-        knowledge.failure = before[-1].message
+    knowledge = _learn_from(spec, seed, demonstration, recording, human, demos, before, progress, manual)
     poses = placements if placements is not None else trial_placements(spec, seed)
     if out is not None:
         Path(out).mkdir(parents=True, exist_ok=True)
@@ -371,18 +393,40 @@ def _trial_summary(res: RunResult, trial: int) -> dict[str, Any]:
             "push": res.push, "online_reach": [s.details for s in res.skills if s.skill == "OnlineReach"]}
 
 
+def demonstration_count(recordings: int, demos: int | None) -> int:
+    """How many demonstrations a run learns from: ``demos`` (default 1), or the number of
+    recordings given, which ``demos`` must then match."""
+    if demos is not None and not 1 <= demos <= MAX_DEMOS:
+        raise InvalidParameter(f"demos must be 1..{MAX_DEMOS}, got {demos}")
+    if recordings and demos is not None and demos != recordings:
+        raise InvalidParameter(f"{recordings} recordings were given but demos={demos}; give as many recordings as demonstrations")
+    if recordings > MAX_DEMOS:
+        raise InvalidParameter(f"at most {MAX_DEMOS} recordings, got {recordings}")
+    return recordings or demos or 1
+
+
+def _learn_from(spec: TaskSpec, seed: int, demonstration: bool, recording: Recording | Sequence[Recording] | None,
+                human: HumanDemo | None, demos: int | None, before: list[StageRecord], progress: Progress | None,
+                manual: str | None = None) -> Knowledge:
+    """Learning for a run or a worker: from the recordings given, else from ``demos`` rendered ones."""
+    given = [] if recording is None else [recording] if isinstance(recording, (str, Path, Demonstration)) else list(recording)
+    count = demonstration_count(len(given), demos)
+    recs: list[Demonstration] | None = [r if isinstance(r, Demonstration) else load_recording(r) for r in given] or None
+    if demonstration and recs is None:
+        recs = rendered_demonstration(spec, seed, before, progress, human, count)
+    k = learn(spec, seed, progress, demonstration=demonstration and recs is not None, manual=manual, recording=recs,
+              stages=before)
+    if demonstration and recs is None:
+        k.failure = before[-1].message
+    return k
+
+
 def _run_chunk(task: str, seed: int, trials: list[int], demonstration: bool,
-               recording: str | None = None, human: HumanDemo | None = None, push: str | None = None,
-               progress: Progress | None = None) -> tuple[list[dict[str, Any]], dict[str, float]]:
+               recording: list[str] | None = None, human: HumanDemo | None = None, push: str | None = None,
+               progress: Progress | None = None, demos: int | None = None) -> tuple[list[dict[str, Any]], dict[str, float]]:
     t0 = time.perf_counter()
     spec = load_task(task)
-    demo = None if recording is None else load_recording(recording)
-    before: list[StageRecord] = []
-    if demonstration and demo is None:
-        demo = rendered_demonstration(spec, seed, before, human=human)
-    k = learn(spec, seed, None, demonstration=demonstration and demo is not None, recording=demo, stages=before)
-    if demonstration and demo is None:
-        k.failure = before[-1].message
+    k = _learn_from(spec, seed, demonstration, recording, human, demos, [], None)
     t_learn = time.perf_counter() - t0
     out = []
     for i in trials:
@@ -396,17 +440,21 @@ def _run_chunk(task: str, seed: int, trials: list[int], demonstration: bool,
 
 def evaluate(task: TaskSpec | str, trials: int = 100, seed: int = 0, jobs: int | None = None,
              progress: Progress | None = None, demonstration: bool = True, ray_address: str | None = None,
-             recording: str | Path | None = None, human: HumanDemo | None = None, push: str | None = None) -> EvalResult:
+             recording: str | Path | Sequence[str | Path] | None = None, human: HumanDemo | None = None,
+             push: str | None = None, demos: int | None = None) -> EvalResult:
     """Run ``trials`` executions with every appliance and object placed at random within its
     task-folder range (trial i uses seed ``seed * 100003 + i + 1``), learning once per worker;
     ``jobs`` worker processes (default: CPU count, 1 = in this process). With ``ray_address``
     (``"auto"`` for a running cluster, ``"local"`` for a local one; needs the ``ray`` extra) the
     chunks run as Ray tasks instead. ``recording``: learn from this recorded demonstration
-    (path) instead of a rendered one; ``human``: render a human-like one in its own layout;
+    (path), or these, instead of rendered ones; ``demos``: how many to render (default 1);
+    ``human``: render human-like ones, each in its own layout;
     ``push``: in every trial the world pushes this object while the arm is on its way."""
     spec = task if isinstance(task, TaskSpec) else load_task(task)
     folder = str(spec.folder)
-    rec = None if recording is None else str(Path(recording).resolve())
+    paths = [] if recording is None else [recording] if isinstance(recording, (str, Path)) else list(recording)
+    rec = [str(Path(r).resolve()) for r in paths] or None
+    demonstration_count(len(paths), demos)  # bad counts fail here, not in every worker
     if trials < 1:
         raise InvalidParameter(f"trials must be >= 1, got {trials}")
     if jobs is not None and jobs < 1:
@@ -417,15 +465,15 @@ def evaluate(task: TaskSpec | str, trials: int = 100, seed: int = 0, jobs: int |
     rows: list[dict[str, Any]] = []
     learn_s: list[float] = []
     if ray_address is not None:
-        for r, tm in _run_on_ray(ray_address, folder, seed, chunks, demonstration, rec, human, push):
+        for r, tm in _run_on_ray(ray_address, folder, seed, chunks, demonstration, rec, human, push, demos):
             rows.extend(r)
             learn_s.append(tm["learn"])
     elif jobs == 1:
-        r, tm = _run_chunk(folder, seed, chunks[0], demonstration, rec, human, push, progress)
+        r, tm = _run_chunk(folder, seed, chunks[0], demonstration, rec, human, push, progress, demos)
         rows, learn_s = r, [tm["learn"]]
     else:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
-            futs = [pool.submit(_run_chunk, folder, seed, c, demonstration, rec, human, push) for c in chunks]
+            futs = [pool.submit(_run_chunk, folder, seed, c, demonstration, rec, human, push, None, demos) for c in chunks]
             for f in futs:
                 r, tm = f.result()
                 rows.extend(r)
@@ -443,7 +491,8 @@ def evaluate(task: TaskSpec | str, trials: int = 100, seed: int = 0, jobs: int |
 
 
 def _run_on_ray(address: str, task: str, seed: int, chunks: list[list[int]], demonstration: bool,
-                recording: str | None, human: HumanDemo | None = None, push: str | None = None) -> list[Any]:
+                recording: list[str] | None, human: HumanDemo | None = None, push: str | None = None,
+                demos: int | None = None) -> list[Any]:
     try:
         import ray
     except ImportError as err:
@@ -453,11 +502,13 @@ def _run_on_ray(address: str, task: str, seed: int, chunks: list[list[int]], dem
         ray.init(address=None if address == "local" else address, include_dashboard=False, log_to_driver=False)
     try:
         remote = ray.remote(_run_chunk)
-        return list(ray.get([remote.remote(str(Path(task)), seed, c, demonstration, recording, human, push) for c in chunks]))
+        return list(ray.get([remote.remote(str(Path(task)), seed, c, demonstration, recording, human, push, None, demos)
+                             for c in chunks]))
     finally:
         # Leave the process as we found it: a cluster connection we opened is closed again.
         if started_here:
             ray.shutdown()
 
 
-__all__ = ["RunResult", "EvalResult", "HumanDemo", "execute_once", "run_task", "trial_placements", "demo_placements", "evaluate"]
+__all__ = ["RunResult", "EvalResult", "HumanDemo", "execute_once", "run_task", "trial_placements", "demo_placements", "evaluate",
+           "demonstration_seed", "demonstration_count", "rendered_demonstration"]
