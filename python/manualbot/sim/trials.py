@@ -288,7 +288,9 @@ def rendered_demonstration(spec: TaskSpec, seed: int, stages: list[StageRecord],
                 said.append(f"{len(demos[-1].t)} RGB-D frames; layout "
                             + ", ".join(f"{n} ({x:.3f}, {y:.3f}, {np.degrees(w):.0f} deg)" for n, (x, y, w) in layout.items()))
         kind = "synthetic gloved-hand demonstration" if human is None else "human-like gloved-hand demonstration in its own layout"
-        rec.source = f"{kind}, {said[0]}" if count == 1 else f"{count} {kind}s (a style and layout each): " + " | ".join(
+        kinds = "synthetic gloved-hand demonstrations" if human is None else \
+            "human-like gloved-hand demonstrations, each in its own layout and style"
+        rec.source = f"{kind}, {said[0]}" if count == 1 else f"{count} {kinds}: " + " | ".join(
             f"demo {i} (seed {demonstration_seed(seed, i)}) {x}" for i, x in enumerate(said))
     return demos if stages[-1].status == "ok" else None
 
