@@ -211,9 +211,38 @@ def group_agreeing(trajectories: Sequence[HandTrajectory], segmentations: Sequen
     return groups, notes
 
 
+def continuous_orientations(states: Sequence[np.ndarray]) -> list[np.ndarray]:
+    """(N, 8) thesis states (position, unit axis, angle, finger distance) with their orientations
+    on one side of the quaternion double cover: continuous in each and on the side of the first
+    state's start in all. Axis-angle flips where a rotation passes pi (axis -> -axis); a single
+    fit reproduces the flip, but an average of a flipped and an unflipped demonstration is no
+    rotation at all. Angles then lie in [0, 2 pi) (the same rotations)."""
+    out, ref = [], None
+    for Y in states:
+        Y = np.array(Y, dtype=float)
+        half = 0.5 * Y[:, 6]
+        q = np.column_stack([np.cos(half), np.sin(half)[:, None] * Y[:, 3:6]])
+        flips = np.concatenate([[False], np.einsum("ij,ij->i", q[1:], q[:-1]) < 0])
+        q *= np.where(np.cumsum(flips) % 2 == 1, -1.0, 1.0)[:, None]
+        if ref is None:
+            ref = q[0]
+        elif float(np.dot(q[0], ref)) < 0:
+            q = -q
+        s = np.linalg.norm(q[:, 1:], axis=1)
+        turned = s > 1e-12  # the axis of no rotation stays as it was
+        Y[turned, 3:6] = q[turned, 1:] / s[turned, None]
+        Y[:, 6] = 2.0 * np.arctan2(s, q[:, 0])
+        Y[:, 6] = np.where(Y[:, 6] < 0, Y[:, 6] + 2 * np.pi, Y[:, 6])
+        out.append(Y)
+    return out
+
+
 def weight_spread(data: Sequence[tuple[np.ndarray, np.ndarray]], n_basis: int, formulation: str) -> tuple[DMP, np.ndarray]:
     """The DMP fitted jointly on ``data`` [(t, Y), ...] (:meth:`DMP.fit_many`: the typical motion)
-    and the (n_demos, n_basis, n_dims) weights of each demonstration fitted alone."""
+    and the (n_demos, n_basis, n_dims) weights of each demonstration fitted alone. Several 8-D
+    thesis states are first put on one orientation side (:func:`continuous_orientations`)."""
+    if len(data) > 1 and data[0][1].shape[1] == 8:
+        data = list(zip([t for t, _ in data], continuous_orientations([Y for _, Y in data]), strict=True))
     dims = data[0][1].shape[1]
     joint = DMP(dims, n_basis=n_basis, formulation=formulation).fit_many(list(data))
     singles = np.stack([DMP(dims, n_basis=n_basis, formulation=formulation).fit(t, Y).weights for t, Y in data])
@@ -248,6 +277,7 @@ def learn_library_groups(trajectories: Sequence[HandTrajectory], groups: Sequenc
 
 
 __all__ = [
-    "Alignment", "SegmentGroup", "agreeing_demonstrations", "align_segments", "alignment_signals", "dtw_path", "group_agreeing",
+    "Alignment", "SegmentGroup", "agreeing_demonstrations", "align_segments", "alignment_signals", "continuous_orientations", "dtw_path",
+    "group_agreeing",
     "label_sequence", "learn_library_groups", "learn_library_many", "weight_spread",
 ]
