@@ -19,13 +19,13 @@ pytest.importorskip("mujoco")
 from manualbot.errors import InvalidInput, InvalidParameter  # noqa: E402
 from manualbot.execute.demo_scene import perceive_demonstration, segment_target  # noqa: E402
 from manualbot.execute.motions import segment_in_frame  # noqa: E402
-from manualbot.multi_demo import agreeing_demonstrations, group_agreeing, label_sequence  # noqa: E402
+from manualbot.multi_demo import agreeing_demonstrations, continuous_orientations, group_agreeing, label_sequence  # noqa: E402
 from manualbot.segmentation import Segment, segment_data  # noqa: E402
 from manualbot.sim.trials import (  # noqa: E402
     HumanDemo, demonstration_count, demonstration_seed, rendered_demonstration, run_task,
 )
 from manualbot.task_folder import load_task  # noqa: E402
-from manualbot.tracking.hand import HandTrajectory  # noqa: E402
+from manualbot.tracking.hand import HandTrajectory, axis_angle_to_matrix, quaternion_to_axis_angle  # noqa: E402
 from manualbot.tracking.recording import Demonstration  # noqa: E402
 
 TASK = "open-microwave-door"
@@ -63,6 +63,25 @@ def test_agreeing_segments_are_paired_by_position_without_lost_ones() -> None:
         group_agreeing(hands, [segs, segs[:2], segs], [0, 1])
 
 
+def _about_z(angles: np.ndarray) -> np.ndarray:
+    """(N, 8) states turning about z by ``angles``, written as axis-angle in [0, pi] (it flips at pi)."""
+    axis, angle = quaternion_to_axis_angle(np.column_stack([np.cos(angles / 2), np.zeros((len(angles), 2)), np.sin(angles / 2)]))
+    return np.column_stack([np.zeros((len(angles), 3)), axis, angle, np.full(len(angles), 0.05)])
+
+
+def test_orientations_are_put_on_one_side_before_averaging() -> None:
+    a = _about_z(np.linspace(2.9, 3.4, 30))  # passes pi: the axis flips to -z half way
+    b = _about_z(np.linspace(3.2, 3.5, 30))  # starts past pi: -z all along
+    assert a[0, 5] > 0 > a[-1, 5] and b[0, 5] < 0
+    ca, cb = continuous_orientations([a, b])
+    for before, after in ((a, ca), (b, cb)):
+        R0, R1 = axis_angle_to_matrix(before[:, 3:6], before[:, 6]), axis_angle_to_matrix(after[:, 3:6], after[:, 6])
+        assert np.allclose(R0, R1, atol=1e-9)  # the same rotations
+    assert np.allclose(ca[:, 3:6], [0, 0, 1]) and np.allclose(cb[:, 3:6], [0, 0, 1])
+    assert np.allclose(ca[:, 6], np.linspace(2.9, 3.4, 30)) and np.allclose(cb[:, 6], np.linspace(3.2, 3.5, 30))
+    assert np.array_equal(ca[:, [0, 1, 2, 7]], a[:, [0, 1, 2, 7]])
+
+
 def test_demonstration_counts_and_seeds() -> None:
     assert demonstration_count(0, None) == 1 and demonstration_count(0, 3) == 3 and demonstration_count(2, None) == 2
     assert demonstration_count(2, 2) == 2
@@ -82,7 +101,7 @@ def _cut(d: Demonstration, fraction: float) -> Demonstration:
 
 @pytest.fixture(scope="module")
 def human_demos() -> list[Demonstration]:
-    demos = rendered_demonstration(load_task(TASK), 5, [], human=HumanDemo(), count=2)
+    demos = rendered_demonstration(load_task(TASK), 5, [], human=HumanDemo(0.06, 10.0), count=2)  # layouts well apart
     assert demos is not None
     return demos
 
@@ -124,6 +143,7 @@ def test_learning_from_several_demonstrations_fits_every_motion_on_all(human_dem
         ends_own.append(segment_in_frame(Y, frame)[-1, :3])
     shift = float(np.linalg.norm(ends_world[0] - ends_world[1]))
     assert shift > 0.01, "the two layouts should put the part apart"
+    print(f"world shift {shift * 1000:.1f} mm, own-frame {np.linalg.norm(ends_own[0] - ends_own[1]) * 1000:.1f} mm")
     assert np.linalg.norm(ends_own[0] - ends_own[1]) < 0.5 * shift
     assert np.allclose(reach.dmp.goal[:3], np.mean(ends_own, axis=0), atol=1e-3)
 
