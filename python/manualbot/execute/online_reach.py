@@ -9,7 +9,11 @@ commanded joints. A sighting is used one period after its frame was taken (perce
 Sightings farther than ``max_jump`` from the last one are ignored (the arm in front of the
 object, a look-alike), so is an object that is not visible: the last goal stands. After
 ``freeze_after`` of the reach's duration the goal stays (the hand is over the object and hides
-it); the skill that follows (the grasp) re-perceives anyway. When the unsteered reach is not one
+it); the skill that follows (the grasp) re-perceives anyway. A belief that went stale — the
+object was still moving in its last sighting (more than ``moving`` between the last two) and the
+arm hid it from then on — is not grasped at: the arm goes back to where the reach started (from
+where the robot saw the object), looks again and reaches anew for where the object is now (at most
+``relooks`` times). When the unsteered reach is not one
 continuous joint path, the reach is the planned one (which moves in joint space); when IK cannot
 follow the steered path later, the rest is the planned reach to the latest goal.
 
@@ -20,7 +24,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import partial
 from typing import TYPE_CHECKING, Any
 
@@ -80,6 +84,8 @@ class OnlineReach:
     target: str = ""
     frame_of: Callable[[], np.ndarray] | None = None  # the object's frame for the current belief (motions are learned in it)
     grip: float | None = None  # the planned reach's final finger opening (m), when it falls back to one
+    moving: float = 0.01  # m between the last two sightings: the object was still moving (its belief may be stale)
+    relooks: int = 1  # times a stale reach goes back to its start, looks again and reaches anew
     sightings: list[dict[str, Any]] = field(default_factory=list)
 
     def __post_init__(self) -> None:
@@ -88,9 +94,9 @@ class OnlineReach:
         if not (math.isfinite(self.duration) and self.duration > 0):
             raise InvalidParameter(f"duration must be positive, got {self.duration}")
         if not (0.0 < self.max_jump <= 1.0 and 0.0 < self.freeze_after <= 1.0 and 0.0 <= self.max_tail <= 3.0
-                and 0.0 <= self.min_change < self.max_jump):
-            raise InvalidParameter("need 0 < max_jump <= 1 m, 0 < freeze_after <= 1, 0 <= max_tail <= 3 and "
-                                   "0 <= min_change < max_jump")
+                and 0.0 <= self.min_change < self.max_jump and 0.0 < self.moving <= self.max_jump and 0 <= self.relooks <= 3):
+            raise InvalidParameter("need 0 < max_jump <= 1 m, 0 < freeze_after <= 1, 0 <= max_tail <= 3, "
+                                   "0 <= min_change < max_jump, 0 < moving <= max_jump and 0 <= relooks <= 3")
 
     def _sight(self, robot: Any) -> Detection | None:
         """A fresh sighting of the object, or None when it is hidden or implausibly far from the last one."""
@@ -190,9 +196,27 @@ class OnlineReach:
         reason = "" if ok else f"tracking error {max_err:.3f} rad (blocked or collision)"
         trajectory = JointTrajectory(np.arange(len(joints)) * dt, np.array(joints), tuple(robot.joint_names),
                                      label=f"OnlineReach:{self.target}")
-        return _recorded(ctx, sk.SkillResult("OnlineReach", self.target, ok, reason, t_start, robot.time, max_err,
-                                             f"dmp-online:{self.label}", self._details(changes, path, planned, dt),
-                                             trajectory, np.array(path)))
+        stale = ok and self.relooks > 0 and self.stale()
+        details = {**self._details(changes, path, planned, dt), "stale": stale}
+        res = _recorded(ctx, sk.SkillResult("OnlineReach", self.target, ok, reason, t_start, robot.time, max_err,
+                                            f"dmp-online:{self.label}", details, trajectory, np.array(path)))
+        return self._look_again(ctx, T0) if stale else res
+
+    def stale(self) -> bool:
+        """Whether the object was still moving when last seen (by more than ``moving`` between
+        the last two sightings): hidden since, it may be elsewhere now."""
+        seen = [np.asarray(s["position"][:2]) for s in self.sightings if "position" in s]
+        return len(seen) >= 2 and float(np.linalg.norm(seen[-1] - seen[-2])) > self.moving
+
+    def _look_again(self, ctx: sk.SkillContext, T0: np.ndarray) -> sk.SkillResult:
+        """Back to where the reach started, a fresh sighting, and the reach anew from there."""
+        back = sk.MovingToPos(T0, max(1.0, 0.5 * self.duration), target=f"{self.target} (look again)").run(ctx)
+        if not back.ok:
+            return back
+        d = self._sight(ctx.robot)
+        if d is not None:
+            self.detections[self.obj] = d
+        return replace(self, relooks=self.relooks - 1, sightings=[]).run(ctx)
 
     def _followable(self, ctx: sk.SkillContext, positions: np.ndarray, T0: np.ndarray, G: np.ndarray) -> bool:
         s = np.linspace(0.0, 1.0, len(positions))
