@@ -98,3 +98,31 @@ def test_eval_pushes_from_the_command_line(capsys) -> None:
     assert main(["eval", "dispensing-water", "--trials", "1", "--no-demonstration", "--push", "plate", "--json",
                  "--min-rate", "1"]) == 1
     assert "cannot push 'plate'" in json.loads(capsys.readouterr().out)["failures"][0]["reason"]
+
+
+def test_a_reach_whose_object_was_last_seen_moving_is_stale() -> None:
+    reach = OnlineReach("reach:pick", "cup", None, lambda: np.eye(4), {})  # type: ignore[arg-type]
+    reach.sightings = [{"t": 0.2, "position": [0.70, -0.10, 0.05]}, {"t": 0.4, "position": [0.703, -0.10, 0.05]},
+                       {"t": 0.6, "kept": "the cup is not visible"}]
+    assert not reach.stale()  # sensor noise, then hidden by the hand: the last sighting stands
+    reach.sightings.insert(2, {"t": 0.5, "position": [0.66, -0.09, 0.05]})
+    assert reach.stale()  # still sliding when the arm hid it
+    with pytest.raises(InvalidParameter, match="relooks"):
+        OnlineReach("reach:pick", "cup", None, lambda: np.eye(4), {}, relooks=5)  # type: ignore[arg-type]
+
+
+def test_a_cup_pushed_under_the_arm_is_looked_for_again() -> None:
+    """Learned from the human-like demonstrator; trial 7 of ``eval --seed 0``: the cup pushed
+    7.4 cm towards the robot, last seen mid-slide, then hidden by the arm. The reach goes back to
+    its start, sees it again and the grasp succeeds (it missed before the look again)."""
+    from manualbot.sim.trials import HumanDemo, rendered_demonstration
+
+    spec = load_task("dispensing-water")
+    before: list = []
+    demos = rendered_demonstration(spec, 0, before, human=HumanDemo())
+    k = learn(spec, 0, recording=demos, stages=before)
+    res, _ = execute_once(k, trial_placements(spec, 7), 7, push="cup")
+    reaches = [s for s in res.skills if s.skill == "OnlineReach"]
+    assert reaches and reaches[0].details["stale"]
+    assert any(s.skill == "MovingToPos" and s.target.endswith("(look again)") for s in res.skills)
+    assert res.success, res.failure
