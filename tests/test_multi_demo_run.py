@@ -159,6 +159,22 @@ def test_a_run_learns_from_several_recordings_and_succeeds(human_demos: list[Dem
         run_task(TASK, seed=1, recording=human_demos, demos=3)
 
 
+def test_eval_learns_from_recordings_given_with_repeated_demo(human_demos: list[Demonstration], tmp_path: Path,
+                                                              capsys) -> None:
+    import json
+
+    from manualbot.cli import main
+
+    paths = [str(d.save(tmp_path / f"take{i}")) for i, d in enumerate(human_demos)]
+    capsys.readouterr()
+    rc = main(["eval", TASK, "--trials", "1", "--jobs", "1", "--demo", paths[0], "--demo", paths[1], "--json", "--min-rate", "0"])
+    out = json.loads(capsys.readouterr().out)
+    assert rc == 0 and out["trials"] == 1
+    stages = {s["stage"]: s for s in out["learning"]}
+    assert "tracking" in stages and "2 demonstrations" in stages["tracking"]["source"]
+    assert "learned from demonstrations [0, 1]" in stages["segmentation"]["source"]
+
+
 def test_cli_takes_demos_and_repeated_demo(capsys, tmp_path: Path) -> None:
     from manualbot.cli import build_parser, main
 

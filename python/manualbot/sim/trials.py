@@ -351,6 +351,7 @@ class EvalResult:
     failures: list[dict[str, Any]]
     timings: dict[str, float]
     results: list[dict[str, Any]] = field(default_factory=list)
+    learning: list[dict[str, Any]] = field(default_factory=list)  # the first worker's learning stages (what it learned from)
 
     @property
     def success_rate(self) -> float:
@@ -369,7 +370,8 @@ class EvalResult:
         d = {"task": self.task, "seed": self.seed, "trials": self.trials, "successes": self.successes,
              "success_rate": self.success_rate, "median_part_error_m": self.median("part_error_m"),
              "median_object_error_m": self.median("object_error_m"), "median_placement_error_m": self.median("placement_error_m"),
-             "failures": self.failures, "failure_reasons": reasons, "timings_s": {k: round(v, 3) for k, v in self.timings.items()}}
+             "failures": self.failures, "failure_reasons": reasons, "timings_s": {k: round(v, 3) for k, v in self.timings.items()},
+             "learning": self.learning}
         online = [o for r in self.results for o in r.get("online_reach", [])]
         if online:
             d["online_reach"] = {"reaches": len(online), "goal_changes": sum(o["goal_changes"] for o in online),
@@ -425,7 +427,8 @@ def _learn_from(spec: TaskSpec, seed: int, demonstration: bool, recording: Recor
 
 def _run_chunk(task: str, seed: int, trials: list[int], demonstration: bool,
                recording: list[str] | None = None, human: HumanDemo | None = None, push: str | None = None,
-               progress: Progress | None = None, demos: int | None = None) -> tuple[list[dict[str, Any]], dict[str, float]]:
+               progress: Progress | None = None, demos: int | None = None
+               ) -> tuple[list[dict[str, Any]], dict[str, float], list[dict[str, Any]]]:
     t0 = time.perf_counter()
     spec = load_task(task)
     k = _learn_from(spec, seed, demonstration, recording, human, demos, [], None)
@@ -437,7 +440,7 @@ def _run_chunk(task: str, seed: int, trials: list[int], demonstration: bool,
         out.append(_trial_summary(res, i))
         if progress:
             progress(f"{spec.name} trial {i + 1}/{len(trials)}: {'success' if res.success else 'failed'}")
-    return out, {"learn": t_learn, "trials": time.perf_counter() - t0 - t_learn}
+    return out, {"learn": t_learn, "trials": time.perf_counter() - t0 - t_learn}, [st.to_dict() for st in k.stages]
 
 
 def evaluate(task: TaskSpec | str, trials: int = 100, seed: int = 0, jobs: int | None = None,
@@ -466,20 +469,23 @@ def evaluate(task: TaskSpec | str, trials: int = 100, seed: int = 0, jobs: int |
     chunks = [list(range(j, trials, jobs)) for j in range(jobs)]
     rows: list[dict[str, Any]] = []
     learn_s: list[float] = []
+    learning: list[dict[str, Any]] = []
     if ray_address is not None:
-        for r, tm in _run_on_ray(ray_address, folder, seed, chunks, demonstration, rec, human, push, demos):
+        for r, tm, lr in _run_on_ray(ray_address, folder, seed, chunks, demonstration, rec, human, push, demos):
             rows.extend(r)
             learn_s.append(tm["learn"])
+            learning = learning or lr
     elif jobs == 1:
-        r, tm = _run_chunk(folder, seed, chunks[0], demonstration, rec, human, push, progress, demos)
+        r, tm, learning = _run_chunk(folder, seed, chunks[0], demonstration, rec, human, push, progress, demos)
         rows, learn_s = r, [tm["learn"]]
     else:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
             futs = [pool.submit(_run_chunk, folder, seed, c, demonstration, rec, human, push, None, demos) for c in chunks]
             for f in futs:
-                r, tm = f.result()
+                r, tm, lr = f.result()
                 rows.extend(r)
                 learn_s.append(tm["learn"])
+                learning = learning or lr
                 if progress:
                     progress(f"worker done: {sum(x['success'] for x in r)}/{len(r)} successes")
     rows.sort(key=lambda x: x["trial"])
@@ -489,7 +495,7 @@ def evaluate(task: TaskSpec | str, trials: int = 100, seed: int = 0, jobs: int |
              for r in rows if not r["success"]]
     timings = {"wall": wall, "learn_median": float(np.median(learn_s)), "trial_median": float(np.median(secs)),
                "trial_max": float(np.max(secs)), "jobs": float(jobs)}
-    return EvalResult(spec.name, seed, trials, sum(r["success"] for r in rows), fails, timings, rows)
+    return EvalResult(spec.name, seed, trials, sum(r["success"] for r in rows), fails, timings, rows, learning)
 
 
 def _run_on_ray(address: str, task: str, seed: int, chunks: list[list[int]], demonstration: bool,
