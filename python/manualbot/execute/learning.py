@@ -28,11 +28,10 @@ from manualbot.execute.demo_scene import Candidate, learn_motions_many, perceive
 from manualbot.execute.grounding import Grounder
 from manualbot.execute.motions import LearnedMotion
 from manualbot.execute.perceive import ObjectModel, object_database
-from manualbot.execute.registry import PlanStep
 from manualbot.execute.stages import Progress, Stage, StageRecord
 from manualbot.instructions import Extractor, TaskPlan
 from manualbot.multi_demo import MAX_DEMOS, SegmentGroup, agreeing_demonstrations, group_agreeing, learn_library_groups
-from manualbot.plan import SkillPlan, plan as make_plan
+from manualbot.plan import Skill, SkillPlan, plan as make_plan
 from manualbot.segmentation import Segment, Segmentation, segment_task
 from manualbot.task_folder import TaskSpec, load_task
 from manualbot.tracking.hand import HandTrajectory
@@ -49,7 +48,7 @@ class Knowledge:
     manual: str = ""
     task_plan: TaskPlan | None = None
     skill_plan: SkillPlan | None = None
-    steps: list[PlanStep] = field(default_factory=list)
+    steps: list[Skill] = field(default_factory=list)  # the plan's skills, as executed
     demonstration_frames: int = 0  # of the first demonstration learned from
     hand: HandTrajectory | None = None  # the first demonstration learned from (the reference)
     segmentation: Segmentation | None = None  # ... and its segmentation
@@ -107,7 +106,7 @@ def learn(task: TaskSpec | str, seed: int = 0, progress: Progress | None = None,
         return k
     with Stage("plan", st, progress) as rec:
         k.skill_plan = make_plan(k.task_plan, kind_of=grounder.kind_of)  # the task's part kinds settle unknown verbs
-        k.steps = [PlanStep(s.name, s.target, s.destination, bool(s.inserted), s.action) for s in k.skill_plan.skills]
+        k.steps = list(k.skill_plan.skills)
         rec.source = f"manualbot.plan ({len(k.steps)} skills, {sum(s.inserted for s in k.steps)} inserted)"
         if not k.steps:
             raise ExecutionError("the plan has no skill the robot can execute")
