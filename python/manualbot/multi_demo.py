@@ -11,6 +11,11 @@
    fitted alone: ``meta["weight_mean"]`` / ``meta["weight_var"]`` (n_basis x n_dims lists) hold
    the mean and the variance of each basis weight over the demonstrations, ``meta["n_demos"]``
    how many held the segment and ``meta["demos"]`` their frame ranges.
+
+Demonstrations whose label sequences agree need no warping: :func:`agreeing_demonstrations` keeps
+those that agree with the most common sequence, and :func:`group_agreeing` pairs their segments by
+position (what ``manualbot run/eval --demos N`` learns from, see
+:mod:`manualbot.execute.learning`).
 """
 
 from __future__ import annotations
@@ -27,6 +32,17 @@ from manualbot.tracking.hand import HandTrajectory, savgol
 
 MAX_DEMOS = 100
 DTW_SAMPLES = 400  # signals are resampled to at most this many frames before warping
+
+
+@dataclass(frozen=True)
+class SegmentGroup:
+    """One movement of the task as several demonstrations performed it: ``members`` are
+    (demonstration index, its segment), the first the reference."""
+
+    index: int  # position in the reference's segment sequence
+    label: str
+    sub_action: str | None
+    members: list[tuple[int, Segment]]
 
 
 @dataclass(frozen=True)
@@ -147,24 +163,121 @@ def learn_library_many(trajectories: Sequence[HandTrajectory],
     (see the module docstring); labels ``"<index>-<label>"`` as :func:`learn_library`."""
     trajs = list(trajectories)
     al = align_segments(trajs, segmentations, reference)
+    groups = [SegmentGroup(i, s.label, s.sub_action, [(reference, s)] + [(d, m) for d, m in enumerate(partners)
+                                                                          if m is not None and d != reference])
+              for i, (s, partners) in enumerate(zip(al.segments[reference], al.matches, strict=True))]
+    return learn_library_groups(trajs, groups, n_basis, formulation)
+
+
+def agreeing_demonstrations(segmentations: Sequence[Segmentation | Sequence[Segment]]) -> tuple[list[int], dict[int, str]]:
+    """The demonstrations whose segment label sequence (labels and sub-actions, in order) is the
+    most common one (a tie goes to the sequence seen first), and for each other one its sequence
+    (why it was left out)."""
+    seqs = [label_sequence(s) for s in segmentations]
+    if not 1 <= len(seqs) <= MAX_DEMOS:
+        raise InvalidParameter(f"need 1..{MAX_DEMOS} demonstrations, got {len(seqs)}")
+    majority = max(seqs, key=seqs.count)  # max keeps the first of equal counts
+    keep = [d for d, q in enumerate(seqs) if q == majority]
+    return keep, {d: " ".join(q) for d, q in enumerate(seqs) if q != majority}
+
+
+def label_sequence(segmentation: Segmentation | Sequence[Segment]) -> tuple[str, ...]:
+    """``("reach:pick", "grasp:pick", ...)``: a demonstration's segments as label:sub-action."""
+    segs = segmentation.segments if isinstance(segmentation, Segmentation) else segmentation
+    return tuple(f"{s.label}:{s.sub_action or ''}" for s in segs)
+
+
+def group_agreeing(trajectories: Sequence[HandTrajectory], segmentations: Sequence[Segmentation | Sequence[Segment]],
+                   demos: Sequence[int]) -> tuple[list[SegmentGroup], list[str]]:
+    """Demonstrations ``demos`` agree in their label sequence, so their i-th segments are the same
+    movement: one group per position, holding the segments the hand was tracked through from end
+    to end. Returns the groups with at least one such segment and notes on the segments left out."""
+    segs = [list(s.segments) if isinstance(s, Segmentation) else list(s) for s in segmentations]
+    if len(segs) != len(trajectories):
+        raise InvalidInput(f"{len(segs)} segmentations for {len(trajectories)} demonstrations")
+    if not demos or len({len(segs[d]) for d in demos}) != 1:
+        raise InvalidInput("group_agreeing needs demonstrations with one common label sequence")
+    groups, notes = [], []
+    for i, first in enumerate(segs[demos[0]]):
+        members = []
+        for d in demos:
+            s = segs[d][i]
+            if bool(np.all(trajectories[d].valid[s.start:s.end + 1])):
+                members.append((d, s))
+            else:
+                notes.append(f"demo {d} {s.label} frames {s.start}-{s.end} (hand lost in it)")
+        if members:
+            groups.append(SegmentGroup(i, first.label, first.sub_action, members))
+    return groups, notes
+
+
+def continuous_orientations(states: Sequence[np.ndarray]) -> list[np.ndarray]:
+    """(N, 8) thesis states (position, unit axis, angle, finger distance) with their orientations
+    on one side of the quaternion double cover: continuous in each and on the side of the first
+    state's start in all. Axis-angle flips where a rotation passes pi (axis -> -axis); a single
+    fit reproduces the flip, but an average of a flipped and an unflipped demonstration is no
+    rotation at all. Angles then lie in [0, 2 pi) (the same rotations)."""
+    out, ref = [], None
+    for Y in states:
+        Y = np.array(Y, dtype=float)
+        half = 0.5 * Y[:, 6]
+        q = np.column_stack([np.cos(half), np.sin(half)[:, None] * Y[:, 3:6]])
+        flips = np.concatenate([[False], np.einsum("ij,ij->i", q[1:], q[:-1]) < 0])
+        q *= np.where(np.cumsum(flips) % 2 == 1, -1.0, 1.0)[:, None]
+        if ref is None:
+            ref = q[0]
+        elif float(np.dot(q[0], ref)) < 0:
+            q = -q
+        s = np.linalg.norm(q[:, 1:], axis=1)
+        turned = s > 1e-12  # the axis of no rotation stays as it was
+        Y[turned, 3:6] = q[turned, 1:] / s[turned, None]
+        Y[:, 6] = 2.0 * np.arctan2(s, q[:, 0])
+        Y[:, 6] = np.where(Y[:, 6] < 0, Y[:, 6] + 2 * np.pi, Y[:, 6])
+        out.append(Y)
+    return out
+
+
+def weight_spread(data: Sequence[tuple[np.ndarray, np.ndarray]], n_basis: int, formulation: str) -> tuple[DMP, np.ndarray]:
+    """The DMP fitted jointly on ``data`` [(t, Y), ...] (:meth:`DMP.fit_many`: the typical motion)
+    and the (n_demos, n_basis, n_dims) weights of each demonstration fitted alone. Several 8-D
+    thesis states are first put on one orientation side (:func:`continuous_orientations`)."""
+    if len(data) > 1 and data[0][1].shape[1] == 8:
+        data = list(zip([t for t, _ in data], continuous_orientations([Y for _, Y in data]), strict=True))
+    dims = data[0][1].shape[1]
+    joint = DMP(dims, n_basis=n_basis, formulation=formulation).fit_many(list(data))
+    singles = np.stack([DMP(dims, n_basis=n_basis, formulation=formulation).fit(t, Y).weights for t, Y in data])
+    return joint, singles
+
+
+def learn_library_groups(trajectories: Sequence[HandTrajectory], groups: Sequence[SegmentGroup], n_basis: int = 50,
+                         formulation: str = "pastor") -> PrimitiveLibrary:
+    """One primitive per group, in order (labels ``"<index>-<label>"``), fitted jointly on its
+    members with the spread in ``meta`` (see the module docstring); the first member gives the
+    frame range and start time."""
+    trajs = list(trajectories)
     lib = PrimitiveLibrary()
-    for i, (ref_seg, partners) in enumerate(zip(al.segments[reference], al.matches, strict=True)):
-        demos = [(d, s) for d, s in enumerate(partners) if s is not None]
+    for i, g in enumerate(groups):
+        if not g.members:
+            raise InvalidInput(f"segment group {g.index} ({g.label}) has no member")
         data = []
-        for d, s in demos:
+        for d, s in g.members:
             if not np.all(trajs[d].valid[s.start:s.end + 1]):
                 raise InvalidDemonstration(f"demonstration {d}: segment {s.label} {s.start}-{s.end} spans lost frames")
             data.append(segment_data(trajs[d], s))
-        joint = DMP(data[0][1].shape[1], n_basis=n_basis, formulation=formulation).fit_many(data)
-        singles = np.stack([DMP(Y.shape[1], n_basis=n_basis, formulation=formulation).fit(t, Y).weights for t, Y in data])
-        lib.add(f"{i:02d}-{ref_seg.label}", joint, meta={
-            "label": ref_seg.label, "sub_action": ref_seg.sub_action, "start": ref_seg.start, "end": ref_seg.end,
-            "t_start": float(trajs[reference].t[ref_seg.start]), "n_demos": len(demos),
-            "demos": [{"demo": d, "start": s.start, "end": s.end} for d, s in demos],
+        joint, singles = weight_spread(data, n_basis, formulation)
+        d0, s0 = g.members[0]
+        lib.add(f"{i:02d}-{g.label}", joint, meta={
+            "label": g.label, "sub_action": g.sub_action, "start": s0.start, "end": s0.end,
+            "t_start": float(trajs[d0].t[s0.start]), "n_demos": len(g.members),
+            "demos": [{"demo": d, "start": s.start, "end": s.end} for d, s in g.members],
             "weight_mean": singles.mean(axis=0).tolist(), "weight_var": singles.var(axis=0).tolist(),
             "state": ["x [m]", "y [m]", "z [m]", "axis_x", "axis_y", "axis_z", "angle [rad]", "finger_distance [m]"],
         })
     return lib
 
 
-__all__ = ["Alignment", "align_segments", "alignment_signals", "dtw_path", "learn_library_many"]
+__all__ = [
+    "Alignment", "SegmentGroup", "agreeing_demonstrations", "align_segments", "alignment_signals", "continuous_orientations", "dtw_path",
+    "group_agreeing",
+    "label_sequence", "learn_library_groups", "learn_library_many", "weight_spread",
+]
