@@ -38,6 +38,11 @@ my-task/
                 "pose": [0.74, -0.02, 0], "random": {"xy_m": 0.10, "yaw_deg": 180},
                 "container": {"capacity_ml": 200}, "grasp": {"approach": "top", "height_m": 0.055}}
       },
+      "distractors": {
+        "blue_cup": {"like": "cup", "rgba": [0.2, 0.3, 0.8, 1], "pose": [0.64, 0.14, 0], "random": {"xy_m": 0.04}},
+        "white_box": {"shape": {"type": "box", "size_m": [0.06, 0.06, 0.09]}, "rgba": [0.92, 0.92, 0.95, 1],
+                      "pose": [0.62, -0.24, 0], "random": {"xy_m": 0.04, "yaw_deg": 180}}
+      },
       "behaviour": {
         "states": {"locked": true, "latched": true},
         "on_press": [{"part": "lock_key", "toggle": "locked"}, {"part": "release", "set": {"latched": false}}],
@@ -69,12 +74,16 @@ the lid that must be open); a container object may hold ``initial_ml`` to pour. 
 end programs (``{"state": "heating", "after_s": 3, "set": {"heating": false}}``); ``skips`` name
 manual steps the robot is not meant to do, with the reason (``{"words": ["plug"], "reason": ...}``).
 ``words`` are what a manual may call the thing; grounding matches plan targets against them.
+``distractors`` are look-alikes the world puts on the table (never named by the manual, never to be
+touched): ``like`` copies an object's shape, colour and mass, ``shape``/``rgba``/``mass_kg``
+override them; each must differ from every object in colour (RGB distance >= 0.25, components
+0..1) or in shape (another type, or a dimension >= 25 % off), else the robot could not tell them apart.
 
 Which side reads what: the robot is given the manual, the appliance models (the CAD) with their
 part declarations, the objects' models (shape, size, colour, words) and where on the table to
-look (each appliance's nominal placement). ``behaviour``, ``checks``, ``demonstration``, the
-randomisation and the true poses are the world's: only the simulator, the demonstrator and the
-verifier read them.
+look (each appliance's region: its nominal placement and its ``random`` range). ``behaviour``,
+``checks``, ``demonstration``, ``distractors``, the objects' randomisation and the true poses are
+the world's: only the simulator, the demonstrator and the verifier read them.
 
 Loading never runs code from the folder: JSON is parsed, models are parsed as XML and checked
 (no ``<include>``, mesh files must lie inside the folder). Every fault is a
@@ -104,6 +113,8 @@ MAX_TASK_JSON_BYTES = 1 << 20  # a task description is a page of JSON, not megab
 MAX_MODEL_BYTES = 8 << 20
 MAX_MANUAL_BYTES = 1 << 20
 MAX_ITEMS = 256  # parts, objects, checks, demonstration steps per task
+DISTRACTOR_MIN_COLOUR = 0.25  # RGB distance (0..1) a same-shaped distractor must keep from an object's colour
+DISTRACTOR_MIN_SHAPE = 0.25  # relative size difference that makes a same-type shape another shape
 _FORBIDDEN_MJCF = frozenset({"include", "plugin", "extension"})
 
 
@@ -363,6 +374,7 @@ class TaskSpec:
     demonstration: tuple[DemoStep, ...]
     scene: SceneSpec
     skips: tuple[RobotSkip, ...] = ()
+    distractors: dict[str, ObjectSpec] = field(default_factory=dict)  # world side: look-alikes on the table
 
 
 # ---- loading -----------------------------------------------------------------------------------
@@ -818,7 +830,7 @@ def load_task(name_or_path: str | Path) -> TaskSpec:
         raise TaskFormatError(f"{file}: not valid JSON: {err}") from err
     d = r.obj(data, "top level")
     r.keys(d, "top level", {"format", "name", "description", "manual", "appliances", "parts", "objects", "behaviour",
-                            "checks", "demonstration", "scene", "skips"}, {"format", "name", "manual", "appliances", "checks"})
+                            "checks", "demonstration", "scene", "skips", "distractors"}, {"format", "name", "manual", "appliances", "checks"})
     if d["format"] != FORMAT:
         raise r.fail("format", f"must be {FORMAT!r}, got {d['format']!r}")
     name = r.text(d, "name", "top level")
@@ -850,11 +862,56 @@ def load_task(name_or_path: str | Path) -> TaskSpec:
     clash = sorted(set(parts) & set(objects))
     if clash:
         raise r.fail("objects", f"{clash} name both a part and an object")
+    distractors = _distractors(r, folder, d.get("distractors", {}), objects, set(parts) | set(apps))
     behaviour = _behaviour(r, d.get("behaviour", {}), parts, models)
     checks = _checks(r, d["checks"], parts, objects, behaviour.states)
     demo = _demo(r, d["demonstration"], parts, objects) if "demonstration" in d else ()
     return TaskSpec(name, folder, str(d.get("description", "")), manual, apps, parts, objects, behaviour, checks, demo,
-                    _scene(r, d.get("scene", {})), _skips(r, d.get("skips", [])))
+                    _scene(r, d.get("scene", {})), _skips(r, d.get("skips", [])), distractors)
+
+
+def _shape_dims(s: ShapeSpec) -> tuple[float, ...]:
+    return (s.radius, s.height) if s.type == "cylinder" else s.size
+
+
+def _same_shape(a: ShapeSpec, b: ShapeSpec) -> bool:
+    """Of one type with every dimension within :data:`DISTRACTOR_MIN_SHAPE` (relative)."""
+    if a.type != b.type or (a.type == "mesh" and a.mesh != b.mesh):
+        return False
+    return all(abs(x - y) < DISTRACTOR_MIN_SHAPE * max(x, y) for x, y in zip(_shape_dims(a), _shape_dims(b)))
+
+
+def _distractors(r: _Reader, folder: Path, d: Any, objects: dict[str, ObjectSpec], taken: set[str]) -> dict[str, ObjectSpec]:
+    out = {}
+    for name, x in r.obj(d, "distractors").items():
+        where = f"distractors.{name}"
+        x = r.obj(x, where)
+        r.keys(x, where, {"like", "shape", "rgba", "mass_kg", "pose", "random"}, {"pose"})
+        if name in objects or name in taken:
+            raise r.fail(where, f"{name!r} already names an object, a part or an appliance of the task")
+        like = None
+        if "like" in x:
+            ln = r.text(x, "like", where)
+            if ln not in objects:
+                raise r.fail(f"{where}.like", f"unknown object {ln!r}; known: {sorted(objects)}")
+            like = objects[ln]
+        elif "shape" not in x:
+            raise r.fail(where, "needs 'shape' or 'like' (an object whose shape it copies)")
+        shape = _shape(r, folder, x["shape"], f"{where}.shape") if "shape" in x else like.shape  # type: ignore[union-attr]
+        rgba = r.vec(x, "rgba", where, 4, like.rgba if like is not None else (0.8, 0.8, 0.8, 1.0))
+        if not all(0.0 <= c <= 1.0 for c in rgba):
+            raise r.fail(f"{where}.rgba", f"components must be in [0, 1], got {rgba}")
+        for on, o in objects.items():
+            colour = math.dist(rgba[:3], o.rgba[:3])
+            if _same_shape(shape, o.shape) and colour < DISTRACTOR_MIN_COLOUR:
+                raise r.fail(where, f"looks like object {on!r} (its shape, colour {colour:.2f} RGB away): differ in colour by "
+                                    f">= {DISTRACTOR_MIN_COLOUR} or in shape by >= {DISTRACTOR_MIN_SHAPE:.0%}, or the robot "
+                                    "cannot tell them apart")
+        mass = r.num(x, "mass_kg", where, like.mass if like is not None else 0.15, 0.001, 5.0)
+        radius = shape.radius if shape.type == "cylinder" else 0.5 * min(shape.size[:2])
+        out[name] = ObjectSpec(name, shape, rgba, mass, (), _placement(r, x, where, "pose"),  # type: ignore[arg-type]
+                               GraspSpec(radius=radius))
+    return out
 
 
 def _skips(r: _Reader, d: Any) -> tuple[RobotSkip, ...]:

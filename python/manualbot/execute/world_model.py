@@ -3,11 +3,14 @@
 The robot is given each appliance's model (the task folder's MJCF: the CAD the appliance was
 made from) and the loose objects' models. From an RGB-D frame it
 
-1. **finds each appliance** by ICP: the model is rendered from the robot's camera at a
-   hypothesis (its nominal placement on the table — where the robot was told to look), the
-   rendered surface points are aligned point-to-plane onto the frame's points around it, and the
-   planar pose (x, y, yaw) is read off; two rounds, since what the camera sees of the model
-   depends on the pose;
+1. **finds each appliance**: the first look searches the region the robot was told to look in
+   (the appliance's nominal placement +- its declared range, :meth:`SceneModel._search`): the
+   model's surface points, rendered once, are moved over a grid of planar poses and each pose is
+   scored by how well the frame's depth confirms them; the best few are refined by ICP — the model
+   rendered from the robot's camera at the hypothesis, its points aligned point-to-plane onto the
+   frame's points around it, the planar pose (x, y, yaw) read off, two rounds since what the
+   camera sees of the model depends on the pose — and the one the frame confirms best is kept;
+   later looks track the belief by ICP alone;
 2. **reads each hinged part's angle** by rendering the posed model at candidate joint angles and
    keeping the one whose part surface the frame explains best (a coarse sweep, then a fine one);
 3. **poses every part** by the model's kinematics at the perceived pose and angles;
@@ -39,6 +42,11 @@ import mujoco
 RENDER_SCALE = 0.5  # models are rendered at half the camera's resolution (enough for ICP)
 _MOVING_GROUP = 5  # geom group of hinged parts in the robot's model copy
 TABLE_BAND = 0.008  # m: points this close to the table plane (z = 0) are the table, not an appliance
+SEARCH_STEP = (0.02, math.radians(3.0))  # m, rad: the first look's grid (within ICP's 5 cm reach)
+SEARCH_MARGIN = (0.02, math.radians(3.0))  # m, rad searched beyond the declared range (and with none)
+SEARCH_POINTS = 1500  # model points scored per hypothesis
+SEARCH_KEEP = 3  # coarse hypotheses refined by ICP
+DEPTH_TRUNC = 0.03  # m: a depth difference counts at most this much (an occluder costs alike everywhere)
 
 
 @dataclass(frozen=True)
@@ -219,13 +227,93 @@ class SceneModel:
         return {n: self.appliances[n] for n in (names or list(self.models))}
 
     def _locate_one(self, name: str, pts: np.ndarray, frame: Frame) -> AppliancePose:
-        model = self.models[name]
         belief = self.appliances[name]
-        pose, joints = belief.pose, dict(belief.joints)
+        if belief.fitness > 0.0:  # later looks track the belief closely
+            pose, fitness, rmse = self._icp(name, belief.pose, belief.joints, pts, (0.02, 0.01))
+        else:  # a first look searches the region, refines the best hypotheses, keeps the best confirmed
+            tried, errors = [], []
+            for start in self._search(name, frame):
+                try:
+                    p, f, e = self._icp(name, start, belief.joints, pts, (0.05, 0.02))
+                except ExecutionError as err:  # a hypothesis whose surroundings the camera does not see
+                    errors.append(err)
+                    continue
+                seen = self.models[name].render_points(p, belief.joints)
+                tried.append((float(self._depth_cost(seen[seen[:, 2] > TABLE_BAND], frame)), p, f, e))
+            if not tried:
+                raise errors[0]
+            _, pose, fitness, rmse = min(tried, key=lambda t: t[0])
+        if belief.fitness > 0.0 and fitness < 0.9 * belief.fitness:
+            # worse than the last look (the hand in front of it, a part moved): appliances stand
+            # still, so the earlier pose stays
+            pose, fitness, rmse = belief.pose, belief.fitness, belief.rmse
+        if fitness < 0.3:
+            raise ExecutionError(f"the {name} model does not fit the frame (ICP fitness {fitness:.2f})")
+        model, joints = self.models[name], dict(belief.joints)
+        for part, spec in model.parts.items():
+            if spec.hinge is not None and spec.joint is not None:
+                joints[part] = self._joint_angle(model, part, pose, joints, frame)
+        return AppliancePose(pose, joints, fitness, rmse)
+
+    def _search(self, name: str, frame: Frame) -> list[tuple[float, float, float]]:
+        """The first look's hypotheses, best first: the whole model (its parts at their initial
+        angles: the evidence is what the camera sees) rendered once at the nominal placement, moved rigidly over a grid of (x, y, yaw) covering the declared range
+        (+ :data:`SEARCH_MARGIN`), each pose scored by :meth:`_depth_cost`; the best
+        :data:`SEARCH_KEEP`, at least a grid step and a half apart."""
+        pl = self.models[name].spec.placement
+        src = self.models[name].render_points((pl.xy[0], pl.xy[1], pl.yaw), {})
+        src = src[src[:, 2] > TABLE_BAND]
+        if len(src) < 50:
+            raise ExecutionError(f"the {name} model, rendered at its placement, is out of the camera's view")
+        src = src[:: max(1, len(src) // SEARCH_POINTS)]
+        rel = src[:, :2] - np.asarray(pl.xy)
+        (sxy, syaw), (mxy, myaw) = SEARCH_STEP, SEARCH_MARGIN
+        dxy = np.arange(-(pl.xy_range + mxy), pl.xy_range + mxy + 1e-9, sxy)
+        offsets = np.array([(dx, dy) for dx in dxy for dy in dxy])
+        scored = []
+        for dyaw in np.arange(-(pl.yaw_range + myaw), pl.yaw_range + myaw + 1e-9, syaw):
+            c, s = math.cos(dyaw), math.sin(dyaw)
+            turned = np.column_stack([rel @ np.array([[c, s], [-s, c]]) + np.asarray(pl.xy), src[:, 2]])
+            costs = self._depth_cost(turned, frame, offsets)
+            scored += [(float(k), pl.xy[0] + o[0], pl.xy[1] + o[1], pl.yaw + float(dyaw)) for k, o in zip(costs, offsets)]
+        kept: list[tuple[float, float, float]] = []
+        for _, x, y, yaw in sorted(scored):
+            if all(math.hypot(x - k[0], y - k[1]) > 1.5 * sxy or abs(yaw - k[2]) > 1.5 * syaw for k in kept):
+                kept.append((x, y, yaw))
+            if len(kept) == SEARCH_KEEP:
+                break
+        return kept
+
+    @staticmethod
+    def _depth_cost(pts: np.ndarray, frame: Frame, offsets: np.ndarray | None = None) -> np.ndarray:
+        """Mean depth difference (m, each truncated at :data:`DEPTH_TRUNC`; no reading or out
+        of view counts as :data:`DEPTH_TRUNC`) between the frame and world points ``pts`` (N, 3)
+        moved by each horizontal offset (M, 2) (one cost per offset; a scalar without offsets)."""
+        cam = frame.camera
+        Rt = cam.T_world_camera[:3, :3].T
+        pc = (pts - cam.T_world_camera[:3, 3]) @ Rt.T  # (N, 3) in the camera frame
+        shift = np.zeros((1, 3)) if offsets is None else np.column_stack([offsets, np.zeros(len(offsets))]) @ Rt.T
+        q = pc[None, :, :] + shift[:, None, :]  # (M, N, 3)
+        z = q[..., 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = np.rint(cam.fx * q[..., 0] / z + cam.cx)
+            v = np.rint(cam.fy * q[..., 1] / z + cam.cy)
+        h, w = frame.depth.shape
+        inside = (z > 0) & (u >= 0) & (u < w) & (v >= 0) & (v < h)
+        seen = np.zeros_like(z)
+        seen[inside] = frame.depth[v[inside].astype(int), u[inside].astype(int)]
+        diff = np.where(seen > 0, np.minimum(np.abs(seen - z), DEPTH_TRUNC), DEPTH_TRUNC)
+        cost = diff.mean(axis=1)
+        return cost if offsets is not None else cost[0]
+
+    def _icp(self, name: str, pose: tuple[float, float, float], joints: dict[str, float], pts: np.ndarray,
+             dists: tuple[float, ...]) -> tuple[tuple[float, float, float], float, float]:
+        """ICP of the model's fixed body from ``pose`` onto the frame's points around it, one round
+        per max correspondence distance in ``dists``; returns the pose, fitness and RMSE."""
+        model = self.models[name]
         radius = appliance_radius(model.spec) + 0.05
         fitness = rmse = 0.0
-        # a first look starts from the nominal placement; later looks track the belief closely
-        for dist in ((0.05, 0.02) if belief.fitness == 0.0 else (0.02, 0.01)):
+        for dist in dists:
             near = pts[np.hypot(pts[:, 0] - pose[0], pts[:, 1] - pose[1]) < radius]
             src = model.render_points(pose, joints, fixed_only=True)  # moving parts would drag the fit
             src = src[src[:, 2] > TABLE_BAND]  # as the frame: the table itself is no evidence
@@ -238,16 +326,7 @@ class SceneModel:
             o = T @ np.array([pose[0], pose[1], 0.0, 1.0])
             pose = (float(o[0]), float(o[1]), pose[2] + math.atan2(T[1, 0], T[0, 0]))
             fitness, rmse = float(r.fitness), float(r.inlier_rmse)
-        if belief.fitness > 0.0 and fitness < 0.9 * belief.fitness:
-            # worse than the last look (the hand in front of it, a part moved): appliances stand
-            # still, so the earlier pose stays
-            pose, fitness, rmse = belief.pose, belief.fitness, belief.rmse
-        if fitness < 0.3:
-            raise ExecutionError(f"the {name} model does not fit the frame (ICP fitness {fitness:.2f})")
-        for part, spec in model.parts.items():
-            if spec.hinge is not None and spec.joint is not None:
-                joints[part] = self._joint_angle(model, part, pose, joints, frame)
-        return AppliancePose(pose, joints, fitness, rmse)
+        return pose, fitness, rmse
 
     def _joint_angle(self, model: ApplianceModel, part: str, pose: tuple[float, float, float], joints: dict[str, float],
                      frame: Frame) -> float:

@@ -23,6 +23,9 @@ appliance's MJCF model placed at its placement (its names prefixed with ``"<appl
 loose objects built from their declared shapes (a container gets an opening and a liquid level),
 the camera aimed as the task says, and clutter in the task's clutter regions:
 
+- distractors (the task's ``distractors``): look-alikes of the task's objects (their shape in
+  another colour, their colour in another shape), bodies ``"distractor/<name>"``, placed like the
+  objects (drawn from their ranges, clear of everything by :data:`DISTRACTOR_GAP`).
 - clutter (``clutter=True``): look-alike objects in the glove markers' colours (red, blue, yellow)
   and cups of other colours, placed at random from ``seed`` clear of the appliances and objects.
 - camera ``"kinect"``: 640x480, fx = fy = 525 px (Kinect v1), 1.25 m above the table looking
@@ -43,7 +46,7 @@ from __future__ import annotations
 import math
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -69,6 +72,10 @@ CAMERA_HEIGHT = 480
 CAMERA_F = 525.0  # Kinect v1 focal length (px)
 CAMERA_POS = (0.45, -0.05, 1.25)
 CAMERA_TARGET = (0.80, -0.05, 0.0)
+#: Horizontal distance (m) from the arm base's vertical axis within which the LWA3 works on a part
+#: or an object: 0.62-0.86 m with the tool horizontal and radial, 0.56-0.82 m 30 deg off radial.
+REACH_BAND = (0.56, 0.86)
+DISTRACTOR_GAP = 0.04  # m between a distractor and anything else (their clusters stay apart)
 
 # Gripper (Taiyo ESG1-like parallel fingers) in the flange frame: z = approach direction.
 
@@ -138,7 +145,7 @@ class World:
         xml: the generated MJCF text (``model`` compiles from it).
         task: the task folder the world was built from.
         seed: clutter seed.
-        placements: name -> (x, y, yaw) of every appliance and loose object (m, m, rad).
+        placements: name -> (x, y, yaw) of every appliance, loose object and distractor (m, m, rad).
         camera: the Kinect-like camera (intrinsics, ``T_world_camera``).
         T_world_base: 4x4 pose of the arm base in the world.
         arm_joints: names of the arm's joints (empty without the arm).
@@ -482,9 +489,11 @@ def build_world(
         merge_appliance(root, app, poses[name])
     for name, obj in spec.objects.items():
         _loose_object(root, wb, obj, poses[name])
+    for name, obj in spec.distractors.items():
+        _loose_object(root, wb, replace(obj, name=f"distractor/{name}"), poses[name])
     cam = _camera(wb, spec.scene.camera_eye, spec.scene.camera_target)
     keep_out = [(poses[n][0], poses[n][1], appliance_radius(a)) for n, a in spec.appliances.items()]
-    keep_out += [(poses[n][0], poses[n][1], o.radius + 0.03) for n, o in spec.objects.items()]
+    keep_out += [(poses[n][0], poses[n][1], o.radius + 0.03) for n, o in {**spec.objects, **spec.distractors}.items()]
     clutter_names = _clutter(wb, np.random.default_rng(seed), spec.scene.clutter_regions, keep_out) if clutter else ()
     arm_joints: tuple[str, ...] = ()
     arm_act: tuple[str, ...] = ()
@@ -560,18 +569,64 @@ def _loose_object(root: ET.Element, wb: ET.Element, obj: ObjectSpec, pose: tuple
 
 
 def nominal_placements(spec: TaskSpec) -> dict[str, tuple[float, float, float]]:
-    """Name -> nominal (x, y, yaw) of every appliance and loose object of the task."""
-    out = {n: (a.placement.xy[0], a.placement.xy[1], a.placement.yaw) for n, a in spec.appliances.items()}
-    out.update({n: (o.placement.xy[0], o.placement.xy[1], o.placement.yaw) for n, o in spec.objects.items()})
+    """Name -> nominal (x, y, yaw) of every appliance, loose object and distractor of the task."""
+    things = [*spec.appliances.values(), *spec.objects.values(), *spec.distractors.values()]
+    return {t.name: (t.placement.xy[0], t.placement.xy[1], t.placement.yaw) for t in things}
+
+
+def part_sites_local(spec: TaskSpec) -> dict[str, tuple[str, np.ndarray]]:
+    """Part name -> (its appliance, its site's position (3,) in the appliance's frame, joints at
+    their initial values), m: from the appliance's model compiled on its own."""
+    out: dict[str, tuple[str, np.ndarray]] = {}
+    for name, app in spec.appliances.items():
+        root = ET.Element("mujoco")
+        _sub(root, "compiler", angle="radian", autolimits="true")
+        _sub(root, "worldbody")
+        merge_appliance(root, app, (0.0, 0.0, 0.0))
+        model = mujoco.MjModel.from_xml_string(ET.tostring(root, encoding="unicode"))
+        data = mujoco.MjData(model)
+        mujoco.mj_kinematics(model, data)
+        for pn, p in spec.parts.items():
+            if p.appliance == name:
+                out[pn] = (name, data.site_xpos[model.site(f"{name}/{p.site}").id].copy())
     return out
 
 
-def sample_placements(spec: TaskSpec, rng: np.random.Generator, tries: int = 200) -> dict[str, tuple[float, float, float]]:
+def _at(pose: tuple[float, float, float], local: np.ndarray) -> np.ndarray:
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    return np.array([pose[0] + c * local[0] - s * local[1], pose[1] + s * local[0] + c * local[1]])
+
+
+def reach_fault(spec: TaskSpec, poses: Mapping[str, tuple[float, float, float]],
+                sites: Mapping[str, tuple[str, np.ndarray]]) -> str | None:
+    """Why the arm (at its default base) could not work in this layout, or None: a part's site
+    (``sites`` from :func:`part_sites_local`) or an object outside :data:`REACH_BAND`, or a
+    distractor standing where an object is to be set down or inserted."""
+    lo, hi = REACH_BAND
+    where = {pn: _at(poses[a], local) for pn, (a, local) in sites.items()}
+    where.update({n: np.asarray(poses[n][:2]) for n in spec.objects})
+    for name, xy in where.items():
+        r = float(np.hypot(*xy))
+        if not lo <= r <= hi:
+            return f"{name} at {r:.3f} m from the arm's axis, outside its reach {lo}-{hi} m"
+    widest = max((o.radius for o in spec.objects.values()), default=0.0)
+    for dn, d in spec.distractors.items():
+        for pn, p in spec.parts.items():
+            if (p.place is not None or p.insert is not None) and pn in where:
+                if float(np.hypot(*(where[pn] - np.asarray(poses[dn][:2])))) < d.radius + widest + DISTRACTOR_GAP:
+                    return f"distractor {dn} stands where objects go ({pn})"
+    return None
+
+
+def sample_placements(spec: TaskSpec, rng: np.random.Generator, tries: int = 400) -> dict[str, tuple[float, float, float]]:
     """Placements drawn uniformly within each thing's randomisation range around its nominal
     pose (x and y within +-``xy_range``, yaw within +-``yaw_range``), redrawn until nothing
-    overlaps; appliances are drawn first."""
+    overlaps and the arm reaches every part and object (:func:`reach_fault`); appliances are
+    drawn first, then objects, then distractors."""
     out: dict[str, tuple[float, float, float]] = {}
-    items = [(n, a.placement) for n, a in spec.appliances.items()] + [(n, o.placement) for n, o in spec.objects.items()]
+    items = [(t.name, t.placement) for t in (*spec.appliances.values(), *spec.objects.values(), *spec.distractors.values())]
+    sites = part_sites_local(spec)
+    last = ""
     for _ in range(tries):
         for name, pl in items:
             dx, dy = rng.uniform(-pl.xy_range, pl.xy_range, size=2) if pl.xy_range > 0 else (0.0, 0.0)
@@ -579,10 +634,15 @@ def sample_placements(spec: TaskSpec, rng: np.random.Generator, tries: int = 200
             out[name] = (pl.xy[0] + float(dx), pl.xy[1] + float(dy), pl.yaw + float(dyaw))
         try:
             _check_placements(spec, out)
-        except InvalidInput:
+        except InvalidInput as err:
+            last = str(err)
             continue
-        return out
-    raise InvalidInput(f"task {spec.name!r}: no non-overlapping placement found in {tries} draws (ranges too wide?)")
+        fault = reach_fault(spec, out, sites)
+        if fault is None:
+            return out
+        last = fault
+    raise InvalidInput(f"task {spec.name!r}: no placement in {tries} draws is clear of overlaps and in the arm's reach "
+                       f"(ranges too wide?); the last draw: {last}")
 
 
 def _check_placements(spec: TaskSpec, poses: Mapping[str, tuple[float, float, float]]) -> None:
@@ -590,8 +650,9 @@ def _check_placements(spec: TaskSpec, poses: Mapping[str, tuple[float, float, fl
     rects: list[tuple[str, np.ndarray]] = []
     for name, app in spec.appliances.items():
         rects.append((name, _corners(appliance_footprint(app), poses[name])))
-    for name, obj in spec.objects.items():
+    for name, obj in {**spec.objects, **spec.distractors}.items():
         r = obj.radius if obj.shape.type == "cylinder" else 0.5 * max(obj.shape.size[:2])
+        r += (DISTRACTOR_GAP - 0.01) if name in spec.distractors else 0.0  # the overlap test keeps 0.01 m itself
         rects.append((name, _corners((-r, r, -r, r), poses[name])))
         if poses[name][0] < TABLE_CENTRE[0] - hx + 0.1:
             raise InvalidInput(f"{name} at ({poses[name][0]:.3f}, {poses[name][1]:.3f}) overlaps the arm's base")
@@ -616,5 +677,6 @@ def _parse_fragment(text: str, what: str) -> ET.Element:
 __all__ = [
     "TCP_OFFSET", "FINGERTIP_OFFSET", "FINGER_STROKE", "KEY_PRESSED_FRACTION", "CONTAINER_WALL",
     "ArmChain", "CameraInfo", "World", "build_world", "chain_from_arm", "default_chain", "look_at", "merge_appliance",
-    "appliance_radius", "appliance_footprint", "nominal_placements", "sample_placements",
+    "appliance_radius", "appliance_footprint", "nominal_placements", "sample_placements", "part_sites_local", "reach_fault",
+    "REACH_BAND", "DISTRACTOR_GAP",
 ]
