@@ -40,7 +40,7 @@ my-task/
       },
       "distractors": {
         "blue_cup": {"like": "cup", "rgba": [0.2, 0.3, 0.8, 1], "pose": [0.64, 0.14, 0], "random": {"xy_m": 0.04}},
-        "white_box": {"shape": {"type": "box", "size_m": [0.06, 0.06, 0.09]}, "rgba": [0.92, 0.92, 0.95, 1],
+        "white_box": {"shape": {"type": "box", "size_m": [0.16, 0.07, 0.06]}, "rgba": [0.92, 0.92, 0.95, 1],
                       "pose": [0.62, -0.24, 0], "random": {"xy_m": 0.04, "yaw_deg": 180}}
       },
       "behaviour": {
@@ -77,7 +77,10 @@ manual steps the robot is not meant to do, with the reason (``{"words": ["plug"]
 ``distractors`` are look-alikes the world puts on the table (never named by the manual, never to be
 touched): ``like`` copies an object's shape, colour and mass, ``shape``/``rgba``/``mass_kg``
 override them; each must differ from every object in colour (RGB distance >= 0.25, components
-0..1) or in shape (another type, or a dimension >= 25 % off), else the robot could not tell them apart.
+0..1, after scaling to the same brightness: a darker shade counts as the same colour) or be larger:
+its longest side (of its bounding box) >= 4 cm longer than the object's — the robot rejects a
+cluster reaching beyond the object's model in any pose; a smaller look-alike it could not tell
+from the object partly hidden.
 
 Which side reads what: the robot is given the manual, the appliance models (the CAD) with their
 part declarations, the objects' models (shape, size, colour, words) and where on the table to
@@ -114,7 +117,7 @@ MAX_MODEL_BYTES = 8 << 20
 MAX_MANUAL_BYTES = 1 << 20
 MAX_ITEMS = 256  # parts, objects, checks, demonstration steps per task
 DISTRACTOR_MIN_COLOUR = 0.25  # RGB distance (0..1) a same-shaped distractor must keep from an object's colour
-DISTRACTOR_MIN_SHAPE = 0.25  # relative size difference that makes a same-type shape another shape
+DISTRACTOR_MIN_GROWTH = 0.04  # m a same-coloured distractor's longest side must exceed an object's
 _FORBIDDEN_MJCF = frozenset({"include", "plugin", "extension"})
 
 
@@ -870,15 +873,23 @@ def load_task(name_or_path: str | Path) -> TaskSpec:
                     _scene(r, d.get("scene", {})), _skips(r, d.get("skips", [])), distractors)
 
 
-def _shape_dims(s: ShapeSpec) -> tuple[float, ...]:
-    return (s.radius, s.height) if s.type == "cylinder" else s.size
+def _hue_distance(a: tuple[float, ...], b: tuple[float, ...]) -> float:
+    """RGB distance (0..1 components) of ``a`` to ``b`` scaled to ``a``'s brightness (within
+    0.6-1.8, as lighting changes it): a darker shade of a colour is that colour to a camera."""
+    bb = sum(x * x for x in b)
+    s = min(max(sum(x * y for x, y in zip(a, b)) / bb, 0.6), 1.8) if bb > 0 else 1.0
+    return math.dist(a, [min(max(s * y, 0.0), 1.0) for y in b])
 
 
-def _same_shape(a: ShapeSpec, b: ShapeSpec) -> bool:
-    """Of one type with every dimension within :data:`DISTRACTOR_MIN_SHAPE` (relative)."""
-    if a.type != b.type or (a.type == "mesh" and a.mesh != b.mesh):
-        return False
-    return all(abs(x - y) < DISTRACTOR_MIN_SHAPE * max(x, y) for x, y in zip(_shape_dims(a), _shape_dims(b)))
+def _longest_side(s: ShapeSpec) -> float:
+    """The longest side of the shape's bounding box, m."""
+    return max(2.0 * s.radius, s.height) if s.type == "cylinder" else max(s.size)
+
+
+def _larger(a: ShapeSpec, b: ShapeSpec) -> bool:
+    """``a``'s longest side exceeds ``b``'s by :data:`DISTRACTOR_MIN_GROWTH` at least: ``b``'s
+    model, in whatever pose it is fitted, leaves part of ``a`` unexplained."""
+    return _longest_side(a) - _longest_side(b) >= DISTRACTOR_MIN_GROWTH - 1e-9
 
 
 def _distractors(r: _Reader, folder: Path, d: Any, objects: dict[str, ObjectSpec], taken: set[str]) -> dict[str, ObjectSpec]:
@@ -902,11 +913,11 @@ def _distractors(r: _Reader, folder: Path, d: Any, objects: dict[str, ObjectSpec
         if not all(0.0 <= c <= 1.0 for c in rgba):
             raise r.fail(f"{where}.rgba", f"components must be in [0, 1], got {rgba}")
         for on, o in objects.items():
-            colour = math.dist(rgba[:3], o.rgba[:3])
-            if _same_shape(shape, o.shape) and colour < DISTRACTOR_MIN_COLOUR:
-                raise r.fail(where, f"looks like object {on!r} (its shape, colour {colour:.2f} RGB away): differ in colour by "
-                                    f">= {DISTRACTOR_MIN_COLOUR} or in shape by >= {DISTRACTOR_MIN_SHAPE:.0%}, or the robot "
-                                    "cannot tell them apart")
+            colour = _hue_distance(rgba[:3], o.rgba[:3])
+            if colour < DISTRACTOR_MIN_COLOUR and not _larger(shape, o.shape):
+                raise r.fail(where, f"looks like object {on!r} (colour {colour:.2f} RGB away, not larger): differ in colour by "
+                                    f">= {DISTRACTOR_MIN_COLOUR} or have a side >= {DISTRACTOR_MIN_GROWTH} m longer than "
+                                    "its longest, or the robot cannot tell them apart")
         mass = r.num(x, "mass_kg", where, like.mass if like is not None else 0.15, 0.001, 5.0)
         radius = shape.radius if shape.type == "cylinder" else 0.5 * min(shape.size[:2])
         out[name] = ObjectSpec(name, shape, rgba, mass, (), _placement(r, x, where, "pose"),  # type: ignore[arg-type]

@@ -8,9 +8,11 @@ Pipeline (all point-cloud work in ``manualbot.perception``, the Rust ``pointclou
 2. the depth image -> organised cloud (camera frame) -> voxel grid, RANSAC table plane,
    Euclidean clusters, normals, VFH, CRH -> VFH matching, CRH-roll hypotheses, ICP and
    verification against the database (:func:`manualbot.perception.recognition.recognize`);
-3. among the clusters recognised as the object, the ones whose mean colour is nearest the
-   object's declared colour (the scene may hold look-alikes of other colours), the best-scoring:
-   its ``pose_robot`` is ``T_world_object`` (position and orientation).
+3. among the clusters recognised as the object, the ones of the object's declared colour (the
+   scene may hold look-alikes of other colours) and of its size — the cluster, in the recognised
+   pose's frame, within the model's height and radius (+ :data:`SIZE_TOLERANCE`, robust
+   percentiles): a taller, wider or longer look-alike of its colour is fitted by the model in part
+   only —, the best-scoring: its ``pose_robot`` is ``T_world_object`` (position and orientation).
 """
 
 from __future__ import annotations
@@ -35,6 +37,11 @@ DB_VIEWS = 40
 #: down, a cup shows its top and a sliver of its side; depth noise and mixed pixels at the rim
 #: leave ~15 % of the posed model's visible points unexplained even at the right pose.
 MIN_SCORE = 0.6
+#: m: how far beyond the model a recognised cluster may reach: the object itself reaches 4-8 mm
+#: beyond (depth noise ~5 mm at 1.3 m, mixed pixels at its rim); a look-alike whose longest side is
+#: 4 cm longer (what a task folder's same-coloured distractor must be) reaches 15-30 mm
+SIZE_TOLERANCE = 0.012
+SIZE_PERCENTILE = 95.0  # the cluster's extent: this percentile of its points (a few flying pixels do not count)
 # 2 cm plane band: at 1.3 m the Kinect's depth noise (2.85e-3 z^2) is ~5 mm
 SEGMENT = {"plane_threshold": 0.02, "cluster_tolerance": 0.015, "min_cluster_size": 30}
 
@@ -48,6 +55,7 @@ class ObjectModel:
     db: Any
     rgb: np.ndarray
     height: float
+    extent: tuple[float, float, float] = (0.0, 0.0, 0.0)  # the model's z range and radius about its z axis (m)
 
 
 @dataclass
@@ -96,7 +104,23 @@ def object_database(obj: ObjectSpec, views: int = DB_VIEWS) -> ObjectModel:
         mesh = read_mesh(s.mesh, scale=s.scale)
     db = build_database({obj.name: mesh}, views=views, min_elevation=0.35, max_elevation=np.pi / 2, distance=1.3)
     db.recognizer()  # prepared once for every frame of the run
-    return ObjectModel(obj.name, db, np.asarray(obj.rgba[:3], float) * 255.0, obj.height)
+    v = np.asarray(mesh.vertices, float)
+    extent = (float(v[:, 2].min()), float(v[:, 2].max()), float(np.hypot(v[:, 0], v[:, 1]).max()))
+    return ObjectModel(obj.name, db, np.asarray(obj.rgba[:3], float) * 255.0, obj.height, extent)
+
+
+def size_excess(points_camera: np.ndarray, T_world_camera: np.ndarray, pose: np.ndarray, extent: tuple[float, float, float]) -> float:
+    """How far (m) a cluster reaches beyond the posed model: below its base, above its top or out
+    from its axis, each at the :data:`SIZE_PERCENTILE` of the cluster's points (0 when inside)."""
+    pts = np.asarray(points_camera, float)
+    if len(pts) == 0:
+        return 0.0
+    T = np.linalg.inv(np.asarray(pose, float)) @ np.asarray(T_world_camera, float)
+    local = pts @ T[:3, :3].T + T[:3, 3]
+    lo, hi, r = extent
+    q = SIZE_PERCENTILE
+    return max(0.0, lo - float(np.percentile(local[:, 2], 100.0 - q)), float(np.percentile(local[:, 2], q)) - hi,
+               float(np.percentile(np.hypot(local[:, 0], local[:, 1]), q)) - r)
 
 
 def _detections(depth: np.ndarray, camera: CameraInfo, depth_scale: float, db: Any) -> tuple[list[Any], dict[str, float]]:
@@ -147,11 +171,12 @@ def locate_object(rgb: np.ndarray, depth: np.ndarray, camera: CameraInfo, model:
         raise InvalidInput(f"rgb {rgb.shape[:2]} and depth {depth.shape} are not aligned")
     dets, timings = _detections(depth, camera, depth_scale, model.db)
     cands = [(colour_distance(_mean_colour(rgb, d.indices), model.rgb), d) for d in dets if d.label == model.label]
-    matching = [c for c in cands if c[0] <= max_colour_distance]
+    coloured = [c for c in cands if c[0] <= max_colour_distance]
+    matching = [c for c in coloured if size_excess(c[1].points, camera.T_world_camera, c[1].pose_robot, model.extent) <= SIZE_TOLERANCE]
     if not matching:
         raise ExecutionError(
             f"the {model.label} is not visible: {len(dets)} objects in the frame, {len(cands)} recognised as "
-            f"{model.label}, none of its colour"
+            f"{model.label}, {len(coloured)} of its colour, none of its size"
         )
     def centre(d: Any) -> np.ndarray:
         return _centre(np.asarray(d.pose_robot, dtype=float), model.height)
@@ -164,4 +189,4 @@ def locate_object(rgb: np.ndarray, depth: np.ndarray, camera: CameraInfo, model:
                      np.asarray(d.indices), timings)
 
 
-__all__ = ["ObjectModel", "Detection", "object_database", "locate_object"]
+__all__ = ["ObjectModel", "Detection", "object_database", "locate_object", "size_excess", "SIZE_TOLERANCE"]

@@ -651,9 +651,11 @@ def _check_placements(spec: TaskSpec, poses: Mapping[str, tuple[float, float, fl
     for name, app in spec.appliances.items():
         rects.append((name, _corners(appliance_footprint(app), poses[name])))
     for name, obj in {**spec.objects, **spec.distractors}.items():
-        r = obj.radius if obj.shape.type == "cylinder" else 0.5 * max(obj.shape.size[:2])
-        r += (DISTRACTOR_GAP - 0.01) if name in spec.distractors else 0.0  # the overlap test keeps 0.01 m itself
-        rects.append((name, _corners((-r, r, -r, r), poses[name])))
+        hx_o, hy_o = (obj.radius, obj.radius) if obj.shape.type == "cylinder" else (0.5 * obj.shape.size[0], 0.5 * obj.shape.size[1])
+        if obj.shape.type == "mesh":
+            hx_o = hy_o = max(hx_o, hy_o)  # a mesh's origin need not be its box's centre
+        g = (DISTRACTOR_GAP - 0.01) if name in spec.distractors else 0.0  # the overlap test keeps 0.01 m itself
+        rects.append((name, _corners((-hx_o - g, hx_o + g, -hy_o - g, hy_o + g), poses[name])))
         if poses[name][0] < TABLE_CENTRE[0] - hx + 0.1:
             raise InvalidInput(f"{name} at ({poses[name][0]:.3f}, {poses[name][1]:.3f}) overlaps the arm's base")
     for name, c in rects:
