@@ -39,7 +39,7 @@ my-task/
                 "container": {"capacity_ml": 200}, "grasp": {"approach": "top", "height_m": 0.055}}
       },
       "distractors": {
-        "blue_cup": {"like": "cup", "rgba": [0.2, 0.3, 0.8, 1], "pose": [0.64, 0.14, 0], "random": {"xy_m": 0.04}},
+        "blue_cup": {"like": "cup", "rgba": [0.2, 0.35, 0.85, 1], "pose": [0.64, 0.14, 0], "random": {"xy_m": 0.04}},
         "white_box": {"shape": {"type": "box", "size_m": [0.16, 0.07, 0.06]}, "rgba": [0.92, 0.92, 0.95, 1],
                       "pose": [0.62, -0.24, 0], "random": {"xy_m": 0.04, "yaw_deg": 180}}
       },
@@ -76,7 +76,7 @@ manual steps the robot is not meant to do, with the reason (``{"words": ["plug"]
 ``words`` are what a manual may call the thing; grounding matches plan targets against them.
 ``distractors`` are look-alikes the world puts on the table (never named by the manual, never to be
 touched): ``like`` copies an object's shape, colour and mass, ``shape``/``rgba``/``mass_kg``
-override them; each must differ from every object in colour (RGB distance >= 0.25, components
+override them; each must differ from every object in colour (RGB distance >= 0.4, components
 0..1, after scaling to the same brightness: a darker shade counts as the same colour) or be larger:
 its longest side (of its bounding box) >= 4 cm longer than the object's — the robot rejects a
 cluster reaching beyond the object's model in any pose; a smaller look-alike it could not tell
@@ -116,7 +116,7 @@ MAX_TASK_JSON_BYTES = 1 << 20  # a task description is a page of JSON, not megab
 MAX_MODEL_BYTES = 8 << 20
 MAX_MANUAL_BYTES = 1 << 20
 MAX_ITEMS = 256  # parts, objects, checks, demonstration steps per task
-DISTRACTOR_MIN_COLOUR = 0.25  # RGB distance (0..1) a same-shaped distractor must keep from an object's colour
+DISTRACTOR_MIN_COLOUR = 0.4  # RGB distance (0..1) a same-shaped distractor must keep from an object's colour
 DISTRACTOR_MIN_GROWTH = 0.04  # m a same-coloured distractor's longest side must exceed an object's
 _FORBIDDEN_MJCF = frozenset({"include", "plugin", "extension"})
 

@@ -9,7 +9,7 @@ Pipeline (all point-cloud work in ``manualbot.perception``, the Rust ``pointclou
    Euclidean clusters, normals, VFH, CRH -> VFH matching, CRH-roll hypotheses, ICP and
    verification against the database (:func:`manualbot.perception.recognition.recognize`);
 3. among the clusters recognised as the object, the ones of the object's declared colour (the
-   scene may hold look-alikes of other colours) and of its size — the cluster, in the recognised
+   scene may hold look-alikes of other colours; the nearest colour wins) and of its size — the cluster, in the recognised
    pose's frame, within the model's height and radius (+ :data:`SIZE_TOLERANCE`, robust
    percentiles): a taller, wider or longer look-alike of its colour is fitted by the model in part
    only —, the best-scoring: its ``pose_robot`` is ``T_world_object`` (position and orientation).
@@ -41,7 +41,9 @@ MIN_SCORE = 0.6
 #: beyond (depth noise ~5 mm at 1.3 m, mixed pixels at its rim); a look-alike whose longest side is
 #: 4 cm longer (what a task folder's same-coloured distractor must be) reaches 15-30 mm
 SIZE_TOLERANCE = 0.012
-SIZE_PERCENTILE = 95.0  # the cluster's extent: this percentile of its points (a few flying pixels do not count)
+SIZE_PERCENTILE = 95.0  # the cluster's top and radius: this percentile of its points (flying pixels do not count)
+BASE_PERCENTILE = 1.0  # its bottom: the object's own points never lie below its base (the table band is cut away)
+COLOUR_TIE = 10.0  # RGB distance within which candidates count as equally near the declared colour
 # 2 cm plane band: at 1.3 m the Kinect's depth noise (2.85e-3 z^2) is ~5 mm
 SEGMENT = {"plane_threshold": 0.02, "cluster_tolerance": 0.015, "min_cluster_size": 30}
 
@@ -110,8 +112,9 @@ def object_database(obj: ObjectSpec, views: int = DB_VIEWS) -> ObjectModel:
 
 
 def size_excess(points_camera: np.ndarray, T_world_camera: np.ndarray, pose: np.ndarray, extent: tuple[float, float, float]) -> float:
-    """How far (m) a cluster reaches beyond the posed model: below its base, above its top or out
-    from its axis, each at the :data:`SIZE_PERCENTILE` of the cluster's points (0 when inside)."""
+    """How far (m) a cluster reaches beyond the posed model: below its base (at the
+    :data:`BASE_PERCENTILE` of the cluster's points; a taller look-alike fitted at its top shows
+    little side), above its top or out from its axis (at the :data:`SIZE_PERCENTILE`); 0 when inside."""
     pts = np.asarray(points_camera, float)
     if len(pts) == 0:
         return 0.0
@@ -119,7 +122,7 @@ def size_excess(points_camera: np.ndarray, T_world_camera: np.ndarray, pose: np.
     local = pts @ T[:3, :3].T + T[:3, 3]
     lo, hi, r = extent
     q = SIZE_PERCENTILE
-    return max(0.0, lo - float(np.percentile(local[:, 2], 100.0 - q)), float(np.percentile(local[:, 2], q)) - hi,
+    return max(0.0, lo - float(np.percentile(local[:, 2], BASE_PERCENTILE)), float(np.percentile(local[:, 2], q)) - hi,
                float(np.percentile(np.hypot(local[:, 0], local[:, 1]), q)) - r)
 
 
@@ -182,7 +185,9 @@ def locate_object(rgb: np.ndarray, depth: np.ndarray, camera: CameraInfo, model:
         return _centre(np.asarray(d.pose_robot, dtype=float), model.height)
 
     tracked = [] if near is None else [c for c in matching if np.linalg.norm(centre(c[1])[:2] - np.asarray(near)[:2]) < track_radius]
-    col, d = max(tracked or matching, key=lambda c: c[1].score)
+    pool = tracked or matching
+    nearest = min(c[0] for c in pool)  # the nearest colour first: a look-alike of a near colour scores as well
+    col, d = max((c for c in pool if c[0] <= nearest + COLOUR_TIE), key=lambda c: c[1].score)
     pose = np.asarray(d.pose_robot, dtype=float)
     top = float((pose @ np.array([0.0, 0.0, model.height, 1.0]))[2])
     return Detection(pose, _centre(pose, model.height), top, float(d.score), col, len(cands), len(dets), int(len(d.points)),
