@@ -131,7 +131,9 @@ def test_placements_are_parametric_and_sampled_within_their_ranges() -> None:
     cups = np.array([d["cup"] for d in draws])
     assert np.all(np.abs(cups[:, :2] - np.array(CUP.placement.xy)) <= CUP.placement.xy_range + 1e-12)
     assert cups[:, 2].std() > 1.0  # yaw spread over the circle
-    assert all(d["thermos_pot"] == (0.81, 0.36, 0.0) for d in draws)  # no range declared: it stays
+    pot = np.array([d["thermos_pot"] for d in draws])  # the appliance too, within its declared region
+    assert np.all(np.abs(pot[:, :2] - (0.81, 0.36)) <= 0.10 + 1e-12) and np.all(np.abs(pot[:, 2]) <= np.radians(15) + 1e-12)
+    assert pot[:, :2].std(axis=0).min() > 0.03
     w = build_world(WATER, {"cup": tuple(cups[0])}, with_arm=False, clutter=False)
     with SimWorld(w) as s:
         s.step(200)
