@@ -231,7 +231,11 @@ def test_the_robot_side_never_reaches_the_simulator(tmp_path) -> None:
 
     k = execute.learn("dispensing-water", seed=0, demonstration=False)
     spec = k.task
-    world = build_world(spec, trials.trial_placements(spec, 5), with_arm=True, clutter=True, seed=5)
+    # the appliances at their nominal placement: min-jerk motions (no demonstration) go straight
+    # and do not avoid a displaced appliance (seed 5 moves the pot 9 cm towards the cup's path)
+    layout = trials.trial_placements(spec, 5) | {n: (a.placement.xy[0], a.placement.xy[1], a.placement.yaw)
+                                                 for n, a in spec.appliances.items()}
+    world = build_world(spec, layout, with_arm=True, clutter=True, seed=5)
     sim = SimWorld(world)
     inner = SimBackend(sim, log_every=0, seed=5)
     ik = make_ik(world)
