@@ -74,7 +74,8 @@ def test_first_look_finds_appliances_placed_9cm_14deg_off_nominal() -> None:
 
 
 def test_shipped_tasks_draw_appliances_within_reach_and_distractors_clear() -> None:
-    """Every shipped task declares its appliances' region (+-10 cm, +-15 deg); each drawn layout
+    """Every shipped task declares its appliances' region (+-10 cm, +-15 deg; the microwave whose
+    door the arm swings +-2 cm, +-3 deg); each drawn layout
     keeps every part and object in the arm's reach and distractors clear of what the task sets
     down, and varies from seed to seed."""
     for task in ("dispensing-water", "open-microwave-door", "warming-a-bottle"):
@@ -87,8 +88,10 @@ def test_shipped_tasks_draw_appliances_within_reach_and_distractors_clear() -> N
             assert set(poses) == set(spec.appliances) | set(spec.objects) | set(spec.distractors)
             for name, app in spec.appliances.items():
                 nx, ny = app.placement.xy
-                assert abs(poses[name][0] - nx) <= 0.1 + 1e-9 and abs(poses[name][1] - ny) <= 0.1 + 1e-9
-                assert abs(poses[name][2] - app.placement.yaw) <= math.radians(15) + 1e-9
+                r, yr = app.placement.xy_range, app.placement.yaw_range
+                assert r >= 0.02 and yr >= math.radians(3)  # every appliance may stand elsewhere
+                assert abs(poses[name][0] - nx) <= r + 1e-9 and abs(poses[name][1] - ny) <= r + 1e-9
+                assert abs(poses[name][2] - app.placement.yaw) <= yr + 1e-9
             seen.append(poses[next(iter(spec.appliances))])
         assert len({p for p in seen}) == 4
 
@@ -165,3 +168,19 @@ def test_the_robot_picks_its_object_among_look_alikes_and_none_without_it() -> N
         rgb, depth, cam = _capture(no_cup, {k: v for k, v in poses.items() if k != "cup"}, seed)
         with pytest.raises(ExecutionError, match="not visible"):
             locate_object(rgb, depth, cam, model)
+
+
+def test_keys_the_arm_could_not_press_are_out_of_reach() -> None:
+    """Two layouts in which the LWA3 failed to press a key of the pot (measured in
+    ``manualbot eval dispensing-water``: the elbow at 1.9855 rad past its 1.97 rad limit; the
+    wrist centre 0.619 m from the shoulder, past 0.6045 m) are judged out of reach; the nominal
+    layout is not."""
+    spec = load_task("dispensing-water")
+    sites = part_sites_local(spec)
+    nominal = {t.name: (t.placement.xy[0], t.placement.xy[1], t.placement.yaw)
+               for t in (*spec.appliances.values(), *spec.objects.values(), *spec.distractors.values())}
+    assert reach_fault(spec, nominal, sites) is None
+    close = nominal | {"thermos_pot": (0.740, 0.284, 0.207)}
+    assert "pressing lock_key puts the wrist 0.33" in (reach_fault(spec, close, sites) or "")
+    far = nominal | {"thermos_pot": (0.829, 0.317, -0.213)}
+    assert "pressing push_key puts the wrist 0.62" in (reach_fault(spec, far, sites) or "")

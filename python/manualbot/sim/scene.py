@@ -75,6 +75,8 @@ CAMERA_TARGET = (0.80, -0.05, 0.0)
 #: Horizontal distance (m) from the arm base's vertical axis within which the LWA3 works on a part
 #: or an object: 0.62-0.86 m with the tool horizontal and radial, 0.56-0.82 m 30 deg off radial.
 REACH_BAND = (0.56, 0.86)
+PRESS_STANDOFF = 0.06  # m: the finger tips back off this far along a key's axis before pressing it
+REACH_MARGIN = 0.01  # m kept from the arm's wrist-distance limits when judging a press reachable
 DISTRACTOR_GAP = 0.04  # m between a distractor and anything else (their clusters stay apart)
 
 # Gripper (Taiyo ESG1-like parallel fingers) in the flange frame: z = approach direction.
@@ -575,7 +577,7 @@ def nominal_placements(spec: TaskSpec) -> dict[str, tuple[float, float, float]]:
 
 
 def part_sites_local(spec: TaskSpec) -> dict[str, tuple[str, np.ndarray]]:
-    """Part name -> (its appliance, its site's position (3,) in the appliance's frame, joints at
+    """Part name -> (its appliance, its site's pose (4, 4) in the appliance's frame, joints at
     their initial values), m: from the appliance's model compiled on its own."""
     out: dict[str, tuple[str, np.ndarray]] = {}
     for name, app in spec.appliances.items():
@@ -588,27 +590,67 @@ def part_sites_local(spec: TaskSpec) -> dict[str, tuple[str, np.ndarray]]:
         mujoco.mj_kinematics(model, data)
         for pn, p in spec.parts.items():
             if p.appliance == name:
-                out[pn] = (name, data.site_xpos[model.site(f"{name}/{p.site}").id].copy())
+                sid = model.site(f"{name}/{p.site}").id
+                T = np.eye(4)
+                T[:3, :3], T[:3, 3] = data.site_xmat[sid].reshape(3, 3), data.site_xpos[sid]
+                out[pn] = (name, T)
     return out
 
 
 def _at(pose: tuple[float, float, float], local: np.ndarray) -> np.ndarray:
+    """World pose (4, 4) of a pose ``local`` given in the frame of a thing standing at ``pose``."""
     c, s = math.cos(pose[2]), math.sin(pose[2])
-    return np.array([pose[0] + c * local[0] - s * local[1], pose[1] + s * local[0] + c * local[1]])
+    T = np.array([[c, -s, 0.0, pose[0]], [s, c, 0.0, pose[1]], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
+    return T @ local
+
+
+def wrist_limits(chain: ArmChain) -> tuple[np.ndarray, float, float, float]:
+    """A 7-joint S-R-S arm's (the LWA3's) shoulder position (base frame, m), the wrist centre's
+    nearest and farthest distance from it (the elbow at its limit, stretched) and the wrist
+    centre's distance behind the flange, m."""
+    if chain.n != 7:
+        raise InvalidInput(f"the wrist reach is worked out for a 7-joint S-R-S arm, got {chain.n} joints")
+    T, p = np.eye(4), []
+    for origin in chain.origins:
+        T = T @ origin
+        p.append(T[:3, 3].copy())
+    flange = (T @ chain.T_last_flange)[:3, 3]
+    upper, fore = float(np.linalg.norm(p[3] - p[1])), float(np.linalg.norm(p[5] - p[3]))
+    bend = float(max(abs(chain.lower[3]), abs(chain.upper[3])))
+    near = math.sqrt(max(upper ** 2 + fore ** 2 + 2 * upper * fore * math.cos(bend), 0.0))
+    return p[1], near, upper + fore, float(np.linalg.norm(flange - p[5]))
 
 
 def reach_fault(spec: TaskSpec, poses: Mapping[str, tuple[float, float, float]],
                 sites: Mapping[str, tuple[str, np.ndarray]]) -> str | None:
-    """Why the arm (at its default base) could not work in this layout, or None: a part's site
-    (``sites`` from :func:`part_sites_local`) or an object outside :data:`REACH_BAND`, or a
-    distractor standing where an object is to be set down or inserted."""
+    """Why the arm (at its default base and chain) could not work in this layout, or None: a
+    part's site (``sites`` from :func:`part_sites_local`) or an object outside :data:`REACH_BAND`,
+    a key pressed sideways whose press (finger tips from :data:`PRESS_STANDOFF` before its face to
+    its press depth past it, the tool along its axis) puts the wrist centre beyond the arm's reach
+    (:func:`wrist_limits`),
+    or a distractor standing where an object is to be set down or inserted."""
     lo, hi = REACH_BAND
-    where = {pn: _at(poses[a], local) for pn, (a, local) in sites.items()}
+    posed = {pn: _at(poses[a], local) for pn, (a, local) in sites.items()}
+    where = {pn: T[:2, 3] for pn, T in posed.items()}
     where.update({n: np.asarray(poses[n][:2]) for n in spec.objects})
     for name, xy in where.items():
         r = float(np.hypot(*xy))
         if not lo <= r <= hi:
             return f"{name} at {r:.3f} m from the arm's axis, outside its reach {lo}-{hi} m"
+    shoulder_base, near, far, behind = wrist_limits(default_chain())
+    shoulder = (default_base_pose() @ np.append(shoulder_base, 1.0))[:3]
+    for pn, T in posed.items():
+        press = spec.parts[pn].press
+        if press is None or not spec.parts[pn].pressable:
+            continue
+        d = T[:3, :3] @ np.asarray(press.axis)
+        if abs(d[2]) > 0.5:  # pressed from above: the tool may stand at a slant, the wrist anywhere over it
+            continue
+        for tip in (-PRESS_STANDOFF, press.depth):  # the wrist centre lies behind the finger tips
+            dist = float(np.linalg.norm(T[:3, 3] + (tip - FINGERTIP_OFFSET - behind) * d - shoulder))
+            if not near + REACH_MARGIN <= dist <= far - REACH_MARGIN:
+                return (f"pressing {pn} puts the wrist {dist:.3f} m from the shoulder, outside the arm's "
+                        f"{near + REACH_MARGIN:.3f}-{far - REACH_MARGIN:.3f} m")
     widest = max((o.radius for o in spec.objects.values()), default=0.0)
     for dn, d in spec.distractors.items():
         for pn, p in spec.parts.items():
@@ -680,5 +722,5 @@ __all__ = [
     "TCP_OFFSET", "FINGERTIP_OFFSET", "FINGER_STROKE", "KEY_PRESSED_FRACTION", "CONTAINER_WALL",
     "ArmChain", "CameraInfo", "World", "build_world", "chain_from_arm", "default_chain", "look_at", "merge_appliance",
     "appliance_radius", "appliance_footprint", "nominal_placements", "sample_placements", "part_sites_local", "reach_fault",
-    "REACH_BAND", "DISTRACTOR_GAP",
+    "REACH_BAND", "DISTRACTOR_GAP", "wrist_limits",
 ]
