@@ -9,8 +9,9 @@ made from) and the loose objects' models. From an RGB-D frame it
    scored by how well the frame's depth confirms them; the best few are refined by ICP — the model
    rendered from the robot's camera at the hypothesis, its points aligned point-to-plane onto the
    frame's points around it, the planar pose (x, y, yaw) read off, two rounds since what the
-   camera sees of the model depends on the pose — and the one the frame confirms best is kept;
-   later looks track the belief by ICP alone;
+   camera sees of the model depends on the pose — and the one the frame confirms best is kept,
+   then polished on a fine grid scored the same way (ICP may slide along a face the camera barely
+   sees); later looks track the belief by ICP alone;
 2. **reads each hinged part's angle** by rendering the posed model at candidate joint angles and
    keeping the one whose part surface the frame explains best (a coarse sweep, then a fine one);
 3. **poses every part** by the model's kinematics at the perceived pose and angles;
@@ -46,6 +47,7 @@ SEARCH_STEP = (0.02, math.radians(3.0))  # m, rad: the first look's grid (within
 SEARCH_MARGIN = (0.02, math.radians(3.0))  # m, rad searched beyond the declared range (and with none)
 SEARCH_POINTS = 1500  # model points scored per hypothesis
 SEARCH_KEEP = 3  # coarse hypotheses refined by ICP
+POLISH = (0.012, 0.003, math.radians(1.5), math.radians(0.5))  # m, m, rad, rad: half-width and step of the final grid
 DEPTH_TRUNC = 0.03  # m: a depth difference counts at most this much (an occluder costs alike everywhere)
 
 
@@ -243,6 +245,9 @@ class SceneModel:
             if not tried:
                 raise errors[0]
             _, pose, fitness, rmse = min(tried, key=lambda t: t[0])
+            # ICP may slide along a face the camera barely sees; the depth of the whole model settles it
+            _, x, y, yaw = self._grid(name, pose, belief.joints, False, frame, POLISH)[0]
+            pose = (x, y, yaw)
         if belief.fitness > 0.0 and fitness < 0.9 * belief.fitness:
             # worse than the last look (the hand in front of it, a part moved): appliances stand
             # still, so the earlier pose stays
@@ -261,28 +266,38 @@ class SceneModel:
         (+ :data:`SEARCH_MARGIN`), each pose scored by :meth:`_depth_cost`; the best
         :data:`SEARCH_KEEP`, at least a grid step and a half apart."""
         pl = self.models[name].spec.placement
-        src = self.models[name].render_points((pl.xy[0], pl.xy[1], pl.yaw), {})
-        src = src[src[:, 2] > TABLE_BAND]
-        if len(src) < 50:
-            raise ExecutionError(f"the {name} model, rendered at its placement, is out of the camera's view")
-        src = src[:: max(1, len(src) // SEARCH_POINTS)]
-        rel = src[:, :2] - np.asarray(pl.xy)
         (sxy, syaw), (mxy, myaw) = SEARCH_STEP, SEARCH_MARGIN
-        dxy = np.arange(-(pl.xy_range + mxy), pl.xy_range + mxy + 1e-9, sxy)
-        offsets = np.array([(dx, dy) for dx in dxy for dy in dxy])
-        scored = []
-        for dyaw in np.arange(-(pl.yaw_range + myaw), pl.yaw_range + myaw + 1e-9, syaw):
-            c, s = math.cos(dyaw), math.sin(dyaw)
-            turned = np.column_stack([rel @ np.array([[c, s], [-s, c]]) + np.asarray(pl.xy), src[:, 2]])
-            costs = self._depth_cost(turned, frame, offsets)
-            scored += [(float(k), pl.xy[0] + o[0], pl.xy[1] + o[1], pl.yaw + float(dyaw)) for k, o in zip(costs, offsets)]
+        scored = self._grid(name, (pl.xy[0], pl.xy[1], pl.yaw), {}, False, frame,
+                            (pl.xy_range + mxy, sxy, pl.yaw_range + myaw, syaw))
         kept: list[tuple[float, float, float]] = []
-        for _, x, y, yaw in sorted(scored):
+        for _, x, y, yaw in scored:
             if all(math.hypot(x - k[0], y - k[1]) > 1.5 * sxy or abs(yaw - k[2]) > 1.5 * syaw for k in kept):
                 kept.append((x, y, yaw))
             if len(kept) == SEARCH_KEEP:
                 break
         return kept
+
+    def _grid(self, name: str, pose: tuple[float, float, float], joints: dict[str, float], fixed_only: bool, frame: Frame,
+              grid: tuple[float, float, float, float]) -> list[tuple[float, float, float, float]]:
+        """(cost, x, y, yaw) of every pose of a grid about ``pose`` (``grid``: xy half-width and
+        step, yaw half-width and step), best first: the model rendered once at ``pose`` and moved
+        rigidly, scored by :meth:`_depth_cost`."""
+        src = self.models[name].render_points(pose, joints, fixed_only=fixed_only)
+        src = src[src[:, 2] > TABLE_BAND]
+        if len(src) < 50:
+            raise ExecutionError(f"the {name} model, rendered at ({pose[0]:.2f}, {pose[1]:.2f}) m, is out of the camera's view")
+        src = src[:: max(1, len(src) // SEARCH_POINTS)]
+        rel = src[:, :2] - np.asarray(pose[:2])
+        wxy, sxy, wyaw, syaw = grid
+        dxy = np.arange(-wxy, wxy + 1e-9, sxy)
+        offsets = np.array([(dx, dy) for dx in dxy for dy in dxy])
+        scored = []
+        for dyaw in np.arange(-wyaw, wyaw + 1e-9, syaw):
+            c, s = math.cos(dyaw), math.sin(dyaw)
+            turned = np.column_stack([rel @ np.array([[c, s], [-s, c]]) + np.asarray(pose[:2]), src[:, 2]])
+            costs = self._depth_cost(turned, frame, offsets)
+            scored += [(float(k), pose[0] + o[0], pose[1] + o[1], pose[2] + float(dyaw)) for k, o in zip(costs, offsets)]
+        return sorted(scored)
 
     @staticmethod
     def _depth_cost(pts: np.ndarray, frame: Frame, offsets: np.ndarray | None = None) -> np.ndarray:
