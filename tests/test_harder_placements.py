@@ -75,7 +75,7 @@ def test_first_look_finds_appliances_placed_9cm_14deg_off_nominal() -> None:
 
 def test_shipped_tasks_draw_appliances_within_reach_and_distractors_clear() -> None:
     """Every shipped task declares its appliances' region (+-10 cm, +-15 deg; the microwave whose
-    door the arm swings +-2 cm, +-3 deg); each drawn layout
+    door the arm swings +-2 cm, +-3 deg; the bottle warmer +-5 cm, +-10 deg); each drawn layout
     keeps every part and object in the arm's reach and distractors clear of what the task sets
     down, and varies from seed to seed."""
     for task in ("dispensing-water", "open-microwave-door", "warming-a-bottle"):
