@@ -40,6 +40,11 @@ my-task/
                 "pose": [0.74, -0.02, 0], "random": {"xy_m": 0.10, "yaw_deg": 180},
                 "container": {"capacity_ml": 200}, "grasp": {"approach": "top", "height_m": 0.055}}
       },
+      "distractors": {
+        "blue_cup": {"like": "cup", "rgba": [0.2, 0.35, 0.85, 1], "pose": [0.64, 0.14, 0], "random": {"xy_m": 0.04}},
+        "white_box": {"shape": {"type": "box", "size_m": [0.16, 0.07, 0.06]}, "rgba": [0.92, 0.92, 0.95, 1],
+                      "pose": [0.62, -0.24, 0], "random": {"xy_m": 0.04, "yaw_deg": 180}}
+      },
       "behaviour": {
         "states": {"locked": true, "latched": true},
         "on_press": [{"part": "lock_key", "toggle": "locked"}, {"part": "release", "set": {"latched": false}}],
@@ -71,12 +76,19 @@ the lid that must be open); a container object may hold ``initial_ml`` to pour. 
 end programs (``{"state": "heating", "after_s": 3, "set": {"heating": false}}``); ``skips`` name
 manual steps the robot is not meant to do, with the reason (``{"words": ["plug"], "reason": ...}``).
 ``words`` are what a manual may call the thing; grounding matches plan targets against them.
+``distractors`` are look-alikes the world puts on the table (never named by the manual, never to be
+touched): ``like`` copies an object's shape, colour and mass, ``shape``/``rgba``/``mass_kg``
+override them; each must differ from every object in colour (RGB distance >= 0.4, components
+0..1, after scaling to the same brightness: a darker shade counts as the same colour) or be larger:
+its longest side (of its bounding box) >= 4 cm longer than the object's — the robot rejects a
+cluster reaching beyond the object's model in any pose; a smaller look-alike it could not tell
+from the object partly hidden.
 
 Which side reads what: the robot is given the manual, the appliance models (the CAD) with their
 part declarations, the objects' models (shape, size, colour, words) and where on the table to
-look (each appliance's nominal placement). ``behaviour``, ``checks``, ``demonstration``, the
-randomisation and the true poses are the world's: only the simulator, the demonstrator and the
-verifier read them.
+look (each appliance's region: its nominal placement and its ``random`` range). ``behaviour``,
+``checks``, ``demonstration``, ``distractors``, the objects' randomisation and the true poses are
+the world's: only the simulator, the demonstrator and the verifier read them.
 
 Loading never runs code from the folder: JSON is parsed, models are parsed as XML and checked
 (no ``<include>``, mesh files must lie inside the folder). Every fault is a
@@ -107,6 +119,8 @@ MAX_TASK_JSON_BYTES = 1 << 20  # a task description is a page of JSON, not megab
 MAX_MODEL_BYTES = 8 << 20
 MAX_MANUAL_BYTES = 1 << 20
 MAX_ITEMS = 256  # parts, objects, checks, demonstration steps per task
+DISTRACTOR_MIN_COLOUR = 0.4  # RGB distance (0..1) a same-shaped distractor must keep from an object's colour
+DISTRACTOR_MIN_GROWTH = 0.04  # m a same-coloured distractor's longest side must exceed an object's
 _FORBIDDEN_MJCF = frozenset({"include", "plugin", "extension"})
 
 
@@ -371,6 +385,7 @@ class TaskSpec:
     demonstration: tuple[DemoStep, ...]
     scene: SceneSpec
     skips: tuple[RobotSkip, ...] = ()
+    distractors: dict[str, ObjectSpec] = field(default_factory=dict)  # world side: look-alikes on the table
 
 
 # ---- loading -----------------------------------------------------------------------------------
@@ -831,7 +846,7 @@ def load_task(name_or_path: str | Path) -> TaskSpec:
         raise TaskFormatError(f"{file}: not valid JSON: {err}") from err
     d = r.obj(data, "top level")
     r.keys(d, "top level", {"format", "name", "description", "manual", "appliances", "parts", "objects", "behaviour",
-                            "checks", "demonstration", "scene", "skips"}, {"format", "name", "manual", "appliances", "checks"})
+                            "checks", "demonstration", "scene", "skips", "distractors"}, {"format", "name", "manual", "appliances", "checks"})
     if d["format"] != FORMAT:
         raise r.fail("format", f"must be {FORMAT!r}, got {d['format']!r}")
     name = r.text(d, "name", "top level")
@@ -863,11 +878,64 @@ def load_task(name_or_path: str | Path) -> TaskSpec:
     clash = sorted(set(parts) & set(objects))
     if clash:
         raise r.fail("objects", f"{clash} name both a part and an object")
+    distractors = _distractors(r, folder, d.get("distractors", {}), objects, set(parts) | set(apps))
     behaviour = _behaviour(r, d.get("behaviour", {}), parts, models)
     checks = _checks(r, d["checks"], parts, objects, behaviour.states)
     demo = _demo(r, d["demonstration"], parts, objects) if "demonstration" in d else ()
     return TaskSpec(name, folder, str(d.get("description", "")), manual, apps, parts, objects, behaviour, checks, demo,
-                    _scene(r, d.get("scene", {})), _skips(r, d.get("skips", [])))
+                    _scene(r, d.get("scene", {})), _skips(r, d.get("skips", [])), distractors)
+
+
+def _hue_distance(a: tuple[float, ...], b: tuple[float, ...]) -> float:
+    """RGB distance (0..1 components) of ``a`` to ``b`` scaled to ``a``'s brightness (within
+    0.6-1.8, as lighting changes it): a darker shade of a colour is that colour to a camera."""
+    bb = sum(x * x for x in b)
+    s = min(max(sum(x * y for x, y in zip(a, b)) / bb, 0.6), 1.8) if bb > 0 else 1.0
+    return math.dist(a, [min(max(s * y, 0.0), 1.0) for y in b])
+
+
+def _longest_side(s: ShapeSpec) -> float:
+    """The longest side of the shape's bounding box, m."""
+    return max(2.0 * s.radius, s.height) if s.type == "cylinder" else max(s.size)
+
+
+def _larger(a: ShapeSpec, b: ShapeSpec) -> bool:
+    """``a``'s longest side exceeds ``b``'s by :data:`DISTRACTOR_MIN_GROWTH` at least: ``b``'s
+    model, in whatever pose it is fitted, leaves part of ``a`` unexplained."""
+    return _longest_side(a) - _longest_side(b) >= DISTRACTOR_MIN_GROWTH - 1e-9
+
+
+def _distractors(r: _Reader, folder: Path, d: Any, objects: dict[str, ObjectSpec], taken: set[str]) -> dict[str, ObjectSpec]:
+    out = {}
+    for name, x in r.obj(d, "distractors").items():
+        where = f"distractors.{name}"
+        x = r.obj(x, where)
+        r.keys(x, where, {"like", "shape", "rgba", "mass_kg", "pose", "random"}, {"pose"})
+        if name in objects or name in taken:
+            raise r.fail(where, f"{name!r} already names an object, a part or an appliance of the task")
+        like = None
+        if "like" in x:
+            ln = r.text(x, "like", where)
+            if ln not in objects:
+                raise r.fail(f"{where}.like", f"unknown object {ln!r}; known: {sorted(objects)}")
+            like = objects[ln]
+        elif "shape" not in x:
+            raise r.fail(where, "needs 'shape' or 'like' (an object whose shape it copies)")
+        shape = _shape(r, folder, x["shape"], f"{where}.shape") if "shape" in x else like.shape  # type: ignore[union-attr]
+        rgba = r.vec(x, "rgba", where, 4, like.rgba if like is not None else (0.8, 0.8, 0.8, 1.0))
+        if not all(0.0 <= c <= 1.0 for c in rgba):
+            raise r.fail(f"{where}.rgba", f"components must be in [0, 1], got {rgba}")
+        for on, o in objects.items():
+            colour = _hue_distance(rgba[:3], o.rgba[:3])
+            if colour < DISTRACTOR_MIN_COLOUR and not _larger(shape, o.shape):
+                raise r.fail(where, f"looks like object {on!r} (colour {colour:.2f} RGB away, not larger): differ in colour by "
+                                    f">= {DISTRACTOR_MIN_COLOUR} or have a side >= {DISTRACTOR_MIN_GROWTH} m longer than "
+                                    "its longest, or the robot cannot tell them apart")
+        mass = r.num(x, "mass_kg", where, like.mass if like is not None else 0.15, 0.001, 5.0)
+        radius = shape.radius if shape.type == "cylinder" else 0.5 * min(shape.size[:2])
+        out[name] = ObjectSpec(name, shape, rgba, mass, (), _placement(r, x, where, "pose"),  # type: ignore[arg-type]
+                               GraspSpec(radius=radius))
+    return out
 
 
 def _skips(r: _Reader, d: Any) -> tuple[RobotSkip, ...]:
