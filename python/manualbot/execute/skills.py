@@ -314,9 +314,10 @@ class ReleasingObject:
         t0 = robot.time
         opening = robot.set_gripper(robot.gripper_max, timeout=0.8)
         T = robot.tcp_pose()
-        # the full withdrawal if the arm can reach it, else the shortest that clears the fingers
+        # the full withdrawal if the arm can reach it, else shorter ones that still clear the
+        # fingers (opened 2 cm past a handle, 3 cm back frees it; a stretched arm reaches little)
         goal = None
-        for back_d, up in ((self.retreat, self.up), (0.05, 0.05), (0.04, 0.08)):
+        for back_d, up in ((self.retreat, self.up), (0.05, 0.05), (0.04, 0.08), (0.03, 0.02), (0.03, 0.0)):
             cand = pose(T[:3, :3], T[:3, 3] - back_d * T[:3, 2] + np.array([0, 0, up]))
             try:
                 ctx.ik.solve_pose(cand, robot.joint_positions())
