@@ -147,12 +147,19 @@ def test_the_demonstrators_layout_is_its_own() -> None:
         robot = trial_placements(spec, seed)
         assert np.linalg.norm(np.subtract(demo["cup"][:2], robot["cup"][:2])) > 1e-3
         for name, a in spec.appliances.items():
-            dx = np.subtract(demo[name][:2], a.placement.xy)
-            assert 0 < np.abs(dx).max() <= 0.03 and 0 < abs(demo[name][2] - a.placement.yaw) <= math.radians(5.0)
-            assert robot[name][:2] == a.placement.xy  # the folder gives the robot's appliances no range
-    still = demo_placements(spec, 1)
-    assert all(still[n][:2] == a.placement.xy for n, a in spec.appliances.items())
-    assert demo_placements(spec, 1) == still and demo_placements(spec, 2) != still
+            # drawn within the folder's range (at least the 3 cm / 5 deg shift), not where the robot works
+            dx = np.abs(np.subtract(demo[name][:2], a.placement.xy)).max()
+            assert 0 < dx <= max(a.placement.xy_range, 0.03) + 1e-9
+            assert abs(demo[name][2] - a.placement.yaw) <= max(a.placement.yaw_range, math.radians(5.0)) + 1e-9
+            assert demo[name] != robot[name]
+    # an appliance the folder gives no range is moved by the shift alone
+    fixed = replace(spec, appliances={n: replace(a, placement=replace(
+        a.placement, xy_range=0.0, yaw_range=0.0)) for n, a in spec.appliances.items()})
+    still = demo_placements(fixed, 1)
+    assert all(still[n][:2] == a.placement.xy for n, a in fixed.appliances.items())
+    assert demo_placements(fixed, 1) == still and demo_placements(fixed, 2) != still
+    moved = demo_placements(fixed, 1, 0.03, 5.0)
+    assert all(0 < np.abs(np.subtract(moved[n][:2], a.placement.xy)).max() <= 0.03 for n, a in fixed.appliances.items())
 
 
 _CHILD = textwrap.dedent("""

@@ -200,7 +200,7 @@ def test_eval_takes_one_task_or_all(capsys) -> None:
     assert "name one TASK or give --all" in capsys.readouterr().err
     assert main(["eval", "warming-a-bottle", "--all", "--trials", "1"]) != 0
     assert main(["eval", "--all", "--demo", "x", "--trials", "1"]) != 0
-    assert "--demo is one task's recording" in capsys.readouterr().err
+    assert "--demo/--demos are for one task" in capsys.readouterr().err
 
 
 @pytest.mark.suite
