@@ -361,3 +361,17 @@ def test_an_object_is_set_down_on_the_table_or_on_the_part_surface(surface: bool
     # the pose before the set-down stood 0.2 m back along the approach, 2 cm higher
     before = [T for T in robot.poses if np.linalg.norm(T[:3, 3] - (set_down[:3, 3] - 0.2 * set_down[:3, 2] + [0, 0, 0.02])) < 1e-6]
     assert before
+
+
+def test_a_press_whose_push_is_out_of_reach_fails() -> None:
+    """The push past the key face unreachable: nothing was pressed, and the skill says so (it
+    reported success from the release move before)."""
+    face, d = np.array([0.7, 0.0, 0.2]), np.array([1.0, 0.0, 0.0])
+    key = sk.PressingButton("key", face, d, reach=False)
+    start = key.pre_pose()
+    robot = FakeRobot(start)
+    ctx = sk.SkillContext(robot, FakeIK(reject=lambda T: T[0, 3] > start[0, 3] + 0.03))  # beyond 3 cm past the pre-press
+    r = key.run(ctx)
+    assert not r.ok and "push" in r.reason and "rejected" in r.reason
+    ok = sk.PressingButton("key", face, d, reach=False).run(sk.SkillContext(FakeRobot(start), FakeIK()))
+    assert ok.ok and ok.details["tip_travel_past_face_m"] == pytest.approx(0.012, abs=1e-6)

@@ -387,7 +387,9 @@ class PressingButton:
         saved = ctx.max_tracking_error
         ctx.max_tracking_error = math.inf
         try:
-            MovingToPos(pushed, 0.8, target=f"{self.target} push").run(ctx)
+            push = MovingToPos(pushed, 0.8, target=f"{self.target} push").run(ctx)
+            if not push.ok:  # out of reach: nothing was pressed (blocked by the key is fine: no limit here)
+                return _record(ctx, SkillResult("PressingButton", self.target, False, f"{push.target}: {push.reason}", t0, robot.time))
             robot.wait(self.hold / 2)
             if self.while_held is not None:
                 self.while_held()
