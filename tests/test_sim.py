@@ -300,6 +300,17 @@ def test_ik_reaches_and_rejects(arm_world) -> None:
     assert np.allclose(np.stack([ik.sim.fk(qi) for qi in path]), line, atol=1e-6)
     with pytest.raises(Unreachable):
         ik.solve_pose(pose(side_rotation(), np.array([1.6, 0.0, 0.1])), arm_world.arm_home)
+    # a measured joint a little past its limit (the servo presses on it) starts the path at the limit
+    lo, hi = ik.arm.limits
+    q_at = path[0].copy()
+    q_at[3] = hi[3] if abs(q_at[3] - hi[3]) < abs(q_at[3] - lo[3]) else lo[3]
+    near_limit = np.stack([ik.fk(q_at)] * 3)
+    over = q_at.copy()
+    over[3] += 0.01 * np.sign(q_at[3] - 0.5 * (lo[3] + hi[3]))
+    assert np.allclose(ik.ik_path(near_limit, over)[0], q_at, atol=1e-6)
+    from manualbot.errors import InvalidInput
+    with pytest.raises(InvalidInput, match="outside the joint limits"):
+        ik.ik_path(near_limit, q_at + np.where(np.arange(len(q_at)) == 3, 0.2 * np.sign(over[3] - q_at[3]), 0.0))
 
 
 def test_ik_for_another_arm_than_the_scenes_is_refused(arm_world) -> None:

@@ -26,6 +26,9 @@ from manualbot.sim.scene import World
 import mujoco
 
 
+LIMIT_SLACK = 0.02  # rad: how far past a joint limit a measured joint angle is still taken as at the limit
+
+
 def _check_poses(Ts: np.ndarray) -> np.ndarray:
     Ts = np.asarray(Ts, dtype=float)
     if Ts.ndim == 2:
@@ -96,7 +99,11 @@ class KinematicsIK:
 
     def ik_path(self, Ts: np.ndarray, q_start: np.ndarray) -> np.ndarray:
         Ts = _check_poses(Ts)
-        path = self.arm.ik_path(self._base_inv[None] @ Ts @ self.X[None], np.asarray(q_start, dtype=float))
+        q0 = np.asarray(q_start, dtype=float)
+        lo, hi = self.arm.limits
+        if q0.shape == lo.shape and np.all(q0 >= lo - LIMIT_SLACK) and np.all(q0 <= hi + LIMIT_SLACK):
+            q0 = np.clip(q0, lo, hi)  # measured a little past a limit (the servo presses on it): start at the limit
+        path = self.arm.ik_path(self._base_inv[None] @ Ts @ self.X[None], q0)
         path.check()  # raises Unreachable naming the pose
         q = np.asarray(path.q, dtype=float)
         if q.shape != (len(Ts), len(self.world.arm_joints)):
