@@ -120,19 +120,46 @@ class MjcfModel:
 
     def body_poses(self, T_world_model: np.ndarray, qpos: dict[str, float] | None = None) -> np.ndarray:
         """(B, 4, 4) world poses of the bodies with the model's frame at ``T_world_model`` and the
-        joints named in ``qpos`` at those values (others at their ``ref``)."""
+        joints named in ``qpos`` at those values (others at their ``ref``). Batched: one product
+        per joint slot and per tree level, not per body."""
         qpos = qpos or {}
         unknown = set(qpos) - set(self._joint_index)
         if unknown:
             raise NotFound(f"the model has no joint {sorted(unknown)[0]!r}")
-        out = np.empty((len(self.bodies), 4, 4))
+        local = np.stack([b.T_parent_body for b in self.bodies]) if self.bodies else np.zeros((0, 4, 4))
+        motions = self._joint_motions(np.array([qpos.get(j.name, j.ref) - j.ref for j in self.joints], float))
+        for slot in range(max((len(b.joints) for b in self.bodies), default=0)):  # a body's joints act in order
+            moved = [i for i, b in enumerate(self.bodies) if len(b.joints) > slot]
+            local[moved] = local[moved] @ motions[[self.bodies[i].joints[slot] for i in moved]]
+        level = [0] * len(self.bodies)
         for i, b in enumerate(self.bodies):  # parents come before their children
-            T = (T_world_model if b.parent < 0 else out[b.parent]) @ b.T_parent_body
-            for j in b.joints:
-                jt = self.joints[j]
-                T = T @ _joint_motion(jt, qpos.get(jt.name, jt.ref) - jt.ref)
-            out[i] = T
+            level[i] = 0 if b.parent < 0 else level[b.parent] + 1
+        out = np.empty_like(local)
+        parents = np.array([b.parent for b in self.bodies], dtype=np.int64)
+        for d in range(max(level, default=-1) + 1):
+            idx = np.flatnonzero(np.asarray(level) == d)
+            base = np.asarray(T_world_model, float)[None] if d == 0 else out[parents[idx]]
+            out[idx] = base @ local[idx]
         return out
+
+    def _joint_motions(self, q: np.ndarray) -> np.ndarray:
+        """(J, 4, 4) motion of each joint's body at offsets ``q`` (J,) from its ``ref``: a turn
+        about the axis through the joint's position, or a slide along it."""
+        n = len(self.joints)
+        T = np.repeat(np.eye(4)[None], n, axis=0)
+        if n == 0:
+            return T
+        axis = np.stack([j.axis for j in self.joints])
+        pos = np.stack([j.pos for j in self.joints])
+        hinge = np.array([j.kind == "hinge" for j in self.joints])
+        K = np.zeros((n, 3, 3))
+        K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -axis[:, 2], axis[:, 1], -axis[:, 0]
+        K -= np.transpose(K, (0, 2, 1))
+        th = np.where(hinge, q, 0.0)[:, None, None]
+        R = np.eye(3)[None] + np.sin(th) * K + (1.0 - np.cos(th)) * (K @ K)
+        T[:, :3, :3] = R
+        T[:, :3, 3] = np.where(hinge[:, None], pos - np.einsum("nij,nj->ni", R, pos), axis * q[:, None])
+        return T
 
     def geom_poses(self, body_poses: np.ndarray) -> np.ndarray:
         """(G, 4, 4) world poses of the geoms, from :meth:`body_poses`."""
@@ -152,17 +179,6 @@ class MjcfModel:
             if b.parent in inside:
                 inside.add(i)
         return sorted(inside)
-
-
-def _joint_motion(j: Joint, q: float) -> np.ndarray:
-    T = np.eye(4)
-    if j.kind == "slide":
-        T[:3, 3] = j.axis * q
-        return T
-    R = _axis_rotation(j.axis, q)
-    T[:3, :3] = R
-    T[:3, 3] = j.pos - R @ j.pos  # about the axis through the joint's position
-    return T
 
 
 def _rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
