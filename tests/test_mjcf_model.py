@@ -201,6 +201,12 @@ def test_what_it_cannot_draw_is_refused_by_name(bad: str, says: str) -> None:
         MjcfModel.read(text, Path("."), "bad.xml")
 
 
+def test_entities_are_refused() -> None:
+    bomb = '<!DOCTYPE m [<!ENTITY a "aaaa"><!ENTITY b "&a;&a;">]><mujoco><worldbody/></mujoco>'
+    with pytest.raises(TaskFormatError, match="DTDs and entities"):
+        MjcfModel.read(bomb, Path("."), "bomb.xml")
+
+
 def test_unknown_names_are_not_found() -> None:
     m = MjcfModel.read('<mujoco><worldbody><body name="b"><geom size="0.1"/></body></worldbody></mujoco>', Path("."), "m")
     with pytest.raises(NotFound, match="no joint"):

@@ -102,6 +102,8 @@ class MjcfModel:
     def read(cls, text: str, base_dir: Path, where: str = "model") -> MjcfModel:
         """Reads MJCF ``text``; mesh files resolve against ``base_dir``. Raises
         :class:`~manualbot.errors.TaskFormatError` naming ``where`` and the element."""
+        if "<!DOCTYPE" in text or "<!ENTITY" in text:  # entity expansion is a way to exhaust memory
+            raise TaskFormatError(f"{where}: DTDs and entities are not allowed in a model")
         try:
             root = ET.fromstring(text)
         except ET.ParseError as err:
