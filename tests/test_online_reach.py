@@ -43,8 +43,9 @@ def knowledge():
 
 def test_the_reach_follows_a_pushed_cup(knowledge) -> None:
     spec = knowledge.task
-    # seed 9001 draws the cup right under the gripper at its home pose (hidden from the first
-    # look: a scene the world's sampler should not make; the issue note says so), so not that one
+    # not seed 9001: it draws the cup partly under the hand at its home pose, so the robot first
+    # moves the arm out of view to find it (tests/test_clear_view.py) and the push, timed from
+    # the arm's first move, comes before the reach
     for seed in (9000, 9002, 9003):
         res, _ = execute_once(knowledge, trial_placements(spec, seed), seed, push="cup")
         assert res.push is not None and res.push["moved_m"] == pytest.approx(res.push["distance_m"])

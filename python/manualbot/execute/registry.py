@@ -25,17 +25,21 @@ import numpy as np
 from manualbot import plan
 from manualbot.errors import ExecutionError, Unreachable
 from manualbot.execute import skills as sk
+from manualbot.execute.clear_view import move_out_of_view
 from manualbot.execute.grounding import Grounder, Grounding
-from manualbot.execute.motions import object_frame
+from manualbot.execute.motions import object_frame, rotation_about
 from manualbot.execute.online_reach import reach_for
 from manualbot.execute.perceive import Detection, ObjectModel, locate_object
 from manualbot.execute.suite_skills import Inserting, LiftingPart, Pouring, PressingAndHolding, skipped
-from manualbot.execute.turning import turn_to
+from manualbot.execute.turning import swing_path, turn_to
 from manualbot.execute.world_model import Frame, SceneModel
+from manualbot.robot.camera import CameraInfo
 from manualbot.task_folder import ObjectSpec, PartSpec, TaskSpec
 
 PLACE_CLEARANCE = 0.004  # m above the table when an object is set down (it drops the rest)
 PART_GRASP_CLEARANCE = 0.02  # m each finger stays clear of a handle or knob before closing on it
+# fractions of a swing a handle's grasp is turned against it (negative: with it) when no elbow carries it
+HINGE_PRETURN = (0.5, 0.25, -0.25, -0.5)
 PART_PREGRASP = 0.05  # m the hand stands off a handle or knob before approaching it (the fingers are open only a little)
 
 
@@ -72,13 +76,34 @@ class Environment:
                     d = locate_object(rgb, depth, cam, self.objects[g.name], near=None if last is None else last.position)
                 except ExecutionError as err:
                     if g.name not in self.detections:
-                        raise
+                        self.detections[g.name] = self._look_past_arm(g.name, cam, err)
+                        continue
                     # seen before and hidden now (the hand above it): the last sighting stands
                     self.perception_log.append({"t": self.ctx.robot.time, "object": g.name, "kept": str(err)})
                     continue
                 self.detections[g.name] = d
                 self.perception_log.append({"t": self.ctx.robot.time, "object": g.name, "position": d.position.tolist(),
                                             "score": d.score})
+
+    def _look_past_arm(self, name: str, cam: CameraInfo, unseen: ExecutionError) -> Detection:
+        """The object ``name``, not seen in the first frame (``unseen``), located in a frame taken
+        with the arm moved out of the camera's view (:mod:`.clear_view`), the arm then back where
+        it was; raises ``unseen`` when the empty hand cannot move away or the object stays unseen."""
+        if self.holding is not None:
+            raise unseen  # swinging a held thing about to look is worse than stopping
+        q_back = move_out_of_view(self.ctx, cam)
+        if q_back is None:
+            raise unseen
+        try:
+            rgb, depth, cam = self.ctx.robot.capture()
+            d = locate_object(rgb, depth, cam, self.objects[name])
+        except ExecutionError as err:
+            raise ExecutionError(f"{unseen}; with the arm out of view: {err}") from err
+        finally:
+            sk.MovingToConfiguration(q_back, 2.0, target="back from looking past the arm").run(self.ctx)
+        self.perception_log.append({"t": self.ctx.robot.time, "object": name, "position": d.position.tolist(), "score": d.score,
+                                    "looked_past_arm": True})
+        return d
 
     def part(self, g: Grounding) -> PartSpec:
         if g.kind != "part":
@@ -119,7 +144,22 @@ class LeadsIn(Skill, Protocol):
     def pre_pose(self, step: plan.Skill, target: Grounding, env: Environment) -> np.ndarray: ...
 
 
-def _grasp_skill(target: Grounding, env: Environment, reach: bool) -> sk.GraspingObject:
+def _front_rotation(target: Grounding, env: Environment) -> np.ndarray:
+    """Tool orientation grasping a part's handle from its front: horizontal, along the site's +x
+    (into the face it looks out of) as the part stands closed, and turned with a hinged part's
+    perceived angle about its hinge, so the fingers meet the handle as they do when it is shut."""
+    p = env.part(target)
+    T = env.scene.part_pose(target.name)
+    if p.hinge is None:
+        return sk.side_rotation(math.atan2(T[1, 0], T[0, 0]))
+    angle = env.scene.joint(target.name)
+    a = _turned_about_hinge(target, env, T[:3, :3], -angle)[:, 0]  # the site's +x with the part shut
+    return _turned_about_hinge(target, env, sk.side_rotation(math.atan2(a[1], a[0])), angle)
+
+
+def _grasp_skill(target: Grounding, env: Environment, reach: bool, R: np.ndarray | None = None) -> sk.GraspingObject:
+    """The grasp of an object (from its declared grasp) or of a part's handle (from its front, or
+    with tool orientation ``R``)."""
     if target.kind == "object":
         o = env.obj(target)
         return sk.GraspingObject(target.name, env.grasp_point(target.name), o.grasp.radius, R=env.grasp_R.get(target.name),
@@ -128,8 +168,8 @@ def _grasp_skill(target: Grounding, env: Environment, reach: bool) -> sk.Graspin
     if p.grasp is None:
         raise ExecutionError(f"the {target.name} declares no grasp (task.json parts.{target.name}.grasp)")
     T = env.scene.part_pose(target.name)
-    a = T[:3, 0]  # "front": along the site's +x, into the face it looks out of
-    R = sk.side_rotation(math.atan2(a[1], a[0]))
+    if R is None:
+        R = _front_rotation(target, env)
     # a handle or knob sits among other parts: the fingers open only as far as it needs
     return sk.GraspingObject(target.name, T[:3, 3], p.grasp.radius, R=R, from_above=False, lift=0.0, pregrasp=PART_PREGRASP,
                              reach=reach, frame=T, kind="part", open_to=p.grasp.radius + PART_GRASP_CLEARANCE)
@@ -148,23 +188,36 @@ def _press_skill(target: Grounding, env: Environment, reach: bool) -> sk.Pressin
 
 
 def _hinged_sequence(target: Grounding, env: Environment, g: sk.GraspingObject, R: np.ndarray) -> np.ndarray:
-    """(N, 4, 4) TCP poses of what follows the pre-grasp of a hinged part's handle: the
-    approach, the swing to the open angle about the perceived hinge, the withdrawal."""
+    """(N, 4, 4) TCP poses of what follows the pre-grasp of a hinged part's handle held with tool
+    orientation ``R``: the approach, the swing to the open angle about the perceived hinge (as
+    :func:`turn_to` will make it), the withdrawal."""
     p = env.part(target)
     assert p.hinge is not None
     pre, at = g._pregrasp_position(R), np.asarray(g.position, float)
     s = np.linspace(0.0, 1.0, 8)[:, None]
     poses = [sk.pose(R, x) for x in pre + s * (at - pre)]
+    swing = swing_path(target, env, sk.pose(R, at), _swing_goal(target, env))
+    end = swing[-1]
+    withdraw = sk.pose(end[:3, :3], end[:3, 3] - 0.05 * end[:3, 2] + np.array([0.0, 0.0, 0.05]))
+    return np.concatenate([np.stack(poses), swing[1:], withdraw[None]])
+
+
+def _swing_goal(target: Grounding, env: Environment) -> float:
+    """The angle (rad) a hinged part is grasped to be turned to: shut when it stands more than half
+    open, else open."""
+    p = env.part(target)
+    assert p.hinge is not None
+    return 0.0 if env.scene.joint(target.name) > 0.5 * p.hinge.open_angle else p.hinge.open_angle
+
+
+def _turned_about_hinge(target: Grounding, env: Environment, R: np.ndarray, angle: float) -> np.ndarray:
+    """Tool orientation ``R`` turned by ``angle`` rad about the part's perceived hinge axis. The
+    swing itself turns the hand this way about the handle, so the fingers hold the handle as they
+    do part-way through a swing."""
+    p = env.part(target)
+    assert p.hinge is not None
     hinge = env.scene.part_pose(target.name, site=p.hinge.site)
-    k = hinge[:3, :3] @ np.asarray(p.hinge.axis)
-    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    angle = p.hinge.open_angle - env.scene.joint(target.name)
-    for th in np.linspace(0.0, angle, 16)[1:]:
-        Rk = np.eye(3) + np.sin(th) * K + (1 - np.cos(th)) * (K @ K)
-        poses.append(sk.pose(Rk @ R, hinge[:3, 3] + Rk @ (at - hinge[:3, 3])))
-    end = poses[-1]
-    poses.append(sk.pose(end[:3, :3], end[:3, 3] - 0.05 * end[:3, 2] + np.array([0.0, 0.0, 0.05])))
-    return np.stack(poses)
+    return rotation_about(hinge[:3, :3] @ np.asarray(p.hinge.axis), np.array([angle]))[0] @ R
 
 
 def _configuration_for(Ts: np.ndarray, env: Environment) -> np.ndarray | None:
@@ -195,25 +248,35 @@ class Grasping:
         return sk.pose(R, g._pregrasp_position(R))
 
     def prepare(self, step: plan.Skill, target: Grounding, env: Environment) -> sk.SkillResult | None:
-        """At the pre-grasp of a hinged part: move the arm in joint space (same hand pose) to a
-        configuration that carries through the swing, when the reach ended in one that does not."""
+        """At the pre-grasp of a hinged part: move the arm in joint space to a configuration that
+        carries through the swing, when the reach ended in one that does not: the same hand pose
+        with the elbow placed elsewhere, else the hand turned about the hinge axis against (or
+        with) the swing by the fractions :data:`HINGE_PRETURN` of it: the swing's ends, where a
+        lid's handle is often at the edge of the arm's reach, then leave the hand less turned."""
         if target.kind != "part" or env.part(target).hinge is None:
             return None
         g = _grasp_skill(target, env, False)
-        Ts = _hinged_sequence(target, env, g, env.grasp_R.get(target.name, g.approach_rotation(env.ctx)))
+        R0 = env.grasp_R.get(target.name, g.approach_rotation(env.ctx))
         robot, ik = env.ctx.robot, env.ctx.ik
         try:
-            ik.ik_path(Ts, robot.joint_positions())
+            ik.ik_path(_hinged_sequence(target, env, g, R0), robot.joint_positions())
             return None  # the arm is already in a configuration that works
         except Unreachable:
             pass
-        q0 = _configuration_for(Ts, env)
-        if q0 is None:
-            return None  # nothing better: the skill will report what fails
-        return sk.MovingToConfiguration(q0, 2.0, target=f"{target.name} elbow placement").run(env.ctx)
+        swing = _swing_goal(target, env) - env.scene.joint(target.name)
+        for frac in (0.0, *HINGE_PRETURN):
+            R = _turned_about_hinge(target, env, R0, -frac * swing)
+            q0 = _configuration_for(_hinged_sequence(target, env, g, R), env)
+            if q0 is None:
+                continue
+            env.grasp_R[target.name] = R
+            what = "elbow placement" if frac == 0.0 else f"pre-grasp turned {math.degrees(-frac * swing):+.0f} deg about the hinge"
+            return sk.MovingToConfiguration(q0, 2.0, target=f"{target.name} {what}").run(env.ctx)
+        return None  # nothing better: the skill will report what fails
 
     def run(self, step: plan.Skill, target: Grounding, env: Environment, reach: bool = True) -> sk.SkillResult:
-        r = _grasp_skill(target, env, reach).run(env.ctx)
+        R = env.grasp_R.get(target.name) if target.kind == "part" else None  # as prepare() placed the hand
+        r = _grasp_skill(target, env, reach, R).run(env.ctx)
         if r.ok:
             env.holding = target.name
         return r
@@ -234,6 +297,8 @@ class Releasing:
 
     def run(self, step: plan.Skill, target: Grounding, env: Environment, reach: bool = True) -> sk.SkillResult:
         r = sk.ReleasingObject(target.name).run(env.ctx)
+        if env.holding in env.task.parts:
+            env.grasp_R.pop(env.holding, None)  # a handle is grasped afresh from its front next time
         env.holding = None
         return r
 

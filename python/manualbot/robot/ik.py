@@ -27,6 +27,11 @@ class IKSolver(Protocol):
         """World-frame TCP pose (4x4) at joint angles ``q``."""
         ...
 
+    def arm_points(self, q: np.ndarray) -> np.ndarray:
+        """(K, 3) world positions (m) of the arm's joints, from its base to the TCP, at joint
+        angles ``q``: the arm's skeleton, e.g. to tell whether it stands in a camera's view."""
+        ...
+
     def solve_pose(self, T: np.ndarray, q_ref: np.ndarray) -> np.ndarray:
         """One TCP pose -> joint angles near ``q_ref`` (no continuity requirement).
 

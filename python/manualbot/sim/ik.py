@@ -93,6 +93,11 @@ class KinematicsIK:
     def fk(self, q: np.ndarray) -> np.ndarray:
         return self.world.T_world_base @ np.asarray(self.arm.fk(np.asarray(q, dtype=float)), dtype=float) @ self._Xinv
 
+    def arm_points(self, q: np.ndarray) -> np.ndarray:
+        F = np.asarray(self.arm.link_frames(np.asarray(q, dtype=float)), dtype=float)
+        P = F[:, :3, 3] @ self.world.T_world_base[:3, :3].T + self.world.T_world_base[:3, 3]
+        return np.vstack([P, self.fk(q)[:3, 3]])
+
     def solve_pose(self, T: np.ndarray, q_ref: np.ndarray) -> np.ndarray:
         T = _check_poses(T)[0]
         return np.asarray(self.arm.ik(self._base_inv @ T @ self.X, q_ref=np.asarray(q_ref, dtype=float)), dtype=float)
