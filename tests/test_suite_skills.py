@@ -312,6 +312,33 @@ def test_pressing_and_holding_a_lever_pushes_it_down_with_the_finger_edge() -> N
     assert robot.tcp_pose()[2, 3] > lever[2] + FINGER_HALF[0]  # let go: back above the lever
 
 
+class BlockedRobot(FakeRobot):
+    """A FakeRobot whose hand cannot go below ``floor`` (m): something stands in the way."""
+
+    def __init__(self, start: np.ndarray, floor: float) -> None:
+        super().__init__(start)
+        self.floor = floor
+
+    def follow(self, traj: JointTrajectory, settle: float = 0.3) -> FollowResult:
+        r = super().follow(traj, settle)
+        T = self.tcp_pose()
+        if T[2, 3] < self.floor:
+            T[2, 3] = self.floor
+            self.q = encode(T)
+        return r
+
+
+def test_pressing_and_holding_fails_when_the_fingers_stop_short() -> None:
+    task = load_task("warming-a-bottle")
+    start = sk.pose(sk.side_rotation(0.0), np.array([0.5, 0.1, 0.25]))
+    env, _ = make_env(task, start)
+    lever, press = site(env, "switch")[:3, 3], task.parts["switch"].press
+    # stopped 5 mm above the lever's top (the finger edge: tool x points down)
+    env.ctx.robot = BlockedRobot(start, lever[2] + FINGER_HALF[0] + 0.005)
+    r = ss.PressingAndHolding().run(_step("PressingAndHolding", "switch", action="press down"), env.grounder.ground("switch"), env)
+    assert not r.ok and "short of its" in r.reason and r.details["travel_past_face_m"] < 0.5 * press.depth
+
+
 def test_pressing_and_holding_a_key_sideways_and_out_of_reach() -> None:
     task = load_task("dispensing-water")
     start = sk.pose(sk.side_rotation(0.0), np.array([0.5, 0.1, 0.25]))

@@ -49,6 +49,7 @@ POUR_TILT = math.radians(80.0)  # how far the vessel is tipped to pour
 POUR_SECONDS = 3.0  # s held tipped
 LIP_ABOVE = 0.05  # m: the vessel's lip above the opening while it pours
 POUR_CARRY_CLEARANCE = 0.03  # m: the vessel is carried this much above where it pours from
+PRESS_MIN_TRAVEL = 0.5  # of a press's declared depth the fingers must go past the face
 LID_TOLERANCE = math.radians(20.0)  # perceived lid angle within this of the goal
 LID_CLOSING_VERBS = frozenset({"lower", "close", "shut", "push"})
 EDGE_CONTACT = 0.015  # m: a downward press touches this far along the fingers from the grasp centre
@@ -284,7 +285,12 @@ class PressingAndHolding:
             env.ctx.max_tracking_error = saved
         r = sk.MovingToPos(pre, 0.8, target=f"{target.name} let go").run(env.ctx)
         travel = float(np.linalg.norm(reached - pre[:3, 3]) - PRESS_STANDOFF)
-        return _done(env, sk.SkillResult("PressingAndHolding", target.name, r.ok, r.reason, t0, robot.time,
+        ok, why = r.ok, r.reason
+        depth = env.part(target).press.depth  # type: ignore[union-attr]  (_poses checked it)
+        if ok and travel < PRESS_MIN_TRAVEL * depth:  # the fingers stopped short: something is in the way
+            ok, why = False, (f"the press stopped {1000 * travel:.0f} mm past the {target.name}'s face, short of its "
+                              f"{1000 * depth:.0f} mm travel (blocked)")
+        return _done(env, sk.SkillResult("PressingAndHolding", target.name, ok, why, t0, robot.time,
                               details={"travel_past_face_m": travel, "hold_s": hold}))
 
 

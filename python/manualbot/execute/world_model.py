@@ -134,6 +134,15 @@ class ApplianceModel:
             depth[~keep] = 0.0
         return depth
 
+    def render_depth_and_part(self, pose: tuple[float, float, float], joints: dict[str, float], part: str) -> tuple[np.ndarray, np.ndarray]:
+        """The whole model's depth image (as :meth:`render_depth`) and where hinged ``part``'s
+        moving bodies are in front in it (bool)."""
+        depth, labels = self._renderer.render(self._bodies(pose, joints), self.camera, RENDER_SCALE)
+        seen = labels >= 0
+        mask = np.zeros_like(seen)
+        mask[seen] = np.isin(self._geom_body[labels[seen]], self._moving_bodies[part])
+        return depth, mask
+
     def site_pose(self, part: str, pose: tuple[float, float, float], joints: dict[str, float], site: str | None = None) -> np.ndarray:
         """4x4 world pose of a part's site (or another ``site`` of the model) at ``pose``."""
         return self.mjcf.site_pose(site or self.parts[part].site, self._bodies(pose, joints))
@@ -142,6 +151,17 @@ class ApplianceModel:
         """A hinged part's joint limits (rad); a whole turn when the model gives none."""
         j = self.mjcf.joint(self._joint_name(part))
         return j.range if j.range is not None else (-math.pi, math.pi)
+
+
+def _table_depth(cam: CameraInfo, h: int, w: int, step: int) -> np.ndarray:
+    """(h, w) depth (m) of the table plane (world z = 0) at the model renders' pixels; 0 where
+    a pixel's ray does not meet it."""
+    v, u = np.mgrid[0:h, 0:w] * float(step)
+    rays = np.stack([(u - cam.cx) / cam.fx, (v - cam.cy) / cam.fy, np.ones_like(u)], axis=-1)
+    dz = rays @ cam.T_world_camera[2, :3]  # world z change per metre of depth
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(dz < -1e-9, -cam.T_world_camera[2, 3] / dz, 0.0)
+    return t
 
 
 @dataclass
@@ -294,28 +314,35 @@ class SceneModel:
 
     def _joint_angle(self, model: ApplianceModel, part: str, pose: tuple[float, float, float], joints: dict[str, float],
                      frame: Frame) -> float:
-        """The hinge angle whose rendered part surface the frame's depth confirms best: the
-        smallest mean depth difference over the part's rendered pixels (truncated at 3 cm, so an
-        occluding hand costs every candidate alike), over a coarse sweep of the joint range,
-        then a fine one."""
+        """The hinge angle at which the rendered scene (the whole model with the part at that
+        angle, the table behind it) explains the frame's depth best over every pixel the part
+        covers at some candidate angle: the smallest mean depth difference there (truncated at
+        3 cm, so an occluding hand costs every candidate alike), over a coarse sweep of the joint
+        range, then a fine one. Where the part is not, the candidate must explain what is seen
+        instead (a lid lifted off shows the body under it), so a part edge-on to the camera is not
+        taken for one lying where it would barely differ from the surface beneath."""
         lo, hi = model.joint_range(part)
         step = int(round(1.0 / RENDER_SCALE))
         observed = frame.depth[::step, ::step].astype(np.float64)[: model.h, : model.w]
+        table = _table_depth(model.camera, model.h, model.w, step)
 
-        def score(a: float) -> float:
-            d = model.render_depth(pose, {**joints, part: a}, part=part)
-            on = d > 0
-            if int(on.sum()) < 20:
-                return -np.inf
-            seen = observed[on]
-            diff = np.where(seen > 0, np.abs(seen - d[on]), 0.03)  # no reading: as bad as far off
-            return -float(np.mean(np.minimum(diff, 0.03)))
+        def sweep(angles: np.ndarray, union: np.ndarray) -> tuple[float, np.ndarray]:
+            renders = [model.render_depth_and_part(pose, {**joints, part: float(a)}, part) for a in angles]
+            union = union | np.logical_or.reduce([m for _, m in renders])
+            if int(union.sum()) < 20:
+                return float(angles[0]), union
+            seen = observed[union]
+            costs = []
+            for d, _ in renders:
+                pred = np.where(d[union] > 0, d[union], table[union])
+                diff = np.where(seen > 0, np.abs(seen - pred), 0.03)  # no reading: as bad as far off
+                costs.append(float(np.mean(np.minimum(diff, 0.03))))
+            return float(angles[int(np.argmin(costs))]), union
 
-        coarse = np.linspace(lo, hi, 23)
-        best = float(coarse[int(np.argmax([score(a) for a in coarse]))])
+        best, union = sweep(np.linspace(lo, hi, 23), np.zeros((model.h, model.w), bool))
         width = (hi - lo) / 22
-        fine = np.clip(np.linspace(best - width, best + width, 11), lo, hi)
-        return float(fine[int(np.argmax([score(a) for a in fine]))])
+        best, _ = sweep(np.clip(np.linspace(best - width, best + width, 11), lo, hi), union)
+        return best
 
     def part_pose(self, part: str, site: str | None = None) -> np.ndarray:
         """4x4 world pose of a part's site (or another site of its appliance) as believed now."""
