@@ -40,6 +40,7 @@ PLACE_CLEARANCE = 0.004  # m above the table when an object is set down (it drop
 PART_GRASP_CLEARANCE = 0.02  # m each finger stays clear of a handle or knob before closing on it
 # fractions of a swing a handle's grasp is turned against it (negative: with it) when no elbow carries it
 HINGE_PRETURN = (0.5, 0.25, -0.25, -0.5)
+LEVEL_TOLERANCE = math.radians(10.0)  # the fingers' closing axis this far off horizontal is levelled after a release
 PART_PREGRASP = 0.05  # m the hand stands off a handle or knob before approaching it (the fingers are open only a little)
 
 
@@ -296,9 +297,17 @@ class Releasing:
     """ReleasingObject: open the fingers and withdraw."""
 
     def run(self, step: plan.Skill, target: Grounding, env: Environment, reach: bool = True) -> sk.SkillResult:
+        held = env.holding
         r = sk.ReleasingObject(target.name).run(env.ctx)
-        if env.holding in env.task.parts:
-            env.grasp_R.pop(env.holding, None)  # a handle is grasped afresh from its front next time
+        if held in env.task.parts:
+            env.grasp_R.pop(held, None)  # a handle is grasped afresh from its front next time
+            T = env.ctx.robot.tcp_pose()
+            if r.ok and abs(T[2, 1]) > math.sin(LEVEL_TOLERANCE):
+                # the fingers' closing axis tilted (a handle grasped turned with its part): level the
+                # hand where it withdrew to, so the next reach starts as the demonstrated ones did
+                z = T[:3, 2]
+                sk.MovingToPos(sk.pose(sk.side_rotation(math.atan2(z[1], z[0])), T[:3, 3]), 1.0,
+                               target=f"hand level after the {held}").run(env.ctx)
         env.holding = None
         return r
 
