@@ -184,3 +184,43 @@ def test_appliances_are_located_from_their_models_when_moved() -> None:
                 assert np.linalg.norm(scene.part_pose(part)[:3, 3] - s.part_pose(part)[:3, 3]) < 0.006, part
         finally:
             scene.close()
+
+
+@pytest.mark.parametrize("deg", [0.0, 30.0, 65.0])
+def test_a_lid_is_read_at_its_angle_even_edge_on(deg: float) -> None:
+    """The kettle's lid is read at its angle from the depth image, shut, half open and lifted to
+    65 deg (nearly edge-on to the camera, the body's top seen where it lay), with the hand still
+    on the knob."""
+    import mujoco
+
+    from manualbot.execute.world_model import Frame, SceneModel
+    from manualbot.sim.backend import SimBackend
+    from manualbot.sim.runtime import SimWorld
+    from manualbot.sim.scene import build_world
+    from manualbot.sim.trials import trial_placements
+    from manualbot.task_folder import load_task
+
+    from manualbot.execute import skills as sk
+    from manualbot.sim.ik import make_ik
+
+    spec = load_task("boiling-water")
+    w = build_world(spec, trial_placements(spec, 9), with_arm=True, clutter=True, seed=9)
+    with SimWorld(w) as s:
+        s.data.qpos[s.model.joint("kettle/lid_hinge").qposadr[0]] = np.radians(deg)
+        mujoco.mj_forward(s.model, s.data)
+        # the hand holds the knob, turned with the lid (as the lift leaves it when the lid is looked at)
+        knob = s.part_pose("lid")[:3, 3]
+        R = sk.side_rotation(float(np.arctan2(s.part_pose("lid")[1, 0], s.part_pose("lid")[0, 0])))
+        c, si = np.cos(np.radians(deg)), np.sin(np.radians(deg))
+        roll = R @ np.array([[c, -si, 0.0], [si, c, 0.0], [0.0, 0.0, 1.0]])  # about the approach (the hinge axis)
+        T = sk.pose(roll, knob)
+        ik = make_ik(w)
+        s.data.qpos[s.arm_qadr] = ik.solve_pose(T, np.asarray(w.arm_home, float))
+        mujoco.mj_forward(s.model, s.data)
+        rgb, depth, cam = SimBackend(s, seed=9).capture()
+        scene = SceneModel(spec, cam)
+        try:
+            got = scene.locate(Frame(rgb, depth, cam))["kettle"]
+            assert abs(np.degrees(got.joints["lid"]) - deg) < 4.0
+        finally:
+            scene.close()

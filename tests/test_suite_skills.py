@@ -402,3 +402,58 @@ def test_a_press_whose_push_is_out_of_reach_fails() -> None:
     assert not r.ok and "push" in r.reason and "rejected" in r.reason
     ok = sk.PressingButton("key", face, d, reach=False).run(sk.SkillContext(FakeRobot(start), FakeIK()))
     assert ok.ok and ok.details["tip_travel_past_face_m"] == pytest.approx(0.012, abs=1e-6)
+
+
+def test_a_handle_is_grasped_turned_with_its_part() -> None:
+    """The kettle's lid stands 60 deg open: the hand meets its knob as when the lid is shut, turned
+    with it about the hinge (level fingers hit the knob's stem); a door's hinge is vertical, so its
+    grasp stays level, along the door's face."""
+    from manualbot.execute.registry import _front_rotation
+
+    task = load_task("boiling-water")
+    start = sk.pose(sk.side_rotation(0.0), np.array([0.5, 0.1, 0.25]))
+    shut, _ = make_env(task, start)
+    lid = shut.grounder.ground("lid")
+    env, _ = make_env(task, start, joints={"lid": math.radians(60.0)})
+    R0, R = _front_rotation(lid, shut), _front_rotation(lid, env)
+    hinge = site(env, "lid", task.parts["lid"].hinge.site)
+    k = hinge[:3, :3] @ np.asarray(task.parts["lid"].hinge.axis)
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    turn = np.eye(3) + math.sin(math.radians(60)) * K + (1 - math.cos(math.radians(60))) * (K @ K)
+    assert np.allclose(R, turn @ R0, atol=1e-9)
+    assert abs(R0[2, 1]) < 1e-9 and abs(R[2, 1]) > 0.8  # level when shut; the fingers' axis turned 60 deg
+    door_task = load_task("open-microwave-door")
+    denv, _ = make_env(door_task, start, joints={"door": math.radians(45.0)})
+    Rd = _front_rotation(denv.grounder.ground("door"), denv)
+    a = site(denv, "door")[:3, 0]
+    assert np.allclose(Rd, sk.side_rotation(math.atan2(a[1], a[0])), atol=1e-9)
+
+
+def test_a_lid_whose_swing_ends_out_of_reach_is_grasped_turned_against_it() -> None:
+    """The facing's handle pitched down more than 20 deg is out of this (fake) arm's reach: the
+    level grasp's 30 deg lift ends beyond it, so the hand is placed turned 15 deg against the swing
+    before it closes, and the swing then ends 15 deg down."""
+    from manualbot.execute.registry import Grasping
+
+    task = load_task("brewing-coffee")
+    start = sk.pose(sk.side_rotation(0.0), np.array([0.5, -0.2, 0.25]))
+    ik = FakeIK(lambda T: T[2, 2] < -math.sin(math.radians(20.0)))
+    env, robot = make_env(task, start, ik)
+    facing = env.grounder.ground("facing")
+    g = Grasping()
+    step = _step("GraspingObject", "facing")
+    pre = g.pre_pose(step, facing, env)
+    assert abs(pre[2, 2]) < 1e-9  # reached for level
+    r = g.prepare(step, facing, env)
+    assert r is not None and r.ok and "turned -15 deg about the hinge" in r.target
+    R = env.grasp_R["facing"]
+    assert math.degrees(math.asin(R[2, 2])) == pytest.approx(15.0, abs=0.5)  # the approach tilted up
+    # the lift from there (as turn_to makes it) stays in reach and ends 15 deg down; from level it did not
+    from manualbot.execute.turning import swing_path
+
+    handle, goal = site(env, "facing")[:3, 3], task.parts["facing"].hinge.open_angle
+    turned = swing_path(facing, env, sk.pose(R, handle), goal)
+    level = swing_path(facing, env, sk.pose(pre[:3, :3], handle), goal)
+    assert min(T[2, 2] for T in turned) >= -math.sin(math.radians(20.0))
+    assert math.degrees(math.asin(-turned[-1][2, 2])) == pytest.approx(15.0, abs=0.5)
+    assert min(T[2, 2] for T in level) < -math.sin(math.radians(25.0))

@@ -10,8 +10,9 @@ what the task folder declares and the robot perceives, never on a task's or part
   ``ReleasingObject`` lets go.
 - :class:`Pouring` (``PouringObject``): the held vessel is lifted, carried beside a container
   part's opening (its ``fill``) so that, tilted by :data:`POUR_TILT` about the hand's approach
-  axis (a wrist roll), its lip is :data:`LIP_ABOVE` above the opening; it is held tilted for
-  :data:`POUR_SECONDS` and set upright again. Which side it tips to is the one the arm reaches.
+  axis (a wrist roll), its lip is :data:`LIP_ABOVE` above the opening (:data:`LIP_ABOVE_LOW`
+  when the arm does not reach that); it is held tilted for :data:`POUR_SECONDS` and set upright
+  again. Which side it tips to is the one the arm reaches.
 - :class:`LiftingPart` (``LiftingPart``): the grasped handle of a hinged lid swings about the
   perceived hinge to the lid's open angle (``lower``/``close``: to 0); the lid's angle is then
   perceived again and must be within :data:`LID_TOLERANCE` of the goal.
@@ -48,6 +49,7 @@ INSERT_RELEASE_GAP = 0.004  # m: let go this high above the slot's floor (it dro
 POUR_TILT = math.radians(80.0)  # how far the vessel is tipped to pour
 POUR_SECONDS = 3.0  # s held tipped
 LIP_ABOVE = 0.05  # m: the vessel's lip above the opening while it pours
+LIP_ABOVE_LOW = 0.03  # m: ... when the arm does not reach the tipping with the lip higher
 POUR_CARRY_CLEARANCE = 0.03  # m: the vessel is carried this much above where it pours from
 PRESS_MIN_TRAVEL = 0.5  # of a press's declared depth the fingers must go past the face
 LID_TOLERANCE = math.radians(20.0)  # perceived lid angle within this of the goal
@@ -155,17 +157,18 @@ class Pouring:
         moving = [env.scene.part_pose(n, site=site)[:3, 3] for n, p in env.task.parts.items() if p.appliance == app and p.hinge is not None
                   for site in (p.site, p.hinge.site)]
 
-        def start(sign: float) -> np.ndarray:
+        def start(sign: float, above: float = LIP_ABOVE) -> np.ndarray:
             lip = (o.height - h) * up + o.radius * sign * side  # from the grasp centre, upright
-            return opening + np.array([0.0, 0.0, LIP_ABOVE]) - _rotation(a, sign * self.tilt) @ lip
+            return opening + np.array([0.0, 0.0, above]) - _rotation(a, sign * self.tilt) @ lip
 
         def clearance(sign: float) -> float:
             return min((float(np.linalg.norm((start(sign) - m)[:2])) for m in moving), default=0.0)
 
         problems = []
-        for sign in sorted((1.0, -1.0), key=clearance, reverse=True):
+        signs = sorted((1.0, -1.0), key=clearance, reverse=True)
+        for sign, above in [(sg, ab) for ab in (LIP_ABOVE, LIP_ABOVE_LOW) for sg in signs]:
             phi = sign * self.tilt
-            P0 = start(sign)
+            P0 = start(sign, above)
             Ts = np.stack([sk.pose(_rotation(a, f * phi) @ R, P0) for f in np.linspace(0.0, 1.0, 9)])
             try:
                 ik.solve_pose(sk.pose(R, P0 + np.array([0.0, 0.0, POUR_CARRY_CLEARANCE])), q)  # carried in from above

@@ -11,7 +11,8 @@ made from) and the loose objects' models. From an RGB-D frame it
    frame's points around it, the planar pose (x, y, yaw) read off, two rounds since what the
    camera sees of the model depends on the pose — and the one the frame confirms best is kept,
    then polished on a fine grid scored the same way (ICP may slide along a face the camera barely
-   sees); later looks track the belief by ICP alone;
+   sees); later looks track the belief by ICP, and keep the believed pose unless the frame's
+   depth confirms the moved one better (ICP may turn a round body about its axis);
 2. **reads each hinged part's angle** by rendering the posed model at candidate joint angles and
    keeping the one whose part surface the frame explains best (a coarse sweep, then a fine one);
 3. **poses every part** by the model's kinematics at the perceived pose and angles;
@@ -201,6 +202,10 @@ class SceneModel:
         belief = self.appliances[name]
         if belief.fitness > 0.0:  # later looks track the belief closely
             pose, fitness, rmse = self._icp(name, belief.pose, belief.joints, pts, (0.02, 0.01))
+            # ICP may slide a round body about its axis (the hand in front of what breaks the
+            # symmetry): a moved pose stands only if the frame's depth confirms it better
+            if self._fixed_cost(name, pose, belief.joints, frame) >= self._fixed_cost(name, belief.pose, belief.joints, frame):
+                pose, fitness, rmse = belief.pose, max(fitness, belief.fitness), belief.rmse
         else:  # a first look searches the region, refines the best hypotheses, keeps the best confirmed
             tried, errors = [], []
             for start in self._search(name, frame):
@@ -267,6 +272,11 @@ class SceneModel:
             costs = self._depth_cost(turned, frame, offsets)
             scored += [(float(k), pose[0] + o[0], pose[1] + o[1], pose[2] + float(dyaw)) for k, o in zip(costs, offsets)]
         return sorted(scored)
+
+    def _fixed_cost(self, name: str, pose: tuple[float, float, float], joints: dict[str, float], frame: Frame) -> float:
+        """:meth:`_depth_cost` of the appliance's fixed body rendered at ``pose``."""
+        pts = self.models[name].render_points(pose, joints, fixed_only=True)
+        return float(self._depth_cost(pts[pts[:, 2] > TABLE_BAND], frame))
 
     @staticmethod
     def _depth_cost(pts: np.ndarray, frame: Frame, offsets: np.ndarray | None = None) -> np.ndarray:
