@@ -190,8 +190,8 @@ def _press_skill(target: Grounding, env: Environment, reach: bool) -> sk.Pressin
 
 def _hinged_sequence(target: Grounding, env: Environment, g: sk.GraspingObject, R: np.ndarray) -> np.ndarray:
     """(N, 4, 4) TCP poses of what follows the pre-grasp of a hinged part's handle held with tool
-    orientation ``R``: the approach, the swing to the open angle about the perceived hinge (as
-    :func:`turn_to` will make it), the withdrawal."""
+    orientation ``R``: the approach, the swing that follows (:func:`_swing_goal`) about the
+    perceived hinge as :func:`turn_to` will make it, the withdrawal."""
     p = env.part(target)
     assert p.hinge is not None
     pre, at = g._pregrasp_position(R), np.asarray(g.position, float)

@@ -14,7 +14,8 @@ made from) and the loose objects' models. From an RGB-D frame it
    sees); later looks track the belief by ICP, and keep the believed pose unless the frame's
    depth confirms the moved one better (ICP may turn a round body about its axis);
 2. **reads each hinged part's angle** by rendering the posed model at candidate joint angles and
-   keeping the one whose part surface the frame explains best (a coarse sweep, then a fine one);
+   keeping the one that explains the frame best where the part is or could be (a coarse sweep,
+   then a fine one);
 3. **poses every part** by the model's kinematics at the perceived pose and angles;
 4. **finds loose objects** by recognition (:mod:`manualbot.execute.perceive`: VFH, CRH, ICP)
    among the clusters of the object's declared colour.
@@ -329,8 +330,9 @@ class SceneModel:
         covers at some candidate angle: the smallest mean depth difference there (truncated at
         3 cm, so an occluding hand costs every candidate alike), over a coarse sweep of the joint
         range, then a fine one. Where the part is not, the candidate must explain what is seen
-        instead (a lid lifted off shows the body under it), so a part edge-on to the camera is not
-        taken for one lying where it would barely differ from the surface beneath."""
+        instead (a lifted lid shows the body under it): scored over the part's own pixels, a lid
+        lifted to 63 deg, the appliance believed turned 16 deg, read as shut (boiling-water seed 9;
+        this reads it at 64 deg)."""
         lo, hi = model.joint_range(part)
         step = int(round(1.0 / RENDER_SCALE))
         observed = frame.depth[::step, ::step].astype(np.float64)[: model.h, : model.w]
