@@ -13,7 +13,6 @@ pytest.importorskip("spacy")
 
 from manualbot.execute.clear_view import out_of_view_configuration, pixels_of_arm  # noqa: E402
 from manualbot.execute.learning import learn  # noqa: E402
-from manualbot.sim.backend import SimBackend  # noqa: E402
 from manualbot.sim.ik import make_ik  # noqa: E402
 from manualbot.sim.runtime import SimWorld  # noqa: E402
 from manualbot.sim.scene import build_world  # noqa: E402
