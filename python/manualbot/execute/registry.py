@@ -26,6 +26,7 @@ from manualbot import plan
 from manualbot.errors import ExecutionError, Unreachable
 from manualbot.execute import skills as sk
 from manualbot.execute.clear_view import move_out_of_view
+from manualbot.execute.clearance import clear_lead_in
 from manualbot.execute.grounding import Grounder, Grounding
 from manualbot.execute.motions import object_frame, rotation_about
 from manualbot.execute.online_reach import reach_for
@@ -41,6 +42,7 @@ PART_GRASP_CLEARANCE = 0.02  # m each finger stays clear of a handle or knob bef
 # fractions of a swing a handle's grasp is turned against it (negative: with it) when no elbow carries it
 HINGE_PRETURN = (0.5, 0.25, -0.25, -0.5)
 LEVEL_TOLERANCE = math.radians(10.0)  # the fingers' closing axis this far off horizontal is levelled after a release
+REACH_S = 2.5  # s a learned reach takes without a goal change
 PART_PREGRASP = 0.05  # m the hand stands off a handle or knob before approaching it (the fingers are open only a little)
 
 
@@ -399,8 +401,11 @@ def run_steps(steps: list[plan.Skill], env: Environment) -> list[tuple[plan.Skil
             goal = impl.pre_pose(nxt, target, env)
             # the fingers end the reach open to grasp, closed to press
             grip = _grasp_skill(target, env, False).opening(env.ctx) if isinstance(impl, Grasping) else 0.0
-            r = reach_for(env, target, REACH_MOTION[nxt.name], goal, partial(impl.pre_pose, nxt, target, env),
-                          f"{s.target} pre-{nxt.name}", grip=grip).run(env.ctx)
+            # out from under what the last skill left the hand below, before the learned reach rises
+            back = clear_lead_in(env, REACH_MOTION[nxt.name], goal, REACH_S, env.frame_of(target), target.name, target.kind, grip)
+            r = back if back is not None and not back.ok else reach_for(
+                env, target, REACH_MOTION[nxt.name], goal, partial(impl.pre_pose, nxt, target, env),
+                f"{s.target} pre-{nxt.name}", duration=REACH_S, grip=grip).run(env.ctx)
             if r.ok and isinstance(impl, Grasping):
                 r = impl.prepare(nxt, target, env) or r
         elif s.name in SKILLS:

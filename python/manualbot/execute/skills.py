@@ -87,6 +87,21 @@ class SkillContext:
     results: list[SkillResult] = field(default_factory=list)
 
 
+def joint_path(ctx: SkillContext, Ts: np.ndarray, q_now: np.ndarray) -> tuple[np.ndarray, str]:
+    """(N, n) joint angles that carry the TCP along poses ``Ts`` (N, 4, 4) from ``q_now``, and why
+    they leave the path ("" when they follow it): when the Cartesian path is not one continuous
+    joint path (e.g. it cuts through the region too close to the shoulder) and
+    ``ctx.joint_space_fallback`` allows, a joint-space move to the goal's IK solution. Raises
+    ``Unreachable`` when neither is possible."""
+    try:
+        return ctx.ik.ik_path(Ts, q_now), ""
+    except Unreachable as err:
+        if not ctx.joint_space_fallback:
+            raise
+        q_goal = ctx.ik.solve_pose(Ts[-1], q_now)
+        return min_jerk(q_now, q_goal, len(Ts)), f"Cartesian path unreachable: {err}"
+
+
 def _plan_and_follow(ctx: SkillContext, name: str, target: str, positions: np.ndarray, rotations: np.ndarray, motion: str,
                      details: dict[str, Any] | None = None, gripper: np.ndarray | None = None) -> SkillResult:
     robot = ctx.robot
@@ -95,20 +110,12 @@ def _plan_and_follow(ctx: SkillContext, name: str, target: str, positions: np.nd
     Ts[:, :3, :3] = rotations
     Ts[:, :3, 3] = positions
     Ts[:, 3, 3] = 1.0
-    q_now = robot.joint_positions()
     try:
-        q = ctx.ik.ik_path(Ts, q_now)
+        q, detour = joint_path(ctx, Ts, robot.joint_positions())
     except Unreachable as err:
-        if not ctx.joint_space_fallback:
-            return SkillResult(name, target, False, f"unreachable: {err}", t0, robot.time, motion=motion, cartesian=positions, details=details or {})
-        # The straight/learned Cartesian path leaves the workspace (e.g. it cuts through the
-        # region too close to the shoulder): move in joint space to the goal's IK solution.
-        try:
-            q_goal = ctx.ik.solve_pose(Ts[-1], q_now)
-        except Unreachable as err2:
-            return SkillResult(name, target, False, f"unreachable: {err2}", t0, robot.time, motion=motion, cartesian=positions, details=details or {})
-        q = min_jerk(q_now, q_goal, len(Ts))
-        motion = f"{motion}+joint-space (Cartesian path unreachable: {err})"
+        return SkillResult(name, target, False, f"unreachable: {err}", t0, robot.time, motion=motion, cartesian=positions, details=details or {})
+    if detour:
+        motion = f"{motion}+joint-space ({detour})"
     t = np.arange(len(q)) * ctx.path_dt
     traj = JointTrajectory(t, q, tuple(robot.joint_names), label=f"{name}:{target}", gripper=gripper)
     try:
@@ -470,5 +477,5 @@ def _turned(rotations: np.ndarray, axis: np.ndarray) -> np.ndarray:
 __all__ = [
     "MotionSource", "MotionPlan", "MinJerkMotion", "DmpMotion", "min_jerk", "side_rotation", "pose", "slerp_rotations",
     "SkillResult", "SkillContext", "FollowingTrajectory", "MovingToPos", "MovingToConfiguration", "GraspingObject", "ReleasingObject",
-    "PressingButton", "RotatingObject",
+    "PressingButton", "RotatingObject", "joint_path",
 ]

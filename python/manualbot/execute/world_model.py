@@ -97,7 +97,7 @@ class ApplianceModel:
     def close(self) -> None:
         """Nothing to release: the model holds no renderer or device."""
 
-    def _bodies(self, pose: tuple[float, float, float], joints: dict[str, float]) -> np.ndarray:
+    def body_poses(self, pose: tuple[float, float, float], joints: dict[str, float]) -> np.ndarray:
         """World poses of the model's bodies at planar ``pose`` with hinged parts at ``joints``."""
         x, y, yaw = pose
         T = np.eye(4)
@@ -123,7 +123,7 @@ class ApplianceModel:
                      fixed_only: bool = False) -> np.ndarray:
         """The model's depth image (metres, 0 = not the model) at :data:`RENDER_SCALE` of the
         camera's resolution; ``part`` / ``fixed_only`` as in :meth:`render_points`."""
-        depth, labels = self._renderer.render(self._bodies(pose, joints), self.camera, RENDER_SCALE)
+        depth, labels = self._renderer.render(self.body_poses(pose, joints), self.camera, RENDER_SCALE)
         if part is not None or fixed_only:
             # which geom is in front at each pixel: the moving parts, at the believed angles,
             # occlude the fixed body as they do in the frame
@@ -139,7 +139,7 @@ class ApplianceModel:
     def render_depth_and_part(self, pose: tuple[float, float, float], joints: dict[str, float], part: str) -> tuple[np.ndarray, np.ndarray]:
         """The whole model's depth image (as :meth:`render_depth`) and where hinged ``part``'s
         moving bodies are in front in it (bool)."""
-        depth, labels = self._renderer.render(self._bodies(pose, joints), self.camera, RENDER_SCALE)
+        depth, labels = self._renderer.render(self.body_poses(pose, joints), self.camera, RENDER_SCALE)
         seen = labels >= 0
         mask = np.zeros_like(seen)
         mask[seen] = np.isin(self._geom_body[labels[seen]], self._moving_bodies[part])
@@ -147,7 +147,7 @@ class ApplianceModel:
 
     def site_pose(self, part: str, pose: tuple[float, float, float], joints: dict[str, float], site: str | None = None) -> np.ndarray:
         """4x4 world pose of a part's site (or another ``site`` of the model) at ``pose``."""
-        return self.mjcf.site_pose(site or self.parts[part].site, self._bodies(pose, joints))
+        return self.mjcf.site_pose(site or self.parts[part].site, self.body_poses(pose, joints))
 
     def joint_range(self, part: str) -> tuple[float, float]:
         """A hinged part's joint limits (rad); a whole turn when the model gives none."""

@@ -1,0 +1,191 @@
+"""How far the hand keeps from the perceived appliances, and a reach that backs out first when
+its learned path would run the hand into one (robot side).
+
+The robot has each appliance's model (its MJCF, read as data: :class:`manualbot.mjcf.MjcfModel`)
+and believes where it stands and how far its hinged parts are open
+(:class:`~manualbot.execute.world_model.SceneModel`). Posed that way, the model's solids give the
+signed distance from any point to the appliance: exact for boxes, spheres, capsules and
+cylinders, an ellipsoid's scaled by its smallest radius, a mesh's bounding box (both err on the
+side of caution). The hand is a set of spheres covering the palm and the two fingers at their
+opening (:func:`hand_spheres`, from :mod:`manualbot.robot.gripper`).
+
+A learned reach starts wherever the last skill left the hand. After an object was let go in a
+well under a lifted lid, the reach to the lid's handle could not follow its learned path from
+there (the IK path broke off), and the joint-space move the arm fell back on swept the open
+fingers through the lid and pushed it open further, out of the arm's reach.
+:func:`clear_lead_in` checks the path the hand will really take first; when it comes closer to an appliance than the hand is at its start (and than
+:data:`HAND_CLEARANCE`), the hand first backs out level, away from the appliance, as far as the
+reach from there is clear.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from manualbot.errors import Unreachable
+from manualbot.execute import skills as sk
+from manualbot.mjcf import Geom
+from manualbot.robot.gripper import FINGER_HALF, FINGER_LENGTH, PALM_LENGTH, TCP_OFFSET
+
+if TYPE_CHECKING:
+    from manualbot.execute.registry import Environment
+
+HAND_CLEARANCE = 0.01  # m a free hand's path keeps from an appliance
+BACK_OUT_M = (0.04, 0.08, 0.12, 0.16, 0.20)  # m tried in turn, level, away from the appliance
+BACK_OUT_S = 1.2  # s the backing-out move takes
+_PALM_HALF = (0.03, 0.045)  # m the palm's half width (tool x) and half depth (tool y), as built
+
+
+def hand_spheres(opening: float) -> tuple[np.ndarray, np.ndarray]:
+    """Spheres covering the gripper in the tool frame (z = approach, origin = the grasp centre):
+    (M, 3) centres and (M,) radii, m, with each finger ``opening`` (m) from the centre line."""
+    zs_palm = -TCP_OFFSET + PALM_LENGTH * np.array([0.3, 0.75])
+    r_palm = float(np.hypot(*_PALM_HALF)) / 2 + 0.005
+    palm = [(0.0, s * _PALM_HALF[1] / 2, z) for z in zs_palm for s in (-1.0, 1.0)]
+    finger_r = float(np.hypot(FINGER_HALF[0], FINGER_HALF[1]))
+    y = opening + FINGER_HALF[1]
+    zf = -TCP_OFFSET + PALM_LENGTH + FINGER_LENGTH * np.array([0.2, 0.5, 0.8])
+    fingers = [(0.0, s * y, z) for z in zf for s in (-1.0, 1.0)]
+    centres = np.array(palm + fingers, float)
+    radii = np.array([r_palm] * len(palm) + [finger_r] * len(fingers))
+    return centres, radii
+
+
+def geom_distance(g: Geom, T_world_geom: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """(N,) signed distance (m, negative inside) from world ``points`` (N, 3) to solid ``g`` at
+    world pose ``T_world_geom``."""
+    p = (np.asarray(points, float) - T_world_geom[:3, 3]) @ T_world_geom[:3, :3]
+    if g.kind == "sphere":
+        return np.linalg.norm(p, axis=1) - g.params[0]
+    if g.kind == "capsule":
+        r, h = g.params[:2]
+        q = np.zeros_like(p)
+        q[:, 2] = np.clip(p[:, 2], -h, h)  # the nearest point of the capsule's axis segment
+        return np.linalg.norm(p - q, axis=1) - r
+    if g.kind == "cylinder":
+        r, h = g.params[:2]
+        d = np.stack([np.hypot(p[:, 0], p[:, 1]) - r, np.abs(p[:, 2]) - h], axis=1)
+        return np.minimum(d.max(axis=1), 0.0) + np.linalg.norm(np.maximum(d, 0.0), axis=1)
+    if g.kind == "ellipsoid":
+        r = np.asarray(g.params[:3])
+        return (np.linalg.norm(p / r, axis=1) - 1.0) * float(r.min())
+    if g.kind == "box":
+        half, centre = np.asarray(g.params[:3]), np.zeros(3)
+    else:  # a mesh: its bounding box
+        assert g.mesh is not None
+        lo, hi = g.mesh.vertices.min(axis=0), g.mesh.vertices.max(axis=0)
+        half, centre = (hi - lo) / 2, (hi + lo) / 2
+    d = np.abs(p - centre) - half
+    return np.minimum(d.max(axis=1), 0.0) + np.linalg.norm(np.maximum(d, 0.0), axis=1)
+
+
+def appliance_distance(env: Environment, points: np.ndarray) -> np.ndarray:
+    """(N,) signed distance (m) from world ``points`` to the nearest solid of any appliance, as
+    the robot believes the appliances stand (pose and hinged parts' angles)."""
+    points = np.asarray(points, float).reshape(-1, 3)
+    out = np.full(len(points), np.inf)
+    for name, model in env.scene.models.items():
+        belief = env.scene.appliances[name]
+        body = model.body_poses(belief.pose, belief.joints)
+        for g, T in zip(model.mjcf.geoms, model.mjcf.geom_poses(body)):
+            out = np.minimum(out, geom_distance(g, T, points))
+    return out
+
+
+def hand_distance(env: Environment, Ts: np.ndarray, opening: float) -> np.ndarray:
+    """(N,) least distance (m) between the hand at TCP poses ``Ts`` (N, 4, 4), each finger
+    ``opening`` (m) from the centre line, and the perceived appliances (negative: the hand would be inside one)."""
+    Ts = np.asarray(Ts, float).reshape(-1, 4, 4)
+    c, r = hand_spheres(opening)
+    world = np.einsum("nij,mj->nmi", Ts[:, :3, :3], c) + Ts[:, None, :3, 3]
+    d = appliance_distance(env, world.reshape(-1, 3)).reshape(len(Ts), len(c)) - r[None]
+    return d.min(axis=1)
+
+
+def _blocked(d: np.ndarray) -> bool:
+    """A path (its distances ``d`` from the start on) runs the hand into an appliance: it comes
+    closer than it starts and than :data:`HAND_CLEARANCE`."""
+    return bool(d.min() < min(HAND_CLEARANCE, float(d[0])) - 1e-3)
+
+
+def _reach_path(env: Environment, label: str, T0: np.ndarray, T1: np.ndarray, duration: float, frame: np.ndarray | None,
+                target: str, kind: str) -> np.ndarray:
+    """(N, 4, 4) TCP poses of the learned reach ``label`` from ``T0`` to ``T1``, as planned."""
+    m = env.ctx.motion.plan(label, T0, T1, duration, env.ctx.path_dt, frame=frame, target=target, kind=kind)
+    Ts = np.tile(np.eye(4), (len(m.positions), 1, 1))
+    Ts[:, :3, :3], Ts[:, :3, 3] = m.rotations, m.positions
+    return Ts
+
+
+def _line(T0: np.ndarray, T1: np.ndarray, n: int = 12) -> np.ndarray:
+    """(n, 4, 4) TCP poses of a straight move keeping ``T0``'s orientation."""
+    Ts = np.tile(np.asarray(T0, float), (n, 1, 1))
+    Ts[:, :3, 3] = sk.min_jerk(T0[:3, 3], T1[:3, 3], n)
+    return Ts
+
+
+def executed_path(env: Environment, Ts: np.ndarray, q0: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """The TCP poses the hand passes through when the arm is sent along ``Ts`` from joint angles
+    ``q0`` (the planned path, or the joint-space detour the skills fall back on:
+    :func:`~manualbot.execute.skills.joint_path`), and the joint angles it ends in; None when
+    the arm cannot get there."""
+    try:
+        q, detour = sk.joint_path(env.ctx, Ts, q0)
+    except Unreachable:
+        return None
+    return (np.stack([env.ctx.ik.fk(qi) for qi in q]) if detour else Ts), q[-1]
+
+
+def clear_lead_in(env: Environment, label: str, goal: np.ndarray, duration: float, frame: np.ndarray | None,
+                  target: str, kind: str, grip: float | None = None) -> sk.SkillResult | None:
+    """Before the learned reach ``label`` to TCP pose ``goal``: when the hand, moved as the arm
+    will move it (:func:`executed_path`), would run into an appliance, back it out level first,
+    away from the appliance (the horizontal direction the distance grows fastest in, else
+    towards the arm's base), by the first of :data:`BACK_OUT_M` from where the reach is clear.
+    The fingers are taken as open as they are or as the reach opens them to (``grip``, m per
+    finger), whichever is wider. Returns the backing-out move's result, or None when the reach
+    is clear as it is (or nothing clears it: the reach then runs as planned)."""
+    if not env.scene.models:
+        return None
+    robot = env.ctx.robot
+    opening = max(float(robot.gripper_opening()), grip or 0.0)
+    T0, q0 = robot.tcp_pose(), robot.joint_positions()
+    reach = executed_path(env, _reach_path(env, label, T0, goal, duration, frame, target, kind), q0)
+    if reach is None or not _blocked(hand_distance(env, reach[0], opening)):
+        return None
+    for away in _away_directions(env, T0, opening):
+        for d in BACK_OUT_M:
+            T1 = sk.pose(T0[:3, :3], T0[:3, 3] + d * away)
+            out = executed_path(env, _line(T0, T1), q0)
+            if out is None or _blocked(hand_distance(env, out[0], opening)):
+                break  # this way runs into something too (or out of reach)
+            on = executed_path(env, _reach_path(env, label, T1, goal, duration, frame, target, kind), out[1])
+            if on is None or _blocked(hand_distance(env, on[0], opening)):
+                continue
+            return sk.MovingToPos(T1, BACK_OUT_S, target=f"hand backed out {100 * d:.0f} cm before the reach to the {target}").run(env.ctx)
+    return None
+
+
+def _away_directions(env: Environment, T0: np.ndarray, opening: float) -> list[np.ndarray]:
+    """Level unit directions to back out in: down the appliance distance's horizontal gradient
+    at the hand, then towards the arm's base."""
+    out = []
+    e = 0.005
+    g = np.array([hand_distance(env, sk.pose(T0[:3, :3], T0[:3, 3] + e * u)[None], opening)[0]
+                  - hand_distance(env, sk.pose(T0[:3, :3], T0[:3, 3] - e * u)[None], opening)[0]
+                  for u in np.eye(3)[:2]])
+    if np.linalg.norm(g) > 1e-6:
+        out.append(np.append(g / np.linalg.norm(g), 0.0))
+    base = env.ctx.robot.T_world_base[:3, 3] - T0[:3, 3]
+    base[2] = 0.0
+    if np.linalg.norm(base) > 1e-6:
+        u = base / np.linalg.norm(base)
+        if not out or float(out[0] @ u) < math.cos(math.radians(10.0)):
+            out.append(u)
+    return out
+
+
+__all__ = ["HAND_CLEARANCE", "hand_spheres", "geom_distance", "appliance_distance", "hand_distance", "executed_path", "clear_lead_in"]
