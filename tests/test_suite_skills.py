@@ -457,3 +457,41 @@ def test_a_lid_whose_swing_ends_out_of_reach_is_grasped_turned_against_it() -> N
     assert min(T[2, 2] for T in turned) >= -math.sin(math.radians(20.0))
     assert math.degrees(math.asin(-turned[-1][2, 2])) == pytest.approx(15.0, abs=0.5)
     assert min(T[2, 2] for T in level) < -math.sin(math.radians(25.0))
+
+
+def test_a_reach_from_under_a_lifted_facing_backs_out_first() -> None:
+    """The hand let go of the pod above the housing, under the facing lifted 30 deg, fingers wide
+    open (the palm just touching the facing): the straight reach to the facing's pre-grasp would run the fingers into the facing, so
+    the hand first backs out level, away from the brewer; the reach from there keeps clear. From
+    a free start nothing is added."""
+    from manualbot.execute import clearance as C
+    from manualbot.execute.registry import Grasping
+
+    task = load_task("brewing-coffee")
+    down = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])  # tool z down
+    probe, _ = make_env(task, sk.pose(down, np.zeros(3)), joints={"facing": math.radians(30.0)})
+    start = sk.pose(down, site(probe, "housing")[:3, 3] + np.array([-0.06, 0.0, 0.08]))  # over the housing's front
+    env, robot = make_env(task, start, joints={"facing": math.radians(30.0)})
+    facing = env.grounder.ground("facing")
+    goal = Grasping().pre_pose(_step("GraspingObject", "facing"), facing, env)
+    opening = robot.gripper_opening()
+    d0 = C.hand_distance(env, start[None], opening)[0]
+    straight = env.ctx.motion.plan("reach:pick", start, goal, 2.5, env.ctx.path_dt)
+    Ts = np.tile(np.eye(4), (len(straight.positions), 1, 1))
+    Ts[:, :3, :3], Ts[:, :3, 3] = straight.rotations, straight.positions
+    # the open palm already touches the facing (the model's spheres err wide); the direct reach would push into it
+    assert -0.03 < d0 < C.HAND_CLEARANCE and C.hand_distance(env, Ts, opening).min() < d0 - 0.01
+    r = C.clear_lead_in(env, "reach:pick", goal, 2.5, env.frame_of(facing), "facing", "part")
+    assert r is not None and r.ok and "backed out" in r.target
+    T1 = robot.tcp_pose()
+    assert T1[2, 3] == pytest.approx(start[2, 3], abs=1e-9)  # level
+    base = robot.T_world_base[:3, 3]
+    assert np.hypot(*(T1[:2, 3] - base[:2])) < np.hypot(*(start[:2, 3] - base[:2])) - 0.03  # away, towards the arm
+    back = np.stack(robot.poses[1:])
+    after = env.ctx.motion.plan("reach:pick", T1, goal, 2.5, env.ctx.path_dt)
+    Ta = np.tile(np.eye(4), (len(after.positions), 1, 1))
+    Ta[:, :3, :3], Ta[:, :3, 3] = after.rotations, after.positions
+    assert C.hand_distance(env, np.concatenate([back, Ta]), opening).min() > min(C.HAND_CLEARANCE, d0) - 1e-3
+    free, free_robot = make_env(task, sk.pose(sk.side_rotation(0.0), np.array([0.45, 0.0, 0.3])))
+    assert C.clear_lead_in(free, "reach:pick", goal, 2.5, None, "facing", "part") is None
+    assert len(free_robot.poses) == 1  # nothing moved
