@@ -71,6 +71,11 @@ class FakeIK:
     def fk(self, q: np.ndarray) -> np.ndarray:
         return decode(q)
 
+    def arm_points(self, q: np.ndarray) -> np.ndarray:
+        """A skeleton standing well clear of the table: the TCP, and the rest 0.3 m above it."""
+        p = decode(q)[:3, 3]
+        return np.vstack([np.tile(p + np.array([0.0, 0.0, 0.3]), (8, 1)), p])
+
 
 class FakeRobot(RobotBackend):
     """Jumps to each trajectory's end; records every commanded TCP pose, wait and gripper command."""
@@ -215,12 +220,17 @@ def test_pouring_tips_the_vessel_over_the_opening_away_from_the_open_lid() -> No
     assert ss.POUR_SECONDS in robot.waits
 
 
-def test_pouring_takes_the_other_side_when_the_first_is_out_of_reach() -> None:
+def _kettle_pour() -> tuple[TaskSpec, np.ndarray, np.ndarray, np.ndarray]:
+    """The kettle task, the jug's held orientation and start pose, and the kettle's inlet."""
     task = load_task("boiling-water")
     R0 = sk.side_rotation(0.0)
     start = sk.pose(R0, np.array([0.58, -0.25, 0.14]))
     probe, _ = make_env(task, start, joints={"lid": math.radians(55)}, holding="jug")
-    inlet = site(probe, "inlet")[:3, 3]
+    return task, R0, start, site(probe, "inlet")[:3, 3]
+
+
+def test_pouring_takes_the_other_side_when_the_first_is_out_of_reach() -> None:
+    task, R0, start, inlet = _kettle_pour()
     # the arm cannot stand the vessel on the -y side of the opening
     def near(T: np.ndarray) -> bool:
         return bool(np.linalg.norm(T[:2, 3] - inlet[:2]) < 0.12 and T[2, 3] > 0.2)
@@ -430,14 +440,16 @@ def test_a_handle_is_grasped_turned_with_its_part() -> None:
 
 
 def test_a_lid_whose_swing_ends_out_of_reach_is_grasped_turned_against_it() -> None:
-    """The facing's handle pitched down more than 20 deg is out of this (fake) arm's reach: the
-    level grasp's 30 deg lift ends beyond it, so the hand is placed turned 15 deg against the swing
-    before it closes, and the swing then ends 15 deg down."""
+    """The facing's handle pitched down more than 2/3 of the facing's open angle is out of this
+    (fake) arm's reach: the level grasp's lift ends beyond it, so the hand is placed turned half
+    the swing against it before it closes, and the swing then ends half the open angle down."""
     from manualbot.execute.registry import Grasping
 
     task = load_task("brewing-coffee")
+    goal = task.parts["facing"].hinge.open_angle
+    limit = 2.0 * goal / 3.0
     start = sk.pose(sk.side_rotation(0.0), np.array([0.5, -0.2, 0.25]))
-    ik = FakeIK(lambda T: T[2, 2] < -math.sin(math.radians(20.0)))
+    ik = FakeIK(lambda T: T[2, 2] < -math.sin(limit))
     env, robot = make_env(task, start, ik)
     facing = env.grounder.ground("facing")
     g = Grasping()
@@ -445,18 +457,19 @@ def test_a_lid_whose_swing_ends_out_of_reach_is_grasped_turned_against_it() -> N
     pre = g.pre_pose(step, facing, env)
     assert abs(pre[2, 2]) < 1e-9  # reached for level
     r = g.prepare(step, facing, env)
-    assert r is not None and r.ok and "turned -15 deg about the hinge" in r.target
+    half = math.degrees(goal / 2)
+    assert r is not None and r.ok and f"turned {-half:+.0f} deg about the hinge" in r.target
     R = env.grasp_R["facing"]
-    assert math.degrees(math.asin(R[2, 2])) == pytest.approx(15.0, abs=0.5)  # the approach tilted up
-    # the lift from there (as turn_to makes it) stays in reach and ends 15 deg down; from level it did not
+    assert math.degrees(math.asin(R[2, 2])) == pytest.approx(half, abs=0.5)  # the approach tilted up
+    # the lift from there (as turn_to makes it) stays in reach and ends half the angle down; from level it did not
     from manualbot.execute.turning import swing_path
 
-    handle, goal = site(env, "facing")[:3, 3], task.parts["facing"].hinge.open_angle
+    handle = site(env, "facing")[:3, 3]
     turned = swing_path(facing, env, sk.pose(R, handle), goal)
     level = swing_path(facing, env, sk.pose(pre[:3, :3], handle), goal)
-    assert min(T[2, 2] for T in turned) >= -math.sin(math.radians(20.0))
-    assert math.degrees(math.asin(-turned[-1][2, 2])) == pytest.approx(15.0, abs=0.5)
-    assert min(T[2, 2] for T in level) < -math.sin(math.radians(25.0))
+    assert min(T[2, 2] for T in turned) >= -math.sin(limit)
+    assert math.degrees(math.asin(-turned[-1][2, 2])) == pytest.approx(half, abs=0.5)
+    assert min(T[2, 2] for T in level) < -math.sin(limit + math.radians(5.0))
 
 
 def test_a_reach_from_under_a_lifted_facing_backs_out_first() -> None:
@@ -495,3 +508,102 @@ def test_a_reach_from_under_a_lifted_facing_backs_out_first() -> None:
     free, free_robot = make_env(task, sk.pose(sk.side_rotation(0.0), np.array([0.45, 0.0, 0.3])))
     assert C.clear_lead_in(free, "reach:pick", goal, 2.5, None, "facing", "part") is None
     assert len(free_robot.poses) == 1  # nothing moved
+
+
+def test_a_round_vessel_is_turned_about_the_vertical_when_no_tipping_reaches_as_held() -> None:
+    """No tipping over the opening reaches with the jug held as it was grasped (tool along +x):
+    the jug, round, is carried turned 20 deg about the vertical and tipped there, its lowest rim
+    point over the inlet."""
+    task, R0, start, inlet = _kettle_pour()
+
+    def as_held_near(T: np.ndarray) -> bool:
+        heading = math.degrees(math.atan2(T[1, 2], T[0, 2]))
+        return bool(abs(heading) < 10.0 and np.linalg.norm(T[:2, 3] - inlet[:2]) < 0.12 and T[2, 3] > 0.2)
+
+    env, robot = make_env(task, start, FakeIK(as_held_near), joints={"lid": math.radians(55)}, holding="jug")
+    r = ss.Pouring().run(_step("PouringObject", "jug", "kettle", action="pour"), env.grounder.ground("jug"), env)
+    assert r.ok, r.reason
+    k = int(np.argmin([(T[:3, :3] @ R0.T)[2, 2] for T in robot.poses]))  # the most tipped pose
+    Tk = robot.poses[k]
+    assert abs(math.degrees(math.atan2(Tk[1, 2], Tk[0, 2]))) == pytest.approx(20.0, abs=0.5)
+    upright = sk.pose(sk.side_rotation(math.atan2(Tk[1, 2], Tk[0, 2])), Tk[:3, 3])
+    lip = _lip(Tk, upright[:3, :3], task.objects["jug"], 1.0)
+    assert np.linalg.norm(lip[:2] - inlet[:2]) < 0.003
+
+
+class HandleRobot(FakeRobot):
+    """A fake robot whose closing fingers stop on a handle of radius ``radius``."""
+
+    def __init__(self, start: np.ndarray, radius: float) -> None:
+        super().__init__(start)
+        self.radius = radius
+
+    def set_gripper(self, opening: float, timeout: float = 1.0) -> float:
+        self.gripper.append(max(opening, self.radius))
+        return self.gripper[-1]
+
+
+def test_a_swing_one_grasp_cannot_carry_is_made_in_strokes(monkeypatch) -> None:
+    """This (fake) arm pitches the hand at most 20 deg up or down: the facing's lift to its open
+    angle turns a held handle further than that, so the hand lifts it as far as it reaches, lets
+    go, grasps it again turned back and lifts on; the facing ends at its open angle, and lowering
+    it is made in strokes the same way."""
+    from manualbot.execute.registry import Grasping
+
+    task = load_task("brewing-coffee")
+    goal = task.parts["facing"].hinge.open_angle
+    assert goal > math.radians(40.0)  # more than one grasp of this arm carries
+    limit = math.sin(math.radians(20.0))
+    probe, _ = make_env(task, np.eye(4))
+    handle = site(probe, "facing")
+    hinge = site(probe, "facing", task.parts["facing"].hinge.site)
+    start = sk.pose(sk.side_rotation(0.0), handle[:3, 3] - np.array([0.05, 0.0, 0.0]))
+    robot = HandleRobot(start, task.parts["facing"].grasp.radius)
+    env, _ = make_env(task, start, FakeIK(lambda T: abs(T[2, 2]) > limit + 1e-9))
+    env.ctx.robot = robot
+    facing = env.grounder.ground("facing")
+    k = hinge[:3, :3] @ np.asarray(task.parts["facing"].hinge.axis)
+
+    def observe(grounded) -> None:  # perception: the facing turns with the hand while it is held
+        if env.holding == "facing":
+            v = robot.tcp_pose()[:3, 3] - hinge[:3, 3]
+            env.scene.appliances["coffee_brewer"].joints["facing"] = held_at[0] + _angle(v0, v, k)
+
+    monkeypatch.setattr(env, "observe", observe)
+    g = Grasping()
+    step = _step("GraspingObject", "facing")
+    g.pre_pose(step, facing, env)
+    r = g.prepare(step, facing, env)
+    assert r is not None and r.ok and "carries part of the swing" in r.target
+    assert g.run(step, facing, env, reach=False).ok
+    held_at, v0 = [0.0], robot.tcp_pose()[:3, 3] - hinge[:3, 3]
+
+    regrasps = []
+    orig = sk.GraspingObject.run
+
+    def run(self, ctx):  # each grasp again re-anchors the simulated facing to the hand
+        out = orig(self, ctx)
+        if out.ok:
+            nonlocal v0
+            held_at[0] = env.scene.joint("facing")
+            v0 = robot.tcp_pose()[:3, 3] - hinge[:3, 3]
+            regrasps.append(held_at[0])
+        return out
+
+    monkeypatch.setattr(sk.GraspingObject, "run", run)
+    r = ss.LiftingPart().run(_step("LiftingPart", "facing", action="lift"), facing, env)
+    assert r.ok, r.reason
+    assert env.scene.joint("facing") == pytest.approx(goal, abs=1e-3)
+    strokes = [x for x in env.ctx.results if x.skill == "RotatingObject"]
+    assert len(strokes) >= 2 and strokes[-1].details["strokes"] == len(strokes)
+    assert len(regrasps) == len(strokes) - 1 and all(0.0 < a < goal for a in regrasps)
+    assert all(abs(T[2, 2]) <= limit + 1e-6 for T in robot.poses)  # never beyond the arm's pitch
+    r = ss.LiftingPart().run(_step("LiftingPart", "facing", action="lower"), facing, env)
+    assert r.ok, r.reason
+    assert env.scene.joint("facing") == pytest.approx(0.0, abs=1e-3)
+
+
+def _angle(a: np.ndarray, b: np.ndarray, k: np.ndarray) -> float:
+    """Signed angle (rad) from ``a`` to ``b`` about unit axis ``k``, in the plane normal to it."""
+    a, b = a - np.dot(a, k) * k, b - np.dot(b, k) * k
+    return math.atan2(float(np.dot(np.cross(a, b), k)), float(np.dot(a, b)))

@@ -32,7 +32,7 @@ from manualbot.execute.motions import object_frame, rotation_about
 from manualbot.execute.online_reach import reach_for
 from manualbot.execute.perceive import Detection, ObjectModel, locate_object
 from manualbot.execute.suite_skills import Inserting, LiftingPart, Pouring, PressingAndHolding, skipped
-from manualbot.execute.turning import swing_path, turn_to
+from manualbot.execute.turning import hinge_of, swing_path, turn_to
 from manualbot.execute.world_model import Frame, SceneModel
 from manualbot.robot.camera import CameraInfo
 from manualbot.task_folder import ObjectSpec, PartSpec, TaskSpec
@@ -43,6 +43,12 @@ PART_GRASP_CLEARANCE = 0.02  # m each finger stays clear of a handle or knob bef
 HINGE_PRETURN = (0.5, 0.25, -0.25, -0.5)
 LEVEL_TOLERANCE = math.radians(10.0)  # the fingers' closing axis this far off horizontal is levelled after a release
 REACH_S = 2.5  # s a learned reach takes without a goal change
+APPROACH_POSES = 8  # poses the check of a handle's approach samples
+MAX_STROKES = 4  # a hinged part's swing is made in at most this many grasps
+STROKE_MARGIN = math.radians(3.0)  # a stroke stops this short of where the arm's reach ends
+STROKE_MIN = math.radians(5.0)  # a stroke that turns the part less than this gets nowhere
+STROKE_MIN_POSES = 5  # swing poses a grasp must carry to count (see _hinged_grasp)
+ARM_TABLE_CLEARANCE = 0.06  # m the skeleton from elbow to wrist keeps above the table top while it swings a part (the links' radius and more)
 PART_PREGRASP = 0.05  # m the hand stands off a handle or knob before approaching it (the fingers are open only a little)
 
 
@@ -60,6 +66,10 @@ class Environment:
     holding: str | None = None
     on_snapshot: Callable[[str], None] | None = None
     perception_log: list[dict[str, object]] = field(default_factory=list)
+
+    def swing(self, target: Grounding, goal: float, tolerance: float = 0.0) -> sk.SkillResult:
+        """Swing the held handle of hinged part ``target`` to ``goal`` (rad): :func:`swing_held`."""
+        return swing_held(target, self, goal, tolerance)
 
     def observe(self, grounded: list[Grounding]) -> None:
         """Re-observe before a step: a fresh frame, the appliances of the parts the step acts on
@@ -190,16 +200,16 @@ def _press_skill(target: Grounding, env: Environment, reach: bool) -> sk.Pressin
                              frame=T)
 
 
-def _hinged_sequence(target: Grounding, env: Environment, g: sk.GraspingObject, R: np.ndarray) -> np.ndarray:
+def _hinged_sequence(target: Grounding, env: Environment, g: sk.GraspingObject, R: np.ndarray, goal: float) -> np.ndarray:
     """(N, 4, 4) TCP poses of what follows the pre-grasp of a hinged part's handle held with tool
-    orientation ``R``: the approach, the swing that follows (:func:`_swing_goal`) about the
-    perceived hinge as :func:`turn_to` will make it, the withdrawal."""
+    orientation ``R``: the approach (:data:`APPROACH_POSES`), the swing to angle ``goal`` (rad)
+    about the perceived hinge as :func:`turn_to` will make it, the withdrawal."""
     p = env.part(target)
     assert p.hinge is not None
     pre, at = g._pregrasp_position(R), np.asarray(g.position, float)
-    s = np.linspace(0.0, 1.0, 8)[:, None]
+    s = np.linspace(0.0, 1.0, APPROACH_POSES)[:, None]
     poses = [sk.pose(R, x) for x in pre + s * (at - pre)]
-    swing = swing_path(target, env, sk.pose(R, at), _swing_goal(target, env))
+    swing = swing_path(target, env, sk.pose(R, at), goal)
     end = swing[-1]
     withdraw = sk.pose(end[:3, :3], end[:3, 3] - 0.05 * end[:3, 2] + np.array([0.0, 0.0, 0.05]))
     return np.concatenate([np.stack(poses), swing[1:], withdraw[None]])
@@ -223,59 +233,197 @@ def _turned_about_hinge(target: Grounding, env: Environment, R: np.ndarray, angl
     return rotation_about(hinge[:3, :3] @ np.asarray(p.hinge.axis), np.array([angle]))[0] @ R
 
 
-def _configuration_for(Ts: np.ndarray, env: Environment) -> np.ndarray | None:
-    """Joint angles at ``Ts[0]`` from which the whole pose sequence is one continuous, reachable
-    joint path: the redundant arm's elbow is placed before a long constrained motion, since the
-    configuration a reach happens to end in may not carry through it."""
+def _reachable_prefix(Ts: np.ndarray, env: Environment, q0: np.ndarray) -> int:
+    """How many leading poses of ``Ts`` (N, 4, 4) the arm follows as one continuous joint path
+    from joint angles ``q0`` (bisection over prefixes; a path's prefix is planned as its start)."""
+    ik = env.ctx.ik
+    lo, hi = 0, len(Ts) + 1  # lo poses are reachable, hi are not
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        try:
+            ik.ik_path(Ts[:mid], q0)
+            lo = mid
+        except Unreachable:
+            hi = mid
+    return lo
+
+
+def _clear_of_table(q: np.ndarray, env: Environment) -> int:
+    """How many leading joint configurations of ``q`` (N, n) keep the arm from the elbow to the
+    wrist (its skeleton, :meth:`~manualbot.robot.ik.IKSolver.arm_points`, and the forearm between)
+    :data:`ARM_TABLE_CLEARANCE` above the table top (world z = 0): a swing's IK may carry the
+    hand while the forearm sweeps the table."""
+    for i, qi in enumerate(q):
+        P = env.ctx.ik.arm_points(qi)
+        fore = P[2:6]
+        mid = 0.5 * (fore[:-1] + fore[1:])
+        if min(float(fore[:, 2].min()), float(mid[:, 2].min())) < ARM_TABLE_CLEARANCE:
+            return i
+    return len(q)
+
+
+def _carried(Ts: np.ndarray, env: Environment, q0: np.ndarray) -> int:
+    """How many leading poses of ``Ts`` the arm carries from ``q0``: one continuous joint path
+    (:func:`_reachable_prefix`) with the forearm clear of the table (:func:`_clear_of_table`)."""
+    n = _reachable_prefix(Ts, env, q0)
+    return _clear_of_table(env.ctx.ik.ik_path(Ts[:n], q0), env) if n else 0
+
+
+def _configuration_for(Ts: np.ndarray, env: Environment) -> tuple[np.ndarray, int] | None:
+    """Joint angles at ``Ts[0]`` from which the pose sequence is one continuous, reachable joint
+    path, and how many of its poses that carries (all, when any elbow placement carries them;
+    else the most any does): the redundant arm's elbow is placed before a long constrained
+    motion, since the configuration a reach happens to end in may not carry through it."""
     robot, ik = env.ctx.robot, env.ctx.ik
     q_now = robot.joint_positions()
+    starts: list[np.ndarray] = []
     for elbow in (0.0, 0.4, -0.4, 0.8, -0.8, 1.2, -1.2):
         ref = q_now.copy()
         ref[2] += elbow  # the third joint turns the elbow about the shoulder-wrist line
         try:
             q0 = ik.solve_pose(Ts[0], ref)
-            ik.ik_path(Ts, q0)
         except Unreachable:
             continue
-        return q0
-    return None
+        try:
+            if _clear_of_table(ik.ik_path(Ts, q0), env) == len(Ts):
+                return q0, len(Ts)
+        except Unreachable:
+            pass
+        starts.append(q0)
+    return max(((q0, _carried(Ts, env, q0)) for q0 in starts), key=lambda t: t[1], default=None)
+
+
+def _hinged_grasp(target: Grounding, env: Environment, g: sk.GraspingObject, R0: np.ndarray,
+                  goal: float) -> tuple[np.ndarray, np.ndarray, str] | None:
+    """(tool orientation, joint angles at the pre-grasp, what was chosen) to grasp hinged part
+    ``target``'s handle (grasp ``g``) with, to swing it to ``goal`` (rad): ``R0`` with the elbow
+    placed to carry the whole swing, else ``R0`` turned about the hinge axis against (or with)
+    the swing by the fractions :data:`HINGE_PRETURN` of it (the swing's ends, where a lid's handle
+    is often at the edge of the arm's reach, then leave the hand less turned); for a part standing
+    part-way open, also as the hand would hold it shut, and from there a quarter or half of the
+    swing against it (a grasp again after a stroke: the hand's reachable pitch stays where it
+    was, the handle has turned). When none carries
+    all of it, the one that carries most (:func:`swing_held` makes the rest in further strokes);
+    None when none carries the approach and a few degrees of swing."""
+    now = env.scene.joint(target.name)
+    swing = goal - now
+    turns = [-f * swing for f in (0.0, *HINGE_PRETURN)]
+    if abs(now) > STROKE_MIN:  # a part part-way open: also as the hand held it shut, and turned on from there
+        turns += [t for t in (-now - f * swing for f in (0.0, 0.25, 0.5)) if min(abs(t - u) for u in turns) > STROKE_MIN]
+    best: tuple[np.ndarray, np.ndarray, str, int] | None = None
+    for turn in turns:
+        R = _turned_about_hinge(target, env, R0, turn)
+        Ts = _hinged_sequence(target, env, g, R, goal)
+        found = _configuration_for(Ts, env)
+        if found is None:
+            continue
+        q0, n = found
+        what = "elbow placement" if turn == 0.0 else f"pre-grasp turned {math.degrees(turn):+.0f} deg about the hinge"
+        if n >= len(Ts) - 1:  # all of it (a withdrawal out of reach has shorter ones)
+            return R, q0, what
+        if best is None or n > best[3]:
+            best = (R, q0, what, n)
+    if best is None or best[3] < APPROACH_POSES + STROKE_MIN_POSES:
+        return None
+    return best[0], best[1], f"{best[2]} (carries part of the swing)"
+
+
+def swing_held(target: Grounding, env: Environment, goal: float, tolerance: float = 0.0) -> sk.SkillResult:
+    """Swing the held handle of hinged part ``target`` to angle ``goal`` (rad) about its perceived
+    hinge (:func:`turn_to`): in one swing when the arm carries it from the grasp it holds, else in
+    strokes, as a person re-grips a lid their wrist cannot turn all the way: as far as the arm
+    reaches (less :data:`STROKE_MARGIN`), let go, grasp again to carry the rest
+    (:func:`_regrasp`), at most :data:`MAX_STROKES` strokes. The swing may end up to
+    ``tolerance`` (rad) short of ``goal`` when the arm reaches no further."""
+    strokes = 0
+    while True:
+        robot = env.ctx.robot
+        now, T = env.scene.joint(target.name), robot.tcp_pose()
+        path = swing_path(target, env, T, goal)
+        n = _carried(path, env, robot.joint_positions())
+        sign = 1.0 if goal >= now else -1.0
+        turned = sk.turned_about(path[:, :3, :3], hinge_of(target, env, T[:3, 3])[:3, 2])
+        stroke_goal = now + float(turned[max(n - 1, 0)]) - sign * STROKE_MARGIN
+        if n < len(path) and sign * (goal - now) <= tolerance and sign * (stroke_goal - now) < STROKE_MIN:
+            t = env.ctx.robot.time
+            r = sk.SkillResult("RotatingObject", target.name, True, f"stopped {math.degrees(abs(goal - now)):.0f} deg short of "
+                               f"{math.degrees(goal):.0f} deg: the arm reaches no further", t, t)
+            break
+        strokes += 1
+        if n >= len(path) or strokes >= MAX_STROKES or sign * (stroke_goal - now) < STROKE_MIN:
+            r = turn_to(target, env, goal)  # all of it, or the swing reports what stops it
+            break
+        r = turn_to(target, env, stroke_goal)
+        if not r.ok:
+            break
+        r = _regrasp(target, env, goal)
+        if not r.ok:
+            break
+    r.details["strokes"] = strokes
+    return r
+
+
+def _regrasp(target: Grounding, env: Environment, goal: float) -> sk.SkillResult:
+    """Let go of hinged part ``target``'s handle and grasp it again, chosen (:func:`_hinged_grasp`)
+    to carry its swing on to ``goal`` (rad) from the angle it is perceived at now."""
+    name = target.name
+    r = sk.ReleasingObject(name).run(env.ctx)
+    env.holding = None
+    if not r.ok:
+        return r
+    env.observe([target])
+    g = _grasp_skill(target, env, False)
+    found = _hinged_grasp(target, env, g, _front_rotation(target, env), goal)
+    if found is None:
+        t = env.ctx.robot.time
+        return sk.SkillResult("GraspingObject", name, False, f"unreachable: no grasp of the {name} at "
+                              f"{math.degrees(env.scene.joint(name)):.0f} deg carries its swing on", t, t)
+    R, q0, what = found
+    r = sk.MovingToConfiguration(q0, 2.0, target=f"{name} grasped again: {what}").run(env.ctx)
+    if not r.ok:
+        return r
+    env.grasp_R[name] = R
+    r = _grasp_skill(target, env, False, R).run(env.ctx)
+    if r.ok:
+        env.holding = name
+    return r
 
 
 class Grasping:
     """GraspingObject: close the fingers on an object (from its grasp) or a part's handle."""
 
     def pre_pose(self, step: plan.Skill, target: Grounding, env: Environment) -> np.ndarray:
+        """The pre-grasp TCP pose; for a hinged part's handle whose front pre-grasp is out of
+        reach (a lid standing far open), the grasp chosen to swing it (:func:`_hinged_grasp`)."""
         g = _grasp_skill(target, env, True)
         R = g.approach_rotation(env.ctx)
+        if target.kind == "part" and env.part(target).hinge is not None:
+            try:
+                env.ctx.ik.solve_pose(sk.pose(R, g._pregrasp_position(R)), env.ctx.robot.joint_positions())
+            except Unreachable:
+                found = _hinged_grasp(target, env, g, R, _swing_goal(target, env))
+                R = R if found is None else found[0]
         env.grasp_R[target.name] = R
         return sk.pose(R, g._pregrasp_position(R))
 
     def prepare(self, step: plan.Skill, target: Grounding, env: Environment) -> sk.SkillResult | None:
         """At the pre-grasp of a hinged part: move the arm in joint space to a configuration that
-        carries through the swing, when the reach ended in one that does not: the same hand pose
-        with the elbow placed elsewhere, else the hand turned about the hinge axis against (or
-        with) the swing by the fractions :data:`HINGE_PRETURN` of it: the swing's ends, where a
-        lid's handle is often at the edge of the arm's reach, then leave the hand less turned."""
+        carries through the swing that follows (:func:`_swing_goal`), when the reach ended in one
+        that does not (:func:`_hinged_grasp`)."""
         if target.kind != "part" or env.part(target).hinge is None:
             return None
         g = _grasp_skill(target, env, False)
         R0 = env.grasp_R.get(target.name, g.approach_rotation(env.ctx))
-        robot, ik = env.ctx.robot, env.ctx.ik
-        try:
-            ik.ik_path(_hinged_sequence(target, env, g, R0), robot.joint_positions())
+        goal = _swing_goal(target, env)
+        seq = _hinged_sequence(target, env, g, R0, goal)
+        if _carried(seq, env, env.ctx.robot.joint_positions()) == len(seq):
             return None  # the arm is already in a configuration that works
-        except Unreachable:
-            pass
-        swing = _swing_goal(target, env) - env.scene.joint(target.name)
-        for frac in (0.0, *HINGE_PRETURN):
-            R = _turned_about_hinge(target, env, R0, -frac * swing)
-            q0 = _configuration_for(_hinged_sequence(target, env, g, R), env)
-            if q0 is None:
-                continue
-            env.grasp_R[target.name] = R
-            what = "elbow placement" if frac == 0.0 else f"pre-grasp turned {math.degrees(-frac * swing):+.0f} deg about the hinge"
-            return sk.MovingToConfiguration(q0, 2.0, target=f"{target.name} {what}").run(env.ctx)
-        return None  # nothing better: the skill will report what fails
+        found = _hinged_grasp(target, env, g, R0, goal)
+        if found is None:
+            return None  # nothing better: the skill will report what fails
+        R, q0, what = found
+        env.grasp_R[target.name] = R
+        return sk.MovingToConfiguration(q0, 2.0, target=f"{target.name} {what}").run(env.ctx)
 
     def run(self, step: plan.Skill, target: Grounding, env: Environment, reach: bool = True) -> sk.SkillResult:
         R = env.grasp_R.get(target.name) if target.kind == "part" else None  # as prepare() placed the hand
@@ -324,7 +472,7 @@ class Turning:
         if p.hinge is None:
             raise ExecutionError(f"the {target.name} has no hinge to turn about")
         closing = step.action.split(" ")[0].lower() in ("close", "shut", "lower", "push")
-        return turn_to(target, env, 0.0 if closing else p.hinge.open_angle)
+        return swing_held(target, env, 0.0 if closing else p.hinge.open_angle)
 
 
 class Transporting:

@@ -438,7 +438,7 @@ class RotatingObject:
         details: dict[str, Any] = {"angle_rad": self.angle}
         if self.watch is None:
             return _record(ctx, _plan_and_follow(ctx, "RotatingObject", self.target, m.positions, m.rotations, m.source, details))
-        turned = _turned(m.rotations, H[:3, 2])  # the planned turn so far, per sample
+        turned = turned_about(m.rotations, H[:3, 2])  # the planned turn so far, per sample
         n_pieces = max(1, math.ceil(abs(self.angle) / self.watch_every))
         ends = [int(np.searchsorted(np.abs(turned), abs(self.angle) * k / n_pieces)) for k in range(1, n_pieces)] + [len(turned) - 1]
         watched: list[dict[str, float]] = []
@@ -465,7 +465,7 @@ class RotatingObject:
                                         np.concatenate([p.cartesian for p in pieces if p.cartesian is not None])))
 
 
-def _turned(rotations: np.ndarray, axis: np.ndarray) -> np.ndarray:
+def turned_about(rotations: np.ndarray, axis: np.ndarray) -> np.ndarray:
     """(N,) signed turn (rad) of each rotation from the first, about ``axis``, unwrapped."""
     rel = rotations @ rotations[0].T
     # the rotation's angle about the axis: atan2 of the skew part along it over the trace part
@@ -477,5 +477,5 @@ def _turned(rotations: np.ndarray, axis: np.ndarray) -> np.ndarray:
 __all__ = [
     "MotionSource", "MotionPlan", "MinJerkMotion", "DmpMotion", "min_jerk", "side_rotation", "pose", "slerp_rotations",
     "SkillResult", "SkillContext", "FollowingTrajectory", "MovingToPos", "MovingToConfiguration", "GraspingObject", "ReleasingObject",
-    "PressingButton", "RotatingObject", "joint_path",
+    "PressingButton", "RotatingObject", "joint_path", "turned_about",
 ]

@@ -12,10 +12,14 @@ what the task folder declares and the robot perceives, never on a task's or part
   part's opening (its ``fill``) so that, tilted by :data:`POUR_TILT` about the hand's approach
   axis (a wrist roll), its lip is :data:`LIP_ABOVE` above the opening (:data:`LIP_ABOVE_LOW`
   when the arm does not reach that); it is held tilted for :data:`POUR_SECONDS` and set upright
-  again. Which side it tips to is the one the arm reaches.
+  again. Which side it tips to is the one the arm reaches; a round vessel may be carried turned
+  about the vertical (:data:`POUR_HEADINGS_DEG`) when no tipping is reachable as it is held.
 - :class:`LiftingPart` (``LiftingPart``): the grasped handle of a hinged lid swings about the
-  perceived hinge to the lid's open angle (``lower``/``close``: to 0); the lid's angle is then
-  perceived again and must be within :data:`LID_TOLERANCE` of the goal.
+  perceived hinge to the lid's open angle (``lower``/``close``: to 0), in strokes with the handle
+  grasped again between them when one grasp cannot carry the whole swing
+  (:func:`manualbot.execute.registry.swing_held`; it may stop half of :data:`LID_TOLERANCE`
+  short where the arm reaches no further); the lid's angle is then perceived again and must be
+  within :data:`LID_TOLERANCE` of the goal.
 - :class:`PressingAndHolding` (``PressingAndHolding``): a pressed part (a lever pushed down
   along its slide, or a key held) is pushed ``press.depth_m`` past its face along its press axis
   and held ``press.hold_s``; a downward press is made with the lower edge of the closed fingers
@@ -37,7 +41,6 @@ from manualbot.errors import ExecutionError, Unreachable
 from manualbot.execute import skills as sk
 from manualbot.execute.grounding import Grounding, tokens
 from manualbot.execute.motions import hinge_frame
-from manualbot.execute.turning import turn_to
 from manualbot.robot.gripper import FINGER_HALF
 from manualbot.task_folder import TaskSpec
 
@@ -51,6 +54,7 @@ POUR_SECONDS = 3.0  # s held tipped
 LIP_ABOVE = 0.05  # m: the vessel's lip above the opening while it pours
 LIP_ABOVE_LOW = 0.03  # m: ... when the arm does not reach the tipping with the lip higher
 POUR_CARRY_CLEARANCE = 0.03  # m: the vessel is carried this much above where it pours from
+POUR_HEADINGS_DEG = (0.0, 20.0, -20.0, 40.0, -40.0)  # a round vessel's carry turned about the vertical, tried in turn
 PRESS_MIN_TRAVEL = 0.5  # of a press's declared depth the fingers must go past the face
 LID_TOLERANCE = math.radians(20.0)  # perceived lid angle within this of the goal
 LID_CLOSING_VERBS = frozenset({"lower", "close", "shut", "push"})
@@ -144,11 +148,8 @@ class Pouring:
         if dest.kind == "part" and env.part(dest).fill is None:
             raise ExecutionError(f"the {dest.name} takes no liquid (a {env.part(dest).kind}; task.json parts.{dest.name}.fill)")
         opening = env.scene.part_pose(dest.name)[:3, 3] if dest.kind == "part" else env.grasp_point(dest.name)
-        R = env.ctx.robot.tcp_pose()[:3, :3]
-        a = R[:, 2]
+        R_held = env.ctx.robot.tcp_pose()[:3, :3]
         up = np.array([0.0, 0.0, 1.0])
-        side = np.cross(a, up)
-        side /= np.linalg.norm(side)
         h = o.grasp.height if o.grasp.height is not None else 0.6 * o.height
         ik, q = env.ctx.ik, env.ctx.robot.joint_positions()
         # the vessel stands beside the opening, on the side away from the appliance's hinged parts
@@ -157,26 +158,36 @@ class Pouring:
         moving = [env.scene.part_pose(n, site=site)[:3, 3] for n, p in env.task.parts.items() if p.appliance == app and p.hinge is not None
                   for site in (p.site, p.hinge.site)]
 
-        def start(sign: float, above: float = LIP_ABOVE) -> np.ndarray:
+        def start(R: np.ndarray, sign: float, above: float = LIP_ABOVE) -> np.ndarray:
+            a = R[:, 2]
+            side = np.cross(a, up)
+            side /= np.linalg.norm(side)
             lip = (o.height - h) * up + o.radius * sign * side  # from the grasp centre, upright
             return opening + np.array([0.0, 0.0, above]) - _rotation(a, sign * self.tilt) @ lip
 
-        def clearance(sign: float) -> float:
-            return min((float(np.linalg.norm((start(sign) - m)[:2])) for m in moving), default=0.0)
+        def clearance(R: np.ndarray, sign: float) -> float:
+            return min((float(np.linalg.norm((start(R, sign) - m)[:2])) for m in moving), default=0.0)
 
         problems = []
-        signs = sorted((1.0, -1.0), key=clearance, reverse=True)
-        for sign, above in [(sg, ab) for ab in (LIP_ABOVE, LIP_ABOVE_LOW) for sg in signs]:
-            phi = sign * self.tilt
-            P0 = start(sign, above)
-            Ts = np.stack([sk.pose(_rotation(a, f * phi) @ R, P0) for f in np.linspace(0.0, 1.0, 9)])
-            try:
-                ik.solve_pose(sk.pose(R, P0 + np.array([0.0, 0.0, POUR_CARRY_CLEARANCE])), q)  # carried in from above
-                ik.ik_path(Ts, ik.solve_pose(Ts[0], q))
-            except Unreachable as err:
-                problems.append(str(err))
-                continue
-            return sk.pose(R, P0), a, phi
+        for above in (LIP_ABOVE, LIP_ABOVE_LOW):
+            for turn in POUR_HEADINGS_DEG:
+                # a round vessel held from its side may be carried turned about the vertical: the
+                # tipping then stands elsewhere around the opening, where the wrist may reach
+                if turn and o.shape.type != "cylinder":
+                    continue
+                R = _rotation(up, math.radians(turn)) @ R_held
+                a = R[:, 2]
+                for sign in sorted((1.0, -1.0), key=lambda sg: clearance(R, sg), reverse=True):
+                    phi = sign * self.tilt
+                    P0 = start(R, sign, above)
+                    Ts = np.stack([sk.pose(_rotation(a, f * phi) @ R, P0) for f in np.linspace(0.0, 1.0, 9)])
+                    try:
+                        ik.solve_pose(sk.pose(R, P0 + np.array([0.0, 0.0, POUR_CARRY_CLEARANCE])), q)  # carried in from above
+                        ik.ik_path(Ts, ik.solve_pose(Ts[0], q))
+                    except Unreachable as err:
+                        problems.append(str(err))
+                        continue
+                    return sk.pose(R, P0), a, phi
         raise Unreachable(f"no tipping of the {target.name} over the {dest.name} is reachable: {'; '.join(problems)}")
 
     def run(self, step: plan.Skill, target: Grounding, env: Environment, reach: bool = True) -> sk.SkillResult:
@@ -218,7 +229,7 @@ class LiftingPart:
         t0 = robot.time
         lowering = step.action.split(" ")[0].lower() in LID_CLOSING_VERBS
         goal = 0.0 if lowering else p.hinge.open_angle
-        r = turn_to(target, env, goal)
+        r = env.swing(target, goal, LID_TOLERANCE / 2)  # in strokes when one grasp cannot carry it all
         if not r.ok:
             return _fail("LiftingPart", target.name, r, t0, env)
         env.observe([target])
