@@ -607,3 +607,26 @@ def _angle(a: np.ndarray, b: np.ndarray, k: np.ndarray) -> float:
     """Signed angle (rad) from ``a`` to ``b`` about unit axis ``k``, in the plane normal to it."""
     a, b = a - np.dot(a, k) * k, b - np.dot(b, k) * k
     return math.atan2(float(np.dot(np.cross(a, b), k)), float(np.dot(a, b)))
+
+
+class LowForearmIK(FakeIK):
+    """A fake arm whose forearm hangs 0.2 m below the TCP."""
+
+    def arm_points(self, q: np.ndarray) -> np.ndarray:
+        p = decode(q)[:3, 3]
+        return np.vstack([np.tile(p + np.array([0.0, 0.0, 0.3]), (2, 1)), np.tile(p - np.array([0.0, 0.0, 0.2]), (4, 1)),
+                          np.tile(p, (3, 1))])
+
+
+def test_a_swing_is_carried_only_as_far_as_the_forearm_stays_off_the_table() -> None:
+    """The hand goes down 0.2 m in 20 poses: IK follows it all, but the forearm, 0.2 m below the
+    hand, comes within ARM_TABLE_CLEARANCE of the table top once the hand is lower than 0.26 m."""
+    from manualbot.execute import registry as reg
+
+    task = load_task("brewing-coffee")
+    Ts = np.stack([sk.pose(sk.side_rotation(0.0), np.array([0.5, 0.0, z])) for z in np.linspace(0.35, 0.15, 21)])
+    env, robot = make_env(task, Ts[0], LowForearmIK())
+    n = reg._carried(Ts, env, robot.joint_positions())
+    assert n == int(np.sum(Ts[:, 2, 3] - 0.2 >= reg.ARM_TABLE_CLEARANCE)) and 0 < n < len(Ts)
+    free, free_robot = make_env(task, Ts[0])
+    assert reg._carried(Ts, free, free_robot.joint_positions()) == len(Ts)
