@@ -418,14 +418,14 @@ def test_a_handle_is_grasped_turned_with_its_part() -> None:
     """The kettle's lid stands 60 deg open: the hand meets its knob as when the lid is shut, turned
     with it about the hinge (level fingers hit the knob's stem); a door's hinge is vertical, so its
     grasp stays level, along the door's face."""
-    from manualbot.execute.registry import _front_rotation
+    from manualbot.execute.grasps import front_rotation
 
     task = load_task("boiling-water")
     start = sk.pose(sk.side_rotation(0.0), np.array([0.5, 0.1, 0.25]))
     shut, _ = make_env(task, start)
     lid = shut.grounder.ground("lid")
     env, _ = make_env(task, start, joints={"lid": math.radians(60.0)})
-    R0, R = _front_rotation(lid, shut), _front_rotation(lid, env)
+    R0, R = front_rotation(lid, shut), front_rotation(lid, env)
     hinge = site(env, "lid", task.parts["lid"].hinge.site)
     k = hinge[:3, :3] @ np.asarray(task.parts["lid"].hinge.axis)
     K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
@@ -434,7 +434,7 @@ def test_a_handle_is_grasped_turned_with_its_part() -> None:
     assert abs(R0[2, 1]) < 1e-9 and abs(R[2, 1]) > 0.8  # level when shut; the fingers' axis turned 60 deg
     door_task = load_task("open-microwave-door")
     denv, _ = make_env(door_task, start, joints={"door": math.radians(45.0)})
-    Rd = _front_rotation(denv.grounder.ground("door"), denv)
+    Rd = front_rotation(denv.grounder.ground("door"), denv)
     a = site(denv, "door")[:3, 0]
     assert np.allclose(Rd, sk.side_rotation(math.atan2(a[1], a[0])), atol=1e-9)
 
@@ -621,12 +621,12 @@ class LowForearmIK(FakeIK):
 def test_a_swing_is_carried_only_as_far_as_the_forearm_stays_off_the_table() -> None:
     """The hand goes down 0.2 m in 20 poses: IK follows it all, but the forearm, 0.2 m below the
     hand, comes within ARM_TABLE_CLEARANCE of the table top once the hand is lower than 0.26 m."""
-    from manualbot.execute import registry as reg
+    from manualbot.execute import grasps
 
     task = load_task("brewing-coffee")
     Ts = np.stack([sk.pose(sk.side_rotation(0.0), np.array([0.5, 0.0, z])) for z in np.linspace(0.35, 0.15, 21)])
     env, robot = make_env(task, Ts[0], LowForearmIK())
-    n = reg._carried(Ts, env, robot.joint_positions())
-    assert n == int(np.sum(Ts[:, 2, 3] - 0.2 >= reg.ARM_TABLE_CLEARANCE)) and 0 < n < len(Ts)
+    n = grasps.carried(Ts, env, robot.joint_positions())
+    assert n == int(np.sum(Ts[:, 2, 3] - 0.2 >= grasps.ARM_TABLE_CLEARANCE)) and 0 < n < len(Ts)
     free, free_robot = make_env(task, Ts[0])
-    assert reg._carried(Ts, free, free_robot.joint_positions()) == len(Ts)
+    assert grasps.carried(Ts, free, free_robot.joint_positions()) == len(Ts)

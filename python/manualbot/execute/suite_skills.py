@@ -17,7 +17,7 @@ what the task folder declares and the robot perceives, never on a task's or part
 - :class:`LiftingPart` (``LiftingPart``): the grasped handle of a hinged lid swings about the
   perceived hinge to the lid's open angle (``lower``/``close``: to 0), in strokes with the handle
   grasped again between them when one grasp cannot carry the whole swing
-  (:func:`manualbot.execute.registry.swing_held`; it may stop half of :data:`LID_TOLERANCE`
+  (:func:`manualbot.execute.grasps.swing_held`; it may stop half of :data:`LID_TOLERANCE`
   short where the arm reaches no further); the lid's angle is then perceived again and must be
   within :data:`LID_TOLERANCE` of the goal.
 - :class:`PressingAndHolding` (``PressingAndHolding``): a pressed part (a lever pushed down
