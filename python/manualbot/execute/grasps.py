@@ -35,7 +35,7 @@ MAX_STROKES = 4  # a hinged part's swing is made in at most this many grasps
 STROKE_MARGIN = math.radians(3.0)  # a stroke stops this short of where the arm's reach ends
 STROKE_MIN = math.radians(5.0)  # a stroke that turns the part less than this gets nowhere
 STROKE_MIN_POSES = 5  # swing poses a grasp must carry to count (see hinged_grasp)
-ARM_TABLE_CLEARANCE = 0.06  # m the skeleton from elbow to wrist keeps above the table top while it swings a part (the links' radius and more)
+ARM_TABLE_CLEARANCE = 0.06  # m the arm's skeleton from the elbow on keeps above the table top while it swings a part (the links' radius and more)
 PART_PREGRASP = 0.05  # m the hand stands off a handle or knob before approaching it (the fingers are open only a little)
 
 
@@ -119,13 +119,14 @@ def _reachable_prefix(Ts: np.ndarray, env: Environment, q0: np.ndarray) -> int:
 
 
 def _clear_of_table(q: np.ndarray, env: Environment) -> int:
-    """How many leading joint configurations of ``q`` (N, n) keep the arm from the elbow to the
-    wrist (its skeleton, :meth:`~manualbot.robot.ik.IKSolver.arm_points`, and the forearm between)
-    :data:`ARM_TABLE_CLEARANCE` above the table top (world z = 0): a swing's IK may carry the
-    hand while the forearm sweeps the table."""
+    """How many leading joint configurations of ``q`` (N, n) keep the arm from its elbow to its
+    wrist :data:`ARM_TABLE_CLEARANCE` above the table top (world z = 0): its skeleton
+    (:meth:`~manualbot.robot.ik.IKSolver.arm_points`) without the first two points (base,
+    shoulder) and the last three (flange, hand), and the links between. A swing's IK may carry
+    the hand while the forearm sweeps the table."""
     for i, qi in enumerate(q):
         P = env.ctx.ik.arm_points(qi)
-        fore = P[2:6]
+        fore = P[2:-3]
         mid = 0.5 * (fore[:-1] + fore[1:])
         if min(float(fore[:, 2].min()), float(mid[:, 2].min())) < ARM_TABLE_CLEARANCE:
             return i

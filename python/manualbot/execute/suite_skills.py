@@ -188,7 +188,9 @@ class Pouring:
                         problems.append(str(err))
                         continue
                     return sk.pose(R, P0), a, phi
-        raise Unreachable(f"no tipping of the {target.name} over the {dest.name} is reachable: {'; '.join(problems)}")
+        distinct = list(dict.fromkeys(problems))
+        raise Unreachable(f"no tipping of the {target.name} over the {dest.name} is reachable: {'; '.join(distinct[:4])}"
+                          + (f" (and {len(distinct) - 4} more)" if len(distinct) > 4 else ""))
 
     def run(self, step: plan.Skill, target: Grounding, env: Environment, reach: bool = True) -> sk.SkillResult:
         _held(step, target, env)
