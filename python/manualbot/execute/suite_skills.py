@@ -17,7 +17,7 @@ what the task folder declares and the robot perceives, never on a task's or part
 - :class:`LiftingPart` (``LiftingPart``): the grasped handle of a hinged lid swings about the
   perceived hinge to the lid's open angle (``lower``/``close``: to 0), in strokes with the handle
   grasped again between them when one grasp cannot carry the whole swing
-  (:func:`manualbot.execute.registry.swing_held`; it may stop half of :data:`LID_TOLERANCE`
+  (:func:`manualbot.execute.grasps.swing_held`; it may stop half of :data:`LID_TOLERANCE`
   short where the arm reaches no further); the lid's angle is then perceived again and must be
   within :data:`LID_TOLERANCE` of the goal.
 - :class:`PressingAndHolding` (``PressingAndHolding``): a pressed part (a lever pushed down
@@ -188,7 +188,9 @@ class Pouring:
                         problems.append(str(err))
                         continue
                     return sk.pose(R, P0), a, phi
-        raise Unreachable(f"no tipping of the {target.name} over the {dest.name} is reachable: {'; '.join(problems)}")
+        distinct = list(dict.fromkeys(problems))
+        raise Unreachable(f"no tipping of the {target.name} over the {dest.name} is reachable: {'; '.join(distinct[:4])}"
+                          + (f" (and {len(distinct) - 4} more)" if len(distinct) > 4 else ""))
 
     def run(self, step: plan.Skill, target: Grounding, env: Environment, reach: bool = True) -> sk.SkillResult:
         _held(step, target, env)
