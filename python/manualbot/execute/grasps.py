@@ -173,9 +173,9 @@ def hinged_grasp(target: Grounding, env: Environment, g: sk.GraspingObject, R0: 
     is often at the edge of the arm's reach, then leave the hand less turned); for a part standing
     part-way open, also as the hand would hold it shut, and from there a quarter or half of the
     swing against it (a grasp again after a stroke: the hand's reachable pitch stays where it
-    was, the handle has turned). When none carries
-    all of it, the one that carries most (:func:`swing_held` makes the rest in further strokes);
-    None when none carries the approach and a few degrees of swing."""
+    was, the handle has turned). When none carries all of it, the one that carries most
+    (:func:`swing_held` makes the rest in further strokes); None when none carries the approach
+    and a few degrees of swing."""
     now = env.scene.joint(target.name)
     swing = goal - now
     turns = [-f * swing for f in (0.0, *HINGE_PRETURN)]
