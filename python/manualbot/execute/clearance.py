@@ -97,7 +97,8 @@ def appliance_distance(env: Environment, points: np.ndarray) -> np.ndarray:
 
 def hand_distance(env: Environment, Ts: np.ndarray, opening: float) -> np.ndarray:
     """(N,) least distance (m) between the hand at TCP poses ``Ts`` (N, 4, 4), each finger
-    ``opening`` (m) from the centre line, and the perceived appliances (negative: the hand would be inside one)."""
+    ``opening`` (m) from the centre line, and the perceived appliances (negative: the hand would
+    be inside one)."""
     Ts = np.asarray(Ts, float).reshape(-1, 4, 4)
     c, r = hand_spheres(opening)
     world = np.einsum("nij,mj->nmi", Ts[:, :3, :3], c) + Ts[:, None, :3, 3]
@@ -170,8 +171,8 @@ def clear_lead_in(env: Environment, label: str, goal: np.ndarray, duration: floa
 
 
 def _away_directions(env: Environment, T0: np.ndarray, opening: float) -> list[np.ndarray]:
-    """Level unit directions to back out in: down the appliance distance's horizontal gradient
-    at the hand, then towards the arm's base."""
+    """Level unit directions to back out in: along the horizontal gradient of the hand's distance
+    from the appliances (where it grows fastest), then towards the arm's base."""
     out = []
     e = 0.005
     g = np.array([hand_distance(env, sk.pose(T0[:3, :3], T0[:3, 3] + e * u)[None], opening)[0]
