@@ -313,6 +313,26 @@ def test_ik_reaches_and_rejects(arm_world) -> None:
         ik.ik_path(near_limit, q_at + np.where(np.arange(len(q_at)) == 3, 0.2 * np.sign(over[3] - q_at[3]), 0.0))
 
 
+def test_elbow_placements_reach_the_same_pose_with_the_elbow_elsewhere(arm_world) -> None:
+    """The redundant arm reaches one TCP pose with its elbow in several places: the first
+    placement is the one nearest the reference, the others differ (the elbow moved by
+    centimetres), the elbow-up one among them, and every one lands the hand on the pose."""
+    from manualbot.sim.ik import make_ik
+    from manualbot.execute.skills import elbow_placements, pose, side_rotation
+
+    ik = make_ik(arm_world)
+    T = pose(side_rotation(0.3), np.array([0.6, 0.1, 0.15]))
+    q_near = ik.solve_pose(T, arm_world.arm_home)
+    qs = elbow_placements(ik, T, q_near)
+    assert np.allclose(qs[0], q_near, atol=1e-6)
+    assert len(qs) >= 3
+    for q in qs:
+        assert np.allclose(ik.sim.fk(q), T, atol=1e-6)
+    elbows = np.array([ik.arm_points(q)[3] for q in qs])
+    assert np.ptp(elbows, axis=0).max() > 0.05
+    assert any(np.allclose(q, ik.solve_pose(T, None), atol=1e-9) for q in qs)
+
+
 def test_ik_for_another_arm_than_the_scenes_is_refused(arm_world) -> None:
     from manualbot.errors import InternalError
     from manualbot.kinematics import Arm

@@ -510,6 +510,35 @@ def test_a_reach_from_under_a_lifted_facing_backs_out_first() -> None:
     assert len(free_robot.poses) == 1  # nothing moved
 
 
+def test_a_joint_space_move_to_a_handle_goes_round_the_appliance() -> None:
+    """The hand stands over the shut facing, behind its handle; the joint-space move to the
+    pre-grasp in front of the handle would sweep the fingers through the facing's front edge, so
+    the hand goes first to a pose backed off and raised from the pre-grasp, and straight in from
+    there, keeping clear; the arm ends at the goal's joint angles."""
+    from manualbot.execute import clearance as C
+
+    task = load_task("brewing-coffee")
+    probe, _ = make_env(task, np.eye(4))
+    handle = site(probe, "facing")[:3, 3]
+    R = sk.side_rotation(0.0)
+    start = sk.pose(R, handle + np.array([0.08, 0.0, 0.08]))
+    env, robot = make_env(task, start)
+    robot.gripper.append(0.028)
+    q_goal = env.ctx.ik.solve_pose(sk.pose(R, handle - np.array([0.05, 0.0, 0.0])), robot.joint_positions())
+    d0 = C.hand_distance(env, start[None], 0.028)[0]
+    direct = C.hand_distance(env, C._hand_poses(env, C._joint_move(robot.joint_positions(), q_goal)), 0.028)
+    assert d0 > C.HAND_CLEARANCE and direct.min() < 0.0  # straight through the facing
+    r = C.clear_joint_move(env, q_goal, 2.0, "facing pre-grasp")
+    assert r.ok, r.reason
+    moved = [x.target for x in env.ctx.results]
+    assert any("back and" in t and "up first" in t for t in moved), moved
+    assert C.hand_distance(env, np.stack(robot.poses), 0.028).min() > C.HAND_CLEARANCE - 1e-3
+    np.testing.assert_allclose(robot.joint_positions(), q_goal, atol=1e-9)
+    free, free_robot = make_env(task, sk.pose(R, handle - np.array([0.15, 0.0, 0.0])))
+    assert C.clear_joint_move(free, q_goal, 2.0, "facing pre-grasp").ok
+    assert [x.skill for x in free.ctx.results] == ["MovingToConfiguration"]  # clear: straight there
+
+
 def test_a_round_vessel_is_turned_about_the_vertical_when_no_tipping_reaches_as_held() -> None:
     """No tipping over the opening reaches with the jug held as it was grasped (tool along +x):
     the jug, round, is carried turned 20 deg about the vertical and tipped there, its lowest rim
@@ -543,17 +572,15 @@ class HandleRobot(FakeRobot):
         return self.gripper[-1]
 
 
-def test_a_swing_one_grasp_cannot_carry_is_made_in_strokes(monkeypatch) -> None:
-    """This (fake) arm pitches the hand at most 20 deg up or down: the facing's lift to its open
-    angle turns a held handle further than that, so the hand lifts it as far as it reaches, lets
-    go, grasps it again turned back and lifts on; the facing ends at its open angle, and lowering
-    it is made in strokes the same way."""
+def _held_facing(monkeypatch, pitch_deg: float):
+    """The brewer's facing, shut, its handle grasped by a fake arm that pitches the hand at most
+    ``pitch_deg`` up or down; perception sees the facing turn with the hand about its hinge from
+    where it was last grasped. Returns (task, env, robot, the facing's grounding, the angles it
+    was grasped again at)."""
     from manualbot.execute.registry import Grasping
 
     task = load_task("brewing-coffee")
-    goal = task.parts["facing"].hinge.open_angle
-    assert goal > math.radians(40.0)  # more than one grasp of this arm carries
-    limit = math.sin(math.radians(20.0))
+    limit = math.sin(math.radians(pitch_deg))
     probe, _ = make_env(task, np.eye(4))
     handle = site(probe, "facing")
     hinge = site(probe, "facing", task.parts["facing"].hinge.site)
@@ -563,44 +590,69 @@ def test_a_swing_one_grasp_cannot_carry_is_made_in_strokes(monkeypatch) -> None:
     env.ctx.robot = robot
     facing = env.grounder.ground("facing")
     k = hinge[:3, :3] @ np.asarray(task.parts["facing"].hinge.axis)
+    held = {"at": 0.0, "v0": np.zeros(3)}
 
-    def observe(grounded) -> None:  # perception: the facing turns with the hand while it is held
+    def observe(grounded) -> None:
         if env.holding == "facing":
             v = robot.tcp_pose()[:3, 3] - hinge[:3, 3]
-            env.scene.appliances["coffee_brewer"].joints["facing"] = held_at[0] + _angle(v0, v, k)
+            env.scene.appliances["coffee_brewer"].joints["facing"] = held["at"] + _angle(held["v0"], v, k)
 
     monkeypatch.setattr(env, "observe", observe)
     g = Grasping()
     step = _step("GraspingObject", "facing")
     g.pre_pose(step, facing, env)
     r = g.prepare(step, facing, env)
-    assert r is not None and r.ok and "carries part of the swing" in r.target
+    assert r is None or (r.ok and "carries part of the swing" in r.target)
     assert g.run(step, facing, env, reach=False).ok
-    held_at, v0 = [0.0], robot.tcp_pose()[:3, 3] - hinge[:3, 3]
-
-    regrasps = []
+    held["v0"] = robot.tcp_pose()[:3, 3] - hinge[:3, 3]
+    regrasps: list[float] = []
     orig = sk.GraspingObject.run
 
     def run(self, ctx):  # each grasp again re-anchors the simulated facing to the hand
         out = orig(self, ctx)
         if out.ok:
-            nonlocal v0
-            held_at[0] = env.scene.joint("facing")
-            v0 = robot.tcp_pose()[:3, 3] - hinge[:3, 3]
-            regrasps.append(held_at[0])
+            held["at"] = env.scene.joint("facing")
+            held["v0"] = robot.tcp_pose()[:3, 3] - hinge[:3, 3]
+            regrasps.append(held["at"])
         return out
 
     monkeypatch.setattr(sk.GraspingObject, "run", run)
+    return task, env, robot, facing, regrasps
+
+
+def test_a_swing_one_grasp_cannot_carry_is_made_in_strokes(monkeypatch) -> None:
+    """This (fake) arm pitches the hand at most 20 deg up or down: the facing's lift to its open
+    angle turns a held handle further than that, so the hand lifts it as far as it reaches, lets
+    go, grasps it again turned back and lifts on; the facing ends at its open angle, and lowering
+    it is made in strokes the same way."""
+    task, env, robot, facing, regrasps = _held_facing(monkeypatch, 20.0)
+    goal = task.parts["facing"].hinge.open_angle
+    assert goal > math.radians(40.0)  # more than one grasp of this arm carries
     r = ss.LiftingPart().run(_step("LiftingPart", "facing", action="lift"), facing, env)
     assert r.ok, r.reason
     assert env.scene.joint("facing") == pytest.approx(goal, abs=1e-3)
     strokes = [x for x in env.ctx.results if x.skill == "RotatingObject"]
     assert len(strokes) >= 2 and strokes[-1].details["strokes"] == len(strokes)
     assert len(regrasps) == len(strokes) - 1 and all(0.0 < a < goal for a in regrasps)
+    limit = math.sin(math.radians(20.0))
     assert all(abs(T[2, 2]) <= limit + 1e-6 for T in robot.poses)  # never beyond the arm's pitch
     r = ss.LiftingPart().run(_step("LiftingPart", "facing", action="lower"), facing, env)
     assert r.ok, r.reason
     assert env.scene.joint("facing") == pytest.approx(0.0, abs=1e-3)
+
+
+def test_a_grasp_that_carries_less_than_a_stroke_turns_the_part_as_far_as_it_reaches(monkeypatch) -> None:
+    """The held facing is to be swung to 12 deg, 10 deg short being enough; this arm pitches the
+    hand 7 deg, less than a stroke's margin and least turn: the facing is turned as far as that
+    reaches less the margin (about 4 deg, within the tolerance), in one stroke, not grasped again."""
+    from manualbot.execute import grasps
+
+    _, env, robot, facing, regrasps = _held_facing(monkeypatch, 7.0)
+    assert env.scene.joint("facing") == 0.0
+    r = grasps.swing_held(facing, env, math.radians(12.0), math.radians(10.0))
+    assert r.ok, r.reason
+    assert r.details["strokes"] == 1 and not regrasps
+    assert math.degrees(env.scene.joint("facing")) == pytest.approx(7.0 - math.degrees(grasps.STROKE_MARGIN), abs=0.3)
 
 
 def _angle(a: np.ndarray, b: np.ndarray, k: np.ndarray) -> float:
@@ -621,12 +673,27 @@ class LowForearmIK(FakeIK):
 def test_a_swing_is_carried_only_as_far_as_the_forearm_stays_off_the_table() -> None:
     """The hand goes down 0.2 m in 20 poses: IK follows it all, but the forearm, 0.2 m below the
     hand, comes within ARM_TABLE_CLEARANCE of the table top once the hand is lower than 0.26 m."""
-    from manualbot.execute import grasps
+    from manualbot.execute import clearance, grasps
 
     task = load_task("brewing-coffee")
     Ts = np.stack([sk.pose(sk.side_rotation(0.0), np.array([0.5, 0.0, z])) for z in np.linspace(0.35, 0.15, 21)])
     env, robot = make_env(task, Ts[0], LowForearmIK())
     n = grasps.carried(Ts, env, robot.joint_positions())
-    assert n == int(np.sum(Ts[:, 2, 3] - 0.2 >= grasps.ARM_TABLE_CLEARANCE)) and 0 < n < len(Ts)
+    assert n == int(np.sum(Ts[:, 2, 3] - 0.2 >= clearance.ARM_TABLE_CLEARANCE)) and 0 < n < len(Ts)
     free, free_robot = make_env(task, Ts[0])
     assert grasps.carried(Ts, free, free_robot.joint_positions()) == len(Ts)
+
+
+def test_a_grasp_lifts_less_when_the_full_lift_is_out_of_reach() -> None:
+    """The arm reaches no more than 3 cm above the grasp point (as an elbow at its limit would):
+    the closed hand lifts by the highest fraction of the lift within that, straight up, and the
+    grasp holds; with nothing in the way it lifts the full height."""
+    p = np.array([0.5, 0.1, 0.05])
+    start = sk.pose(sk.side_rotation(0.0), p - np.array([0.08, 0.0, 0.0]))
+    for ceiling, lifted in ((p[2] + 0.03, sk.LIFT_FRACTIONS[2] * 0.05), (1.0, 0.05)):
+        robot = HandleRobot(start, 0.02)
+        ctx = sk.SkillContext(robot, FakeIK(lambda T, c=ceiling: T[2, 3] > c + 1e-9))
+        r = sk.GraspingObject("pod", p, 0.02, R=sk.side_rotation(0.0), from_above=False, reach=False, lift=0.05).run(ctx)
+        assert r.ok, r.reason
+        assert r.details["lift_m"] == pytest.approx(lifted)
+        np.testing.assert_allclose(robot.tcp_pose()[:3, 3], p + np.array([0.0, 0.0, lifted]), atol=1e-9)

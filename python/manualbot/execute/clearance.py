@@ -34,8 +34,14 @@ if TYPE_CHECKING:
     from manualbot.execute.registry import Environment
 
 HAND_CLEARANCE = 0.01  # m a free hand's path keeps from an appliance
+ARM_TABLE_CLEARANCE = 0.06  # m the arm's skeleton from the elbow on keeps above the table top (the links' radius and more)
 BACK_OUT_M = (0.04, 0.08, 0.12, 0.16, 0.20)  # m tried in turn, level, away from the appliance
 BACK_OUT_S = 1.2  # s the backing-out move takes
+ELBOW_S = 2.0  # s turning the elbow before a reach takes
+# (back, up) m: where a joint-space move's goal pose is first made from, backed off along its approach and raised
+VIA_OFFSETS_M = ((0.04, 0.0), (0.08, 0.0), (0.12, 0.0), (0.08, 0.06), (0.12, 0.10))
+VIA_IN_S = 1.0  # s the straight move in from there takes
+VIA_JOINT_TOLERANCE = 0.05  # rad the move in may end off the goal's joint angles (the same elbow placement)
 _PALM_HALF = (0.03, 0.045)  # m the palm's half width (tool x) and half depth (tool y), as built
 
 
@@ -128,16 +134,31 @@ def _line(T0: np.ndarray, T1: np.ndarray, n: int = 12) -> np.ndarray:
     return Ts
 
 
+def arm_clear_of_table(q: np.ndarray, env: Environment) -> int:
+    """How many leading joint configurations of ``q`` (N, n) keep the arm from its elbow to its
+    wrist :data:`ARM_TABLE_CLEARANCE` above the table top (world z = 0): its skeleton
+    (:meth:`~manualbot.robot.ik.IKSolver.arm_points`) without the first two points (base,
+    shoulder) and the last three (flange, hand), and the links between. IK may carry the hand
+    where it is sent while the elbow or forearm sweeps the table."""
+    for i, qi in enumerate(q):
+        P = env.ctx.ik.arm_points(qi)
+        fore = P[2:-3]
+        mid = 0.5 * (fore[:-1] + fore[1:])
+        if min(float(fore[:, 2].min()), float(mid[:, 2].min())) < ARM_TABLE_CLEARANCE:
+            return i
+    return len(q)
+
+
 def executed_path(env: Environment, Ts: np.ndarray, q0: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     """The TCP poses the hand passes through when the arm is sent along ``Ts`` from joint angles
     ``q0`` (the planned path, or the joint-space detour the skills fall back on:
-    :func:`~manualbot.execute.skills.joint_path`), and the joint angles it ends in; None when
-    the arm cannot get there."""
+    :func:`~manualbot.execute.skills.joint_path`), and the joint angles on the way (N, n); None
+    when the arm cannot get there."""
     try:
         q, detour = sk.joint_path(env.ctx, Ts, q0)
     except Unreachable:
         return None
-    return (np.stack([env.ctx.ik.fk(qi) for qi in q]) if detour else Ts), q[-1]
+    return (_hand_poses(env, q) if detour else Ts), q
 
 
 def clear_lead_in(env: Environment, label: str, goal: np.ndarray, duration: float, frame: np.ndarray | None,
@@ -147,15 +168,22 @@ def clear_lead_in(env: Environment, label: str, goal: np.ndarray, duration: floa
     away from the appliance (the horizontal direction the distance grows fastest in, else
     towards the arm's base), by the first of :data:`BACK_OUT_M` from where the reach is clear.
     The fingers are taken as open as they are or as the reach opens them to (``grip``, m per
-    finger), whichever is wider. Returns the backing-out move's result, or None when the reach
-    is clear as it is (or nothing clears it: the reach then runs as planned)."""
-    if not env.scene.models:
-        return None
+    finger), whichever is wider. When the arm, on that path, would sweep the table with its
+    elbow or forearm (:func:`arm_clear_of_table`), the elbow is placed first
+    (:func:`_place_elbow`). Returns the move's result, or None when the reach is clear as it is
+    (or nothing clears it: the reach then runs as planned)."""
     robot = env.ctx.robot
     opening = max(float(robot.gripper_opening()), grip or 0.0)
     T0, q0 = robot.tcp_pose(), robot.joint_positions()
     reach = executed_path(env, _reach_path(env, label, T0, goal, duration, frame, target, kind), q0)
-    if reach is None or not _blocked(hand_distance(env, reach[0], opening)):
+    if reach is None:
+        return None
+    hand_blocked = _blocked(hand_distance(env, reach[0], opening))
+    if arm_clear_of_table(reach[1], env) < len(reach[1]):
+        placed = _place_elbow(env, label, goal, duration, frame, target, kind, opening)
+        if placed is not None or not hand_blocked:
+            return placed
+    if not hand_blocked:
         return None
     for away in _away_directions(env, T0, opening):
         for d in BACK_OUT_M:
@@ -163,11 +191,79 @@ def clear_lead_in(env: Environment, label: str, goal: np.ndarray, duration: floa
             out = executed_path(env, _line(T0, T1), q0)
             if out is None or _blocked(hand_distance(env, out[0], opening)):
                 break  # this way runs into something too (or out of reach)
-            on = executed_path(env, _reach_path(env, label, T1, goal, duration, frame, target, kind), out[1])
+            on = executed_path(env, _reach_path(env, label, T1, goal, duration, frame, target, kind), out[1][-1])
             if on is None or _blocked(hand_distance(env, on[0], opening)):
                 continue
             return sk.MovingToPos(T1, BACK_OUT_S, target=f"hand backed out {100 * d:.0f} cm before the reach to the {target}").run(env.ctx)
     return None
+
+
+def _place_elbow(env: Environment, label: str, goal: np.ndarray, duration: float, frame: np.ndarray | None,
+                 target: str, kind: str, opening: float) -> sk.SkillResult | None:
+    """Turn the elbow, the hand staying where it is, to the first placement
+    (:func:`~manualbot.execute.skills.elbow_placements`) from which the learned reach keeps the
+    arm off the table and the hand clear, the joint-space move there too; None when none does."""
+    robot, ik = env.ctx.robot, env.ctx.ik
+    T0, q0 = robot.tcp_pose(), robot.joint_positions()
+    for q1 in sk.elbow_placements(ik, T0, q0):
+        if float(np.abs(q1 - q0).max()) < 1e-3:
+            continue  # where it is
+        move = _joint_move(q0, q1)
+        if arm_clear_of_table(move, env) < len(move) or _blocked(hand_distance(env, _hand_poses(env, move), opening)):
+            continue
+        on = executed_path(env, _reach_path(env, label, T0, goal, duration, frame, target, kind), q1)
+        if on is None or arm_clear_of_table(on[1], env) < len(on[1]) or _blocked(hand_distance(env, on[0], opening)):
+            continue
+        return sk.MovingToConfiguration(q1, ELBOW_S, target=f"elbow placed for the reach to the {target}").run(env.ctx)
+    return None
+
+
+def _joint_move(q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
+    """(24, n) joint angles of a minimum-jerk joint-space move, as samples to check it by."""
+    return sk.min_jerk(np.asarray(q0, float), np.asarray(q1, float), 24)
+
+
+def _hand_poses(env: Environment, q: np.ndarray) -> np.ndarray:
+    """(N, 4, 4) TCP poses at joint angles ``q`` (N, n)."""
+    return np.stack([env.ctx.ik.fk(qi) for qi in q])
+
+
+def clear_joint_move(env: Environment, q_goal: np.ndarray, duration: float, target: str) -> sk.SkillResult:
+    """Move the arm to joint angles ``q_goal`` (e.g. the configuration chosen to grasp a handle
+    from) with the hand, at its present opening, clear of the perceived appliances: in joint
+    space when that path is clear; else in joint space to the goal's pose backed off along its
+    approach axis and raised, by the first of :data:`VIA_OFFSETS_M` from where both legs are
+    clear, and straight in from there (the arm kept off the table too: :func:`arm_clear_of_table`). A
+    joint-space move between two hand poses near a handle swings the fingers wide; one had
+    swept them through a lid's handle and nudged the lid off where it was perceived. When
+    nothing is clear, the joint-space move (it reports what stops it)."""
+    robot = env.ctx.robot
+    direct = sk.MovingToConfiguration(q_goal, duration, target=target)
+    opening = float(robot.gripper_opening())
+    q0 = robot.joint_positions()
+
+    def clear(q: np.ndarray) -> bool:
+        return arm_clear_of_table(q, env) == len(q) and not _blocked(hand_distance(env, _hand_poses(env, q), opening))
+
+    if clear(_joint_move(q0, q_goal)):
+        return direct.run(env.ctx)
+    ik = env.ctx.ik
+    T_goal = ik.fk(q_goal)
+    for d, up in VIA_OFFSETS_M:
+        T_via = sk.pose(T_goal[:3, :3], T_goal[:3, 3] - d * T_goal[:3, 2] + np.array([0.0, 0.0, up]))
+        line = _line(T_via, T_goal)
+        try:
+            q_via = ik.solve_pose(T_via, q_goal)
+            q_in = ik.ik_path(line, q_via)
+        except Unreachable:
+            continue
+        if float(np.abs(q_in[-1] - q_goal).max()) > VIA_JOINT_TOLERANCE or not clear(_joint_move(q0, q_via)) or not clear(q_in):
+            continue
+        r = sk.MovingToConfiguration(q_via, duration, target=f"{target}, {100 * d:.0f} cm back and {100 * up:.0f} cm up first").run(env.ctx)
+        if not r.ok:
+            return r
+        return sk.MovingToPos(T_goal, VIA_IN_S, target=target).run(env.ctx)
+    return direct.run(env.ctx)
 
 
 def _away_directions(env: Environment, T0: np.ndarray, opening: float) -> list[np.ndarray]:
@@ -189,4 +285,4 @@ def _away_directions(env: Environment, T0: np.ndarray, opening: float) -> list[n
     return out
 
 
-__all__ = ["HAND_CLEARANCE", "hand_spheres", "geom_distance", "appliance_distance", "hand_distance", "executed_path", "clear_lead_in"]
+__all__ = ["HAND_CLEARANCE", "ARM_TABLE_CLEARANCE", "arm_clear_of_table", "hand_spheres", "geom_distance", "appliance_distance", "hand_distance", "executed_path", "clear_lead_in", "clear_joint_move"]

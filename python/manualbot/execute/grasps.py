@@ -20,6 +20,7 @@ import numpy as np
 
 from manualbot.errors import ExecutionError, Unreachable
 from manualbot.execute import skills as sk
+from manualbot.execute.clearance import arm_clear_of_table, clear_joint_move
 from manualbot.execute.grounding import Grounding
 from manualbot.execute.motions import rotation_about
 from manualbot.execute.turning import hinge_of, swing_path, turn_to
@@ -35,7 +36,6 @@ MAX_STROKES = 4  # a hinged part's swing is made in at most this many grasps
 STROKE_MARGIN = math.radians(3.0)  # a stroke stops this short of where the arm's reach ends
 STROKE_MIN = math.radians(5.0)  # a stroke that turns the part less than this gets nowhere
 STROKE_MIN_POSES = 5  # swing poses a grasp must carry to count (see hinged_grasp)
-ARM_TABLE_CLEARANCE = 0.06  # m the arm's skeleton from the elbow on keeps above the table top while it swings a part (the links' radius and more)
 PART_PREGRASP = 0.05  # m the hand stands off a handle or knob before approaching it (the fingers are open only a little)
 
 
@@ -118,26 +118,12 @@ def _reachable_prefix(Ts: np.ndarray, env: Environment, q0: np.ndarray) -> int:
     return lo
 
 
-def _clear_of_table(q: np.ndarray, env: Environment) -> int:
-    """How many leading joint configurations of ``q`` (N, n) keep the arm from its elbow to its
-    wrist :data:`ARM_TABLE_CLEARANCE` above the table top (world z = 0): its skeleton
-    (:meth:`~manualbot.robot.ik.IKSolver.arm_points`) without the first two points (base,
-    shoulder) and the last three (flange, hand), and the links between. A swing's IK may carry
-    the hand while the forearm sweeps the table."""
-    for i, qi in enumerate(q):
-        P = env.ctx.ik.arm_points(qi)
-        fore = P[2:-3]
-        mid = 0.5 * (fore[:-1] + fore[1:])
-        if min(float(fore[:, 2].min()), float(mid[:, 2].min())) < ARM_TABLE_CLEARANCE:
-            return i
-    return len(q)
-
-
 def carried(Ts: np.ndarray, env: Environment, q0: np.ndarray) -> int:
     """How many leading poses of ``Ts`` the arm carries from ``q0``: one continuous joint path
-    (:func:`_reachable_prefix`) with the forearm clear of the table (:func:`_clear_of_table`)."""
+    (:func:`_reachable_prefix`) with the forearm clear of the table
+    (:func:`~manualbot.execute.clearance.arm_clear_of_table`)."""
     n = _reachable_prefix(Ts, env, q0)
-    return _clear_of_table(env.ctx.ik.ik_path(Ts[:n], q0), env) if n else 0
+    return arm_clear_of_table(env.ctx.ik.ik_path(Ts[:n], q0), env) if n else 0
 
 
 def _configuration_for(Ts: np.ndarray, env: Environment) -> tuple[np.ndarray, int] | None:
@@ -145,18 +131,11 @@ def _configuration_for(Ts: np.ndarray, env: Environment) -> tuple[np.ndarray, in
     path, and how many of its poses that carries (all, when any elbow placement carries them;
     else the most any does): the redundant arm's elbow is placed before a long constrained
     motion, since the configuration a reach happens to end in may not carry through it."""
-    robot, ik = env.ctx.robot, env.ctx.ik
-    q_now = robot.joint_positions()
+    ik = env.ctx.ik
     starts: list[np.ndarray] = []
-    for elbow in (0.0, 0.4, -0.4, 0.8, -0.8, 1.2, -1.2):
-        ref = q_now.copy()
-        ref[2] += elbow  # the third joint turns the elbow about the shoulder-wrist line
+    for q0 in sk.elbow_placements(ik, Ts[0], env.ctx.robot.joint_positions()):
         try:
-            q0 = ik.solve_pose(Ts[0], ref)
-        except Unreachable:
-            continue
-        try:
-            if _clear_of_table(ik.ik_path(Ts, q0), env) == len(Ts):
+            if arm_clear_of_table(ik.ik_path(Ts, q0), env) == len(Ts):
                 return q0, len(Ts)
         except Unreachable:
             pass
@@ -205,7 +184,9 @@ def swing_held(target: Grounding, env: Environment, goal: float, tolerance: floa
     strokes, as a person re-grips a lid their wrist cannot turn all the way: as far as the arm
     reaches (less :data:`STROKE_MARGIN`), let go, grasp again to carry the rest
     (:func:`_regrasp`), at most :data:`MAX_STROKES` strokes. The swing may end up to
-    ``tolerance`` (rad) short of ``goal`` when the arm reaches no further."""
+    ``tolerance`` (rad) short of ``goal`` when the arm reaches no further; a grasp that carries
+    less than a stroke then turns the part as far as it reaches, less half that, when this brings
+    it within ``tolerance``."""
     strokes = 0
     while True:
         robot = env.ctx.robot
@@ -214,12 +195,19 @@ def swing_held(target: Grounding, env: Environment, goal: float, tolerance: floa
         n = carried(path, env, robot.joint_positions())
         sign = 1.0 if goal >= now else -1.0
         turned = sk.turned_about(path[:, :3, :3], hinge_of(target, env, T[:3, 3])[:3, 2])
-        stroke_goal = now + float(turned[max(n - 1, 0)]) - sign * STROKE_MARGIN
-        if n < len(path) and sign * (goal - now) <= tolerance and sign * (stroke_goal - now) < STROKE_MIN:
-            t = env.ctx.robot.time
-            r = sk.SkillResult("RotatingObject", target.name, True, f"stopped {math.degrees(abs(goal - now)):.0f} deg short of "
-                               f"{math.degrees(goal):.0f} deg: the arm reaches no further", t, t)
-            break
+        reach = float(turned[max(n - 1, 0)])  # rad the arm carries the part on from here
+        stroke_goal = now + reach - sign * STROKE_MARGIN
+        if n < len(path) and sign * (stroke_goal - now) < STROKE_MIN:  # this grasp carries no full stroke
+            last = now + reach - sign * min(STROKE_MARGIN, 0.5 * abs(reach))  # its last bit, half the margin kept at least
+            if sign * (goal - now) <= tolerance:
+                t = env.ctx.robot.time
+                r = sk.SkillResult("RotatingObject", target.name, True, f"stopped {math.degrees(abs(goal - now)):.0f} deg short of "
+                                   f"{math.degrees(goal):.0f} deg: the arm reaches no further", t, t)
+                break
+            if sign * (goal - last) <= tolerance:  # that last bit brings it close enough
+                strokes += 1
+                r = turn_to(target, env, last)
+                break
         strokes += 1
         if n >= len(path) or strokes >= MAX_STROKES or sign * (stroke_goal - now) < STROKE_MIN:
             r = turn_to(target, env, goal)  # all of it, or the swing reports what stops it
@@ -250,9 +238,11 @@ def _regrasp(target: Grounding, env: Environment, goal: float) -> sk.SkillResult
         return sk.SkillResult("GraspingObject", name, False, f"unreachable: no grasp of the {name} at "
                               f"{math.degrees(env.scene.joint(name)):.0f} deg carries its swing on", t, t)
     R, q0, what = found
-    r = sk.MovingToConfiguration(q0, 2.0, target=f"{name} grasped again: {what}").run(env.ctx)
+    env.ctx.robot.set_gripper(g.opening(env.ctx), timeout=0.5)  # as open as the approach will be, not wider
+    r = clear_joint_move(env, q0, 2.0, f"{name} grasped again: {what}")
     if not r.ok:
         return r
+    env.observe([target])  # where the handle is now, before the fingers go round it
     env.grasp_R[name] = R
     r = grasp_skill(target, env, False, R).run(env.ctx)
     if r.ok:
@@ -262,5 +252,5 @@ def _regrasp(target: Grounding, env: Environment, goal: float) -> sk.SkillResult
 
 __all__ = [
     "front_rotation", "grasp_skill", "hinged_sequence", "swing_goal", "hinged_grasp", "carried", "swing_held",
-    "HINGE_PRETURN", "PART_PREGRASP", "PART_GRASP_CLEARANCE", "MAX_STROKES", "ARM_TABLE_CLEARANCE",
+    "HINGE_PRETURN", "PART_PREGRASP", "PART_GRASP_CLEARANCE", "MAX_STROKES",
 ]

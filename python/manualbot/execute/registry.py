@@ -26,7 +26,7 @@ from manualbot import plan
 from manualbot.errors import ExecutionError, Unreachable
 from manualbot.execute import skills as sk
 from manualbot.execute.clear_view import move_out_of_view
-from manualbot.execute.clearance import clear_lead_in
+from manualbot.execute.clearance import clear_joint_move, clear_lead_in
 from manualbot.execute.grasps import carried, grasp_skill, hinged_grasp, hinged_sequence, swing_goal, swing_held
 from manualbot.execute.grounding import Grounder, Grounding
 from manualbot.execute.motions import object_frame
@@ -193,7 +193,7 @@ class Grasping:
             return None  # nothing better: the skill will report what fails
         R, q0, what = found
         env.grasp_R[target.name] = R
-        return sk.MovingToConfiguration(q0, 2.0, target=f"{target.name} {what}").run(env.ctx)
+        return clear_joint_move(env, q0, 2.0, f"{target.name} {what}")
 
     def run(self, step: plan.Skill, target: Grounding, env: Environment, reach: bool = True) -> sk.SkillResult:
         R = env.grasp_R.get(target.name) if target.kind == "part" else None  # as prepare() placed the hand

@@ -37,6 +37,8 @@ from manualbot.robot.gripper import FINGERTIP_OFFSET, TCP_OFFSET
 from manualbot.robot.ik import IKSolver
 from manualbot.robot.trajectory import JointTrajectory
 
+ELBOW_TURNS = (0.4, -0.4, 0.8, -0.8)  # rad the shoulder's second joint is turned by in IK references (see elbow_placements)
+LIFT_FRACTIONS = (1.0, 0.7, 0.4)  # of a grasp's lift, tried in turn when the full one is out of reach
 
 # ---- pose helpers ---------------------------------------------------------------------------
 
@@ -100,6 +102,29 @@ def joint_path(ctx: SkillContext, Ts: np.ndarray, q_now: np.ndarray) -> tuple[np
             raise
         q_goal = ctx.ik.solve_pose(Ts[-1], q_now)
         return min_jerk(q_now, q_goal, len(Ts)), f"Cartesian path unreachable: {err}"
+
+
+def elbow_placements(ik: IKSolver, T: np.ndarray, q_ref: np.ndarray) -> list[np.ndarray]:
+    """Distinct joint angles reaching TCP pose ``T`` with the redundant arm's elbow placed
+    differently: the solution nearest ``q_ref`` first, then the solver's preferred posture
+    (elbow up), then from references with the shoulder's second joint turned by
+    :data:`ELBOW_TURNS` (the arm-angle IK takes the elbow's placement from the reference's elbow,
+    which the shoulder joints place; the upper arm's roll does not move it). The ones IK finds."""
+    q_ref = np.asarray(q_ref, float)
+    refs: list[np.ndarray | None] = [q_ref, None]
+    for turn in ELBOW_TURNS:
+        ref = q_ref.copy()
+        ref[1] += turn
+        refs.append(ref)
+    out: list[np.ndarray] = []
+    for ref in refs:
+        try:
+            q = ik.solve_pose(T, ref)
+        except Unreachable:
+            continue
+        if all(float(np.abs(q - o).max()) > 1e-3 for o in out):
+            out.append(q)
+    return out
 
 
 def _plan_and_follow(ctx: SkillContext, name: str, target: str, positions: np.ndarray, rotations: np.ndarray, motion: str,
@@ -270,6 +295,25 @@ class GraspingObject:
             return R
         raise Unreachable(f"no side approach reaches {self.target} at ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m")
 
+    def _lift_pose(self, ctx: SkillContext, R: np.ndarray) -> np.ndarray:
+        """The pose the closed hand lifts to: ``lift`` straight up, else the highest of
+        :data:`LIFT_FRACTIONS` of it the arm reaches from the joints it stands in (the approach
+        was checked from the pre-grasp's IK solution; the reach before it may have placed the
+        redundant elbow elsewhere, and near a joint's limit a milliradian decides)."""
+        p = np.asarray(self.position, float)
+        T0, q = ctx.robot.tcp_pose(), ctx.robot.joint_positions()
+        s = np.linspace(0.0, 1.0, 8)[:, None]
+        for f in LIFT_FRACTIONS:
+            goal = p + np.array([0.0, 0.0, f * self.lift])
+            Ts = np.repeat(pose(R, goal)[None], len(s), axis=0)
+            Ts[:, :3, 3] = T0[:3, 3] + s * (goal - T0[:3, 3])
+            try:
+                ctx.ik.ik_path(Ts, q)
+            except Unreachable:
+                continue
+            return Ts[-1]
+        return pose(R, p + np.array([0.0, 0.0, self.lift]))  # the move then says what stops it
+
     def run(self, ctx: SkillContext) -> SkillResult:
         robot = ctx.robot
         t0 = robot.time
@@ -298,7 +342,8 @@ class GraspingObject:
             why = "fingers closed on nothing (object missed)" if opening < 0.6 * self.radius else "fingers blocked before the object"
             return _record(ctx, SkillResult("GraspingObject", self.target, False, why, t0, robot.time, details=details))
         details["approach_yaw_rad"] = math.atan2(a[1], a[0])
-        lift = pose(R, np.asarray(self.position, float) + np.array([0, 0, self.lift]))
+        lift = self._lift_pose(ctx, R)
+        details["lift_m"] = float(lift[2, 3] - self.position[2])
         r = MovingToPos(lift, 0.8, target=f"{self.target} lift").run(ctx)
         opening = robot.gripper_opening()
         held = 0.6 * self.radius <= opening <= 1.25 * self.radius
@@ -477,5 +522,5 @@ def turned_about(rotations: np.ndarray, axis: np.ndarray) -> np.ndarray:
 __all__ = [
     "MotionSource", "MotionPlan", "MinJerkMotion", "DmpMotion", "min_jerk", "side_rotation", "pose", "slerp_rotations",
     "SkillResult", "SkillContext", "FollowingTrajectory", "MovingToPos", "MovingToConfiguration", "GraspingObject", "ReleasingObject",
-    "PressingButton", "RotatingObject", "joint_path", "turned_about",
+    "PressingButton", "RotatingObject", "joint_path", "turned_about", "elbow_placements",
 ]

@@ -32,8 +32,9 @@ class IKSolver(Protocol):
         angles ``q``: the arm's skeleton, e.g. to tell whether it stands in a camera's view."""
         ...
 
-    def solve_pose(self, T: np.ndarray, q_ref: np.ndarray) -> np.ndarray:
-        """One TCP pose -> joint angles near ``q_ref`` (no continuity requirement).
+    def solve_pose(self, T: np.ndarray, q_ref: np.ndarray | None) -> np.ndarray:
+        """One TCP pose -> joint angles near ``q_ref`` (no continuity requirement); without
+        ``q_ref``, in the solver's preferred posture (a redundant arm's elbow up).
 
         Raises ``Unreachable`` when the pose cannot be reached within the joint limits.
         """

@@ -98,9 +98,10 @@ class KinematicsIK:
         P = F[:, :3, 3] @ self.world.T_world_base[:3, :3].T + self.world.T_world_base[:3, 3]
         return np.vstack([P, self.fk(q)[:3, 3]])
 
-    def solve_pose(self, T: np.ndarray, q_ref: np.ndarray) -> np.ndarray:
+    def solve_pose(self, T: np.ndarray, q_ref: np.ndarray | None) -> np.ndarray:
         T = _check_poses(T)[0]
-        return np.asarray(self.arm.ik(self._base_inv @ T @ self.X, q_ref=np.asarray(q_ref, dtype=float)), dtype=float)
+        ref = None if q_ref is None else np.asarray(q_ref, dtype=float)
+        return np.asarray(self.arm.ik(self._base_inv @ T @ self.X, q_ref=ref), dtype=float)
 
     def ik_path(self, Ts: np.ndarray, q_start: np.ndarray) -> np.ndarray:
         Ts = _check_poses(Ts)
