@@ -331,6 +331,15 @@ def test_elbow_placements_reach_the_same_pose_with_the_elbow_elsewhere(arm_world
     elbows = np.array([ik.arm_points(q)[3] for q in qs])
     assert np.ptp(elbows, axis=0).max() > 0.05
     assert any(np.allclose(q, ik.solve_pose(T, None), atol=1e-9) for q in qs)
+    # the elbow turns from one placement to another with the hand held at the pose
+    from manualbot.execute.clearance import self_motion
+
+    far = max(qs[1:], key=lambda q: float(np.linalg.norm(ik.arm_points(q)[3] - elbows[0])))
+    path = self_motion(ik, qs[0], far)
+    assert path is not None and np.allclose(path[0], qs[0]) and np.allclose(path[-1], far)
+    assert np.abs(np.diff(path, axis=0)).max() <= 0.2
+    for q in path:
+        assert np.allclose(ik.fk(q), T, atol=1e-6)
 
 
 def test_ik_for_another_arm_than_the_scenes_is_refused(arm_world) -> None:

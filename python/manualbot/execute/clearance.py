@@ -29,6 +29,7 @@ from manualbot.errors import Unreachable
 from manualbot.execute import skills as sk
 from manualbot.mjcf import Geom
 from manualbot.robot.gripper import FINGER_HALF, FINGER_LENGTH, PALM_LENGTH, TCP_OFFSET
+from manualbot.robot.ik import IKSolver
 
 if TYPE_CHECKING:
     from manualbot.execute.registry import Environment
@@ -38,6 +39,8 @@ ARM_TABLE_CLEARANCE = 0.06  # m the arm's skeleton from the elbow on keeps above
 BACK_OUT_M = (0.04, 0.08, 0.12, 0.16, 0.20)  # m tried in turn, level, away from the appliance
 BACK_OUT_S = 1.2  # s the backing-out move takes
 ELBOW_S = 2.0  # s turning the elbow before a reach takes
+SELF_MOTION_STEP = 0.2  # rad a joint may move between samples of the elbow's turn (more: the IK jumped)
+JOINT_MOVE_STRAY = 0.05  # m a joint-space move's hand may stray from the straight line between its ends
 # (back, up) m: where a joint-space move's goal pose is first made from, backed off along its approach and raised
 VIA_OFFSETS_M = ((0.04, 0.0), (0.08, 0.0), (0.12, 0.0), (0.08, 0.06), (0.12, 0.10))
 VIA_IN_S = 1.0  # s the straight move in from there takes
@@ -202,25 +205,56 @@ def _place_elbow(env: Environment, label: str, goal: np.ndarray, duration: float
                  target: str, kind: str, opening: float) -> sk.SkillResult | None:
     """Turn the elbow, the hand staying where it is, to the first placement
     (:func:`~manualbot.execute.skills.elbow_placements`) from which the learned reach keeps the
-    arm off the table and the hand clear, the joint-space move there too; None when none does."""
+    arm off the table and the hand clear, the elbow turning with the hand held still
+    (:func:`self_motion`) and the arm off the table on the way; None when none does."""
     robot, ik = env.ctx.robot, env.ctx.ik
     T0, q0 = robot.tcp_pose(), robot.joint_positions()
     for q1 in sk.elbow_placements(ik, T0, q0):
         if float(np.abs(q1 - q0).max()) < 1e-3:
             continue  # where it is
-        move = _joint_move(q0, q1)
-        if arm_clear_of_table(move, env) < len(move) or _blocked(hand_distance(env, _hand_poses(env, move), opening)):
+        move = self_motion(ik, q0, q1)
+        if move is None or arm_clear_of_table(move, env) < len(move):
             continue
         on = executed_path(env, _reach_path(env, label, T0, goal, duration, frame, target, kind), q1)
         if on is None or arm_clear_of_table(on[1], env) < len(on[1]) or _blocked(hand_distance(env, on[0], opening)):
             continue
-        return sk.MovingToConfiguration(q1, ELBOW_S, target=f"elbow placed for the reach to the {target}").run(env.ctx)
+        return sk.FollowingJointPath(move, ELBOW_S, target=f"elbow placed for the reach to the {target}").run(env.ctx)
     return None
 
 
-def _joint_move(q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
-    """(24, n) joint angles of a minimum-jerk joint-space move, as samples to check it by."""
-    return sk.min_jerk(np.asarray(q0, float), np.asarray(q1, float), 24)
+def self_motion(ik: IKSolver, q0: np.ndarray, q1: np.ndarray, n: int = 24) -> np.ndarray | None:
+    """(n, n_joints) joint angles from ``q0`` to ``q1``, two solutions for one TCP pose, that keep
+    the hand at that pose all the way (the redundant arm's elbow turning alone): the IK of the
+    pose from references eased from one to the other (the arm-angle IK takes the elbow from its
+    reference). None when the IK jumps on the way (by more than :data:`SELF_MOTION_STEP` rad in
+    a joint between samples). A joint-space move between the two would swing the hand about:
+    one had put the fingers on the table."""
+    T = ik.fk(q0)
+    q = [np.asarray(q0, float)]
+    try:
+        q += [ik.solve_pose(T, ref) for ref in _joint_move(q0, q1, n)[1:-1]]
+    except Unreachable:
+        return None
+    q.append(np.asarray(q1, float))
+    path = np.stack(q)
+    if float(np.abs(np.diff(path, axis=0)).max()) > SELF_MOTION_STEP:
+        return None
+    return path
+
+
+def _joint_move(q0: np.ndarray, q1: np.ndarray, n: int = 24) -> np.ndarray:
+    """(n, n_joints) joint angles of a minimum-jerk joint-space move, as samples to check it by."""
+    return sk.min_jerk(np.asarray(q0, float), np.asarray(q1, float), n)
+
+
+def _strays(p: np.ndarray) -> bool:
+    """The hand's positions ``p`` (N, 3) on a move stray more than :data:`JOINT_MOVE_STRAY` from
+    the straight line between its ends (near an appliance, where loose objects the model does
+    not hold may stand too, a wide swing is not taken)."""
+    a, b = p[0], p[-1]
+    ab = b - a
+    s = np.clip((p - a) @ ab / max(float(ab @ ab), 1e-12), 0.0, 1.0)
+    return bool(np.linalg.norm(p - (a + s[:, None] * ab), axis=1).max() > JOINT_MOVE_STRAY)
 
 
 def _hand_poses(env: Environment, q: np.ndarray) -> np.ndarray:
@@ -233,17 +267,20 @@ def clear_joint_move(env: Environment, q_goal: np.ndarray, duration: float, targ
     from) with the hand, at its present opening, clear of the perceived appliances: in joint
     space when that path is clear; else in joint space to the goal's pose backed off along its
     approach axis and raised, by the first of :data:`VIA_OFFSETS_M` from where both legs are
-    clear, and straight in from there (the arm kept off the table too: :func:`arm_clear_of_table`). A
-    joint-space move between two hand poses near a handle swings the fingers wide; one had
-    swept them through a lid's handle and nudged the lid off where it was perceived. When
-    nothing is clear, the joint-space move (it reports what stops it)."""
+    clear, and straight in from there (the arm kept off the table too,
+    :func:`arm_clear_of_table`, and the hand near the straight line between the move's ends,
+    :func:`_strays`). A joint-space move between two hand poses near a handle swings the
+    fingers wide; one had swept them through a lid's handle and nudged the lid off where it was
+    perceived. When nothing is clear, the joint-space move (it reports what stops it)."""
     robot = env.ctx.robot
     direct = sk.MovingToConfiguration(q_goal, duration, target=target)
     opening = float(robot.gripper_opening())
     q0 = robot.joint_positions()
 
     def clear(q: np.ndarray) -> bool:
-        return arm_clear_of_table(q, env) == len(q) and not _blocked(hand_distance(env, _hand_poses(env, q), opening))
+        poses = _hand_poses(env, q)
+        return (arm_clear_of_table(q, env) == len(q) and not _strays(poses[:, :3, 3])
+                and not _blocked(hand_distance(env, poses, opening)))
 
     if clear(_joint_move(q0, q_goal)):
         return direct.run(env.ctx)
@@ -285,4 +322,4 @@ def _away_directions(env: Environment, T0: np.ndarray, opening: float) -> list[n
     return out
 
 
-__all__ = ["HAND_CLEARANCE", "ARM_TABLE_CLEARANCE", "arm_clear_of_table", "hand_spheres", "geom_distance", "appliance_distance", "hand_distance", "executed_path", "clear_lead_in", "clear_joint_move"]
+__all__ = ["HAND_CLEARANCE", "ARM_TABLE_CLEARANCE", "arm_clear_of_table", "hand_spheres", "geom_distance", "appliance_distance", "hand_distance", "executed_path", "clear_lead_in", "clear_joint_move", "self_motion"]

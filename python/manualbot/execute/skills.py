@@ -214,19 +214,38 @@ class MovingToConfiguration:
     target: str = ""
 
     def run(self, ctx: SkillContext) -> SkillResult:
-        robot = ctx.robot
-        t0 = robot.time
         n = max(2, int(round(self.duration / ctx.path_dt)) + 1)
-        q = min_jerk(robot.joint_positions(), np.asarray(self.q, float), n)
-        traj = JointTrajectory(np.arange(n) * ctx.path_dt, q, tuple(robot.joint_names), label=f"MovingToConfiguration:{self.target}")
-        try:
-            fr = robot.follow(traj)
-        except ExecutionError as err:
-            return _record(ctx, SkillResult("MovingToConfiguration", self.target, False, str(err), t0, robot.time, trajectory=traj))
-        ok = fr.max_error < ctx.max_tracking_error
-        reason = "" if ok else f"tracking error {fr.max_error:.3f} rad (blocked or collision)"
-        return _record(ctx, SkillResult("MovingToConfiguration", self.target, ok, reason, t0, robot.time, fr.max_error, "joint-space",
-                                        trajectory=traj))
+        q = min_jerk(ctx.robot.joint_positions(), np.asarray(self.q, float), n)
+        return _follow_joints(ctx, "MovingToConfiguration", self.target, q, np.arange(n) * ctx.path_dt)
+
+
+@dataclass
+class FollowingJointPath:
+    """Follow joint angles ``q`` (N, n), the first the arm's present ones, evenly in time over
+    ``duration`` s: e.g. the redundant arm's elbow turned while the hand holds still."""
+
+    q: np.ndarray
+    duration: float = 2.0
+    target: str = ""
+
+    def run(self, ctx: SkillContext) -> SkillResult:
+        q = np.asarray(self.q, float)
+        return _follow_joints(ctx, "FollowingJointPath", self.target, q, np.linspace(0.0, self.duration, len(q)))
+
+
+def _follow_joints(ctx: SkillContext, name: str, target: str, q: np.ndarray, t: np.ndarray) -> SkillResult:
+    """Send joint samples ``q`` (N, n) at times ``t`` (s) to the robot; failed when it cannot
+    follow them (tracking error beyond ``ctx.max_tracking_error``)."""
+    robot = ctx.robot
+    t0 = robot.time
+    traj = JointTrajectory(t, q, tuple(robot.joint_names), label=f"{name}:{target}")
+    try:
+        fr = robot.follow(traj)
+    except ExecutionError as err:
+        return _record(ctx, SkillResult(name, target, False, str(err), t0, robot.time, trajectory=traj))
+    ok = fr.max_error < ctx.max_tracking_error
+    reason = "" if ok else f"tracking error {fr.max_error:.3f} rad (blocked or collision)"
+    return _record(ctx, SkillResult(name, target, ok, reason, t0, robot.time, fr.max_error, "joint-space", trajectory=traj))
 
 
 @dataclass
@@ -521,6 +540,6 @@ def turned_about(rotations: np.ndarray, axis: np.ndarray) -> np.ndarray:
 
 __all__ = [
     "MotionSource", "MotionPlan", "MinJerkMotion", "DmpMotion", "min_jerk", "side_rotation", "pose", "slerp_rotations",
-    "SkillResult", "SkillContext", "FollowingTrajectory", "MovingToPos", "MovingToConfiguration", "GraspingObject", "ReleasingObject",
+    "SkillResult", "SkillContext", "FollowingTrajectory", "MovingToPos", "MovingToConfiguration", "FollowingJointPath", "GraspingObject", "ReleasingObject",
     "PressingButton", "RotatingObject", "joint_path", "turned_about", "elbow_placements",
 ]
