@@ -697,3 +697,25 @@ def test_a_grasp_lifts_less_when_the_full_lift_is_out_of_reach() -> None:
         assert r.ok, r.reason
         assert r.details["lift_m"] == pytest.approx(lifted)
         np.testing.assert_allclose(robot.tcp_pose()[:3, 3], p + np.array([0.0, 0.0, lifted]), atol=1e-9)
+
+
+def test_a_release_out_of_reach_straight_back_pivots_round_the_handle() -> None:
+    """No withdrawal straight back (the hand as it holds) is within this arm's reach: the opened
+    hand turns 20 deg about its x axis (along the handle it straddles) as it backs off along its
+    turned approach, and the release succeeds; with reach, it backs off straight."""
+    R0 = sk.side_rotation(0.3)
+    start = sk.pose(R0, np.array([0.6, 0.1, 0.2]))
+
+    def straight_away(T: np.ndarray) -> bool:  # any pose away from the start with the start's orientation
+        return bool(np.linalg.norm(T[:3, 3] - start[:3, 3]) > 1e-3 and np.allclose(T[:3, :3], R0, atol=1e-6))
+
+    for reject, turned in ((straight_away, 20.0), (None, 0.0)):
+        robot = FakeRobot(start)
+        ctx = sk.SkillContext(robot, FakeIK(reject))
+        r = sk.ReleasingObject("door").run(ctx)
+        assert r.ok, r.reason
+        T = robot.tcp_pose()
+        c, s_ = math.cos(math.radians(turned)), math.sin(math.radians(turned))
+        R = R0 @ np.array([[1.0, 0.0, 0.0], [0.0, c, -s_], [0.0, s_, c]])
+        np.testing.assert_allclose(T[:3, :3], R, atol=1e-6)
+        np.testing.assert_allclose(T[:3, 3], start[:3, 3] - 0.10 * R[:, 2] + np.array([0.0, 0.0, 0.03]), atol=1e-6)

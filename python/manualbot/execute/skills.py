@@ -38,6 +38,7 @@ from manualbot.robot.ik import IKSolver
 from manualbot.robot.trajectory import JointTrajectory
 
 ELBOW_TURNS = (0.4, -0.4, 0.8, -0.8)  # rad the shoulder's second joint is turned by in IK references (see elbow_placements)
+WITHDRAW_TURNS_DEG = (0.0, 20.0, -20.0, 40.0, -40.0)  # the hand turned about its x axis while withdrawing, tried in turn
 LIFT_FRACTIONS = (1.0, 0.7, 0.4)  # of a grasp's lift, tried in turn when the full one is out of reach
 
 # ---- pose helpers ---------------------------------------------------------------------------
@@ -49,6 +50,12 @@ def side_rotation(yaw: float = 0.0) -> np.ndarray:
     z = np.array([math.cos(yaw), math.sin(yaw), 0.0])
     y = np.array([-math.sin(yaw), math.cos(yaw), 0.0])
     return np.column_stack([np.cross(y, z), y, z])
+
+
+def _rot_x(a: float) -> np.ndarray:
+    """Rotation by ``a`` rad about x."""
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
 # ---- results and context --------------------------------------------------------------------
@@ -384,18 +391,29 @@ class ReleasingObject:
         robot = ctx.robot
         t0 = robot.time
         opening = robot.set_gripper(robot.gripper_max, timeout=0.8)
-        T = robot.tcp_pose()
+        T, q = robot.tcp_pose(), robot.joint_positions()
         # the full withdrawal if the arm can reach it, else shorter ones that still clear the
-        # fingers (opened 2 cm past a handle, 3 cm back frees it; a stretched arm reaches little)
+        # fingers (opened 2 cm past a handle, 3 cm back frees it; a stretched arm reaches little),
+        # then the same with the hand turned about its x axis (along a handle the fingers
+        # straddle), pivoting round the handle as it backs off, towards where the arm reaches; a
+        # turned one must follow its line (a joint-space detour would swing the fingers about)
         goal = None
-        for back_d, up in ((self.retreat, self.up), (0.05, 0.05), (0.04, 0.08), (0.03, 0.02), (0.03, 0.0)):
-            cand = pose(T[:3, :3], T[:3, 3] - back_d * T[:3, 2] + np.array([0, 0, up]))
-            try:
-                ctx.ik.solve_pose(cand, robot.joint_positions())
-            except Unreachable:
-                continue
-            goal = cand
-            break
+        for turn in WITHDRAW_TURNS_DEG:
+            R = T[:3, :3] @ _rot_x(math.radians(turn))
+            for back_d, up in ((self.retreat, self.up), (0.05, 0.05), (0.04, 0.08), (0.03, 0.02), (0.03, 0.0)):
+                cand = pose(R, T[:3, 3] - back_d * R[:, 2] + np.array([0, 0, up]))
+                s = np.linspace(0.0, 1.0, 6)
+                line = np.repeat(cand[None], len(s), axis=0)
+                line[:, :3, 3] = T[:3, 3] + s[:, None] * (cand[:3, 3] - T[:3, 3])
+                line[:, :3, :3] = slerp_rotations(T[:3, :3], R, s)
+                try:
+                    ctx.ik.ik_path(line, q) if turn else ctx.ik.solve_pose(cand, q)
+                except Unreachable:
+                    continue
+                goal = cand
+                break
+            if goal is not None:
+                break
         if goal is None:
             return _record(ctx, SkillResult("ReleasingObject", self.target, False, "unreachable: no withdrawal pose within reach",
                                             t0, robot.time, details={"finger_opening_m": opening}))
