@@ -13,9 +13,12 @@ A learned reach starts wherever the last skill left the hand. After an object wa
 well under a lifted lid, the reach to the lid's handle could not follow its learned path from
 there (the IK path broke off), and the joint-space move the arm fell back on swept the open
 fingers through the lid and pushed it open further, out of the arm's reach.
-:func:`clear_lead_in` checks the path the hand will really take first; when it comes closer to an appliance than the hand is at its start (and than
-:data:`HAND_CLEARANCE`), the hand first backs out level, away from the appliance, as far as the
-reach from there is clear.
+:func:`clear_lead_in` checks the path the hand will really take first; when it comes closer to
+an appliance than the hand is at its start (and than :data:`HAND_CLEARANCE`), the hand first
+backs out level, away from the appliance, as far as the reach from there is clear; when on the reach the arm's elbow or forearm would sweep the table
+(:func:`arm_clear_of_table`), the elbow is turned first with the hand held still
+(:func:`self_motion`). A joint-space move to a chosen configuration near an appliance (the grasp
+of a handle) goes round it the same way (:func:`clear_joint_move`).
 """
 
 from __future__ import annotations
@@ -43,8 +46,7 @@ SELF_MOTION_STEP = 0.2  # rad a joint may move between samples of the elbow's tu
 JOINT_MOVE_STRAY = 0.05  # m a joint-space move's hand may stray from the straight line between its ends
 # (back, up) m: where a joint-space move's goal pose is first made from, backed off along its approach and raised
 VIA_OFFSETS_M = ((0.04, 0.0), (0.08, 0.0), (0.12, 0.0), (0.08, 0.06), (0.12, 0.10))
-VIA_IN_S = 1.0  # s the straight move in from there takes
-VIA_JOINT_TOLERANCE = 0.05  # rad the move in may end off the goal's joint angles (the same elbow placement)
+VIA_IN_S = 1.0  # s a route along straight lines takes longer than the joint-space move
 _PALM_HALF = (0.03, 0.045)  # m the palm's half width (tool x) and half depth (tool y), as built
 
 
@@ -130,26 +132,24 @@ def _reach_path(env: Environment, label: str, T0: np.ndarray, T1: np.ndarray, du
     return Ts
 
 
-def _line(T0: np.ndarray, T1: np.ndarray, n: int = 12) -> np.ndarray:
-    """(n, 4, 4) TCP poses of a straight move keeping ``T0``'s orientation."""
-    Ts = np.tile(np.asarray(T0, float), (n, 1, 1))
-    Ts[:, :3, 3] = sk.min_jerk(T0[:3, 3], T1[:3, 3], n)
-    return Ts
+def arm_heights(q: np.ndarray, env: Environment) -> np.ndarray:
+    """(N,) height (m) above the table top (world z = 0) of the lowest point of the arm from its
+    elbow to its wrist at each joint configuration of ``q`` (N, n): its skeleton
+    (:meth:`~manualbot.robot.ik.IKSolver.arm_points`) without the first two points (base,
+    shoulder) and the last three (flange, hand), and the links' midpoints between."""
+    out = np.empty(len(q))
+    for i, qi in enumerate(q):
+        fore = env.ctx.ik.arm_points(qi)[2:-3]
+        out[i] = min(float(fore[:, 2].min()), float((0.5 * (fore[:-1] + fore[1:]))[:, 2].min()))
+    return out
 
 
 def arm_clear_of_table(q: np.ndarray, env: Environment) -> int:
     """How many leading joint configurations of ``q`` (N, n) keep the arm from its elbow to its
-    wrist :data:`ARM_TABLE_CLEARANCE` above the table top (world z = 0): its skeleton
-    (:meth:`~manualbot.robot.ik.IKSolver.arm_points`) without the first two points (base,
-    shoulder) and the last three (flange, hand), and the links between. IK may carry the hand
-    where it is sent while the elbow or forearm sweeps the table."""
-    for i, qi in enumerate(q):
-        P = env.ctx.ik.arm_points(qi)
-        fore = P[2:-3]
-        mid = 0.5 * (fore[:-1] + fore[1:])
-        if min(float(fore[:, 2].min()), float(mid[:, 2].min())) < ARM_TABLE_CLEARANCE:
-            return i
-    return len(q)
+    wrist :data:`ARM_TABLE_CLEARANCE` above the table top (:func:`arm_heights`). IK may carry
+    the hand where it is sent while the elbow or forearm sweeps the table."""
+    low = np.flatnonzero(arm_heights(q, env) < ARM_TABLE_CLEARANCE)
+    return int(low[0]) if len(low) else len(q)
 
 
 def executed_path(env: Environment, Ts: np.ndarray, q0: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
@@ -191,7 +191,7 @@ def clear_lead_in(env: Environment, label: str, goal: np.ndarray, duration: floa
     for away in _away_directions(env, T0, opening):
         for d in BACK_OUT_M:
             T1 = sk.pose(T0[:3, :3], T0[:3, 3] + d * away)
-            out = executed_path(env, _line(T0, T1), q0)
+            out = executed_path(env, _segment(T0, T1), q0)
             if out is None or _blocked(hand_distance(env, out[0], opening)):
                 break  # this way runs into something too (or out of reach)
             on = executed_path(env, _reach_path(env, label, T1, goal, duration, frame, target, kind), out[1][-1])
@@ -206,14 +206,15 @@ def _place_elbow(env: Environment, label: str, goal: np.ndarray, duration: float
     """Turn the elbow, the hand staying where it is, to the first placement
     (:func:`~manualbot.execute.skills.elbow_placements`) from which the learned reach keeps the
     arm off the table and the hand clear, the elbow turning with the hand held still
-    (:func:`self_motion`) and the arm off the table on the way; None when none does."""
+    (:func:`self_motion`) and the arm no nearer the table on the way (:func:`_arm_dips`); None
+    when none does."""
     robot, ik = env.ctx.robot, env.ctx.ik
     T0, q0 = robot.tcp_pose(), robot.joint_positions()
     for q1 in sk.elbow_placements(ik, T0, q0):
         if float(np.abs(q1 - q0).max()) < 1e-3:
             continue  # where it is
         move = self_motion(ik, q0, q1)
-        if move is None or arm_clear_of_table(move, env) < len(move):
+        if move is None or _arm_dips(move, env):
             continue
         on = executed_path(env, _reach_path(env, label, T0, goal, duration, frame, target, kind), q1)
         if on is None or arm_clear_of_table(on[1], env) < len(on[1]) or _blocked(hand_distance(env, on[0], opening)):
@@ -264,43 +265,79 @@ def _hand_poses(env: Environment, q: np.ndarray) -> np.ndarray:
 
 def clear_joint_move(env: Environment, q_goal: np.ndarray, duration: float, target: str) -> sk.SkillResult:
     """Move the arm to joint angles ``q_goal`` (e.g. the configuration chosen to grasp a handle
-    from) with the hand, at its present opening, clear of the perceived appliances: in joint
-    space when that path is clear; else in joint space to the goal's pose backed off along its
-    approach axis and raised, by the first of :data:`VIA_OFFSETS_M` from where both legs are
-    clear, and straight in from there (the arm kept off the table too,
-    :func:`arm_clear_of_table`, and the hand near the straight line between the move's ends,
-    :func:`_strays`). A joint-space move between two hand poses near a handle swings the
-    fingers wide; one had swept them through a lid's handle and nudged the lid off where it was
-    perceived. When nothing is clear, the joint-space move (it reports what stops it)."""
-    robot = env.ctx.robot
-    direct = sk.MovingToConfiguration(q_goal, duration, target=target)
+    from) with the hand, at its present opening, clear of the perceived appliances and the arm
+    no nearer the table than it is (:func:`_arm_dips`): in joint space when that path is clear
+    and keeps the hand near the straight line between its ends (:func:`_strays`); else the hand
+    along straight lines, to the goal's pose or first to it backed off along its approach and
+    raised (:data:`VIA_OFFSETS_M`), and the elbow turned to ``q_goal`` there with the hand held
+    still (:func:`self_motion`), the first such route that is clear, from the arm as it stands or
+    with its elbow turned first (an elbow low by the table may leave no straight line the IK
+    follows). A joint-space move between
+    two hand poses near a handle swings the hand wide; one had swept the fingers through a lid's
+    handle and nudged the lid off where it was perceived, another had put them on the table.
+    When nothing is clear, the joint-space move (it reports what stops it)."""
+    robot, ik = env.ctx.robot, env.ctx.ik
     opening = float(robot.gripper_opening())
     q0 = robot.joint_positions()
 
-    def clear(q: np.ndarray) -> bool:
+    def clear(q: np.ndarray, joint_space: bool) -> bool:
         poses = _hand_poses(env, q)
-        return (arm_clear_of_table(q, env) == len(q) and not _strays(poses[:, :3, 3])
+        return (not _arm_dips(q, env) and not (joint_space and _strays(poses[:, :3, 3]))
                 and not _blocked(hand_distance(env, poses, opening)))
 
-    if clear(_joint_move(q0, q_goal)):
-        return direct.run(env.ctx)
-    ik = env.ctx.ik
-    T_goal = ik.fk(q_goal)
-    for d, up in VIA_OFFSETS_M:
-        T_via = sk.pose(T_goal[:3, :3], T_goal[:3, 3] - d * T_goal[:3, 2] + np.array([0.0, 0.0, up]))
-        line = _line(T_via, T_goal)
-        try:
-            q_via = ik.solve_pose(T_via, q_goal)
-            q_in = ik.ik_path(line, q_via)
-        except Unreachable:
-            continue
-        if float(np.abs(q_in[-1] - q_goal).max()) > VIA_JOINT_TOLERANCE or not clear(_joint_move(q0, q_via)) or not clear(q_in):
-            continue
-        r = sk.MovingToConfiguration(q_via, duration, target=f"{target}, {100 * d:.0f} cm back and {100 * up:.0f} cm up first").run(env.ctx)
-        if not r.ok:
-            return r
-        return sk.MovingToPos(T_goal, VIA_IN_S, target=target).run(env.ctx)
-    return direct.run(env.ctx)
+    if clear(_joint_move(q0, q_goal), True):
+        return sk.MovingToConfiguration(q_goal, duration, target=target).run(env.ctx)
+    T0, T_goal = robot.tcp_pose(), ik.fk(q_goal)
+    starts = [(q0, q0[None], "")]  # where the route starts: as the arm stands, or its elbow turned first
+    for qs in sk.elbow_placements(ik, T0, q0):
+        turn = self_motion(ik, q0, qs) if float(np.abs(qs - q0).max()) > 1e-3 else None
+        if turn is not None:
+            starts.append((qs, turn, ", the elbow turned first"))
+    for qs, turn, first in starts:
+        for d, up in ((0.0, 0.0), *VIA_OFFSETS_M):
+            T_via = sk.pose(T_goal[:3, :3], T_goal[:3, 3] - d * T_goal[:3, 2] + np.array([0.0, 0.0, up]))
+            route = _cartesian_route(ik, [T0, T_via, T_goal] if d or up else [T0, T_goal], qs, q_goal)
+            if route is None:
+                continue
+            route = np.concatenate([turn, route[1:]])
+            if not clear(route, False):
+                continue
+            how = "straight" if not (d or up) else f"{100 * d:.0f} cm back and {100 * up:.0f} cm up first"
+            return sk.FollowingJointPath(route, duration + VIA_IN_S * (2 if first else 1), target=f"{target}, {how}{first}").run(env.ctx)
+    return sk.MovingToConfiguration(q_goal, duration, target=target).run(env.ctx)
+
+
+def _segment(T0: np.ndarray, T1: np.ndarray, n: int = 12) -> np.ndarray:
+    """(n, 4, 4) TCP poses of a straight minimum-jerk move from ``T0`` to ``T1``, turning on the way."""
+    s = sk.min_jerk(np.zeros(1), np.ones(1), n)[:, 0]
+    Ts = np.tile(np.eye(4), (n, 1, 1))
+    Ts[:, :3, 3] = T0[:3, 3] + s[:, None] * (T1[:3, 3] - T0[:3, 3])
+    Ts[:, :3, :3] = sk.slerp_rotations(T0[:3, :3], T1[:3, :3], s)
+    return Ts
+
+
+def _cartesian_route(ik: IKSolver, poses: list[np.ndarray], q0: np.ndarray, q_goal: np.ndarray) -> np.ndarray | None:
+    """Joint angles carrying the hand along straight lines through ``poses`` from joint angles
+    ``q0`` (at ``poses[0]``), then turning the elbow to ``q_goal`` (at ``poses[-1]``) with the
+    hand held still; None when the arm cannot."""
+    q = [np.asarray(q0, float)[None]]
+    try:
+        for A, B in zip(poses[:-1], poses[1:]):
+            q.append(ik.ik_path(_segment(A, B), q[-1][-1])[1:])
+    except Unreachable:
+        return None
+    turn = self_motion(ik, q[-1][-1], q_goal, 12)
+    if turn is None:
+        return None
+    q.append(turn[1:])
+    return np.concatenate(q)
+
+
+def _arm_dips(q: np.ndarray, env: Environment) -> bool:
+    """On joint path ``q`` the arm's elbow or forearm comes nearer the table top than
+    :data:`ARM_TABLE_CLEARANCE` and than it starts (an arm that stands low may stay so)."""
+    h = arm_heights(q, env)
+    return bool(h.min() < min(ARM_TABLE_CLEARANCE, float(h[0])) - 1e-3)
 
 
 def _away_directions(env: Environment, T0: np.ndarray, opening: float) -> list[np.ndarray]:
@@ -322,4 +359,4 @@ def _away_directions(env: Environment, T0: np.ndarray, opening: float) -> list[n
     return out
 
 
-__all__ = ["HAND_CLEARANCE", "ARM_TABLE_CLEARANCE", "arm_clear_of_table", "hand_spheres", "geom_distance", "appliance_distance", "hand_distance", "executed_path", "clear_lead_in", "clear_joint_move", "self_motion"]
+__all__ = ["HAND_CLEARANCE", "ARM_TABLE_CLEARANCE", "arm_heights", "arm_clear_of_table", "hand_spheres", "geom_distance", "appliance_distance", "hand_distance", "executed_path", "clear_lead_in", "clear_joint_move", "self_motion"]
