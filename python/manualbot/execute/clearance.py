@@ -46,6 +46,8 @@ SELF_MOTION_STEP = 0.2  # rad a joint may move between samples of the elbow's tu
 JOINT_MOVE_STRAY = 0.05  # m a joint-space move's hand may stray from the straight line between its ends
 # (back, up) m: where a joint-space move's goal pose is first made from, backed off along its approach and raised
 VIA_OFFSETS_M = ((0.04, 0.0), (0.08, 0.0), (0.12, 0.0), (0.08, 0.06), (0.12, 0.10))
+SEGMENT_STEP_M = 0.01  # m between the poses a straight move is checked and planned by
+SEGMENT_STEP_RAD = math.radians(2.0)  # rad of turn between them
 VIA_IN_S = 1.0  # s a route along straight lines takes longer than the joint-space move
 _PALM_HALF = (0.03, 0.045)  # m the palm's half width (tool x) and half depth (tool y), as built
 
@@ -223,13 +225,16 @@ def _place_elbow(env: Environment, label: str, goal: np.ndarray, duration: float
     return None
 
 
-def self_motion(ik: IKSolver, q0: np.ndarray, q1: np.ndarray, n: int = 24) -> np.ndarray | None:
-    """(n, n_joints) joint angles from ``q0`` to ``q1``, two solutions for one TCP pose, that keep
+def self_motion(ik: IKSolver, q0: np.ndarray, q1: np.ndarray) -> np.ndarray | None:
+    """(N, n_joints) joint angles from ``q0`` to ``q1``, two solutions for one TCP pose, that keep
     the hand at that pose all the way (the redundant arm's elbow turning alone): the IK of the
     pose from references eased from one to the other (the arm-angle IK takes the elbow from its
-    reference). None when the IK jumps on the way (by more than :data:`SELF_MOTION_STEP` rad in
-    a joint between samples). A joint-space move between the two would swing the hand about:
-    one had put the fingers on the table."""
+    reference), at least 12 and enough that the eased references step less than half
+    :data:`SELF_MOTION_STEP`. None when the IK jumps on the way (by more than
+    :data:`SELF_MOTION_STEP` rad in a joint between samples). A joint-space move between the
+    two would swing the hand about: one had put the fingers on the table."""
+    q0, q1 = np.asarray(q0, float), np.asarray(q1, float)
+    n = max(12, math.ceil(1.875 * float(np.abs(q1 - q0).max()) / (0.5 * SELF_MOTION_STEP)) + 1)  # 1.875: min-jerk's peak rate
     T = ik.fk(q0)
     q = [np.asarray(q0, float)]
     try:
@@ -307,8 +312,12 @@ def clear_joint_move(env: Environment, q_goal: np.ndarray, duration: float, targ
     return sk.MovingToConfiguration(q_goal, duration, target=target).run(env.ctx)
 
 
-def _segment(T0: np.ndarray, T1: np.ndarray, n: int = 12) -> np.ndarray:
-    """(n, 4, 4) TCP poses of a straight minimum-jerk move from ``T0`` to ``T1``, turning on the way."""
+def _segment(T0: np.ndarray, T1: np.ndarray) -> np.ndarray:
+    """(N, 4, 4) TCP poses of a straight minimum-jerk move from ``T0`` to ``T1``, turning on the
+    way: at least 12, and one per :data:`SEGMENT_STEP_M` and per :data:`SEGMENT_STEP_RAD` (the IK
+    path takes joint steps of at most 0.2 rad between poses)."""
+    turn = math.acos(float(np.clip((np.trace(T0[:3, :3].T @ T1[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)))
+    n = max(12, math.ceil(float(np.linalg.norm(T1[:3, 3] - T0[:3, 3])) / SEGMENT_STEP_M), math.ceil(turn / SEGMENT_STEP_RAD)) + 1
     s = sk.min_jerk(np.zeros(1), np.ones(1), n)[:, 0]
     Ts = np.tile(np.eye(4), (n, 1, 1))
     Ts[:, :3, 3] = T0[:3, 3] + s[:, None] * (T1[:3, 3] - T0[:3, 3])
@@ -326,7 +335,7 @@ def _cartesian_route(ik: IKSolver, poses: list[np.ndarray], q0: np.ndarray, q_go
             q.append(ik.ik_path(_segment(A, B), q[-1][-1])[1:])
     except Unreachable:
         return None
-    turn = self_motion(ik, q[-1][-1], q_goal, 12)
+    turn = self_motion(ik, q[-1][-1], q_goal)
     if turn is None:
         return None
     q.append(turn[1:])
