@@ -185,8 +185,8 @@ def swing_held(target: Grounding, env: Environment, goal: float, tolerance: floa
     reaches (less :data:`STROKE_MARGIN`), let go, grasp again to carry the rest
     (:func:`_regrasp`), at most :data:`MAX_STROKES` strokes. The swing may end up to
     ``tolerance`` (rad) short of ``goal`` when the arm reaches no further; a grasp that carries
-    less than a stroke then turns the part as far as it reaches, less half that, when this brings
-    it within ``tolerance``."""
+    less than a stroke then turns the part as far as it reaches less :data:`STROKE_MARGIN` (or
+    less half of it, when that is smaller), when this brings it within ``tolerance``."""
     strokes = 0
     while True:
         robot = env.ctx.robot
@@ -198,7 +198,7 @@ def swing_held(target: Grounding, env: Environment, goal: float, tolerance: floa
         reach = float(turned[max(n - 1, 0)])  # rad the arm carries the part on from here
         stroke_goal = now + reach - sign * STROKE_MARGIN
         if n < len(path) and sign * (stroke_goal - now) < STROKE_MIN:  # this grasp carries no full stroke
-            last = now + reach - sign * min(STROKE_MARGIN, 0.5 * abs(reach))  # its last bit, half the margin kept at least
+            last = now + reach - sign * min(STROKE_MARGIN, 0.5 * abs(reach))  # as far as it reaches, a margin kept
             if sign * (goal - now) <= tolerance:
                 t = env.ctx.robot.time
                 r = sk.SkillResult("RotatingObject", target.name, True, f"stopped {math.degrees(abs(goal - now)):.0f} deg short of "
