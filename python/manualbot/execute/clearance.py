@@ -24,6 +24,7 @@ of a handle) goes round it the same way (:func:`clear_joint_move`).
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -293,12 +294,16 @@ def clear_joint_move(env: Environment, q_goal: np.ndarray, duration: float, targ
     if clear(_joint_move(q0, q_goal), True):
         return sk.MovingToConfiguration(q_goal, duration, target=target).run(env.ctx)
     T0, T_goal = robot.tcp_pose(), ik.fk(q_goal)
-    starts = [(q0, q0[None], "")]  # where the route starts: as the arm stands, or its elbow turned first
-    for qs in sk.elbow_placements(ik, T0, q0):
-        turn = self_motion(ik, q0, qs) if float(np.abs(qs - q0).max()) > 1e-3 else None
-        if turn is not None:
-            starts.append((qs, turn, ", the elbow turned first"))
-    for qs, turn, first in starts:
+    def starts() -> Iterator[tuple[np.ndarray, np.ndarray, str]]:
+        """Where a route starts: as the arm stands, then (worked out only when needed) with its
+        elbow turned first."""
+        yield q0, q0[None], ""
+        for qs in sk.elbow_placements(ik, T0, q0):
+            turn = self_motion(ik, q0, qs) if float(np.abs(qs - q0).max()) > 1e-3 else None
+            if turn is not None:
+                yield qs, turn, ", the elbow turned first"
+
+    for qs, turn, first in starts():
         for d, up in ((0.0, 0.0), *VIA_OFFSETS_M):
             T_via = sk.pose(T_goal[:3, :3], T_goal[:3, 3] - d * T_goal[:3, 2] + np.array([0.0, 0.0, up]))
             route = _cartesian_route(ik, [T0, T_via, T_goal] if d or up else [T0, T_goal], qs, q_goal)
@@ -318,11 +323,7 @@ def _segment(T0: np.ndarray, T1: np.ndarray) -> np.ndarray:
     path takes joint steps of at most 0.2 rad between poses)."""
     turn = math.acos(float(np.clip((np.trace(T0[:3, :3].T @ T1[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)))
     n = max(12, math.ceil(float(np.linalg.norm(T1[:3, 3] - T0[:3, 3])) / SEGMENT_STEP_M), math.ceil(turn / SEGMENT_STEP_RAD)) + 1
-    s = sk.min_jerk(np.zeros(1), np.ones(1), n)[:, 0]
-    Ts = np.tile(np.eye(4), (n, 1, 1))
-    Ts[:, :3, 3] = T0[:3, 3] + s[:, None] * (T1[:3, 3] - T0[:3, 3])
-    Ts[:, :3, :3] = sk.slerp_rotations(T0[:3, :3], T1[:3, :3], s)
-    return Ts
+    return sk.straight_poses(T0, T1, sk.min_jerk(np.zeros(1), np.ones(1), n)[:, 0])
 
 
 def _cartesian_route(ik: IKSolver, poses: list[np.ndarray], q0: np.ndarray, q_goal: np.ndarray) -> np.ndarray | None:

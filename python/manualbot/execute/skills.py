@@ -52,6 +52,16 @@ def side_rotation(yaw: float = 0.0) -> np.ndarray:
     return np.column_stack([np.cross(y, z), y, z])
 
 
+def straight_poses(T0: np.ndarray, T1: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """(N, 4, 4) TCP poses on the straight move from ``T0`` to ``T1`` at fractions ``s`` (N,):
+    the position along the line, the orientation slerped."""
+    s = np.asarray(s, float)
+    Ts = np.tile(np.eye(4), (len(s), 1, 1))
+    Ts[:, :3, 3] = T0[:3, 3] + s[:, None] * (T1[:3, 3] - T0[:3, 3])
+    Ts[:, :3, :3] = slerp_rotations(T0[:3, :3], T1[:3, :3], s)
+    return Ts
+
+
 def _rot_x(a: float) -> np.ndarray:
     """Rotation by ``a`` rad about x."""
     c, s = math.cos(a), math.sin(a)
@@ -328,11 +338,9 @@ class GraspingObject:
         redundant elbow elsewhere, and near a joint's limit a milliradian decides)."""
         p = np.asarray(self.position, float)
         T0, q = ctx.robot.tcp_pose(), ctx.robot.joint_positions()
-        s = np.linspace(0.0, 1.0, 8)[:, None]
         for f in LIFT_FRACTIONS:
-            goal = p + np.array([0.0, 0.0, f * self.lift])
-            Ts = np.repeat(pose(R, goal)[None], len(s), axis=0)
-            Ts[:, :3, 3] = T0[:3, 3] + s * (goal - T0[:3, 3])
+            goal = pose(R, p + np.array([0.0, 0.0, f * self.lift]))
+            Ts = straight_poses(pose(R, T0[:3, 3]), goal, np.linspace(0.0, 1.0, 8))
             try:
                 ctx.ik.ik_path(Ts, q)
             except Unreachable:
@@ -402,12 +410,11 @@ class ReleasingObject:
             R = T[:3, :3] @ _rot_x(math.radians(turn))
             for back_d, up in ((self.retreat, self.up), (0.05, 0.05), (0.04, 0.08), (0.03, 0.02), (0.03, 0.0)):
                 cand = pose(R, T[:3, 3] - back_d * R[:, 2] + np.array([0, 0, up]))
-                s = np.linspace(0.0, 1.0, 6)
-                line = np.repeat(cand[None], len(s), axis=0)
-                line[:, :3, 3] = T[:3, 3] + s[:, None] * (cand[:3, 3] - T[:3, 3])
-                line[:, :3, :3] = slerp_rotations(T[:3, :3], R, s)
                 try:
-                    ctx.ik.ik_path(line, q) if turn else ctx.ik.solve_pose(cand, q)
+                    if turn:
+                        ctx.ik.ik_path(straight_poses(T, cand, np.linspace(0.0, 1.0, 6)), q)
+                    else:
+                        ctx.ik.solve_pose(cand, q)
                 except Unreachable:
                     continue
                 goal = cand
@@ -559,5 +566,5 @@ def turned_about(rotations: np.ndarray, axis: np.ndarray) -> np.ndarray:
 __all__ = [
     "MotionSource", "MotionPlan", "MinJerkMotion", "DmpMotion", "min_jerk", "side_rotation", "pose", "slerp_rotations",
     "SkillResult", "SkillContext", "FollowingTrajectory", "MovingToPos", "MovingToConfiguration", "FollowingJointPath", "GraspingObject", "ReleasingObject",
-    "PressingButton", "RotatingObject", "joint_path", "turned_about", "elbow_placements",
+    "PressingButton", "RotatingObject", "joint_path", "turned_about", "elbow_placements", "straight_poses",
 ]
