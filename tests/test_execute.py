@@ -160,6 +160,50 @@ def test_perception_recognises_the_cup_and_its_pose(knowledge_no_demo) -> None:
         assert det.candidates >= 2  # the look-alike cups were recognised as cups too, and left for their colour
 
 
+def test_a_shorter_look_alike_is_not_taken_for_the_object_sunk_into_the_table(monkeypatch) -> None:
+    """A tall white bottle's model fits the (shorter) white cup with its base below the table:
+    that is no sighting of the bottle. The survey of the first frame logs the bottle as unseen and
+    keeps the cup's and the pod's sightings."""
+    import dataclasses
+
+    from manualbot.errors import ExecutionError
+    from manualbot.execute import perceive
+    from manualbot.execute import skills as sk
+    from manualbot.execute.grounding import Grounder
+    from manualbot.execute.registry import Environment
+    from manualbot.execute.world_model import Frame, SceneModel
+    from manualbot.sim.backend import SimBackend
+    from manualbot.sim.runtime import SimWorld
+    from manualbot.sim.scene import build_world
+    from manualbot.task_folder import ShapeSpec, load_task
+
+    task = load_task("brewing-coffee")
+    cup = task.objects["cup"]
+    tall = dataclasses.replace(cup, name="bottle", shape=ShapeSpec("cylinder", radius=cup.radius, height=cup.height + 0.04))
+    models = {n: perceive.object_database(o) for n, o in {**task.objects, "bottle": tall}.items()}
+    w = build_world(task, trials.trial_placements(task, 2), with_arm=True, clutter=True, seed=2)
+    with SimWorld(w) as s:
+        s.step(50)
+        robot = SimBackend(s, seed=2)
+        rgb, depth, cam = robot.capture()
+        truth = {n: s.object_pose(n)[:3, 3] for n in task.objects}
+        with pytest.raises(ExecutionError, match="none of its size standing on the table"):
+            perceive.locate_object(rgb, depth, cam, models["bottle"])
+        with monkeypatch.context() as m:
+            m.setattr(perceive, "SINK_TOLERANCE", 1.0)  # without the rule the cup passes for the bottle
+            sunk = perceive.locate_object(rgb, depth, cam, models["bottle"])
+            assert np.linalg.norm(sunk.position[:2] - truth["cup"][:2]) < 0.01 and sunk.pose[2, 3] < -0.02
+        scene = SceneModel(task, cam)
+        try:
+            env = Environment(task, sk.SkillContext(robot, None), scene, models, Grounder(task))  # type: ignore[arg-type]
+            env.survey(Frame(rgb, depth, cam))
+        finally:
+            scene.close()
+    assert set(env.detections) == {"cup", "pod"}
+    assert all(np.linalg.norm(env.detections[n].position - truth[n]) < 0.006 for n in truth)
+    assert any(e.get("object") == "bottle" and "not visible" in str(e.get("survey")) for e in env.perception_log)
+
+
 def test_appliances_are_located_from_their_models_when_moved() -> None:
     """The robot finds a displaced and turned appliance by ICP of its model, and its parts with
     it; a door's angle comes from the depth image."""

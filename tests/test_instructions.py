@@ -203,6 +203,19 @@ def test_destination(ex: Extractor) -> None:
     assert step.destination == ["spout"]
 
 
+def test_instrument_and_a_level_that_is_no_destination(ex: Extractor) -> None:
+    """Thesis Text 3: 'with filtered or bottled water' is what the tank is filled with; 'up to the
+    FILL LEVEL indicator' is how far, not where to."""
+    (step,) = ex.extract("Fill the Hot Water tank with filtered or bottled water up to the FILL LEVEL indicator.").steps
+    assert (step.action, step.object, step.instrument, step.destination) == ("fill", ["Water", "tank"], ["water"], [])
+    (wipe,) = ex.extract("Wipe the lid with a damp cloth.").steps
+    assert wipe.instrument == ["cloth"]
+    (put,) = ex.extract("Put the cup under the spout.").steps
+    assert put.instrument == [] and put.destination == ["spout"]
+    (fill,) = ex.extract("Fill the carafe with cold water to the 4-cup line.").steps
+    assert fill.instrument == ["water"] and fill.destination == ["line"]  # 'to' alone still says where
+
+
 def test_extract_many_matches_extract(ex: Extractor) -> None:
     texts = ["Open the door.", "", MANUAL, "Press START. Wait 2 minutes."]
     many = ex.extract_many(texts)

@@ -238,6 +238,25 @@ def test_kind_of_maps_unknown_and_ambiguous_verbs(ex: Extractor) -> None:
     assert all("no skill for the verb 'frobnicate'" in u.reason for u in plain.unmapped)
 
 
+def test_fill_with_what_the_scene_holds_and_a_lid_closed_by_lifting(ex: Extractor) -> None:
+    """'Fill the tank with bottled water' pours from the scene's object the words name, picked up
+    first, and puts it down before the hand closes the lid; closing (and opening) a lid swings it."""
+    tp = ex.extract("Fill the Hot Water tank with filtered or bottled water up to the FILL LEVEL indicator. "
+                    "Close the Hot Water Tank cover.")
+    kinds = {"water": "object", "Water tank": "container", "Tank cover": "lid"}
+    sp = plan(tp, kind_of=kinds.get)
+    assert [(s.name, s.target, s.destination, s.inserted) for s in sp.skills] == [
+        ("MovingToPos", "water", "", True), ("GraspingObject", "water", "", True),
+        ("PouringObject", "water", "Water tank", False),
+        ("FollowingTrajectory", "water", "", True), ("ReleasingObject", "water", "", True),
+        ("MovingToPos", "Tank cover", "", False), ("GraspingObject", "Tank cover", "", False),
+        ("LiftingPart", "Tank cover", "", False), ("ReleasingObject", "Tank cover", "", False)]
+    assert not sp.unmapped
+    # without the scene the water names no vessel: reported, not guessed
+    plain = plan(tp)
+    assert [u.reason for u in plain.unmapped] == ["'fill' needs a vessel in hand and the manual names none"]
+
+
 def test_kind_of_errors_and_a_scene_without_a_plug(ex: Extractor) -> None:
     tp = ex.extract("Unplug the kettle. Press the button.")
     sp = plan(tp, kind_of={"button": "button"}.get)

@@ -229,18 +229,17 @@ def _kettle_pour() -> tuple[TaskSpec, np.ndarray, np.ndarray, np.ndarray]:
     return task, R0, start, site(probe, "inlet")[:3, 3]
 
 
-def test_pouring_takes_the_other_side_when_the_first_is_out_of_reach() -> None:
+def test_pouring_takes_no_side_that_is_out_of_reach_or_runs_into_the_appliance() -> None:
     task, R0, start, inlet = _kettle_pour()
-    # the arm cannot stand the vessel on the -y side of the opening
+    # the arm cannot stand the vessel on the -y side of the opening; on the +y side the tipped
+    # jug would lie over the kettle's own body: no pour, and the reasons say both
     def near(T: np.ndarray) -> bool:
         return bool(np.linalg.norm(T[:2, 3] - inlet[:2]) < 0.12 and T[2, 3] > 0.2)
 
     env, robot = make_env(task, start, FakeIK(lambda T: near(T) and T[1, 3] < inlet[1] - 0.03), joints={"lid": math.radians(55)},
                           holding="jug")
     r = ss.Pouring().run(_step("PouringObject", "jug", "kettle", action="pour"), env.grounder.ground("jug"), env)
-    assert r.ok, r.reason
-    tipped = [T for T in robot.poses if (T[:3, :3] @ R0.T)[2, 2] < math.cos(math.radians(5))]
-    assert tipped and all(T[1, 3] >= inlet[1] - 0.03 for T in tipped)  # it stood on the +y side instead
+    assert not r.ok and "rejected" in r.reason and "the jug would touch the appliance" in r.reason
     env, _ = make_env(task, start, FakeIK(near), holding="jug")
     r = ss.Pouring().run(_step("PouringObject", "jug", "kettle", action="pour"), env.grounder.ground("jug"), env)
     assert not r.ok and "no tipping of the jug over the inlet is reachable" in r.reason
@@ -719,3 +718,61 @@ def test_a_release_out_of_reach_straight_back_pivots_round_the_handle() -> None:
         R = R0 @ np.array([[1.0, 0.0, 0.0], [0.0, c, -s_], [0.0, s_, c]])
         np.testing.assert_allclose(T[:3, :3], R, atol=1e-6)
         np.testing.assert_allclose(T[:3, 3], start[:3, 3] - 0.10 * R[:, 2] + np.array([0.0, 0.0, 0.03]), atol=1e-6)
+
+
+def _seen(position, height: float):
+    """A perception result for an object standing at ``position`` (its centre)."""
+    from manualbot.execute.perceive import Detection
+
+    p = np.asarray(position, float)
+    return Detection(sk.pose(np.eye(3), p - [0.0, 0.0, height / 2]), p, float(p[2] + height / 2), 0.9, 5.0, 1, 10, 100)
+
+
+def test_a_put_down_with_no_destination_sets_the_object_back_where_it_was_picked_up() -> None:
+    """The planner's put-down before a step that needs the hand (no destination): the held cup
+    goes back to where it was picked off the table, carried with its base above the pod it may
+    pass over; refused when another object stands there now or it never stood on the table."""
+    task = load_task("brewing-coffee")
+    cup, pod = task.objects["cup"], task.objects["pod"]
+    start = sk.pose(sk.side_rotation(0.0), np.array([0.66, -0.2, 0.12]))
+    env, robot = make_env(task, start, holding="cup")
+    spot = np.array([0.68, 0.1, cup.height / 2])
+    env.picked_from["cup"] = spot
+    env.detections["pod"] = _seen([0.6, 0.0, pod.height / 2], pod.height)
+    put_down = _step("FollowingTrajectory", "cup", action="close")
+    r = SKILLS["FollowingTrajectory"].run(put_down, env.grounder.ground("cup"), env)
+    assert r.ok, r.reason
+    end = robot.tcp_pose()
+    assert np.allclose(end[:2, 3], spot[:2], atol=1e-6) and end[2, 3] == pytest.approx(cup.grasp.height + 0.004, abs=1e-6)
+    assert np.allclose(end[:3, :3], start[:3, :3], atol=1e-6)  # set down as it was held
+    carry = pod.height + cup.grasp.height + 0.03
+    moved = [T for T in robot.poses if np.linalg.norm(T[:2, 3] - start[:2, 3]) > 0.01 and np.linalg.norm(T[:2, 3] - spot[:2]) > 0.01]
+    assert moved and min(T[2, 3] for T in moved) >= carry - 1e-6  # over the pod, not through it
+    env.detections["pod"] = _seen([0.69, 0.12, pod.height / 2], pod.height)
+    with pytest.raises(ExecutionError, match="the place the cup was taken from is taken by the pod"):
+        SKILLS["FollowingTrajectory"].run(put_down, env.grounder.ground("cup"), env)
+    env.picked_from.clear()
+    with pytest.raises(ExecutionError, match="it was not picked off the table"):
+        SKILLS["FollowingTrajectory"].run(put_down, env.grounder.ground("cup"), env)
+
+
+def test_pouring_keeps_the_tipping_vessel_off_the_appliance(monkeypatch) -> None:
+    """A tipping whose vessel would run into the appliance (here, made up: any with the vessel on
+    the -y side of the opening) is not taken, the other side is; when every tipping would, the
+    pour fails and says so."""
+    task, R0, start, inlet = _kettle_pour()
+
+    def blocked_on_minus_y(env, points):
+        pts = np.asarray(points).reshape(-1, 3)
+        return np.where(pts[:, 1] < inlet[1] - 0.05, -0.01, np.inf)
+
+    monkeypatch.setattr(ss, "appliance_distance", blocked_on_minus_y)
+    env, robot = make_env(task, start, joints={"lid": math.radians(55)}, holding="jug")
+    r = ss.Pouring().run(_step("PouringObject", "jug", "kettle", action="pour"), env.grounder.ground("jug"), env)
+    assert r.ok, r.reason
+    tipped = [T for T in robot.poses if (T[:3, :3] @ R0.T)[2, 2] < math.cos(math.radians(20))]
+    assert tipped and all(T[1, 3] > inlet[1] for T in tipped)  # it stood on the +y side instead
+    monkeypatch.setattr(ss, "appliance_distance", lambda env, points: np.full(len(np.asarray(points).reshape(-1, 3)), -0.01))
+    env, _ = make_env(task, start, joints={"lid": math.radians(55)}, holding="jug")
+    r = ss.Pouring().run(_step("PouringObject", "jug", "kettle", action="pour"), env.grounder.ground("jug"), env)
+    assert not r.ok and "the jug would touch the appliance tipped on that side" in r.reason

@@ -121,6 +121,53 @@ def test_the_warmer_switch_latches_and_pops_after_its_timer() -> None:
     assert sim.joint_position("switch") < 0.005  # popped back up
 
 
+def test_a_latch_with_a_catch_holds_the_door_again_once_it_is_pushed_shut(tmp_path: Path) -> None:
+    """A latch's ``catch_deg``: released, the door pops open and is not caught while it has not
+    left the catch zone; pushed back within the catch it is held shut again (the state turns true)."""
+    folder, d = _copy(tmp_path, "open-microwave-door")
+    d["behaviour"]["latches"][0]["catch_deg"] = 3
+    task = load_task(_write(folder, d))
+    assert task.behaviour.latches[0].catch_deg == 3.0
+    world = build_world(task, with_arm=False, clutter=False)
+    sim = SimWorld(world)
+    sim.step(10)
+    assert sim.state.states["door_latched"]  # shut and caught from the start
+    sim.state.states["door_latched"] = False  # the button releases it
+    sim.step(1)
+    assert not sim.state.states["door_latched"]  # still within the catch, but it has not left it yet
+    sim.step(500)
+    assert sim.joint_position("door") > math.radians(5) and not sim.state.states["door_latched"]
+    q = int(world.model.jnt_qposadr[world.joint_id(world.part_joint("door"))])
+    sim.data.qpos[q] = math.radians(2.0)  # pushed shut
+    sim.data.qvel[:] = 0.0
+    sim.step(200)
+    assert sim.state.states["door_latched"] and abs(sim.joint_position("door")) < math.radians(1)
+    d["behaviour"]["latches"][0]["catch_deg"] = 90
+    with pytest.raises(TaskFormatError, match=r"behaviour.latches\[0\]"):
+        load_task(_write(folder, d))
+
+
+def test_a_demonstrated_place_without_a_part_sets_the_object_back(tmp_path: Path) -> None:
+    """``{"do": "place", "object": "jug"}`` with no ``at``: the demonstrator sets it back where it
+    was picked up (the loader accepts it; insert and pour still need ``at``)."""
+    folder, d = _copy(tmp_path, "boiling-water")
+    d["demonstration"][3] = {"do": "place", "object": "jug"}
+    task = load_task(_write(folder, d))
+    assert task.demonstration[3].do == "place" and task.demonstration[3].at is None
+    from manualbot.sim.demonstrator import demo_truth
+
+    _, truth = demo_truth(task, seed=1)
+    fingers = 0.5 * (truth.T + truth.I)  # the finger tips' midpoint, per frame
+    grasps = [s for s in truth.segments if s["label"] == "grasp"]
+    releases = [s for s in truth.segments if s["label"] == "release"]
+    picked = fingers[grasps[1]["end"]]  # the jug's pick (the lid's handle was grasped first)
+    set_back = fingers[releases[1]["start"]]  # the jug let go of
+    assert np.linalg.norm(set_back[:2] - picked[:2]) < 0.01
+    d["demonstration"][2].pop("at")
+    with pytest.raises(TaskFormatError, match=r"demonstration\[2\]"):
+        load_task(_write(folder, d))
+
+
 def _copy(tmp_path: Path, name: str) -> tuple[Path, dict]:
     dst = tmp_path / name
     shutil.copytree(shipped_tasks_folder() / name, dst)

@@ -11,6 +11,8 @@ the (single) hand holds:
 * skills that need a free hand (pressing, turning, opening, picking up something else) first put
   down what the hand holds, again as inserted skills;
 * negated steps ("do not remove the foil lid") are kept as constraints, never as actions;
+* ``fill the tank with bottled water`` pours from what the ``with`` phrase names when the
+  scene has it as a loose object (``kind_of``), picked up first;
 * waiting verbs ("wait", "let stand") need no motion and are listed in ``SkillPlan.waits``;
 * a verb outside the lexicon is mapped through its inflection (``'placed'``), a synonym
   (``'actuate'``, ``'grip'``), its particle (``'flick on'``) or the kind of part its object names
@@ -557,14 +559,19 @@ class _Planner:
             self.holding = ""
         elif family == "manipulate":
             self.free_hand(k, a)
-            lid = known and a.split()[0] in ("lift", "raise", "lower") and self.kind(target) == "lid"
+            lid = known and a.split()[0] in ("lift", "raise", "lower", "open", "close", "shut") and self.kind(target) == "lid"
             self.emit(MOVING_TO_POS, target, k, a)
             self.emit(GRASPING_OBJECT, target, k, a)
             self.emit(LIFTING_PART if lid else FOLLOWING_TRAJECTORY, target, k, a)
             self.emit(RELEASING_OBJECT, target, k, a)
         elif family == "pour":
             vessel = self.holding
-            if not vessel and head in _SUBSTANCES and self.last_thing and \
+            with_what = " ".join(step.instrument)
+            if not vessel and with_what and known and self.kind(with_what) == "object":
+                # 'Fill the tank with bottled water': the scene's object the water is in
+                vessel = with_what
+                self.pick_up(vessel, k, a, inserted=True, reason=f"'{a} {target}' pours from the {vessel}")
+            elif not vessel and head in _SUBSTANCES and self.last_thing and \
                     self.last_thing.split()[-1].lower() not in _FIXED_CONTAINERS:
                 # 'Fill the kettle with water. Pour the water into the cup': from the kettle
                 vessel = self.last_thing

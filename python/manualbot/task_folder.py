@@ -75,6 +75,7 @@ with ``press`` and no ``hinge`` is pushed along its slide (a switch pushed down)
 the lid that must be open); a container object may hold ``initial_ml`` to pour. ``behaviour.timers``
 end programs (``{"state": "heating", "after_s": 3, "set": {"heating": false}}``); ``skips`` name
 manual steps the robot is not meant to do, with the reason (``{"words": ["plug"], "reason": ...}``).
+A ``demonstration`` step ``place`` without ``at`` sets the object back where it was picked up.
 ``words`` are what a manual may call the thing; grounding matches plan targets against them.
 ``distractors`` are look-alikes the world puts on the table (never named by the manual, never to be
 touched): ``like`` copies an object's shape, colour and mass, ``shape``/``rgba``/``mass_kg``
@@ -292,12 +293,15 @@ class PressEvent:
 @dataclass(frozen=True)
 class Latch:
     """A part held by the MJCF equality ``equality`` while state ``state`` is true; when it
-    becomes false the equality is switched off and the part's joint gets ``pop_velocity``."""
+    becomes false the equality is switched off and the part's joint gets ``pop_velocity``. With
+    ``catch_deg`` the latch catches again (the state turns true) when the part's joint comes back
+    within that many degrees (or, for a slide, millimetres) of zero: a cover shut until it clicks."""
 
     part: str
     equality: str
     state: str
     pop_velocity: float = 0.0
+    catch_deg: float | None = None
 
 
 @dataclass(frozen=True)
@@ -701,13 +705,15 @@ def _behaviour(r: _Reader, d: Any, parts: dict[str, PartSpec], models: dict[str,
         events.append(PressEvent(p, tog, st))
     latches = []
     for where, x in items("latches"):
-        r.keys(x, where, {"part", "equality", "state", "pop_velocity"}, {"part", "equality", "state"})
+        r.keys(x, where, {"part", "equality", "state", "pop_velocity", "catch_deg"}, {"part", "equality", "state"})
         p = part_of(x, where)
         eqs = {el.get("name", "") for sec in models[parts[p].appliance].iter("equality") for el in sec}
         eq = r.text(x, "equality", where)
         if eq not in eqs:
             raise r.fail(f"{where}.equality", f"no equality constraint {eq!r} in the appliance model")
-        latches.append(Latch(p, eq, state_of(r.text(x, "state", where), f"{where}.state"), r.num(x, "pop_velocity", where, 0.0, -20.0, 20.0)))
+        catch = r.num(x, "catch_deg", where, None, 0.1, 45.0) if "catch_deg" in x else None
+        latches.append(Latch(p, eq, state_of(r.text(x, "state", where), f"{where}.state"), r.num(x, "pop_velocity", where, 0.0, -20.0, 20.0),
+                             catch))
     flows = []
     for where, x in items("flows"):
         r.keys(x, where, {"from", "rate_ml_s", "when"}, {"from", "rate_ml_s"})
@@ -794,7 +800,7 @@ def _demo(r: _Reader, d: Any, parts: dict[str, PartSpec], objects: dict[str, Obj
             if not ok:
                 raise r.fail(f"{where}.part", f"cannot {do} a {parts[target].kind}")
         at = None
-        if do in ("place", "insert", "pour"):
+        if do in ("insert", "pour") or (do == "place" and "at" in x):  # a place without 'at': back where it was picked up
             at = r.text(x, "at", where)
             what = {"place": "a part an object can be placed at", "insert": "a slot", "pour": "a container part with 'fill'"}[do]
             spec = parts.get(at)

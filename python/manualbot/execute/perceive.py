@@ -12,7 +12,9 @@ Pipeline (all point-cloud work in ``manualbot.perception``, the Rust ``pointclou
    scene may hold look-alikes of other colours; the nearest colour wins) and of its size — the cluster, in the recognised
    pose's frame, within the model's height and radius (+ :data:`SIZE_TOLERANCE`, robust
    percentiles): a taller, wider or longer look-alike of its colour is fitted by the model in part
-   only —, the best-scoring: its ``pose_robot`` is ``T_world_object`` (position and orientation).
+   only —, posed with its base no lower than :data:`SINK_TOLERANCE` below the table (a shorter
+   look-alike is fitted sunk into it), the best-scoring: its ``pose_robot`` is ``T_world_object``
+   (position and orientation).
 """
 
 from __future__ import annotations
@@ -44,6 +46,11 @@ SIZE_TOLERANCE = 0.012
 SIZE_PERCENTILE = 95.0  # the cluster's top and radius: this percentile of its points (flying pixels do not count)
 BASE_PERCENTILE = 1.0  # its bottom: the object's own points never lie below its base (the table band is cut away)
 COLOUR_TIE = 10.0  # RGB distance within which candidates count as equally near the declared colour
+#: m: how far below the table top (world z = 0) a recognised pose may put the object's base. A
+#: shorter look-alike of the object's colour is fitted by the model sunk into the table (the
+#: cluster lies inside the model, so its size does not tell them apart); the object itself
+#: stands on the table or on something.
+SINK_TOLERANCE = 0.015
 # 2 cm plane band: at 1.3 m the Kinect's depth noise (2.85e-3 z^2) is ~5 mm
 SEGMENT = {"plane_threshold": 0.02, "cluster_tolerance": 0.015, "min_cluster_size": 30}
 
@@ -176,11 +183,12 @@ def locate_object(rgb: np.ndarray, depth: np.ndarray, camera: CameraInfo, model:
     dets, timings = _detections(depth, camera, depth_scale, model.db)
     cands = [(colour_distance(_mean_colour(rgb, d.indices), model.rgb), d) for d in dets if d.label == model.label]
     coloured = [c for c in cands if c[0] <= max_colour_distance]
-    matching = [c for c in coloured if size_excess(c[1].points, camera.T_world_camera, c[1].pose_robot, model.extent) <= SIZE_TOLERANCE]
+    matching = [c for c in coloured if size_excess(c[1].points, camera.T_world_camera, c[1].pose_robot, model.extent) <= SIZE_TOLERANCE
+                and float(np.asarray(c[1].pose_robot)[2, 3]) >= -SINK_TOLERANCE]
     if not matching:
         raise ExecutionError(
             f"the {model.label} is not visible: {len(dets)} objects in the frame, {len(cands)} recognised as "
-            f"{model.label}, {len(coloured)} of its colour, none of its size"
+            f"{model.label}, {len(coloured)} of its colour, none of its size standing on the table or on something"
         )
     def centre(d: Recognition) -> np.ndarray:
         return _centre(np.asarray(d.pose_robot, dtype=float), model.height)

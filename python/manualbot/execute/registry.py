@@ -40,6 +40,9 @@ from manualbot.task_folder import ObjectSpec, PartSpec, TaskSpec
 PLACE_CLEARANCE = 0.004  # m above the table when an object is set down (it drops the rest)
 LEVEL_TOLERANCE = math.radians(10.0)  # the fingers' closing axis this far off horizontal is levelled after a release
 REACH_S = 2.5  # s a learned reach takes without a goal change
+ON_TABLE_TOLERANCE = 0.01  # m: an object whose centre is this near half its height above the table stands on it
+SET_BACK_GAP = 0.01  # m kept between an object set back where it was and another one standing near
+CARRY_CLEARANCE = 0.03  # m a carried object's base keeps above the tops of the objects it may pass over
 
 
 @dataclass
@@ -54,6 +57,7 @@ class Environment:
     detections: dict[str, Detection] = field(default_factory=dict)
     grasp_R: dict[str, np.ndarray] = field(default_factory=dict)
     holding: str | None = None
+    picked_from: dict[str, np.ndarray] = field(default_factory=dict)  # object -> its centre (m) when last picked off the table
     on_snapshot: Callable[[str], None] | None = None
     perception_log: list[dict[str, object]] = field(default_factory=list)
 
@@ -87,6 +91,20 @@ class Environment:
                 self.detections[g.name] = d
                 self.perception_log.append({"t": self.ctx.robot.time, "object": g.name, "position": d.position.tolist(),
                                             "score": d.score})
+
+    def survey(self, frame: Frame) -> None:
+        """Locate every loose object of the task in ``frame`` (the first one, the arm at rest):
+        what a later step's frame shows hidden behind the arm is then known from this sighting.
+        An object not found here is looked for when a step acts on it."""
+        for name, model in self.objects.items():
+            try:
+                d = locate_object(frame.rgb, frame.depth, frame.camera, model)
+            except ExecutionError as err:
+                self.perception_log.append({"t": self.ctx.robot.time, "object": name, "survey": str(err)})
+                continue
+            self.detections[name] = d
+            self.perception_log.append({"t": self.ctx.robot.time, "object": name, "position": d.position.tolist(),
+                                        "score": d.score, "survey": True})
 
     def _look_past_arm(self, name: str, cam: CameraInfo, unseen: ExecutionError) -> Detection:
         """The object ``name``, not seen in the first frame (``unseen``), located in a frame taken
@@ -200,6 +218,9 @@ class Grasping:
         r = grasp_skill(target, env, reach, R).run(env.ctx)
         if r.ok:
             env.holding = target.name
+            d = env.detections.get(target.name) if target.kind == "object" else None
+            if d is not None and abs(d.position[2] - env.obj(target).height / 2) < ON_TABLE_TOLERANCE:
+                env.picked_from[target.name] = d.position.copy()  # where a put-down with no destination sets it back
         return r
 
 
@@ -247,7 +268,8 @@ class Turning:
 
 class Transporting:
     """FollowingTrajectory: carry the held object to the destination part's place (a learned
-    transport motion), then set it down; on a hinged part, turn it (see :class:`Turning`)."""
+    transport motion), then set it down; with no destination, back where it was picked up
+    (:func:`_set_back`); on a hinged part, turn it (see :class:`Turning`)."""
 
     def run(self, step: plan.Skill, target: Grounding, env: Environment, reach: bool = True) -> sk.SkillResult:
         if target.kind == "part" and env.part(target).hinge is not None:
@@ -256,7 +278,7 @@ class Transporting:
         if env.holding != target.name:
             raise ExecutionError(f"cannot carry the {target.name}: the hand holds {env.holding or 'nothing'}")
         if not step.destination:
-            raise ExecutionError(f"'{step.action} {step.target}' says where to, but the plan has no destination")
+            return _set_back(step, target, env)
         dest = env.grounder.ground(step.destination)
         dp = env.part(dest)
         if dp.place is None:
@@ -273,6 +295,49 @@ class Transporting:
             r2 = sk.MovingToPos(sk.pose(R, place), 1.2, target=f"{step.target} set down").run(env.ctx)
             r = r if r2.ok else r2
         return r
+
+
+def _destination(step: plan.Skill, env: Environment) -> list[Grounding]:
+    """The step's destination grounded, or nothing (none, or not groundable: the skill says so)."""
+    if not step.destination:
+        return []
+    try:
+        return [env.grounder.ground(step.destination)]
+    except ExecutionError:
+        return []
+
+
+def _set_back(step: plan.Skill, target: Grounding, env: Environment) -> sk.SkillResult:
+    """A carry with no destination (the planner's put-down before a step that needs the hand
+    free): the held object goes back to the table where it was picked up, with the learned
+    transport, when no other perceived object stands there now."""
+    o = env.obj(target)
+    spot = env.picked_from.get(target.name)
+    if spot is None:
+        raise ExecutionError(f"'{step.action} {step.target}' puts the {target.name} down, but it was not picked off the table "
+                             "and the plan names no place for it")
+    for name, d in env.detections.items():
+        if name != target.name and name != env.holding and \
+                float(np.linalg.norm(d.position[:2] - spot[:2])) < o.radius + env.task.objects[name].radius + SET_BACK_GAP:
+            raise ExecutionError(f"the place the {target.name} was taken from is taken by the {name}")
+    h = o.grasp.height if o.grasp.height is not None else 0.6 * o.height
+    place = np.array([spot[0], spot[1], h + PLACE_CLEARANCE])
+    T = env.ctx.robot.tcp_pose()
+    R = T[:3, :3]  # set down as it is held (upright: it was carried so)
+    # carried with its base above the tops of the objects the robot has seen (the way back may cross them)
+    tops = [d.top_z for n, d in env.detections.items() if n != target.name]
+    carry = max(T[2, 3], h + max(tops, default=0.0) + CARRY_CLEARANCE)
+    moves = [sk.MovingToPos(sk.pose(R, np.array([T[0, 3], T[1, 3], carry])), 1.0, target=f"{step.target} up to carry"),
+             sk.FollowingTrajectory("transport:place", sk.pose(R, np.array([spot[0], spot[1], carry])), 2.5,
+                                    target=f"{step.target} back where it was", frame=object_frame(spot), acts_on=target.name,
+                                    kind="object"),
+             sk.MovingToPos(sk.pose(R, place), 1.5, target=f"{step.target} set down")]
+    r = moves[0].run(env.ctx)
+    for m in moves[1:]:
+        if not r.ok:
+            break
+        r = m.run(env.ctx)
+    return r
 
 
 #: Plan skill name -> its implementation.
@@ -308,7 +373,7 @@ def run_steps(steps: list[plan.Skill], env: Environment) -> list[tuple[plan.Skil
             raise ExecutionError(f"step {i + 1} {s.name} {s.target!r}: {err}; executed {i} of {len(steps)} plan skills") from err
         nxt = steps[i + 1] if i + 1 < len(steps) else None
         prev_move = i > 0 and steps[i - 1].name == "MovingToPos"
-        env.observe([target])
+        env.observe([target, *_destination(s, env)])  # where a held thing goes is looked at too (a lid may have opened)
         if s.name == "MovingToPos":
             # the move that brings the hand to where the next skill starts: a learned reach
             if nxt is None or nxt.name not in REACH_MOTION or env.grounder.ground(nxt.target) != target:

@@ -12,8 +12,10 @@ what the task folder declares and the robot perceives, never on a task's or part
   part's opening (its ``fill``) so that, tilted by :data:`POUR_TILT` about the hand's approach
   axis (a wrist roll), its lip is :data:`LIP_ABOVE` above the opening (:data:`LIP_ABOVE_LOW`
   when the arm does not reach that); it is held tilted for :data:`POUR_SECONDS` and set upright
-  again. Which side it tips to is the one the arm reaches; a round vessel may be carried turned
-  about the vertical (:data:`POUR_HEADINGS_DEG`) when no tipping is reachable as it is held.
+  again. Which side it tips to is the one the arm reaches and where the vessel, as it tips, keeps
+  :data:`VESSEL_CLEARANCE` from the perceived appliance (an opened lid stands beside the
+  opening); a round vessel may be carried turned about the vertical (:data:`POUR_HEADINGS_DEG`)
+  when no tipping is reachable as it is held.
 - :class:`LiftingPart` (``LiftingPart``): the grasped handle of a hinged lid swings about the
   perceived hinge to the lid's open angle (``lower``/``close``: to 0), in strokes with the handle
   grasped again between them when one grasp cannot carry the whole swing
@@ -39,6 +41,7 @@ import numpy as np
 from manualbot import plan
 from manualbot.errors import ExecutionError, Unreachable
 from manualbot.execute import skills as sk
+from manualbot.execute.clearance import appliance_distance
 from manualbot.execute.grounding import Grounding, tokens
 from manualbot.execute.motions import hinge_frame
 from manualbot.robot.gripper import FINGER_HALF
@@ -54,6 +57,7 @@ POUR_SECONDS = 3.0  # s held tipped
 LIP_ABOVE = 0.05  # m: the vessel's lip above the opening while it pours
 LIP_ABOVE_LOW = 0.03  # m: ... when the arm does not reach the tipping with the lip higher
 POUR_CARRY_CLEARANCE = 0.03  # m: the vessel is carried this much above where it pours from
+VESSEL_CLEARANCE = 0.005  # m the tipping vessel's wall keeps from the perceived appliance
 POUR_HEADINGS_DEG = (0.0, 20.0, -20.0, 40.0, -40.0)  # a round vessel's carry turned about the vertical, tried in turn
 PRESS_MIN_TRAVEL = 0.5  # of a press's declared depth the fingers must go past the face
 LID_TOLERANCE = math.radians(20.0)  # perceived lid angle within this of the goal
@@ -168,6 +172,8 @@ class Pouring:
         def clearance(R: np.ndarray, sign: float) -> float:
             return min((float(np.linalg.norm((start(R, sign) - m)[:2])) for m in moving), default=0.0)
 
+        ring = np.linspace(0.0, 2.0 * math.pi, 12, endpoint=False)
+        wall = np.array([[o.radius * math.cos(t), o.radius * math.sin(t), z] for z in np.linspace(-h, o.height - h, 4) for t in ring])
         problems = []
         for above in (LIP_ABOVE, LIP_ABOVE_LOW):
             for turn in POUR_HEADINGS_DEG:
@@ -180,7 +186,18 @@ class Pouring:
                 for sign in sorted((1.0, -1.0), key=lambda sg: clearance(R, sg), reverse=True):
                     phi = sign * self.tilt
                     P0 = start(R, sign, above)
-                    Ts = np.stack([sk.pose(_rotation(a, f * phi) @ R, P0) for f in np.linspace(0.0, 1.0, 9)])
+                    fs = np.linspace(0.0, 1.0, 9)
+                    Ts = np.stack([sk.pose(_rotation(a, f * phi) @ R, P0) for f in fs])
+                    # the vessel's wall, carried in above the pouring pose and tipped from half the
+                    # tilt on (upright at the pouring pose its base is level with the opening,
+                    # beside it, and rises off the appliance's top as it tips): kept off the
+                    # appliance (an opened lid, a panel beside the opening) by a margin
+                    carried_in = P0 + np.array([0.0, 0.0, POUR_CARRY_CLEARANCE]) + wall
+                    body = np.concatenate([carried_in] + [P0 + wall @ _rotation(a, f * phi).T for f in fs if f >= 0.5])
+                    gap = float(appliance_distance(env, body).min())
+                    if gap < VESSEL_CLEARANCE:
+                        problems.append(f"the {target.name} would touch the appliance tipped on that side ({gap * 1000:.0f} mm)")
+                        continue
                     try:
                         ik.solve_pose(sk.pose(R, P0 + np.array([0.0, 0.0, POUR_CARRY_CLEARANCE])), q)  # carried in from above
                         ik.ik_path(Ts, ik.solve_pose(Ts[0], q))

@@ -52,7 +52,9 @@ class Step:
 
     ``span`` is the (start, end) character range in the source text covering the verb, its
     particle and the object words. ``destination`` is the first spatial prepositional object
-    of the verb (``place the cup under the spout`` -> ``['spout']``), empty when there is none.
+    of the verb (``place the cup under the spout`` -> ``['spout']``), empty when there is none;
+    ``instrument`` the object of its first ``with`` phrase (``fill the tank with bottled water``
+    -> ``['bottled', 'water']``), empty when there is none.
     """
 
     action: str
@@ -62,6 +64,7 @@ class Step:
     span: tuple[int, int]
     destination: list[str] = field(default_factory=list)
     conditions: list[Condition] = field(default_factory=list)
+    instrument: list[str] = field(default_factory=list)
 
     @property
     def object_text(self) -> str:
@@ -285,7 +288,8 @@ def _step(s: Any, where: str) -> Step:
     conditions = _conditions(s, where)
     return Step(action=_str(s, "action", where), object=_words(s, "object", where),
                 negated=_bool(s, "negated", where), sentence_index=_int(s, "sentence_index", where),
-                span=_span(s, where), destination=_words(s, "destination", where, []), conditions=conditions)
+                span=_span(s, where), destination=_words(s, "destination", where, []), conditions=conditions,
+                instrument=_words(s, "instrument", where, []))
 
 
 def conditions_from_list(data: Any, where: str = "conditions") -> list[Condition]:

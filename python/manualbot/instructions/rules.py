@@ -350,7 +350,7 @@ def _is_subject_of_clause(doc: Sequence[Token], ch: _Chunk) -> bool:
 
 
 class _Clause:
-    __slots__ = ("verb", "particle", "negated", "objects", "dest", "passive")
+    __slots__ = ("verb", "particle", "negated", "objects", "dest", "instrument", "passive")
 
     def __init__(self, verb: Token) -> None:
         self.verb = verb
@@ -358,6 +358,7 @@ class _Clause:
         self.negated = False
         self.objects: list[_Chunk] = []
         self.dest: list[Token] = []
+        self.instrument: list[Token] = []
         self.passive = False
 
 
@@ -703,6 +704,7 @@ def _clause(v: Token, p: _Parsed, limit: int, stops: set[int]) -> _Clause:
                     cl.objects = [inner]
     used = {t.i for ch2 in cl.objects for t in ch2.tokens}
     cl.dest = _destination(v, used, limit, stops)
+    cl.instrument = _instrument(v, used, limit, stops)
     return cl
 
 
@@ -754,9 +756,29 @@ def _destination(v: Token, used: set[int], limit: int, stops: set[int]) -> list[
         if k in stops:
             break
         if t.tag_ in ("IN",) and t.lower_ in _SPATIAL_PREPS and k not in used:
+            if t.lower_ == "to" and k > 0 and doc[k - 1].lower_ == "up":
+                continue  # 'fill ... up to the MAX mark': a level, not a place
             ch = _chunk_at(doc, k + 1, limit, stops)
             if ch is not None and not _is_measure(ch) and ch.head.i not in used:
                 return list(ch.words)
+    return []
+
+
+def _instrument(v: Token, used: set[int], limit: int, stops: set[int]) -> list[Token]:
+    """The object of the verb's first 'with' phrase: what the action is done with ('fill the
+    tank with bottled water' -> 'bottled water'); empty when there is none."""
+    doc = _toks(v)
+    for k in range(v.i + 1, limit):
+        if k in stops:
+            break
+        if doc[k].lower_ == "with" and k not in used:
+            j = k + 1
+            while j < limit and j not in stops and doc[j].tag_ in ("JJ", "VBN", "CC", ","):
+                j += 1  # 'with filtered or bottled water': the modifiers before the noun
+            ch = _chunk_at(doc, j, limit, stops)
+            if ch is not None and not _is_measure(ch) and ch.head.i not in used:
+                return list(ch.words)
+            return []
     return []
 
 
@@ -884,6 +906,7 @@ def _steps_of(p: _Parsed, sentence_index: int) -> list[tuple[Step, int]]:
         if cl.particle is not None:
             action = f"{action} {cl.particle.lower_}"
         dest = [t.text for t in cl.dest]
+        instrument = [t.text for t in cl.instrument]
         for ch in cl.objects or [None]:
             words = ch.words if ch is not None else []
             toks = [cl.verb, *words] + ([cl.particle] if cl.particle is not None else [])
@@ -896,5 +919,6 @@ def _steps_of(p: _Parsed, sentence_index: int) -> list[tuple[Step, int]]:
                 sentence_index=sentence_index,
                 span=(p.src(start), p.src_end(end)),
                 destination=dest,
+                instrument=instrument,
             ), cl.verb.i))
     return steps

@@ -175,6 +175,7 @@ class _Scene:
     objects: dict[str, np.ndarray]  # object -> centre (m)
     sites: dict[str, np.ndarray]  # part -> site pose (4x4)
     hinge: dict[str, HingePose]  # hinged part -> f(angle) -> (site position, site rotation)
+    picked_from: dict[str, np.ndarray] = field(default_factory=dict)  # object -> centre where it was last picked up (m)
 
 
 _L_OPEN, _L_POINT = 0.125, 0.06
@@ -204,14 +205,19 @@ def _do_pick(sc: _Script, scene: _Scene, obj: ObjectSpec, rng: np.random.Generat
     sc.move("withdraw", 0.8, sc.at(at.B - 0.03 * fwd + np.array([0, 0, 0.10]) + rng.uniform(-0.005, 0.005, 3), R, L_obj),
             sub_action="pick")
     sc.hold(0.3)
+    scene.picked_from[obj.name] = p.copy()
     scene.objects[obj.name] = None  # type: ignore[assignment]  (in hand)
 
 
-def _do_place(sc: _Script, scene: _Scene, obj: ObjectSpec, at_part: str, rng: np.random.Generator) -> None:
+def _do_place(sc: _Script, scene: _Scene, obj: ObjectSpec, at_part: str | None, rng: np.random.Generator) -> None:
+    """Set the held object down at a part's place, or (``at_part`` None) back where it was picked up."""
     assert sc.state is not None
-    place = scene.world.task.parts[at_part].place
-    site = scene.sites[at_part][:3, 3] + np.asarray(place.offset)
-    floor = site[2] if place.surface else 0.0  # set on the part's surface, else on the table under it
+    if at_part is None:
+        site, floor = scene.picked_from[obj.name], 0.0
+    else:
+        place = scene.world.task.parts[at_part].place
+        site = scene.sites[at_part][:3, 3] + np.asarray(place.offset)
+        floor = site[2] if place.surface else 0.0  # set on the part's surface, else on the table under it
     fwd = _towards(site)
     R = sc.state.R
     grasp_h = obj.grasp.height if obj.grasp.height is not None else 0.6 * obj.height
@@ -383,7 +389,7 @@ def _script(world: World, data: mujoco.MjData, rng: np.random.Generator, dt: flo
         if step.do == "pick":
             _do_pick(sc, scene, spec.objects[step.target], rng)
         elif step.do == "place":
-            _do_place(sc, scene, spec.objects[step.target], step.at or "", rng)
+            _do_place(sc, scene, spec.objects[step.target], step.at, rng)
         elif step.do in ("press", "hold") and _pressed_down(spec.parts[step.target], scene.sites[step.target]):
             _do_press_down(sc, scene, spec.parts[step.target], spec.parts[step.target].press.hold, rng)
         elif step.do in ("press", "hold"):

@@ -8,7 +8,9 @@ interpreted here, never code from the folder:
   ``KEY_PRESSED_FRACTION`` of its travel (the joint's range); each new press is counted and fires
   the part's ``on_press`` events (toggle or set a state).
 - **latches**: an MJCF equality holds a part (a door) while its state is true; when the state
-  turns false the equality is switched off and the part's joint is given ``pop_velocity``.
+  turns false the equality is switched off and the part's joint is given ``pop_velocity``; a
+  latch with ``catch_deg`` catches again (its state turns true) once the part is back that near
+  shut (a sprung cover closed until it clicks).
 - **flows**: liquid leaves a spout part at its rate while the flow's condition holds (states and
   held keys). The falling stream is the vertical line below the spout's site; the volume goes
   into the container object whose opening that line passes through (upright within 20 deg, rim
@@ -109,10 +111,16 @@ class SimWorld:
                 jid = world.joint_id(world.part_joint(name))
                 self._keys[name] = _Key(int(m.jnt_qposadr[jid]), float(m.jnt_range[jid, 1]))
         self._latches = []
+        self._latch_qadr: dict[str, int] = {}
+        self._latch_hinged: dict[str, bool] = {}
+        self._latch_left: dict[str, bool] = {}
         for latch in spec.behaviour.latches:
             eq = int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_EQUALITY, f"{spec.parts[latch.part].appliance}/{latch.equality}"))
             jid = world.joint_id(world.part_joint(latch.part))
             self._latches.append((latch, eq, int(m.jnt_dofadr[jid])))
+            self._latch_qadr[latch.part] = int(m.jnt_qposadr[jid])
+            self._latch_hinged[latch.part] = int(m.jnt_type[jid]) == int(mujoco.mjtJoint.mjJNT_HINGE)
+            self._latch_left[latch.part] = False  # a catch needs the part to have left the catch zone first
         self._flows = [(f, world.site_id(world.part_site(f.source))) for f in spec.behaviour.flows]
         self._containers = {n: o for n, o in spec.objects.items() if o.capacity_ml is not None}
         self._rims = {n: world.site_id(f"{n}/rim") for n in self._containers}
@@ -146,6 +154,7 @@ class SimWorld:
         self._timer_since = [None] * len(b.timers)
         for latch, eq, _ in self._latches:
             self.data.eq_active[eq] = 1 if self.state.states[latch.state] else 0
+            self._latch_left[latch.part] = False
         mujoco.mj_forward(self.model, self.data)
         self._update_visuals()
 
@@ -219,6 +228,12 @@ class SimWorld:
                         st.states.update(ev.set)
             ks.pressed = down or (ks.pressed and depth > 0.5 * threshold)  # hysteresis
         for latch, eq, dof in self._latches:
+            if latch.catch_deg is not None and not st.states[latch.state]:
+                q = float(self.data.qpos[self._latch_qadr[latch.part]])
+                caught = abs(q) <= (math.radians(latch.catch_deg) if self._latch_hinged[latch.part] else latch.catch_deg / 1000.0)
+                if caught and self._latch_left[latch.part]:
+                    st.states[latch.state] = True
+                self._latch_left[latch.part] = self._latch_left[latch.part] or not caught
             engaged = st.states[latch.state]
             if bool(self.data.eq_active[eq]) != engaged:
                 self.data.eq_active[eq] = 1 if engaged else 0

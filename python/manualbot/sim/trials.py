@@ -159,7 +159,9 @@ def execute_once(knowledge: Knowledge, placements: dict[str, tuple[float, float,
             rgb, depth, cam = robot.capture()
             scene = SceneModel(spec, cam)
             env = Environment(spec, ctx, scene, knowledge.object_models, Grounder(spec), on_snapshot=snap)
-            poses = scene.locate(Frame(rgb, depth, cam))
+            frame = Frame(rgb, depth, cam)
+            poses = scene.locate(frame)
+            env.survey(frame)
             rec.source = "; ".join(f"{n} at ({p.pose[0]:.3f}, {p.pose[1]:.3f}) m, yaw {np.degrees(p.pose[2]):.1f} deg, "
                                    f"ICP fitness {p.fitness:.2f}" for n, p in poses.items())
             if record:
