@@ -166,6 +166,9 @@ def test_a_demonstrated_place_without_a_part_sets_the_object_back(tmp_path: Path
     d["demonstration"][2].pop("at")
     with pytest.raises(TaskFormatError, match=r"demonstration\[2\]"):
         load_task(_write(folder, d))
+    d["demonstration"] = [{"do": "place", "object": "jug"}]
+    with pytest.raises(TaskFormatError, match=r"demonstration\[0\].at: a place without 'at' .* no earlier step picks it"):
+        load_task(_write(folder, d))
 
 
 def _copy(tmp_path: Path, name: str) -> tuple[Path, dict]:

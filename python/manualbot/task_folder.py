@@ -781,6 +781,7 @@ def _demo(r: _Reader, d: Any, parts: dict[str, PartSpec], objects: dict[str, Obj
     if not isinstance(d, list) or not d or len(d) > MAX_ITEMS:
         raise r.fail("demonstration", "must be a non-empty list of steps")
     out = []
+    picked: set[str] = set()
     for i, x in enumerate(d):
         where = f"demonstration[{i}]"
         x = r.obj(x, where)
@@ -807,6 +808,10 @@ def _demo(r: _Reader, d: Any, parts: dict[str, PartSpec], objects: dict[str, Obj
             fits = spec is not None and {"place": spec.place, "insert": spec.insert, "pour": spec.fill}[do] is not None
             if not fits:
                 raise r.fail(f"{where}.at", f"{at!r} is not {what}")
+        if do == "place" and at is None and target not in picked:
+            raise r.fail(f"{where}.at", f"a place without 'at' sets the {target} back where it was picked up, and no earlier step picks it")
+        if do == "pick":
+            picked.add(target)
         if do == "pour" and objects[target].initial_ml <= 0.0:
             raise r.fail(f"{where}.object", f"{target!r} holds no liquid to pour (objects.{target}.container.initial_ml)")
         out.append(DemoStep(do, target, at, math.radians(r.num(x, "angle_deg", where, 30.0, 1.0, 180.0)),

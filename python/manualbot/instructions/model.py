@@ -53,8 +53,8 @@ class Step:
     ``span`` is the (start, end) character range in the source text covering the verb, its
     particle and the object words. ``destination`` is the first spatial prepositional object
     of the verb (``place the cup under the spout`` -> ``['spout']``), empty when there is none;
-    ``instrument`` the object of its first ``with`` phrase (``fill the tank with bottled water``
-    -> ``['bottled', 'water']``), empty when there is none.
+    ``instrument`` the object of its first ``with`` phrase, its adjectives left out (``fill the
+    tank with filtered or bottled water`` -> ``['water']``), empty when there is none.
     """
 
     action: str

@@ -766,7 +766,7 @@ def _destination(v: Token, used: set[int], limit: int, stops: set[int]) -> list[
 
 def _instrument(v: Token, used: set[int], limit: int, stops: set[int]) -> list[Token]:
     """The object of the verb's first 'with' phrase: what the action is done with ('fill the
-    tank with bottled water' -> 'bottled water'); empty when there is none."""
+    tank with filtered or bottled water' -> 'water'); empty when there is none."""
     doc = _toks(v)
     for k in range(v.i + 1, limit):
         if k in stops:
