@@ -640,6 +640,60 @@ def test_a_swing_one_grasp_cannot_carry_is_made_in_strokes(monkeypatch) -> None:
     assert env.scene.joint("facing") == pytest.approx(0.0, abs=1e-3)
 
 
+@pytest.mark.parametrize("spin, planned", [(False, False), (True, False), (False, True)])
+def test_a_grasp_from_above_takes_a_heading_the_joints_the_arm_stands_in_carry(spin: bool, planned: bool) -> None:
+    """The hand stands above a cup (the reach done) on the other wrist branch (here: the same
+    pose with its quaternion negated) than a fresh IK solution there; from that branch this fake
+    IK cuts the radial heading's descent (a joint's limit), or (``spin``) carries it only with a
+    joint spun half a turn (the wrist through its singularity): the grasp takes a heading its
+    joints carry instead of the radial one, which the approach would have reached only by a
+    swing of the wrist over the cup; also when the reach was ``planned`` with the radial heading."""
+    p = np.array([0.6, 0.1, 0.05])
+    radial = math.atan2(p[1], p[0])
+    start = sk.pose(sk.side_rotation(radial), p + np.array([0.0, 0.0, 0.08]))
+    robot = HandleRobot(start, 0.035)
+    robot.q[3:] *= -1.0  # the other branch: a fresh solution (FakeIK.solve_pose) has w >= 0
+
+    class BranchIK(FakeIK):
+        def ik_path(self, Ts: np.ndarray, q_start: np.ndarray) -> np.ndarray:
+            headings = np.arctan2(Ts[:, 1, 2], Ts[:, 0, 2])
+            lower = Ts[:, 2, 3] < start[2, 3] - 0.04  # the descent's lower half
+            q = super().ik_path(Ts, q_start)
+            if q_start[3] < 0 and np.any(lower & (np.abs(headings - radial) < math.radians(5.0))):
+                if not spin:
+                    raise Unreachable("fake: the wrist's limit cuts this descent")
+                q[:, 2] += np.linspace(0.0, math.pi, len(q))  # a 'joint' spun half a turn on the way
+            return q
+
+    ctx = sk.SkillContext(robot, BranchIK(), joint_space_fallback=False)
+    g = sk.GraspingObject("cup", p, 0.035, R=start[:3, :3] if planned else None, reach=False)
+    R = g.approach_rotation(ctx)
+    assert abs(math.atan2(R[1, 2], R[0, 2]) - radial) >= math.radians(15.0) - 1e-9
+    r = g.run(ctx)
+    assert r.ok, r.reason
+
+
+def test_a_part_that_falls_shut_when_let_go_between_strokes_is_not_grasped_again(monkeypatch) -> None:
+    """The facing falls shut by its weight when let go below 30 deg (a lid on a friction hinge):
+    lowering it from its open angle with the 20 deg arm, the first stroke brings it below that,
+    the hand lets go, perceives it shut, and does not reach for it again."""
+    task, env, robot, facing, regrasps = _held_facing(monkeypatch, 20.0)
+    assert ss.LiftingPart().run(_step("LiftingPart", "facing", action="lift"), facing, env).ok
+    lifted = len(regrasps)
+    observe = env.observe
+
+    def falling(grounded) -> None:
+        observe(grounded)
+        joints = env.scene.appliances["coffee_brewer"].joints
+        if env.holding != "facing" and joints["facing"] < math.radians(30.0):
+            joints["facing"] = 0.0
+
+    monkeypatch.setattr(env, "observe", falling)
+    r = ss.LiftingPart().run(_step("LiftingPart", "facing", action="lower"), facing, env)
+    assert r.ok, r.reason
+    assert env.scene.joint("facing") == 0.0 and len(regrasps) == lifted and env.holding is None
+
+
 def test_a_grasp_that_carries_less_than_a_stroke_turns_the_part_as_far_as_it_reaches(monkeypatch) -> None:
     """The held facing is to be swung to 12 deg, 10 deg short being enough; this arm pitches the
     hand 7 deg, less than a stroke's margin and least turn: the facing is turned as far as that

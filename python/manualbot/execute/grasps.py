@@ -35,6 +35,7 @@ APPROACH_POSES = 8  # poses the check of a handle's approach samples
 MAX_STROKES = 4  # a hinged part's swing is made in at most this many grasps
 STROKE_MARGIN = math.radians(3.0)  # a stroke stops this short of where the arm's reach ends
 STROKE_MIN = math.radians(5.0)  # a stroke that turns the part less than this gets nowhere
+WENT_ON = math.radians(2.0)  # a part let go between strokes that turns on more than this went on by itself
 STROKE_MIN_POSES = 5  # swing poses a grasp must carry to count (see hinged_grasp)
 PART_PREGRASP = 0.05  # m the hand stands off a handle or knob before approaching it (the fingers are open only a little)
 
@@ -215,22 +216,30 @@ def swing_held(target: Grounding, env: Environment, goal: float, tolerance: floa
         r = turn_to(target, env, stroke_goal)
         if not r.ok:
             break
-        r = _regrasp(target, env, goal)
-        if not r.ok:
+        r = _regrasp(target, env, goal, tolerance)
+        if not r.ok or env.holding != target.name:  # failed, or the part went on by itself
             break
     r.details["strokes"] = strokes
     return r
 
 
-def _regrasp(target: Grounding, env: Environment, goal: float) -> sk.SkillResult:
+def _regrasp(target: Grounding, env: Environment, goal: float, tolerance: float) -> sk.SkillResult:
     """Let go of hinged part ``target``'s handle and grasp it again, chosen (:func:`hinged_grasp`)
-    to carry its swing on to ``goal`` (rad) from the angle it is perceived at now."""
+    to carry its swing on to ``goal`` (rad) from the angle it is perceived at now; not when, let
+    go, it went on by itself (:data:`WENT_ON`) to within ``tolerance`` (rad) of ``goal`` (a lid
+    that falls shut by its weight, a door that swings on): the hand stays off it."""
     name = target.name
+    left_at = env.scene.joint(name)  # as last perceived, at the stroke's end
     r = sk.ReleasingObject(name).run(env.ctx)
     env.holding = None
     if not r.ok:
         return r
     env.observe([target])
+    seen = env.scene.joint(name)
+    if abs(goal - seen) <= tolerance and abs(goal - seen) < abs(goal - left_at) - WENT_ON:
+        t = env.ctx.robot.time
+        return sk.SkillResult("RotatingObject", name, True, f"the {name} went on to {math.degrees(seen):.0f} deg by itself when let go",
+                              t, t, details={"perceived_deg": math.degrees(seen)})
     g = grasp_skill(target, env, False)
     found = hinged_grasp(target, env, g, front_rotation(target, env), goal)
     if found is None:

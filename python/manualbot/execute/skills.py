@@ -40,6 +40,9 @@ from manualbot.robot.trajectory import JointTrajectory
 ELBOW_TURNS = (0.4, -0.4, 0.8, -0.8)  # rad the shoulder's second joint is turned by in IK references (see elbow_placements)
 WITHDRAW_TURNS_DEG = (0.0, 20.0, -20.0, 40.0, -40.0)  # the hand turned about its x axis while withdrawing, tried in turn
 LIFT_FRACTIONS = (1.0, 0.7, 0.4)  # of a grasp's lift, tried in turn when the full one is out of reach
+# rad a joint may travel over a grasp's approach and lift (a few cm): more is the wrist spun
+# through its singularity, faster than the arm tracks, the fingers sweeping round the object
+APPROACH_JOINT_TRAVEL = 1.0
 
 # ---- pose helpers ---------------------------------------------------------------------------
 
@@ -310,25 +313,56 @@ class GraspingObject:
         """The side-approach orientation to use: ``R`` if given, else the heading closest to
         radial (from the robot base towards the object) from which the straight approach
         (pre-grasp -> grasp -> lift) is one continuous joint path (the object is rotationally
-        symmetric about z; a path that flips the wrist half-way would swing through it)."""
-        if self.R is not None:
+        symmetric about z; a path that flips the wrist half-way would swing through it). With the
+        hand already above the object (``reach`` False, ``from_above``) the path is checked as it
+        will run, from the hand's pose and the joints the arm stands in, ``R``'s heading first:
+        the reach may have ended on a wrist branch from which that descent is cut by a joint's
+        limit, or spins the wrist through its singularity (a joint travelling more than
+        :data:`APPROACH_JOINT_TRAVEL`), sweeping the fingers round the object; the nearest
+        heading the joints carry is taken then."""
+        here = self.from_above and not self.reach
+        if self.R is not None and not here:
             return self.R
         p = np.asarray(self.position, float)
         base = ctx.robot.T_world_base[:3, 3]
         radial = math.atan2(p[1] - base[1], p[0] - base[0])
+        headings = [side_rotation(radial + math.radians(off)) for off in self.yaw_offsets_deg]
         q_now = ctx.robot.joint_positions()
         s = np.linspace(0.0, 1.0, 12)[:, None]
-        for off in self.yaw_offsets_deg:
-            R = side_rotation(radial + math.radians(off))
-            pre, lift = self._pregrasp_position(R), p + np.array([0.0, 0.0, self.lift])
+        lift = p + np.array([0.0, 0.0, self.lift])
+
+        def descent(R: np.ndarray) -> np.ndarray:
+            pre = self._pregrasp_position(R)
             line = np.vstack([pre + s * (p - pre), p + s[1:] * (lift - p)])
             Ts = np.repeat(pose(R, p)[None], len(line), axis=0)
             Ts[:, :3, 3] = line
+            return Ts
+
+        def carries(Ts: np.ndarray, q0: np.ndarray, travel: float) -> bool:
             try:
-                ctx.ik.ik_path(Ts, ctx.ik.solve_pose(Ts[0], q_now))
+                q = ctx.ik.ik_path(Ts, q0)
             except Unreachable:
-                continue
-            return R
+                return False
+            return float(np.abs(np.diff(q, axis=0)).sum(axis=0).max(initial=0.0)) <= travel
+
+        if here:  # the approach MovingToPos from where the hand stands, then the lift
+            T_now = ctx.robot.tcp_pose()
+            for R in ([self.R] if self.R is not None else []) + headings:
+                if carries(np.concatenate([straight_poses(T_now, pose(R, p), s[:, 0]), descent(R)[len(s):]]), q_now,
+                           APPROACH_JOINT_TRAVEL):
+                    return R
+            if self.R is not None:
+                return self.R  # nothing carries better: the move says what stops it
+        # a fresh solution's descent, without a spin first, then with one (the move says what stops it)
+        for travel in (APPROACH_JOINT_TRAVEL, math.inf):
+            for R in headings:
+                Ts = descent(R)
+                try:
+                    q0 = ctx.ik.solve_pose(Ts[0], q_now)
+                except Unreachable:
+                    continue
+                if carries(Ts, q0, travel):
+                    return R
         raise Unreachable(f"no side approach reaches {self.target} at ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m")
 
     def _lift_pose(self, ctx: SkillContext, R: np.ndarray) -> np.ndarray:
